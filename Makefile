@@ -1,0 +1,61 @@
+# sensorless: the two set-up commands are `make run` and `make test`; everything else is
+# reachable from them. Python comes from .venv, created on first use.
+PY      ?= python3
+VENV    := .venv
+VPY     := $(VENV)/bin/python
+STAMP   := $(VENV)/.installed
+TARGET  ?= host
+PRECISION ?= double
+SCENARIO ?= paper
+
+.PHONY: all run test codegen generate controller fmu bench sanitize test-embedded lint clean check-generated
+
+all: codegen fmu
+
+$(STAMP): pyproject.toml
+	test -x $(VPY) || $(PY) -m venv $(VENV)
+	$(VPY) -m pip install -q --upgrade pip
+	$(VPY) -m pip install -q -e '.[test,lint]'
+	touch $(STAMP)
+
+venv: $(STAMP)
+
+generate: $(STAMP)
+	$(VPY) -m codegen.generate
+
+controller: generate
+	$(VPY) -m codegen.build
+
+# `make codegen` regenerates generated/ and builds the controller for TARGET.
+codegen: controller
+ifneq ($(TARGET),host)
+	$(VPY) -m codegen.cross --target $(TARGET) --precision $(PRECISION)
+endif
+
+check-generated: $(STAMP)
+	$(VPY) -m codegen.generate --check
+
+fmu: generate
+	$(VPY) -m cosim.plant.build
+
+run: codegen fmu
+	$(VENV)/bin/cosim run $(SCENARIO)
+
+test: codegen fmu
+	$(VPY) -m pytest
+
+bench: codegen fmu
+	$(VENV)/bin/cosim bench
+
+sanitize: generate
+	$(VPY) -m codegen.build --sanitize
+	$(VPY) -m cosim.plant.build --sanitize
+
+test-embedded: generate
+	$(VPY) -m pytest -m embedded
+
+lint: $(STAMP)
+	$(VENV)/bin/ruff check symbolic codegen cosim tests
+
+clean:
+	rm -rf build

@@ -1,0 +1,177 @@
+"""Thin ctypes binding of the compiled controller library (``libarm2r_controller.so``).
+
+The structs mirror ``codegen/c/sensorless_controller.h``; their sizes are checked against
+the library's own ``sensorless_struct_sizes`` when it is loaded, so a layout drift fails at
+once instead of corrupting memory. A bad status from C becomes a
+:class:`ControllerError` carrying the status and the library's message.
+"""
+
+from __future__ import annotations
+
+import ctypes as C
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .build import library_path
+
+__all__ = ["N", "THETA_SIZE", "IDENT_SIZE", "Mode", "Estimator", "ControllerConfig", "ControllerError",
+           "Controller", "load_library", "STATUS"]
+
+N, THETA_SIZE, IDENT_SIZE = 2, 9, 6
+STATUS = {0: "OK", 1: "ERR_NULL", 2: "ERR_PARAM", 3: "ERR_INPUT", 4: "ERR_TIME", 5: "ERR_NUMERIC", 6: "ERR_DEGENERATE"}
+Real = C.c_double
+
+
+class Mode:
+    """Supervisor modes (sensorless_mode)."""
+
+    FREE, COLLISION, HYBRID = 0, 1, 2
+    NAMES = ("free", "collision", "hybrid")
+
+
+class Estimator:
+    """Velocity estimators (sensorless_velocity), by name as scenarios spell them."""
+
+    BY_NAME = {"observer": 0, "difference": 1, "filtered": 2}
+
+
+class _Params(C.Structure):
+    _fields_ = [
+        ("theta", Real * THETA_SIZE), ("Ts", Real), ("K", Real * N), ("threshold", Real), ("q_d", Real * N),
+        ("Kp", Real * N), ("Kd", Real * N), ("v_threshold", Real), ("dwell", Real), ("f_d", Real),
+        ("s_amplitude", Real), ("s_frequency", Real), ("gains", Real * 4), ("observer_omega", Real),
+        ("estimator", C.c_int), ("contact_model", C.c_int), ("enable_hybrid", C.c_int),
+    ]
+
+
+class _State(C.Structure):
+    _fields_ = [("p", _Params)] + [(k, Real * N) for k in ("q_hat", "v_hat", "integral", "r", "tau", "xi")] + [
+        (k, Real) for k in ("t_prev", "t_detect", "t_switch", "quiet_time")] + [
+        (k, C.c_int) for k in ("mode", "detected_link", "started")]
+
+
+class Output(C.Structure):
+    """One sample's outputs (sensorless_output); arrays are ctypes arrays, see :meth:`as_dict`."""
+
+    _fields_ = [(k, Real * N) for k in ("tau", "r", "dq_est", "s", "s_d")] + [
+        ("f", Real), ("f_d", Real), ("estimate", Real * IDENT_SIZE), ("mode", C.c_int), ("detected_link", C.c_int)]
+
+    def as_dict(self) -> dict:
+        """Plain Python values (lists for vectors)."""
+        return {name: (list(v) if not isinstance(v, (int, float)) else v)
+                for name, v in ((f[0], getattr(self, f[0])) for f in self._fields_)}
+
+
+@dataclass
+class ControllerConfig:
+    """Parameters of one controller instance (SI units; see the C header for each field).
+
+    ``theta`` is the controller's model of the robot (``ArmParameters.vector()``).
+    """
+
+    theta: list[float]
+    Ts: float
+    K: list[float]
+    threshold: float
+    q_d: list[float]
+    Kp: list[float]
+    Kd: list[float]
+    v_threshold: float
+    dwell: float
+    f_d: float
+    s_amplitude: float
+    s_frequency: float
+    gains: list[float]
+    observer_omega: float
+    estimator: str = "observer"
+    contact_model: str = "internal"
+    enable_hybrid: bool = True
+
+    def to_struct(self) -> _Params:
+        p = _Params()
+        for name, _ in _Params._fields_:
+            value = getattr(self, name)
+            if name == "estimator":
+                value = Estimator.BY_NAME[value]
+            elif name == "contact_model":
+                value = {"internal": 0, "tip": 1}[value]
+            elif name == "enable_hybrid":
+                value = int(bool(value))
+            if isinstance(value, (list, tuple, np.ndarray)):
+                getattr(p, name)[:] = [float(v) for v in value]
+            else:
+                setattr(p, name, value)
+        return p
+
+
+class ControllerError(RuntimeError):
+    """A call into the controller library returned a bad status."""
+
+    def __init__(self, status: int, message: str):
+        self.status = status
+        super().__init__(f"controller: {STATUS.get(status, status)}: {message}")
+
+
+_LIBS: dict[str, C.CDLL] = {}
+
+
+def load_library(path: str | Path | None = None) -> C.CDLL:
+    """Load (once) and check the controller library; default ``build/lib/libarm2r_controller.so``."""
+    path = str(path or library_path())
+    if path in _LIBS:
+        return _LIBS[path]
+    if not Path(path).exists():
+        raise FileNotFoundError(f"controller library {path} not built: run `make codegen`")
+    lib = C.CDLL(path)
+    lib.sensorless_init.argtypes = [C.POINTER(_State), C.POINTER(_Params), C.c_char_p, C.c_int]
+    lib.sensorless_step.argtypes = [C.POINTER(_State), Real, C.POINTER(Real), C.POINTER(Output)]
+    lib.sensorless_status_text.restype = C.c_char_p
+    sizes = (C.c_int * 3)()
+    lib.sensorless_struct_sizes(sizes)
+    expect = [C.sizeof(_Params), C.sizeof(_State), C.sizeof(Output)]
+    if list(sizes) != expect:
+        raise RuntimeError(f"{path}: struct sizes {list(sizes)} differ from the binding's {expect}")
+    _LIBS[path] = lib
+    return lib
+
+
+class Controller:
+    """One controller instance; state is owned by this object.
+
+    Examples
+    --------
+    >>> ctl = Controller(ControllerConfig(theta=load_robot().vector()))   # doctest: +SKIP
+    >>> out = ctl.step(0.0, [0.0, 0.0]); out.tau[0]                       # doctest: +SKIP
+    """
+
+    def __init__(self, config: ControllerConfig, library: str | Path | None = None):
+        self.lib = load_library(library)
+        self.config = config
+        self._params = config.to_struct()
+        self._state = _State()
+        self._out = Output()
+        self._q = (Real * N)()
+        msg = C.create_string_buffer(256)
+        status = self.lib.sensorless_init(C.byref(self._state), C.byref(self._params), msg, 256)
+        if status:
+            raise ControllerError(status, msg.value.decode())
+
+    def step(self, t: float, q_meas, strict: bool = True) -> Output:
+        """One sample at time ``t`` (s) with encoder readings ``q_meas`` (rad).
+
+        Returns the library's output struct (reused between calls: copy what you keep).
+        With ``strict`` a bad status raises :class:`ControllerError`; otherwise the status
+        is in :attr:`status`.
+        """
+        self._q[0], self._q[1] = q_meas[0], q_meas[1]
+        self.status = self.lib.sensorless_step(C.byref(self._state), t, self._q, C.byref(self._out))
+        if self.status and strict:
+            raise ControllerError(self.status, self.lib.sensorless_status_text(self.status).decode())
+        return self._out
+
+    @property
+    def state(self) -> _State:
+        """The C state struct (read-only use)."""
+        return self._state

@@ -1,0 +1,90 @@
+"""Compile the generated C and the controller layer into ``build/lib/libarm2r_controller.so``.
+
+The compiler is called with an argument list (never a shell). Hand-written C is held to
+``-Wall -Wextra -Wpedantic -Werror``; CasADi's generated files get the same flags except
+``-Wno-unused-parameter`` (its API passes work arrays that small functions do not use).
+``--sanitize`` builds an ASan/UBSan variant into ``build/sanitize/lib``.
+
+Usage: ``python -m codegen.build [--sanitize] [--cc CC]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+__all__ = ["ROOT", "WARNINGS", "SANITIZE", "compile_shared", "build_controller", "library_path", "main"]
+
+ROOT = Path(__file__).resolve().parent.parent
+GENERATED = ROOT / "generated"
+CSRC = Path(__file__).resolve().parent / "c"
+WARNINGS = ["-std=c99", "-Wall", "-Wextra", "-Wpedantic", "-Werror", "-Wshadow"]
+GENERATED_RELAX = ["-Wno-unused-parameter"]
+SANITIZE = ["-fsanitize=address,undefined", "-fno-omit-frame-pointer", "-fno-sanitize-recover=all"]
+
+
+class BuildError(RuntimeError):
+    """The C compiler failed; the message holds its output."""
+
+
+def _run(cmd: list[str]) -> None:
+    proc = subprocess.run(cmd, capture_output=True, text=True)
+    if proc.returncode != 0:
+        raise BuildError(f"{' '.join(cmd)}\n{proc.stdout}{proc.stderr}")
+
+
+def compile_shared(sources: list[Path], output: Path, includes: list[Path], flags: list[str],
+                   cc: str | None = None) -> Path:
+    """Compile ``sources`` into the shared object ``output``; generated files get relaxed flags.
+
+    Objects are written next to ``output`` so a failed build leaves no library behind.
+    """
+    cc = cc or os.environ.get("CC", "cc")
+    output = Path(output)
+    output.parent.mkdir(parents=True, exist_ok=True)
+    inc = [f"-I{p}" for p in includes]
+    objects = []
+    for src in sources:
+        obj = output.parent / f"{output.stem}.{Path(src).stem}.o"
+        relax = GENERATED_RELAX if Path(src).resolve().parent == GENERATED else []
+        _run([cc, *WARNINGS, *relax, "-O2", "-fPIC", "-fvisibility=hidden", *flags, *inc, "-c", str(src), "-o", str(obj)])
+        objects.append(str(obj))
+    tmp = output.with_suffix(".so.tmp")
+    _run([cc, "-shared", *flags, *objects, "-o", str(tmp), "-lm"])
+    tmp.replace(output)
+    return output
+
+
+def library_path(sanitize: bool = False) -> Path:
+    """Where the controller library is built."""
+    return ROOT / "build" / ("sanitize/lib" if sanitize else "lib") / "libarm2r_controller.so"
+
+
+def build_controller(sanitize: bool = False, cc: str | None = None) -> Path:
+    """Build the controller library; return its path."""
+    flags = ["-DCASADI_SYMBOL_EXPORT=__attribute__((visibility(\"default\")))", "-DSENSORLESS_EXPORT"]
+    if sanitize:
+        flags += SANITIZE + ["-g"]
+    sources = [CSRC / "sensorless_controller.c", GENERATED / "arm2r_laws.c"]
+    return compile_shared(sources, library_path(sanitize), [GENERATED, CSRC], flags, cc)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Command line entry point."""
+    ap = argparse.ArgumentParser(prog="python -m codegen.build", description=__doc__.split("\n\n")[0])
+    ap.add_argument("--sanitize", action="store_true", help="ASan + UBSan build into build/sanitize/lib")
+    ap.add_argument("--cc", default=None, help="C compiler (default $CC or cc)")
+    args = ap.parse_args(argv)
+    try:
+        print(f"built {build_controller(args.sanitize, args.cc)}")
+    except BuildError as exc:
+        print(f"error: build failed: {exc}", file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,120 @@
+/*
+ * sensorless_controller.h - collision detection and hybrid force/motion control for the
+ * arm2r robot (De Luca & Mattone), one call per sample, no heap, no globals.
+ *
+ * The dynamics and every law come from CasADi (generated/arm2r_laws.c); this layer holds
+ * the state, the velocity estimator choice and the supervisor of the paper's Sect. V:
+ *
+ *   FREE      computed torque to q_d; residual r of eq. (5) watched
+ *   COLLISION some |r_i| > threshold: still computed torque; wait until ||dq_est|| stays
+ *             below v_threshold for dwell seconds (quasi-static contact)
+ *   HYBRID    eqs. (11)-(17): f = ||r|| regulated to f_d, s tracks s_d(t)
+ *
+ * Inputs per sample: time and encoder readings only (no velocity, acceleration or force).
+ * All state lives in a caller-owned sensorless_state; several instances may coexist.
+ * Units: SI throughout (rad, rad/s, N m, s).
+ */
+#ifndef SENSORLESS_CONTROLLER_H
+#define SENSORLESS_CONTROLLER_H
+
+#include "arm2r_sizes.h"
+
+#ifndef casadi_real
+#define casadi_real double
+#endif
+#ifndef casadi_int
+#define casadi_int int
+#endif
+
+#define SENSORLESS_N ARM2R_N
+
+/* Exported from a shared library built with -fvisibility=hidden -DSENSORLESS_EXPORT. */
+#if defined(SENSORLESS_EXPORT) && defined(__GNUC__)
+#define SENSORLESS_API __attribute__((visibility("default")))
+#else
+#define SENSORLESS_API
+#endif
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+typedef enum {
+    SENSORLESS_OK = 0,
+    SENSORLESS_ERR_NULL = 1,           /* a pointer argument is NULL */
+    SENSORLESS_ERR_PARAM = 2,          /* a parameter breaks its rule (see sensorless_check_params) */
+    SENSORLESS_ERR_INPUT = 3,          /* q_meas or t is NaN or infinite */
+    SENSORLESS_ERR_TIME = 4,           /* t is not one sample time (+-50 %) after the previous call */
+    SENSORLESS_ERR_NUMERIC = 5,        /* a law produced a non-finite value; state rolled back */
+    SENSORLESS_ERR_DEGENERATE = 6      /* hybrid law with ||r|| ~ 0: safe hold torque returned */
+} sensorless_status;
+
+typedef enum { SENSORLESS_FREE = 0, SENSORLESS_COLLISION = 1, SENSORLESS_HYBRID = 2 } sensorless_mode;
+
+typedef enum {
+    SENSORLESS_VEL_OBSERVER = 0,   /* model-based observer, poles at -observer_omega (default) */
+    SENSORLESS_VEL_DIFFERENCE = 1, /* backward difference of encoder readings (the paper's) */
+    SENSORLESS_VEL_FILTERED = 2    /* backward difference through a 1st-order low-pass at observer_omega */
+} sensorless_velocity;
+
+typedef struct {
+    casadi_real theta[ARM2R_THETA_SIZE]; /* controller's robot model [m_i, l_i, I_i, h_i, g0] */
+    casadi_real Ts;                      /* sample time, s */
+    casadi_real K[SENSORLESS_N];         /* residual gains of eq. (5), 1/s */
+    casadi_real threshold;               /* detection threshold on |r_i|, N m */
+    casadi_real q_d[SENSORLESS_N];       /* free-motion target, rad */
+    casadi_real Kp[SENSORLESS_N];        /* computed-torque stiffness, 1/s^2 */
+    casadi_real Kd[SENSORLESS_N];        /* computed-torque damping, 1/s */
+    casadi_real v_threshold;             /* quasi-static test on ||dq_est||, rad/s */
+    casadi_real dwell;                   /* time below v_threshold before switching, s */
+    casadi_real f_d;                     /* desired ||tau_c||, N m */
+    casadi_real s_amplitude;             /* s_d(t) = s_amplitude sin(2 pi s_frequency (t - t_switch)), rad/s */
+    casadi_real s_frequency;             /* Hz */
+    casadi_real gains[4];                /* K_Ps, K_Is, K_Pf, K_If of eq. (17) */
+    casadi_real observer_omega;          /* estimator bandwidth, rad/s */
+    int estimator;                       /* sensorless_velocity */
+    int contact_model;                   /* 0: internal contact on a smooth obstacle, 1: at the link tip */
+    int enable_hybrid;                   /* 0: stay in computed torque after a detection */
+} sensorless_params;
+
+typedef struct {
+    sensorless_params p;
+    casadi_real q_hat[SENSORLESS_N];    /* estimator position state, rad */
+    casadi_real v_hat[SENSORLESS_N];    /* estimated joint velocity, rad/s */
+    casadi_real integral[SENSORLESS_N]; /* int(alpha - tau - r) dt + p(0) offset of eq. (5) */
+    casadi_real r[SENSORLESS_N];        /* residual, N m */
+    casadi_real tau[SENSORLESS_N];      /* torque commanded at the last sample, N m */
+    casadi_real xi[SENSORLESS_N];       /* integrals of s_d - s and f_d - f, eq. (17) */
+    casadi_real t_prev, t_detect, t_switch, quiet_time; /* s */
+    int mode, detected_link, started;
+} sensorless_state;
+
+typedef struct {
+    casadi_real tau[SENSORLESS_N];      /* commanded torque, N m */
+    casadi_real r[SENSORLESS_N];        /* residual, N m */
+    casadi_real dq_est[SENSORLESS_N];   /* estimated joint velocity, rad/s */
+    casadi_real s[SENSORLESS_N];        /* s = T^# dq_est (first n-1 used; 0 outside HYBRID), rad/s */
+    casadi_real s_d[SENSORLESS_N];      /* desired s, rad/s */
+    casadi_real f;                      /* ||r||, N m */
+    casadi_real f_d;                    /* desired f (0 outside HYBRID), N m */
+    casadi_real estimate[ARM2R_IDENT_SIZE]; /* link, distance m, F_n N, F_t N, moment N m, identifiable */
+    int mode;                           /* sensorless_mode */
+    int detected_link;                  /* eq. (8) at detection time, 0 before */
+} sensorless_output;
+
+/* Check every parameter; on failure write "field: rule" into msg (may be NULL). */
+SENSORLESS_API sensorless_status sensorless_check_params(const sensorless_params *p, char *msg, int msg_len);
+/* Validate p and reset s; the first sensorless_step then starts the estimator at q_meas. */
+SENSORLESS_API sensorless_status sensorless_init(sensorless_state *s, const sensorless_params *p, char *msg, int msg_len);
+/* One sample at time t (s) with encoder readings q_meas (rad). On any error the state is
+ * left as it was before the call, except SENSORLESS_ERR_DEGENERATE (see the enum). */
+SENSORLESS_API sensorless_status sensorless_step(sensorless_state *s, casadi_real t, const casadi_real *q_meas,
+                                  sensorless_output *out);
+SENSORLESS_API const char *sensorless_status_text(sensorless_status status);
+/* sizeof of the three structs, so bindings can check their layout. */
+SENSORLESS_API int sensorless_struct_sizes(int sizes[3]);
+
+#ifdef __cplusplus
+}
+#endif
+#endif

@@ -1,0 +1,119 @@
+"""Lagrangian model of a planar serial arm with n revolute joints, in CasADi SX.
+
+Conventions: relative joint angles ``q``; base at the origin; x right, y up; gravity
+``g0`` along -y; ``q = 0`` hangs straight down, so link k points along
+``(sin phi_k, -cos phi_k)`` with ``phi_k = q_1 + ... + q_k``. The link frame's y axis
+(the link normal) is that direction turned by +90 degrees, as in the paper's eqs. (9)-(10).
+
+From the kinetic and potential energy the class derives M(q) (Hessian of the kinetic
+energy in q_dot), g(q), c(q, q_dot) = M_dot q_dot - 1/2 d(q_dot^T M q_dot)/dq, the
+alpha vector of eq. (4) and the momentum p = M q_dot of eq. (3). Nothing here is typed
+from a closed form: every term comes out of differentiation, so the same code serves
+any n. All expressions depend on the symbolic parameter vector ``theta`` of
+:mod:`symbolic.parameters`.
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+
+from .parameters import theta_size
+
+__all__ = ["PlanarArm"]
+
+
+class PlanarArm:
+    """Symbolic dynamics of an ``n``-joint planar arm.
+
+    Parameters
+    ----------
+    n : int
+        Number of revolute joints, ``n >= 1``.
+
+    Attributes
+    ----------
+    q, dq, tau, theta : casadi.SX
+        Joint angles (rad), velocities (rad/s), joint torques (N m) and parameters.
+    M, c, g, alpha, p, energy : casadi.SX
+        Inertia matrix (kg m^2), Coriolis/centrifugal vector (N m), gravity vector (N m),
+        eq. (4) (N m), generalized momentum eq. (3) (kg m^2/s), total energy (J).
+    """
+
+    def __init__(self, n: int):
+        if not isinstance(n, int) or n < 1:
+            raise ValueError(f"n must be an integer >= 1, got {n!r}")
+        self.n = n
+        self.q = ca.SX.sym("q", n)
+        self.dq = ca.SX.sym("dq", n)
+        self.tau = ca.SX.sym("tau", n)
+        self.theta = ca.SX.sym("theta", theta_size(n))
+        th = self.theta
+        self.m, self.l, self.I, self.h = (th[i * n:(i + 1) * n] for i in range(4))
+        self.g0 = th[4 * n]
+        self._derive()
+
+    # --- kinematics -------------------------------------------------------------------
+    def angle(self, k: int, q=None) -> ca.SX:
+        """Absolute angle phi_k (rad) of link ``k`` (1-based) measured from hanging down."""
+        q = self.q if q is None else q
+        return ca.sum1(q[:k])
+
+    def direction(self, k: int, q=None) -> ca.SX:
+        """Unit vector along link ``k``, from its joint towards its tip."""
+        phi = self.angle(k, q)
+        return ca.vertcat(ca.sin(phi), -ca.cos(phi))
+
+    def normal(self, k: int, q=None) -> ca.SX:
+        """Unit normal of link ``k``: the y axis of its frame (+90 deg from the link axis)."""
+        phi = self.angle(k, q)
+        return ca.vertcat(ca.cos(phi), ca.sin(phi))
+
+    def joint(self, k: int, q=None) -> ca.SX:
+        """Position (m) of joint ``k`` (1-based; joint 1 is the base, joint n+1 the tip)."""
+        p = ca.SX.zeros(2)
+        for j in range(1, k):
+            p = p + self.l[j - 1] * self.direction(j, q)
+        return p
+
+    def point(self, k: int, d, q=None) -> ca.SX:
+        """Position (m) of the point at distance ``d`` (m) from joint ``k`` along link ``k``."""
+        return self.joint(k, q) + d * self.direction(k, q)
+
+    def point_jacobian(self, k: int, d) -> ca.SX:
+        """Linear-velocity Jacobian J_c (2 x n) of that point, as in eqs. (9)-(10)."""
+        return ca.jacobian(self.point(k, d), self.q)
+
+    # --- dynamics ---------------------------------------------------------------------
+    def _derive(self) -> None:
+        n, q, dq = self.n, self.q, self.dq
+        kinetic, potential = 0, 0
+        for k in range(1, n + 1):
+            pc = self.point(k, self.h[k - 1])
+            vc = ca.jtimes(pc, q, dq)
+            omega = ca.sum1(dq[:k])
+            kinetic += 0.5 * self.m[k - 1] * ca.dot(vc, vc) + 0.5 * self.I[k - 1] * omega**2
+            potential += self.m[k - 1] * self.g0 * pc[1]
+        self.kinetic, self.potential = kinetic, potential
+        self.energy = kinetic + potential
+        self.M = ca.simplify(ca.hessian(kinetic, dq)[0])
+        self.g = ca.gradient(potential, q)
+        quad = ca.mtimes([dq.T, self.M, dq])
+        half_dm = 0.5 * ca.gradient(quad, q)  # 1/2 dq^T dM/dq_i dq, i = 1..n
+        mdot_dq = ca.jtimes(ca.mtimes(self.M, dq), q, dq)
+        self.c = mdot_dq - half_dm
+        self.alpha = self.g - half_dm  # eq. (4)
+        self.p = ca.mtimes(self.M, dq)  # eq. (3)
+
+    def forward_dynamics(self, tau_total=None) -> ca.SX:
+        """Joint accelerations (rad/s^2) from eq. (1) with total joint torque ``tau_total``."""
+        tau_total = self.tau if tau_total is None else tau_total
+        return ca.solve(self.M, tau_total - self.c - self.g)
+
+    def bind(self, expr, q=None, dq=None, theta=None) -> ca.SX:
+        """``expr`` with q, dq or theta replaced by other expressions (e.g. estimates)."""
+        old, new = [], []
+        for sym, val in ((self.q, q), (self.dq, dq), (self.theta, theta)):
+            if val is not None:
+                old.append(sym)
+                new.append(val)
+        return ca.substitute([expr], old, new)[0] if old else expr

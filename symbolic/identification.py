@@ -1,0 +1,92 @@
+"""Contact identification from the residual alone, Sect. III.
+
+* :func:`isolated_link` - eq. (8): the collided link is the most distal joint whose
+  residual exceeds the threshold.
+* :func:`identify` - the contact estimate on link k for one of the two assumptions the
+  paper names: ``"internal"`` (smooth obstacle, contact inside the link, no tangential
+  force: unknowns d and the normal force) or ``"tip"`` (contact at the link's end,
+  d = l_k known: unknowns the tangential and normal force). Both are linear in the
+  unknowns once written as ``tau_c = A x``; A comes from the symbolic contact Jacobian
+  (eqs. 9-10), never typed. On link 1 only the moment ``d_1 F_y`` is identifiable (eq. 9),
+  and the result says so with ``identifiable = 0``.
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+
+from .arm import PlanarArm
+
+__all__ = ["isolated_link", "identify", "identify_any", "MODELS", "IDENT_OUTPUTS"]
+
+MODELS = ("internal", "tip")
+IDENT_OUTPUTS = ("link", "distance", "force_normal", "force_tangential", "moment", "identifiable")
+#: A contact estimate is identifiable when the 2 x 2 normal matrix of eq. (10) has a
+#: determinant above this fraction of its scale; below it d or F are unobservable.
+CONDITION_FLOOR = 1e-3
+
+
+def isolated_link(r, threshold) -> ca.SX:
+    """Most distal link k with ``|r_k| > threshold`` (eq. 8); 0 when none is."""
+    link = ca.SX(0)
+    for k in range(r.shape[0]):
+        link = ca.if_else(ca.fabs(r[k]) > threshold, k + 1, link)
+    return link
+
+
+def _columns(arm: PlanarArm, k: int, model: str) -> ca.SX:
+    """The n x 2 matrix A with ``tau_c = A x``, x = (F_n, d F_n) or (F_t, F_n)."""
+    d = ca.SX.sym("d")
+    J = arm.point_jacobian(k, d)
+    if model == "internal":
+        w = ca.mtimes(J.T, arm.normal(k))  # joint torques per unit normal force at d
+        a = ca.substitute(w, d, 0)
+        b = ca.substitute(w, d, 1) - a  # w is affine in d
+        return ca.horzcat(a, b)
+    if model == "tip":
+        J_tip = ca.substitute(J, d, arm.l[k - 1])
+        return ca.mtimes(J_tip.T, ca.horzcat(arm.direction(k), arm.normal(k)))
+    raise ValueError(f"contact model must be one of {MODELS}, got {model!r}")
+
+
+def identify(arm: PlanarArm, r, k: int, model: str = "internal") -> list:
+    """Contact estimate on link ``k`` from residual ``r`` (taken as tau_c, eq. 7 at DC).
+
+    Returns
+    -------
+    list of SX
+        ``[distance (m), force_normal (N), force_tangential (N), moment (N m), identifiable]``
+        on link ``k``. ``moment`` is ``d F_n``, identifiable on every link; the other three
+        are meaningful only where ``identifiable`` is 1.
+    """
+    A = arm.bind(_columns(arm, k, model), q=arm.q)[:k, :]
+    rk = r[:k]
+    ata = ca.mtimes(A.T, A)
+    scale = ca.sum1(ca.sum2(ata * ata)) ** 0.5
+    det = ca.det(ata)
+    ok = (k >= 2) * (det > CONDITION_FLOOR * scale**2)
+    safe = ata + (1 - ok) * ca.SX.eye(2)
+    x = ca.solve(safe, ca.mtimes(A.T, rk))
+    if model == "internal":
+        fn = x[0]
+        d = x[1] / ca.if_else(ca.fabs(fn) > 0, fn, 1)
+        ft = ca.SX(0)
+        moment = rk[k - 1]
+    else:
+        ft, fn = x[0], x[1]
+        d = arm.l[k - 1]
+        moment = rk[k - 1]
+    return [d, fn, ft, moment, ok]
+
+
+def identify_any(arm: PlanarArm, r, threshold, model: str = "internal") -> list:
+    """:func:`isolated_link` followed by :func:`identify` on that link; zeros when none.
+
+    Returns ``[link, distance, force_normal, force_tangential, moment, identifiable]``.
+    """
+    link = isolated_link(r, threshold)
+    out = [ca.SX(0)] * 5
+    for k in range(1, arm.n + 1):
+        est = identify(arm, r, k, model)
+        out = [ca.if_else(link == k, e, o) for e, o in zip(est, out)]
+    return [link] + out
