@@ -37,6 +37,7 @@ extern "C" {
 #define casadi_f5 CASADI_PREFIX(f5)
 #define casadi_f6 CASADI_PREFIX(f6)
 #define casadi_fabs CASADI_PREFIX(fabs)
+#define casadi_fmax CASADI_PREFIX(fmax)
 #define casadi_s0 CASADI_PREFIX(s0)
 #define casadi_s1 CASADI_PREFIX(s1)
 #define casadi_s2 CASADI_PREFIX(s2)
@@ -67,6 +68,15 @@ casadi_real casadi_fabs(casadi_real x) {
   return x>0 ? x : -x;
 #else
   return fabs(x);
+#endif
+}
+
+casadi_real casadi_fmax(casadi_real x, casadi_real y) {
+/* Pre-c99 compatibility */
+#if __STDC_VERSION__ < 199901L
+  return x>y ? x : y;
+#else
+  return fmax(x, y);
 #endif
 }
 
@@ -1750,7 +1760,7 @@ CASADI_SYMBOL_EXPORT int arm2r_hybrid_torque_work_bytes(casadi_int *sz_arg, casa
 /* arm2r_identify_internal:(q[2],r[2],threshold,theta[9])->(estimate[6]) */
 static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
-  casadi_real a12, a13, a14, a15, a16;
+  casadi_real a12, a13, a14, a15;
   a00=arg[2]? arg[2][0] : 0;
   a01=arg[1]? arg[1][1] : 0;
   a02=casadi_fabs(a01);
@@ -1782,68 +1792,64 @@ static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a11=(a11+a07);
   a07=casadi_sq(a11);
   a12=1.0000000000000000e-03;
-  a13=casadi_sq(a07);
   a08=(a08+a10);
   a08=(a08*a10);
   a00=(a00+a09);
   a00=(a00*a09);
   a08=(a08+a00);
   a08=(a08-a11);
-  a00=(a11*a08);
-  a09=casadi_sq(a00);
-  a13=(a13+a09);
-  a10=(a08*a11);
-  a14=casadi_sq(a10);
-  a15=casadi_sq(a08);
-  a15=(a15+a06);
-  a16=casadi_sq(a15);
-  a14=(a14+a16);
-  a13=(a13+a14);
-  a12=(a12*a13);
-  a13=(a07*a15);
-  a13=(a13-a09);
-  a12=(a12<a13);
-  a13=(a06-a12);
-  a07=(a07+a13);
-  a15=(a15+a13);
-  a13=(a07*a15);
-  a13=(a13-a09);
-  a07=(a07/a13);
-  a08=(a08*a05);
-  a08=(a08+a01);
-  a07=(a07*a08);
-  a10=(a10/a13);
+  a00=casadi_sq(a08);
+  a00=(a00+a06);
+  a09=(a07*a00);
+  a10=(a11*a08);
+  a13=casadi_sq(a10);
+  a14=(a09-a13);
+  a15=1.0000000000000000e-300;
+  a09=casadi_fmax(a09,a15);
+  a14=(a14/a09);
+  a12=(a12<a14);
+  a14=(a06-a12);
+  a07=(a07+a14);
+  a00=(a00+a14);
+  a14=(a07*a00);
+  a14=(a14-a13);
+  a07=(a07/a14);
+  a13=(a08*a05);
+  a13=(a13+a01);
+  a07=(a07*a13);
+  a08=(a08*a11);
+  a08=(a08/a14);
   a11=(a11*a05);
-  a10=(a10*a11);
-  a07=(a07-a10);
-  a10=0.;
-  a15=(a15/a13);
-  a15=(a15*a11);
-  a00=(a00/a13);
-  a00=(a00*a08);
-  a15=(a15-a00);
-  a00=casadi_fabs(a15);
-  a00=(a10<a00);
-  a08=(a00?a15:0);
-  a00=(!a00);
-  a00=(a00?a06:0);
-  a08=(a08+a00);
-  a07=(a07/a08);
+  a08=(a08*a11);
+  a07=(a07-a08);
+  a08=0.;
+  a00=(a00/a14);
+  a00=(a00*a11);
+  a10=(a10/a14);
+  a10=(a10*a13);
+  a00=(a00-a10);
+  a10=casadi_fabs(a00);
+  a10=(a08<a10);
+  a13=(a10?a00:0);
+  a10=(!a10);
+  a10=(a10?a06:0);
+  a13=(a13+a10);
+  a07=(a07/a13);
   a07=(a02?a07:0);
-  a08=(!a02);
+  a13=(!a02);
   a04=(a04==a06);
   a03=(a05/a03);
   a03=(a04?a03:0);
-  a03=(a08?a03:0);
+  a03=(a13?a03:0);
   a07=(a07+a03);
   if (res[0]!=0) res[0][1]=a07;
-  a15=(a02?a15:0);
-  if (res[0]!=0) res[0][2]=a15;
-  if (res[0]!=0) res[0][3]=a10;
+  a00=(a02?a00:0);
+  if (res[0]!=0) res[0][2]=a00;
+  if (res[0]!=0) res[0][3]=a08;
   a01=(a02?a01:0);
   a04=(a04?a05:0);
-  a08=(a08?a04:0);
-  a01=(a01+a08);
+  a13=(a13?a04:0);
+  a01=(a01+a13);
   if (res[0]!=0) res[0][4]=a01;
   a02=(a02?a12:0);
   if (res[0]!=0) res[0][5]=a02;
@@ -1930,7 +1936,7 @@ CASADI_SYMBOL_EXPORT int arm2r_identify_internal_work_bytes(casadi_int *sz_arg, 
 /* arm2r_identify_tip:(q[2],r[2],threshold,theta[9])->(estimate[6]) */
 static int casadi_f6(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
-  casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21;
+  casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22;
   a00=arg[2]? arg[2][0] : 0;
   a01=arg[1]? arg[1][1] : 0;
   a02=casadi_fabs(a01);
@@ -1979,54 +1985,49 @@ static int casadi_f6(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a19=casadi_sq(a18);
   a17=(a17+a19);
   a19=1.0000000000000000e-03;
-  a20=casadi_sq(a17);
   a14=(a14*a12);
   a16=(a16*a11);
   a14=(a14+a16);
-  a16=(a15*a14);
+  a16=casadi_sq(a14);
   a13=(a13*a12);
   a02=(a02*a11);
   a13=(a13+a02);
-  a02=(a18*a13);
+  a02=casadi_sq(a13);
   a16=(a16+a02);
-  a02=casadi_sq(a16);
-  a20=(a20+a02);
-  a02=(a14*a15);
-  a11=(a13*a18);
-  a02=(a02+a11);
-  a11=casadi_sq(a02);
-  a12=casadi_sq(a14);
-  a21=casadi_sq(a13);
-  a12=(a12+a21);
-  a21=casadi_sq(a12);
-  a11=(a11+a21);
-  a20=(a20+a11);
-  a19=(a19*a20);
-  a20=(a17*a12);
-  a11=(a16*a02);
-  a20=(a20-a11);
-  a19=(a19<a20);
-  a20=(a06-a19);
-  a17=(a17+a20);
+  a02=(a17*a16);
+  a11=(a15*a14);
+  a12=(a18*a13);
+  a11=(a11+a12);
+  a12=(a14*a15);
+  a20=(a13*a18);
   a12=(a12+a20);
-  a20=(a17*a12);
-  a20=(a20-a11);
-  a17=(a17/a20);
+  a20=(a11*a12);
+  a21=(a02-a20);
+  a22=1.0000000000000000e-300;
+  a02=casadi_fmax(a02,a22);
+  a21=(a21/a02);
+  a19=(a19<a21);
+  a21=(a06-a19);
+  a17=(a17+a21);
+  a16=(a16+a21);
+  a21=(a17*a16);
+  a21=(a21-a20);
+  a17=(a17/a21);
   a14=(a14*a05);
   a13=(a13*a01);
   a14=(a14+a13);
   a17=(a17*a14);
-  a02=(a02/a20);
+  a12=(a12/a21);
   a15=(a15*a05);
   a18=(a18*a01);
   a15=(a15+a18);
-  a02=(a02*a15);
-  a17=(a17-a02);
+  a12=(a12*a15);
+  a17=(a17-a12);
   a17=(a03?a17:0);
-  a02=(a10*a00);
+  a12=(a10*a00);
   a18=(a08*a09);
-  a02=(a02-a18);
-  a18=casadi_sq(a02);
+  a12=(a12-a18);
+  a18=casadi_sq(a12);
   a18=(a18+a06);
   a10=(a10*a09);
   a08=(a08*a00);
@@ -2034,36 +2035,36 @@ static int casadi_f6(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a08=casadi_sq(a10);
   a08=(a08+a06);
   a06=(a18*a08);
-  a00=(a02*a10);
+  a00=(a12*a10);
   a09=casadi_sq(a00);
   a06=(a06-a09);
   a18=(a18/a06);
   a09=(a10*a05);
   a18=(a18*a09);
-  a10=(a10*a02);
+  a10=(a10*a12);
   a10=(a10/a06);
-  a02=(a02*a05);
-  a10=(a10*a02);
+  a12=(a12*a05);
+  a10=(a10*a12);
   a18=(a18-a10);
   a18=(a04?a18:0);
   a18=(a07?a18:0);
   a17=(a17+a18);
   if (res[0]!=0) res[0][2]=a17;
-  a12=(a12/a20);
-  a12=(a12*a15);
-  a16=(a16/a20);
-  a16=(a16*a14);
-  a12=(a12-a16);
-  a12=(a03?a12:0);
+  a16=(a16/a21);
+  a16=(a16*a15);
+  a11=(a11/a21);
+  a11=(a11*a14);
+  a16=(a16-a11);
+  a16=(a03?a16:0);
   a08=(a08/a06);
-  a08=(a08*a02);
+  a08=(a08*a12);
   a00=(a00/a06);
   a00=(a00*a09);
   a08=(a08-a00);
   a08=(a04?a08:0);
   a08=(a07?a08:0);
-  a12=(a12+a08);
-  if (res[0]!=0) res[0][3]=a12;
+  a16=(a16+a08);
+  if (res[0]!=0) res[0][3]=a16;
   a01=(a03?a01:0);
   a04=(a04?a05:0);
   a07=(a07?a04:0);

@@ -21,8 +21,9 @@ __all__ = ["isolated_link", "identify", "identify_any", "MODELS", "IDENT_OUTPUTS
 
 MODELS = ("internal", "tip")
 IDENT_OUTPUTS = ("link", "distance", "force_normal", "force_tangential", "moment", "identifiable")
-#: A contact estimate is identifiable when the 2 x 2 normal matrix of eq. (10) has a
-#: determinant above this fraction of its scale; below it d or F are unobservable.
+#: A contact estimate is identifiable when the two columns of A (eq. 10) are at least this
+#: far from parallel, measured as sin^2 of their angle (scale-free: the columns carry
+#: different units); below it d or F are unobservable from r.
 CONDITION_FLOOR = 1e-3
 
 
@@ -62,9 +63,8 @@ def identify(arm: PlanarArm, r, k: int, model: str = "internal") -> list:
     A = arm.bind(_columns(arm, k, model), q=arm.q)[:k, :]
     rk = r[:k]
     ata = ca.mtimes(A.T, A)
-    scale = ca.sum1(ca.sum2(ata * ata)) ** 0.5
-    det = ca.det(ata)
-    ok = (k >= 2) * (det > CONDITION_FLOOR * scale**2)
+    sin2 = ca.det(ata) / ca.fmax(ata[0, 0] * ata[1, 1], 1e-300)
+    ok = (k >= 2) * (sin2 > CONDITION_FLOOR)
     safe = ata + (1 - ok) * ca.SX.eye(2)
     x = ca.solve(safe, ca.mtimes(A.T, rk))
     if model == "internal":

@@ -1,0 +1,170 @@
+"""The columns of a run and the MCAP topics they are logged on: one table for writing and reading.
+
+:data:`TOPICS` is the logging contract of DESIGN.md: for each topic, its fields with a
+JSON type and a width (1 = scalar, 2 = one value per joint). A run's data in memory is a
+:class:`RunData`, a mapping ``"<short>.<field>" -> numpy array`` (``"contact.force"``,
+``"command.tau"`` ...) with one row per control step plus ``"t"`` (s). The JSON schemas that
+Foxglove reads and the message encoding/decoding are derived from the same table, so the
+log and the code cannot drift apart.
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+
+__all__ = ["TOPICS", "Topic", "RunData", "json_schema", "MODE_NAMES"]
+
+MODE_NAMES = ("free", "collision", "hybrid")
+
+
+class Topic:
+    """One MCAP topic: ``name`` (e.g. ``/plant/state``), ``short`` column prefix, fields.
+
+    ``fields`` is a tuple of ``(name, json_type, width, unit, description)``.
+    """
+
+    def __init__(self, name: str, short: str, title: str, fields: tuple):
+        self.name, self.short, self.title, self.fields = name, short, title, fields
+
+    def columns(self) -> list[str]:
+        return [f"{self.short}.{f[0]}" for f in self.fields]
+
+
+TOPICS = (
+    Topic("/plant/state", "state", "Plant joint state (true) and encoder readings", (
+        ("q", "number", 2, "rad", "true joint angles"),
+        ("dq", "number", 2, "rad/s", "true joint velocities"),
+        ("q_meas", "number", 2, "rad", "quantised encoder readings"),
+    )),
+    Topic("/plant/contact", "contact", "True contact of the plant (unknown to the controller)", (
+        ("active", "boolean", 1, "", "a link touches an obstacle"),
+        ("link", "integer", 1, "", "link in contact (0 none)"),
+        ("force", "number", 1, "N", "normal contact force"),
+        ("x", "number", 1, "m", "contact point x"),
+        ("y", "number", 1, "m", "contact point y"),
+        ("angle", "number", 1, "rad", "contact point angle on the obstacle contour"),
+        ("tau_contact", "number", 2, "N.m", "joint torque of the contact force, J_c^T F_c (eq. 2)"),
+    )),
+    Topic("/controller/residual", "residual", "Generalized-momentum residual, eq. (5)", (
+        ("r", "number", 2, "N.m", "residual"),
+        ("threshold", "number", 1, "N.m", "detection threshold"),
+    )),
+    Topic("/controller/command", "command", "Controller output and supervisor state", (
+        ("tau", "number", 2, "N.m", "commanded joint torque"),
+        ("mode", "integer", 1, "", "0 free, 1 collision, 2 hybrid"),
+        ("mode_name", "string", 1, "", "supervisor mode"),
+        ("detected_link", "integer", 1, "", "isolated link, eq. (8)"),
+        ("f", "number", 1, "N.m", "||r||"),
+        ("f_d", "number", 1, "N.m", "desired f"),
+        ("s", "number", 1, "rad/s", "s = T^# dq_est, eq. (12)"),
+        ("s_d", "number", 1, "rad/s", "desired s"),
+        ("dq_est", "number", 2, "rad/s", "estimated joint velocity"),
+    )),
+    Topic("/controller/contact_estimate", "estimate", "Contact identified from the residual, Sect. III", (
+        ("link", "integer", 1, "", "link (0 none)"),
+        ("distance", "number", 1, "m", "contact distance from the link's joint (null if unidentifiable)"),
+        ("force_normal", "number", 1, "N", "force along the link normal (null if unidentifiable)"),
+        ("force_tangential", "number", 1, "N", "force along the link (null if unidentifiable)"),
+        ("moment", "number", 1, "N.m", "d * F_normal, always identifiable"),
+        ("identifiable", "boolean", 1, "", "distance and forces are observable from r"),
+    )),
+)
+
+
+_NULLABLE = ("distance", "force_normal", "force_tangential")
+
+
+def _num_or_null(v: float) -> str:
+    return repr(v) if np.isfinite(v) else "null"
+
+
+def json_schema(topic: Topic) -> dict:
+    """JSON Schema (draft 2020-12) of one topic's messages."""
+    props = {}
+    for name, jtype, width, unit, desc in topic.fields:
+        item = {"type": [jtype, "null"] if name in _NULLABLE else jtype,
+                "description": f"{desc}" + (f" [{unit}]" if unit else "")}
+        props[name] = item if width == 1 else {"type": "array", "items": item, "minItems": width, "maxItems": width,
+                                               "description": item["description"]}
+    return {"$schema": "https://json-schema.org/draft/2020-12/schema", "title": topic.title, "type": "object",
+            "properties": props, "required": [f[0] for f in topic.fields]}
+
+
+_DTYPE = {"number": np.float64, "integer": np.int32, "boolean": np.bool_, "string": object}
+
+
+class RunData(dict):
+    """Columns of a run: ``"t"`` plus every ``"<short>.<field>"`` of :data:`TOPICS`."""
+
+    @classmethod
+    def allocate(cls, rows: int) -> RunData:
+        """Zero-filled columns for ``rows`` control steps."""
+        data = cls(t=np.zeros(rows))
+        for topic in TOPICS:
+            for name, jtype, width, _, _ in topic.fields:
+                if jtype == "string":
+                    continue
+                shape = (rows,) if width == 1 else (rows, width)
+                data[f"{topic.short}.{name}"] = np.zeros(shape, dtype=_DTYPE[jtype])
+        return data
+
+    def truncated(self, rows: int) -> RunData:
+        """The first ``rows`` rows (a run that stopped early)."""
+        return RunData({k: v[:rows] for k, v in self.items()})
+
+    @property
+    def rows(self) -> int:
+        """Number of control steps."""
+        return len(self["t"])
+
+    def encode(self, topic: Topic, start: int, stop: int) -> list[bytes]:
+        """JSON messages of ``topic`` for rows ``start:stop``, built in one pass per block.
+
+        Non-finite numbers and the distance/forces of unidentifiable estimates become null.
+        """
+        parts, cols = [], []
+        unknown = ~self["estimate.identifiable"][start:stop] if topic.short == "estimate" else None
+        for name, jtype, width, _, _ in topic.fields:
+            if name == "mode_name":
+                parts.append(f'"{name}":"%s"')
+                cols.append([MODE_NAMES[m] for m in self["command.mode"][start:stop].tolist()])
+                continue
+            arr = self[f"{topic.short}.{name}"][start:stop]
+            if jtype == "number":
+                bad = ~np.isfinite(arr)
+                if unknown is not None and name in _NULLABLE:
+                    bad |= unknown
+                fmt = "%s" if np.any(bad) else "%r"
+                if fmt == "%s":
+                    arr = np.where(bad, np.nan, arr)
+                conv = arr.T.tolist() if width > 1 else [arr.tolist()]
+                if fmt == "%s":
+                    conv = [[_num_or_null(v) for v in c] for c in conv]
+                parts.append(f'"{name}":' + (fmt if width == 1 else "[" + ",".join([fmt] * width) + "]"))
+                cols.extend(conv)
+            elif jtype == "integer":
+                parts.append(f'"{name}":%d')
+                cols.append(arr.tolist())
+            else:
+                parts.append(f'"{name}":%s')
+                cols.append(["true" if b else "false" for b in arr.tolist()])
+        template = "{" + ",".join(parts) + "}"
+        return [(template % row).encode() for row in zip(*cols)]
+
+    @classmethod
+    def from_messages(cls, times: list[float], messages: dict[str, list[dict]]) -> RunData:
+        """Rebuild columns from decoded messages per topic name (all topics share ``times``)."""
+        data = cls.allocate(len(times))
+        data["t"] = np.asarray(times, dtype=float)
+        for topic in TOPICS:
+            msgs = messages.get(topic.name, [])
+            if len(msgs) != len(times):
+                raise ValueError(f"topic {topic.name} has {len(msgs)} messages, expected {len(times)}")
+            for name, jtype, _, _, _ in topic.fields:
+                if jtype == "string":
+                    continue
+                col = [m[name] if m[name] is not None else np.nan for m in msgs]
+                data[f"{topic.short}.{name}"] = np.asarray(col, dtype=_DTYPE[jtype])
+        return data
