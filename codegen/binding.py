@@ -172,6 +172,11 @@ class Controller:
         return self._out
 
     @property
+    def output(self) -> Output:
+        """The output struct every :meth:`step` fills in place."""
+        return self._out
+
+    @property
     def state(self) -> _State:
         """The C state struct (read-only use)."""
         return self._state

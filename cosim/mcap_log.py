@@ -61,6 +61,11 @@ class RunLogWriter:
                 add(channel, ns, msg, ns, seq)
         self.rows_written = stop
 
+    def add_metadata(self, name: str, record: dict) -> None:
+        """Add a metadata record (e.g. the run's final status) before closing."""
+        if not self._fh.closed:
+            self._w.add_metadata(name, {k: str(v) for k, v in record.items()})
+
     def close(self) -> None:
         """Write the summary section and close the file (idempotent)."""
         if self._fh.closed:

@@ -1,0 +1,178 @@
+"""The ``cosim`` command: run, report, analyze, campaign, bench.
+
+Exit codes: 0 success, 1 runtime failure (the simulation diverged, a build is missing),
+2 bad usage or input (a scenario key, a plant FMU that breaks the naming contract, an
+output folder that cannot be written), 130 interrupted. Errors are one line on stderr;
+``--debug`` adds the traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+import traceback
+from pathlib import Path
+
+__all__ = ["main", "build_parser"]
+
+EPILOG = """examples:
+  cosim run paper                         the paper's Sect. V experiment into runs/paper-<time>/
+  cosim run paper --stop-time 10 --out /tmp/p
+  cosim run my.toml --plant other/Plant.fmu   any FMI 2.0/3.0 plant with tau[i] in, q_meas[i] out
+  cosim report runs/paper-20261213-101500/run.mcap
+  cosim analyze paper --out /tmp/analysis
+  cosim campaign cosim/campaigns/example.toml --workers 2
+  cosim bench --quick
+"""
+
+
+class UsageError(ValueError):
+    """Bad input: exit code 2."""
+
+
+def _progress(total: float, label: str):
+    """A tqdm bar on a terminal, nothing otherwise."""
+    if not sys.stderr.isatty():
+        return None, lambda: None
+    from tqdm import tqdm
+
+    bar = tqdm(total=round(total, 3), unit="s sim", desc=label, leave=False,
+               bar_format="{desc} {bar} {n:.1f}/{total:.1f} s [{elapsed}<{remaining}]")
+
+    def update(t):
+        bar.n = min(round(t, 3), bar.total)
+        bar.refresh()
+
+    return update, bar.close
+
+
+def cmd_run(args) -> int:
+    from .run import run_scenario
+    from .scenario import load_scenario
+
+    scenario = load_scenario(args.scenario)
+    out = Path(args.out) if args.out else Path("runs") / f"{scenario.name}-{time.strftime('%Y%m%d-%H%M%S')}"
+    if args.plant and not Path(args.plant).is_file():
+        raise UsageError(f"--plant {args.plant}: no such file")
+    update, close = _progress(args.stop_time or scenario.stop_time, scenario.name)
+    try:
+        summary = run_scenario(scenario, out, args.plant, args.stop_time, progress=update)
+    finally:
+        close()
+    _print_summary(summary, out)
+    return 0
+
+
+def _print_summary(summary: dict, out: Path) -> None:
+    def f(v, unit="s"):
+        return "—" if v is None else f"{v:.3f} {unit}"
+
+    h = summary.get("hybrid") or {}
+    print(f"wrote {out}/run.mcap, summary.json, report.md, figures/")
+    print(f"first contact {f(summary['t_first_contact'])}, detected {f(summary['t_detect'])} "
+          f"(link {summary['isolated_link']}), switch {f(summary['t_switch'])}, false alarms {summary['false_alarms']}")
+    if h:
+        print(f"hybrid: f mean {h['f_mean']:.4f} N m, s rms error {h['s_rms_error']:.4f} rad/s, "
+              f"contact lost {100 * h['contact_lost_fraction']:.1f} %")
+    if summary.get("realtime_factor"):
+        print(f"{summary['realtime_factor']:.0f}x real time")
+
+
+def cmd_report(args) -> int:
+    from .run import report_from_log
+
+    if not Path(args.log).is_file():
+        raise UsageError(f"{args.log}: no such file")
+    summary = report_from_log(Path(args.log), Path(args.out) if args.out else None)
+    _print_summary(summary, Path(args.out) if args.out else Path(args.log).parent)
+    return 0
+
+
+def cmd_analyze(args) -> int:
+    from .analysis import run_analysis
+    from .scenario import load_scenario
+
+    scenario = load_scenario(args.scenario)
+    out = Path(args.out) if args.out else Path("runs") / f"{scenario.name}-analysis"
+    run_analysis(scenario, out)
+    print(f"wrote {out}/analysis.json, analysis.md and plots")
+    return 0
+
+
+def cmd_campaign(args) -> int:
+    from .campaign.cli import run_campaign_command
+
+    return run_campaign_command(args)
+
+
+def cmd_bench(args) -> int:
+    from .bench import run_bench
+
+    return run_bench(quick=args.quick, out=Path(args.out) if args.out else None)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="cosim", description="Sensorless collision detection: co-simulation, "
+                                 "reports, analysis, campaigns, benchmarks.", epilog=EPILOG,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--debug", action="store_true", help="show tracebacks")
+    sub = ap.add_subparsers(dest="command", required=True)
+    run = sub.add_parser("run", help="co-simulate a scenario", epilog=EPILOG,
+                         formatter_class=argparse.RawDescriptionHelpFormatter)
+    run.add_argument("scenario", help="bundled scenario name (paper, link1, ...) or a TOML path")
+    run.add_argument("--out", help="output folder (default runs/<scenario>-<timestamp>)")
+    run.add_argument("--plant", help="plant FMU (FMI 2.0 or 3.0; default build/fmus/Arm2RPlant.fmu)")
+    run.add_argument("--stop-time", type=float, help="override the scenario's stop time, s")
+    run.set_defaults(func=cmd_run)
+    rep = sub.add_parser("report", help="rebuild summary, figures and report from run.mcap")
+    rep.add_argument("log", help="a run.mcap written by cosim run")
+    rep.add_argument("--out", help="output folder (default: the log's folder)")
+    rep.set_defaults(func=cmd_report)
+    ana = sub.add_parser("analyze", help="frequency analysis of a scenario's observer and loops")
+    ana.add_argument("scenario")
+    ana.add_argument("--out", help="output folder (default runs/<scenario>-analysis)")
+    ana.set_defaults(func=cmd_analyze)
+    cam = sub.add_parser("campaign", help="many randomised runs on dask.distributed")
+    cam.add_argument("campaign", help="campaign TOML")
+    cam.add_argument("--workers", type=int, default=2, help="local cluster workers (default 2)")
+    cam.add_argument("--scheduler", help="address of a running Dask scheduler (instead of a local cluster)")
+    cam.add_argument("--out", help="output folder (default runs/<campaign>-campaign)")
+    cam.add_argument("--resume", action="store_true", help="skip runs already in the output table")
+    cam.set_defaults(func=cmd_campaign)
+    ben = sub.add_parser("bench", help="benchmarks (writes bench/results.json)")
+    ben.add_argument("--quick", action="store_true", help="a short smoke run of every benchmark")
+    ben.add_argument("--out", help="results file (default bench/results.json)")
+    ben.set_defaults(func=cmd_bench)
+    return ap
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the console script."""
+    from symbolic.parameters import ParameterError
+
+    from .master import SimulationError
+    from .run import OutputDirError
+
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except KeyboardInterrupt:
+        print("cosim: interrupted; the log was closed", file=sys.stderr)
+        return 130
+    except (ParameterError, UsageError, OutputDirError, FileNotFoundError) as exc:
+        code, msg = 2, str(exc)
+    except ValueError as exc:  # e.g. a plant that breaks the naming contract
+        code, msg = 2, str(exc)
+    except SimulationError as exc:
+        code, msg = 1, f"simulation failed at {exc}"
+    except Exception as exc:  # noqa: BLE001 - one clear line unless --debug
+        code, msg = 1, f"{type(exc).__name__}: {exc}"
+    if args.debug:
+        traceback.print_exc()
+    print(f"cosim: error: {msg}", file=sys.stderr)
+    return code
+
+
+if __name__ == "__main__":
+    sys.exit(main())

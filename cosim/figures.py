@@ -1,0 +1,169 @@
+"""The paper's Figs. 2-9 drawn from one run's columns.
+
+Each ``fig*`` function takes the run's :class:`~cosim.run_data.RunData` and its summary
+and returns a matplotlib Figure; :func:`write_figures` saves them all as PNG. Phase lines
+(detection, switch) are drawn dash-dotted as in the paper. Plotting only: every number
+comes from :mod:`cosim.summary`.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from .summary import joint_positions  # noqa: E402
+
+__all__ = ["FIGURES", "write_figures"]
+
+_BLUE, _RED = "tab:blue", "tab:red"
+
+
+def _axes(title: str, ylabel: str, size=(7.0, 3.4)):
+    fig, ax = plt.subplots(figsize=size, layout="constrained")
+    ax.set_title(title, fontsize=10)
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel(ylabel)
+    ax.grid(True, alpha=0.3)
+    return fig, ax
+
+
+def _phases(ax, summary: dict) -> None:
+    for key, label in (("t_detect", "detection"), ("t_switch", "switch")):
+        if summary.get(key) is not None:
+            ax.axvline(summary[key], color="k", ls="-.", lw=0.9, label=f"{label} {summary[key]:.3f} s")
+
+
+def fig2_stroboscopic(data, summary, robot, obstacles):
+    """Fig. 2: the arm every few hundred ms in free and contact motion, contact points as stars."""
+    fig, ax = plt.subplots(figsize=(6.0, 5.4), layout="constrained")
+    t = data["t"]
+    for ob in obstacles:
+        ax.add_patch(plt.Circle(ob["center"], ob["radius"], color="0.85", ec="0.4", zorder=0))
+    t_end_free = summary.get("t_switch") or t[-1]
+    free_times = np.arange(0.0, min(t_end_free, t[-1]) + 1e-9, 0.1)
+    hybrid_times = np.arange(t_end_free, t[-1] + 1e-9, 0.5) if summary.get("t_switch") else []
+    for times, color, label in ((free_times, _BLUE, "free / collision"), (hybrid_times, _RED, "hybrid")):
+        if len(times) == 0:
+            continue
+        rows = np.searchsorted(t, times).clip(0, len(t) - 1)
+        pts = joint_positions(robot, data["state.q"][rows])
+        for k, row in enumerate(rows):
+            ax.plot(pts[k, :, 0], pts[k, :, 1], "-o", color=color, lw=1.0, ms=2.5, alpha=0.55,
+                    label=label if k == 0 else None)
+            if data["contact.active"][row]:
+                ax.plot(data["contact.x"][row], data["contact.y"][row], "*", color="k", ms=8)
+    ax.plot([], [], "*", color="k", label="contact point")
+    ax.set_aspect("equal")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_title("Fig. 2 - stroboscopic view (free motion every 0.1 s, hybrid every 0.5 s)", fontsize=10)
+    ax.legend(fontsize=8, loc="lower left")
+    ax.grid(True, alpha=0.3)
+    return fig
+
+
+def fig3_residuals(data, summary, *_):
+    """Fig. 3: residuals with the threshold and the phase lines."""
+    fig, ax = _axes("Fig. 3 - residuals r (eq. 5)", "r [N m]")
+    r, thr = data["residual.r"], data["residual.threshold"][0]
+    ax.plot(data["t"], r[:, 0], color=_BLUE, lw=0.8, label="$r_1$")
+    ax.plot(data["t"], r[:, 1], color=_RED, lw=0.8, label="$r_2$")
+    ax.axhline(thr, color="0.5", ls=":", lw=0.8, label=f"threshold ±{thr:g}")
+    ax.axhline(-thr, color="0.5", ls=":", lw=0.8)
+    _phases(ax, summary)
+    ax.legend(fontsize=8, ncol=3)
+    return fig
+
+
+def fig4_joint_velocities(data, summary, *_):
+    """Fig. 4: joint velocities, true and as estimated by the controller."""
+    fig, ax = _axes("Fig. 4 - joint velocities", "dq [rad/s]")
+    for i, color in enumerate((_BLUE, _RED)):
+        ax.plot(data["t"], data["state.dq"][:, i], color=color, lw=0.9, label=f"$\\dot q_{i + 1}$ true")
+        ax.plot(data["t"], data["command.dq_est"][:, i], color=color, lw=0.6, ls="--", alpha=0.7,
+                label=f"$\\dot q_{i + 1}$ estimated")
+    _phases(ax, summary)
+    ax.legend(fontsize=8, ncol=3)
+    return fig
+
+
+def _hybrid_axes(data, summary, title, ylabel, actual, desired):
+    fig, ax = _axes(title, ylabel)
+    ax.plot(data["t"], actual, color=_BLUE, lw=0.8, label="actual")
+    hyb = data["command.mode"] == 2
+    ax.plot(data["t"][hyb], desired[hyb], color=_RED, ls="--", lw=1.2, label="desired")
+    _phases(ax, summary)
+    ax.legend(fontsize=8, ncol=2)
+    return fig, ax
+
+
+def fig5_force_norm(data, summary, *_):
+    """Fig. 5: f = ||r|| against f_d."""
+    fig, _ = _hybrid_axes(data, summary, "Fig. 5 - norm f = ||r|| of the joint contact torque (eq. 11)",
+                          "f [N m]", data["command.f"], data["command.f_d"])
+    return fig
+
+
+def fig6_s(data, summary, *_):
+    """Fig. 6: s = T^# dq against s_d (zero outside the hybrid phase)."""
+    fig, _ = _hybrid_axes(data, summary, "Fig. 6 - parameter s (eq. 12) and s_d", "s [rad/s]",
+                          data["command.s"], data["command.s_d"])
+    return fig
+
+
+def fig7_normal_force(data, summary, *_):
+    """Fig. 7: the true Cartesian normal force at the contact (unknown to the controller)."""
+    fig, ax = _axes("Fig. 7 - Cartesian normal force at the contact (plant)", "F [N]")
+    ax.plot(data["t"], data["contact.force"], color=_BLUE, lw=0.8)
+    _phases(ax, summary)
+    return fig
+
+
+def fig8_contact_angle(data, summary, *_):
+    """Fig. 8: angular position of the contact point on the obstacle contour."""
+    fig, ax = _axes("Fig. 8 - contact point angle on the obstacle contour", "angle [deg]")
+    angle = np.where(data["contact.active"].astype(bool), np.degrees(data["contact.angle"]), np.nan)
+    ax.plot(data["t"], angle, color=_BLUE, lw=0.9)
+    _phases(ax, summary)
+    return fig
+
+
+def fig9_torques(data, summary, *_):
+    """Fig. 9: commanded joint torques."""
+    fig, ax = _axes("Fig. 9 - control torques", "tau [N m]")
+    ax.plot(data["t"], data["command.tau"][:, 0], color=_BLUE, lw=0.8, label="$\\tau_1$")
+    ax.plot(data["t"], data["command.tau"][:, 1], color=_RED, lw=0.8, label="$\\tau_2$")
+    _phases(ax, summary)
+    ax.legend(fontsize=8, ncol=2)
+    return fig
+
+
+FIGURES = {
+    "fig2_stroboscopic": fig2_stroboscopic,
+    "fig3_residuals": fig3_residuals,
+    "fig4_joint_velocities": fig4_joint_velocities,
+    "fig5_force_norm": fig5_force_norm,
+    "fig6_s": fig6_s,
+    "fig7_normal_force": fig7_normal_force,
+    "fig8_contact_angle": fig8_contact_angle,
+    "fig9_torques": fig9_torques,
+}
+
+
+def write_figures(data, summary: dict, robot, obstacles: list[dict], out_dir: Path) -> list[Path]:
+    """Save every figure of :data:`FIGURES` as ``out_dir/<name>.png``; return the paths."""
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for name, make in FIGURES.items():
+        fig = make(data, summary, robot, obstacles)
+        path = out_dir / f"{name}.png"
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+        paths.append(path)
+    return paths

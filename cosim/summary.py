@@ -1,0 +1,152 @@
+"""The figures of merit of one run, computed from its columns alone.
+
+Everything :func:`summarize` reports is defined here once: detection (first contact,
+detection time and delay, false alarms, isolated link), the Sect. III contact estimate
+against the plant's true contact, the switch time, and the hybrid phase (f and s
+tracking, Cartesian normal force, contact-point excursion, contact kept). Pure numpy, no
+I/O, so ``cosim run`` and ``cosim report RUN.mcap`` give the same numbers.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from symbolic.parameters import ArmParameters
+
+__all__ = ["HYBRID_SETTLE", "summarize", "joint_positions", "true_contact_distance"]
+
+#: Time after the switch before the hybrid phase is judged (s): the f integrator
+#: (K_If = 0.1) and the s loop need a few seconds to settle from the switch transient.
+HYBRID_SETTLE = 5.0
+
+
+def _first(t: np.ndarray, mask: np.ndarray):
+    idx = np.flatnonzero(mask)
+    return float(t[idx[0]]) if idx.size else None
+
+
+def joint_positions(robot: ArmParameters, q: np.ndarray) -> np.ndarray:
+    """Joint positions (m) for rows of ``q``: shape (rows, n + 1, 2), base first.
+
+    Plain forward kinematics of the conventions of :mod:`symbolic.arm` (vectorised numpy;
+    the symbolic model is checked against it in the tests).
+    """
+    q = np.atleast_2d(q)
+    phi = np.cumsum(q, axis=1)
+    steps = np.stack([np.sin(phi), -np.cos(phi)], axis=2) * np.array([k.l for k in robot.links])[None, :, None]
+    return np.concatenate([np.zeros((q.shape[0], 1, 2)), np.cumsum(steps, axis=1)], axis=1)
+
+
+def true_contact_distance(robot: ArmParameters, data) -> np.ndarray:
+    """Distance (m) of the plant's contact point from the joint of the link in contact (NaN if none)."""
+    joints = joint_positions(robot, data["state.q"])
+    link = data["contact.link"].astype(int)
+    rows = np.arange(len(link))
+    base = joints[rows, np.clip(link - 1, 0, robot.n - 1)]
+    point = np.stack([data["contact.x"], data["contact.y"]], axis=1)
+    d = np.linalg.norm(point - base, axis=1)
+    return np.where(link > 0, d, np.nan)
+
+
+def _false_alarms(data) -> int:
+    alarm = np.max(np.abs(data["residual.r"]), axis=1) > data["residual.threshold"]
+    rising = alarm & ~np.concatenate([[False], alarm[:-1]])
+    return int(np.count_nonzero(rising & ~data["contact.active"].astype(bool)))
+
+
+def _contact_estimate(robot: ArmParameters, data, v_threshold: float) -> dict:
+    quiet = np.linalg.norm(data["state.dq"], axis=1) < v_threshold
+    use = (data["command.mode"] >= 1) & data["contact.active"].astype(bool) & quiet
+    use &= data["estimate.identifiable"].astype(bool) & (data["estimate.link"] == data["contact.link"])
+    if not np.any(use):
+        return {"samples": 0, "distance_error": None, "force_error": None}
+    d_true = true_contact_distance(robot, data)[use]
+    d_est = data["estimate.distance"][use]
+    f_true, f_est = data["contact.force"][use], np.abs(data["estimate.force_normal"][use])
+    return {
+        "samples": int(use.sum()),
+        "distance_true": float(np.median(d_true)), "distance_estimated": float(np.median(d_est)),
+        "distance_error": float(np.median(np.abs(d_est - d_true))),
+        "force_true": float(np.median(f_true)), "force_estimated": float(np.median(f_est)),
+        "force_error": float(np.median(np.abs(f_est - f_true))),
+    }
+
+
+def _hybrid(data, t_switch) -> dict | None:
+    if t_switch is None:
+        return None
+    t = data["t"]
+    win = (t >= t_switch + HYBRID_SETTLE) & (data["command.mode"] == 2)
+    if not np.any(win):
+        return None
+    f, f_d = data["command.f"][win], data["command.f_d"][win]
+    s, s_d = data["command.s"][win], data["command.s_d"][win]
+    active = data["contact.active"][win].astype(bool)
+    force = data["contact.force"][win][active]
+    angle = np.unwrap(data["contact.angle"][win][active]) if active.any() else np.zeros(1)
+    fmean = float(np.mean(force)) if force.size else 0.0
+    return {
+        "window": [float(t[win][0]), float(t[win][-1])],
+        "f_mean": float(np.mean(f)), "f_d": float(np.mean(f_d)),
+        "f_rms_error": float(np.sqrt(np.mean((f - f_d) ** 2))),
+        "s_rms_error": float(np.sqrt(np.mean((s - s_d) ** 2))),
+        "normal_force_mean": fmean,
+        "normal_force_peak_to_peak_ratio": float(np.ptp(force) / fmean) if fmean > 0 else None,
+        "contact_angle_excursion_deg": float(np.degrees(np.ptp(angle))),
+        "contact_lost_fraction": float(1.0 - active.mean()),
+    }
+
+
+def _torque_jump(data, t_detect, t_switch) -> dict:
+    """Largest per-sample change of the commanded torque (N m), overall and at the phase changes."""
+    dtau = np.max(np.abs(np.diff(data["command.tau"], axis=0)), axis=1) if data["t"].size > 1 else np.zeros(1)
+    t = data["t"][1:]
+
+    def near(t0):
+        if t0 is None:
+            return None
+        m = np.abs(t - t0) <= 0.005
+        return float(dtau[m].max()) if m.any() else None
+
+    return {"max": float(dtau.max()), "at_detect": near(t_detect), "at_switch": near(t_switch)}
+
+
+def summarize(data, robot: ArmParameters, v_threshold: float, wall_time_s: float | None = None) -> dict:
+    """All summary figures of a run (times in s, forces in N, torques in N m).
+
+    Parameters
+    ----------
+    data : RunData
+        The run's columns.
+    robot : ArmParameters
+        The plant's robot (for the true contact distance).
+    v_threshold : float
+        The scenario's quasi-static speed, rad/s: the contact estimate is judged where the
+        true joint speed is below it.
+    wall_time_s : float, optional
+        Wall-clock duration of the simulation, for the real-time factor.
+    """
+    t = data["t"]
+    active = data["contact.active"].astype(bool)
+    t_contact = _first(t, active)
+    t_detect = _first(t, data["command.mode"] >= 1)
+    t_switch = _first(t, data["command.mode"] == 2)
+    free = t < (t_contact if t_contact is not None else np.inf)
+    detected = data["command.detected_link"]
+    sim_time = float(t[-1] - t[0]) if len(t) > 1 else 0.0
+    return {
+        "t_first_contact": t_contact,
+        "t_detect": t_detect,
+        "detection_delay": (t_detect - t_contact) if (t_detect is not None and t_contact is not None) else None,
+        "false_alarms": _false_alarms(data),
+        "free_motion_residual_max": float(np.max(np.abs(data["residual.r"][free]))) if free.any() else None,
+        "isolated_link": int(detected[-1]) if len(detected) else 0,
+        "true_link": int(np.max(data["contact.link"])) if active.any() else 0,
+        "t_switch": t_switch,
+        "contact_estimate": _contact_estimate(robot, data, v_threshold),
+        "hybrid": _hybrid(data, t_switch),
+        "torque_jump": _torque_jump(data, t_detect, t_switch),
+        "simulated_time_s": sim_time,
+        "wall_time_s": wall_time_s,
+        "realtime_factor": (sim_time / wall_time_s) if wall_time_s else None,
+    }
