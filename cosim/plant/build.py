@@ -1,0 +1,136 @@
+"""Build the plant FMU ``Arm2RPlant`` for FMI 3.0 and FMI 2.0 from one set of C sources.
+
+For each version the build writes ``plant_variables.h`` (from :mod:`cosim.plant.generate`)
+into ``build/plant/include``, compiles ``c/model.c``, the version's glue (``c/fmi3.c`` or
+``c/fmi2.c``) and ``generated/arm2r_model.c`` with :func:`codegen.build.compile_shared`
+(strict warnings, hidden visibility: only the FMI functions are exported; FMI headers from
+fmpy as system headers) and zips modelDescription.xml and the binary reproducibly into
+``build/fmus/Arm2RPlant.fmu`` (FMI 3.0) and ``build/fmus/fmi2/Arm2RPlant.fmu`` (FMI 2.0).
+A build whose inputs are unchanged is skipped. ``--sanitize`` builds an ASan/UBSan variant
+into ``build/sanitize/fmus``.
+
+Usage: ``python -m cosim.plant.build [--sanitize] [--cc CC] [--force]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import os
+import platform
+import sys
+import zipfile
+from pathlib import Path
+
+import fmpy
+
+from codegen.build import GENERATED, ROOT, SANITIZE, BuildError, compile_shared
+
+from .generate import MODEL_IDENTIFIER, c_header, model_description
+
+__all__ = ["CSRC", "fmu_path", "build_fmu", "build_all", "main"]
+
+CSRC = Path(__file__).resolve().parent / "c"
+FMI_HEADERS = Path(fmpy.__file__).resolve().parent / "c-code"
+_GLUE = {"3.0": "fmi3.c", "2.0": "fmi2.c"}
+_PLATFORMS = {  # (FMI 3 platform tuple, FMI 2 platform folder) by machine
+    "x86_64": ("x86_64-linux", "linux64"),
+    "aarch64": ("aarch64-linux", "linux64"),
+}
+
+
+def fmu_path(fmi_version: str = "3.0", sanitize: bool = False) -> Path:
+    """Where the FMU of ``fmi_version`` (``"3.0"`` or ``"2.0"``) is built."""
+    base = ROOT / "build" / ("sanitize/fmus" if sanitize else "fmus")
+    return base / f"{MODEL_IDENTIFIER}.fmu" if fmi_version == "3.0" else base / "fmi2" / f"{MODEL_IDENTIFIER}.fmu"
+
+
+def _platform_dir(fmi_version: str) -> str:
+    if sys.platform != "linux" or platform.machine() not in _PLATFORMS:
+        raise BuildError(f"the plant FMU is built for Linux on {sorted(_PLATFORMS)}, "
+                         f"not {sys.platform}/{platform.machine()}")
+    return _PLATFORMS[platform.machine()][0 if fmi_version == "3.0" else 1]
+
+
+def _write_if_changed(path: Path, text: str) -> None:
+    """Keep the file (and its mtime) when the text is the same."""
+    if not path.exists() or path.read_text() != text:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(text)
+
+
+def _zip(output: Path, members: dict[str, bytes]) -> None:
+    """Write a reproducible zip (fixed timestamps, sorted names) atomically."""
+    tmp = output.with_suffix(".fmu.tmp")
+    with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zf:
+        for name in sorted(members):
+            info = zipfile.ZipInfo(name, date_time=(1980, 1, 1, 0, 0, 0))
+            info.compress_type = zipfile.ZIP_DEFLATED
+            info.external_attr = 0o644 << 16
+            zf.writestr(info, members[name])
+    tmp.replace(output)
+
+
+def build_fmu(fmi_version: str = "3.0", sanitize: bool = False, cc: str | None = None, force: bool = False) -> Path:
+    """Build one FMU; return its path.
+
+    Raises
+    ------
+    BuildError
+        If the generated C is missing or the compiler fails.
+    """
+    if fmi_version not in _GLUE:
+        raise ValueError(f"fmi_version must be one of {sorted(_GLUE)}, got {fmi_version!r}")
+    model_c = GENERATED / "arm2r_model.c"
+    if not model_c.exists():
+        raise BuildError(f"{model_c} is missing: run `python -m codegen.generate` (make generate) first")
+    work = ROOT / "build" / ("sanitize/plant" if sanitize else "plant")
+    include = work / "include"
+    header, xml = c_header(), model_description(fmi_version)
+    _write_if_changed(include / "plant_variables.h", header)
+    sources = [CSRC / "model.c", CSRC / _GLUE[fmi_version], model_c]
+    flags = ["-isystem", str(FMI_HEADERS), *(SANITIZE + ["-g"] if sanitize else [])]
+    cc = cc or os.environ.get("CC", "cc")
+    digest = hashlib.sha256()
+    for part in [header, xml, cc, *flags, *(p.read_text() for p in sources),
+                 *(p.read_text() for p in sorted(CSRC.glob("*.h"))), (GENERATED / "arm2r_model.h").read_text()]:
+        digest.update(part.encode() + b"\0")
+    output = fmu_path(fmi_version, sanitize)
+    stamp = output.with_suffix(".fmu.sha256")
+    if not force and output.exists() and stamp.exists() and stamp.read_text() == digest.hexdigest():
+        return output
+    library = compile_shared(sources, work / f"fmi{fmi_version[0]}" / f"{MODEL_IDENTIFIER}.so",
+                             [CSRC, include, GENERATED], flags, cc)
+    output.parent.mkdir(parents=True, exist_ok=True)
+    _zip(output, {
+        "modelDescription.xml": xml.encode(),
+        f"binaries/{_platform_dir(fmi_version)}/{MODEL_IDENTIFIER}.so": library.read_bytes(),
+    })
+    stamp.write_text(digest.hexdigest())
+    return output
+
+
+def build_all(sanitize: bool = False, cc: str | None = None, force: bool = False) -> list[Path]:
+    """Build the FMI 3.0 and FMI 2.0 FMUs."""
+    return [build_fmu(version, sanitize, cc, force) for version in ("3.0", "2.0")]
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Command line entry point."""
+    ap = argparse.ArgumentParser(prog="python -m cosim.plant.build", description=__doc__.split("\n\n")[0],
+                                 epilog="example: python -m cosim.plant.build --sanitize")
+    ap.add_argument("--sanitize", action="store_true", help="ASan + UBSan build into build/sanitize/fmus")
+    ap.add_argument("--cc", default=None, help="C compiler (default $CC or cc)")
+    ap.add_argument("--force", action="store_true", help="rebuild even if the inputs are unchanged")
+    args = ap.parse_args(argv)
+    try:
+        for path in build_all(args.sanitize, args.cc, args.force):
+            print(f"built {path.relative_to(ROOT)}")
+    except BuildError as exc:
+        print(f"error: build failed: {exc}", file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,175 @@
+"""The plant FMU's variable list: the single table its C header and both modelDescriptions come from.
+
+Each scalar variable has a Modelica-style name (``tau[1]``, ``obstacle[2].radius``,
+``contact.force``; this naming is a contract with the co-simulation master), a type, a
+causality, a unit, a description, a validity rule and a value reference (its position in
+:data:`VARIABLES`). The C struct member of a variable is its name with 0-based indices
+(``obstacle[2].radius`` -> ``obstacle[1].radius``), so the generated struct mirrors the
+names. Start values are not typed here: the robot's come from ``codegen/robots/arm2r.toml``
+and the paper's plant settings (encoders, obstacle, RK4 step) from the ``paper`` scenario
+(:mod:`cosim.scenario`); the remaining ones are neutral (at rest, obstacle absent).
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+from functools import cache
+
+from codegen.robot_file import load_robot
+from symbolic.contact import OBSTACLE_FIELDS
+from symbolic.parameters import FIELDS as LINK_FIELDS
+
+__all__ = ["Variable", "RULES", "OBSTACLE_UNITS", "variables", "by_name", "n_joints", "n_obstacles"]
+
+#: Validity rules: C enumerator (``model.c`` checks it and words the message), modelDescription ``min``.
+RULES = {
+    "none": ("PLANT_RULE_NONE", None),
+    "finite": ("PLANT_RULE_FINITE", None),
+    "nonnegative": ("PLANT_RULE_NONNEGATIVE", "0"),
+    "positive": ("PLANT_RULE_POSITIVE", "0"),
+}
+
+_LINK = {  # unit, description, rule of the robot parameters of symbolic.parameters.Link
+    "m": ("kg", "mass of link {i}", "positive"),
+    "l": ("m", "length of link {i}", "positive"),
+    "I": ("kg.m2", "moment of inertia of link {i} about its centre of mass", "nonnegative"),
+    "h": ("m", "distance of the centre of mass of link {i} from joint {i}", "finite"),
+}
+
+#: Unit, description and rule of each obstacle field, in the order of ``symbolic.contact``.
+OBSTACLE_UNITS = {
+    "center_x": ("m", "x of the centre of obstacle {k}", "finite"),
+    "center_y": ("m", "y of the centre of obstacle {k}", "finite"),
+    "radius": ("m", "radius of obstacle {k} (0: absent)", "nonnegative"),
+    "stiffness": ("N/m", "contact stiffness K_c of obstacle {k}", "nonnegative"),
+    "damping": ("N.s/m", "contact damping D_c of obstacle {k}", "nonnegative"),
+}
+
+
+@dataclass(frozen=True)
+class Variable:
+    """One scalar variable of the plant FMU.
+
+    Attributes
+    ----------
+    name : str
+        Modelica-style scalar name, 1-based indices.
+    type : str
+        ``Real``, ``Integer`` or ``Boolean`` (FMI 3: Float64, Int32, Boolean).
+    causality : str
+        ``independent``, ``parameter``, ``input`` or ``output``.
+    unit, description : str
+    start : float, int, bool or None
+        Start value (None for outputs and the independent variable, which are calculated).
+    rule : str
+        Key of :data:`RULES`, checked on set (inputs) and when initialisation ends (parameters).
+    vr : int
+        Value reference.
+    """
+
+    name: str
+    type: str
+    causality: str
+    unit: str
+    description: str
+    start: float | int | bool | None
+    rule: str
+    vr: int
+
+    @property
+    def c_field(self) -> str:
+        """Member of the generated ``PlantValues`` struct, 0-based indices."""
+        return re.sub(r"\[(\d+)\]", lambda m: f"[{int(m[1]) - 1}]", self.name)
+
+    @property
+    def variability(self) -> str:
+        if self.causality == "parameter":
+            return "fixed"
+        return "continuous" if self.type == "Real" else "discrete"
+
+    @property
+    def initial(self) -> str | None:
+        """FMI ``initial`` attribute (inputs and the independent variable have none)."""
+        return {"parameter": "exact", "output": "calculated"}.get(self.causality)
+
+
+def n_joints() -> int:
+    """Number of joints of the plant's robot."""
+    return load_robot("arm2r").n
+
+
+def n_obstacles() -> int:
+    """Number of obstacle slots of the FMU (the scenario format's limit)."""
+    from cosim.scenario import MAX_OBSTACLES
+
+    return MAX_OBSTACLES
+
+
+def _paper_starts() -> dict:
+    from cosim.scenario import load_scenario
+
+    return load_scenario("paper").plant_parameters
+
+
+@cache
+def variables() -> tuple[Variable, ...]:
+    """All variables in value-reference order (``time`` is 0).
+
+    Raises
+    ------
+    ValueError
+        If the paper scenario names a parameter the FMU does not have, or a parameter has
+        no start value.
+    """
+    robot, n, n_obs = load_robot("arm2r"), n_joints(), n_obstacles()
+    starts = {f"{f}[{i}]": getattr(link, f) for f in LINK_FIELDS for i, link in enumerate(robot.links, 1)}
+    starts["g0"] = robot.g0
+    starts |= {f"{key}[{i}]": 0.0 for key in ("q_start", "dq_start") for i in range(1, n + 1)}
+    starts |= {f"obstacle[{k}].{f}": 0.0 for k in range(1, n_obs + 1) for f in OBSTACLE_FIELDS}
+    starts |= _paper_starts()
+    rows: list[tuple] = [("time", "Real", "independent", "s", "simulation time", "none")]
+
+    def vector(name, unit, description, causality="output", rule="none", kind="Real"):
+        rows.extend((f"{name}[{i}]", kind, causality, unit, description.format(i=i), rule) for i in range(1, n + 1))
+
+    for f in LINK_FIELDS:
+        vector(f, *_LINK[f][:2], causality="parameter", rule=_LINK[f][2])
+    rows.append(("g0", "Real", "parameter", "m/s2", "gravity acceleration along -y", "finite"))
+    for k in range(1, n_obs + 1):
+        rows.extend((f"obstacle[{k}].{f}", "Real", "parameter", OBSTACLE_UNITS[f][0],
+                     OBSTACLE_UNITS[f][1].format(k=k), OBSTACLE_UNITS[f][2]) for f in OBSTACLE_FIELDS)
+    vector("encoder_resolution", "rad", "encoder resolution of joint {i} (0: no quantisation)", "parameter",
+           "nonnegative")
+    vector("q_start", "rad", "initial angle of joint {i}", "parameter", "finite")
+    vector("dq_start", "rad/s", "initial velocity of joint {i}", "parameter", "finite")
+    rows.append(("integration_step", "Real", "parameter", "s", "fixed RK4 step inside doStep", "positive"))
+    vector("tau", "N.m", "commanded torque of joint {i}", "input", "finite")
+    starts |= {f"tau[{i}]": 0.0 for i in range(1, n + 1)}
+    vector("q_meas", "rad", "encoder reading of joint {i}: round(q/res)*res")
+    vector("q", "rad", "true angle of joint {i}")
+    vector("dq", "rad/s", "true velocity of joint {i}")
+    vector("tau_contact", "N.m", "true contact torque J_c^T F_c on joint {i}")
+    rows += [
+        ("contact.active", "Boolean", "output", "", "a link touches an obstacle", "none"),
+        ("contact.link", "Integer", "output", "", "link in contact (0: none); the largest force if several", "none"),
+        ("contact.force", "Real", "output", "N", "normal contact force magnitude", "none"),
+        ("contact.x", "Real", "output", "m", "x of the contact point", "none"),
+        ("contact.y", "Real", "output", "m", "y of the contact point", "none"),
+        ("contact.angle", "Real", "output", "rad", "atan2 of the contact point about the obstacle centre", "none"),
+        ("energy", "Real", "output", "J", "kinetic plus potential energy of the arm", "none"),
+    ]
+    out = []
+    for vr, (name, kind, causality, unit, description, rule) in enumerate(rows):
+        start = starts.pop(name, None) if causality in ("parameter", "input") else None
+        if causality in ("parameter", "input") and start is None:
+            raise ValueError(f"Variable {name} has no start value")
+        out.append(Variable(name, kind, causality, unit, description, start, rule, vr))
+    if starts:
+        raise ValueError(f"the paper scenario sets {sorted(starts)}, which the plant FMU does not have")
+    return tuple(out)
+
+
+def by_name() -> dict[str, Variable]:
+    """The variables keyed by name."""
+    return {v.name: v for v in variables()}
