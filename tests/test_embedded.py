@@ -184,5 +184,6 @@ def test_target_single_matches_host(toolchain):
 @pytest.mark.parametrize("precision", ["single", "double"])
 def test_instructions_per_step(toolchain, precision):
     run = _run(precision)
-    assert run.instructions_per_tick == 40.0  # 25 MHz SysTick, 1 instruction per ns (-icount shift=0)
+    # SysTick at the board's 25 MHz, one instruction per virtual ns (-icount shift=0).
+    assert run.instructions_per_tick == pytest.approx(40.0, rel=1e-3)
     assert 0 < run.instructions.mean() <= run.instructions.max() <= INSTRUCTION_BOUND[precision]

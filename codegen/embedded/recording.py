@@ -20,7 +20,7 @@ import numpy as np
 
 from symbolic.functions import build
 
-from ..binding import Controller, ControllerConfig, _Params
+from ..binding import Controller, ControllerConfig
 from ..robot_file import load_robot
 
 __all__ = ["OBSTACLE", "QUANTUM", "Recording", "paper_config", "record", "write_c"]
@@ -119,7 +119,7 @@ def write_c(rec: Recording, path: Path) -> Path:
     """Write the recording as C (``recording.c``) for the target program: params, quanta, counts."""
     params = rec.config.to_struct()
     fields = []
-    for name, _ in _Params._fields_:
+    for name, _ in params._fields_:
         value = getattr(params, name)
         fields.append(f"    .{name} = {_c_value(list(value) if hasattr(value, '__len__') else value)},")
     rows = ",\n".join(f"    {{{a}, {b}}}" for a, b in rec.counts)
