@@ -100,7 +100,10 @@ class ControllerConfig:
             elif name == "enable_hybrid":
                 value = int(bool(value))
             if isinstance(value, (list, tuple, np.ndarray)):
-                getattr(p, name)[:] = [float(v) for v in value]
+                target = getattr(p, name)
+                if len(value) != len(target):
+                    raise ValueError(f"ControllerConfig.{name} must have {len(target)} values, got {len(value)}")
+                target[:] = [float(v) for v in value]
             else:
                 setattr(p, name, value)
         return p

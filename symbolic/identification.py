@@ -21,10 +21,10 @@ __all__ = ["isolated_link", "identify", "identify_any", "MODELS", "IDENT_OUTPUTS
 
 MODELS = ("internal", "tip")
 IDENT_OUTPUTS = ("link", "distance", "force_normal", "force_tangential", "moment", "identifiable")
-#: A contact estimate is identifiable when the two columns of A (eq. 10) are at least this
-#: far from parallel, measured as sin^2 of their angle (scale-free: the columns carry
-#: different units); below it d or F are unobservable from r.
-CONDITION_FLOOR = 1e-3
+#: A contact estimate is identifiable when the smallest singular value of A (eq. 10, with
+#: both columns in metres: the moment column scaled by the link length L) exceeds this
+#: fraction of L; below it d or F would be noise amplified by more than 1/(0.02 L).
+CONDITION_FLOOR = 0.02
 
 
 def isolated_link(r, threshold) -> ca.SX:
@@ -63,8 +63,11 @@ def identify(arm: PlanarArm, r, k: int, model: str = "internal") -> list:
     A = arm.bind(_columns(arm, k, model), q=arm.q)[:k, :]
     rk = r[:k]
     ata = ca.mtimes(A.T, A)
-    sin2 = ca.det(ata) / ca.fmax(ata[0, 0] * ata[1, 1], 1e-300)
-    ok = (k >= 2) * (sin2 > CONDITION_FLOOR)
+    L = arm.l[k - 1]
+    scaled = ata * (ca.DM([[1, 1], [1, 1]]) if model == "tip" else ca.vertcat(ca.horzcat(1, L), ca.horzcat(L, L**2)))
+    tr, det = scaled[0, 0] + scaled[1, 1], ca.det(scaled)
+    sigma_min2 = 0.5 * (tr - ca.sqrt(ca.fmax(tr**2 - 4 * det, 0)))
+    ok = (k >= 2) * (sigma_min2 > (CONDITION_FLOOR * L) ** 2)
     safe = ata + (1 - ok) * ca.SX.eye(2)
     x = ca.solve(safe, ca.mtimes(A.T, rk))
     if model == "internal":

@@ -1,0 +1,57 @@
+"""Shared fixtures: the paper's robot, its symbolic functions, and a reference rigid plant.
+
+The reference plant integrates the *symbolic* model (CasADi, not the generated C) with a
+fixed-step RK4, so tests of the compiled controller compare against an independent
+implementation of the plant.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from codegen.robot_file import load_robot
+from symbolic.functions import build
+
+
+@pytest.fixture(scope="session")
+def robot():
+    return load_robot("arm2r")
+
+
+@pytest.fixture(scope="session")
+def functions(robot):
+    """Every named CasADi function of the paper's arm, by name."""
+    return {f.name(): f for group in build(robot).values() for f in group}
+
+
+class RigidPlant:
+    """RK4 of M ddq + c + g = tau + tau_ext(t, q) with the symbolic model; ``h`` s substeps."""
+
+    def __init__(self, functions, theta, q0, h=2.5e-4):
+        self.ddq = functions["arm2r_plant_ddq"]
+        self.theta = theta
+        self.x = np.concatenate([np.asarray(q0, float), np.zeros(2)])
+        self.h = h
+
+    def _f(self, x, tau):
+        a = np.array(self.ddq(x[:2], x[2:], tau, self.theta)).ravel()
+        return np.concatenate([x[2:], a])
+
+    def step(self, tau, Ts):
+        x, h = self.x, self.h
+        for _ in range(int(round(Ts / h))):
+            k1 = self._f(x, tau)
+            k2 = self._f(x + h / 2 * k1, tau)
+            k3 = self._f(x + h / 2 * k2, tau)
+            k4 = self._f(x + h * k3, tau)
+            x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        self.x = x
+
+
+@pytest.fixture
+def rigid_plant(functions, robot):
+    def make(q0):
+        return RigidPlant(functions, robot.vector(), q0)
+
+    return make
