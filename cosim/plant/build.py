@@ -28,7 +28,7 @@ from codegen.build import GENERATED, ROOT, SANITIZE, BuildError, compile_shared
 
 from .generate import MODEL_IDENTIFIER, c_header, model_description
 
-__all__ = ["CSRC", "fmu_path", "build_fmu", "build_all", "main"]
+__all__ = ["CSRC", "build_all", "build_fmu", "fmu_path", "main"]
 
 CSRC = Path(__file__).resolve().parent / "c"
 FMI_HEADERS = Path(fmpy.__file__).resolve().parent / "c-code"
@@ -89,7 +89,7 @@ def build_fmu(fmi_version: str = "3.0", sanitize: bool = False, cc: str | None =
     header, xml = c_header(), model_description(fmi_version)
     _write_if_changed(include / "plant_variables.h", header)
     sources = [CSRC / "model.c", CSRC / _GLUE[fmi_version], model_c]
-    flags = ["-isystem", str(FMI_HEADERS), *(SANITIZE + ["-g"] if sanitize else [])]
+    flags = ["-isystem", str(FMI_HEADERS), *([*SANITIZE, "-g"] if sanitize else [])]
     cc = cc or os.environ.get("CC", "cc")
     digest = hashlib.sha256()
     for part in [header, xml, cc, *flags, *(p.read_text() for p in sources),

@@ -22,7 +22,7 @@ from symbolic.parameters import theta_size
 
 from .variables import RULES, Variable, n_joints, n_obstacles, variables
 
-__all__ = ["MODEL_IDENTIFIER", "instantiation_token", "c_header", "model_description"]
+__all__ = ["MODEL_IDENTIFIER", "c_header", "instantiation_token", "model_description"]
 
 MODEL_IDENTIFIER = "Arm2RPlant"
 _C_TYPE = {"Real": "double", "Integer": "int32_t", "Boolean": "bool"}
@@ -88,7 +88,7 @@ def _xmacro(macro: str, vs: list[Variable]) -> list[str]:
     for v in vs:
         lines.append(f"    X({v.vr}, \"{v.name}\", {v.c_field}, PLANT_{v.causality.upper()}, "
                      f"{RULES[v.rule][0]}, {_c_value(v)}) \\")
-    return lines + ["    /* end */"]
+    return [*lines, "    /* end */"]
 
 
 def c_header() -> str:

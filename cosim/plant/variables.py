@@ -20,7 +20,7 @@ from codegen.robot_file import load_robot
 from symbolic.contact import OBSTACLE_FIELDS
 from symbolic.parameters import FIELDS as LINK_FIELDS
 
-__all__ = ["Variable", "RULES", "OBSTACLE_UNITS", "variables", "by_name", "n_joints", "n_obstacles"]
+__all__ = ["OBSTACLE_UNITS", "RULES", "Variable", "by_name", "n_joints", "n_obstacles", "variables"]
 
 #: Validity rules: C enumerator (``model.c`` checks it and words the message), modelDescription ``min``.
 RULES = {
