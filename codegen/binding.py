@@ -16,7 +16,7 @@ import numpy as np
 
 from .build import library_path
 
-__all__ = ["N", "THETA_SIZE", "IDENT_SIZE", "Mode", "Estimator", "ControllerConfig", "ControllerError",
+__all__ = ["GeneratedFunction", "N", "THETA_SIZE", "IDENT_SIZE", "Mode", "Estimator", "ControllerConfig", "ControllerError",
            "Controller", "load_library", "STATUS"]
 
 N, THETA_SIZE, IDENT_SIZE = 2, 9, 6
@@ -183,3 +183,51 @@ class Controller:
     def state(self) -> _State:
         """The C state struct (read-only use)."""
         return self._state
+
+
+class GeneratedFunction:
+    """Call one CasADi-generated function of a loaded library by name (dense inputs/outputs).
+
+    Reads the function's own ``_n_in``, ``_sparsity_in`` and ``_work`` entry points
+    (``casadi_int`` is ``int`` in this project's generated code), so any generated function
+    can be evaluated from Python without CasADi, e.g. to compare the compiled code with the
+    symbolic model.
+    """
+
+    def __init__(self, name: str, library: str | Path | None = None):
+        lib = load_library(library)
+        self.name = name
+        self._f = getattr(lib, name)
+        sp = C.POINTER(C.c_int)
+        for suffix, res in (("_sparsity_in", sp), ("_sparsity_out", sp), ("_n_in", C.c_int), ("_n_out", C.c_int)):
+            getattr(lib, name + suffix).restype = res
+        self.n_in, self.n_out = getattr(lib, name + "_n_in")(), getattr(lib, name + "_n_out")()
+        self.nnz_in = [self._nnz(getattr(lib, name + "_sparsity_in")(i)) for i in range(self.n_in)]
+        self.nnz_out = [self._nnz(getattr(lib, name + "_sparsity_out")(i)) for i in range(self.n_out)]
+        sizes = [C.c_int() for _ in range(4)]
+        getattr(lib, name + "_work")(*[C.byref(x) for x in sizes])
+        self._iw = (C.c_int * max(sizes[2].value, 1))()
+        self._w = (Real * max(sizes[3].value, 1))()
+
+    @staticmethod
+    def _nnz(sp) -> int:
+        nrow, ncol = sp[0], sp[1]
+        if sp[2] == 1:  # CasADi's compressed marker for a dense pattern (colind[0] is 0 otherwise)
+            return nrow * ncol
+        return sp[2 + ncol]
+
+    def __call__(self, *args) -> list[np.ndarray]:
+        if len(args) != self.n_in:
+            raise TypeError(f"{self.name} takes {self.n_in} inputs, got {len(args)}")
+        ins = []
+        for i, (a, n) in enumerate(zip(args, self.nnz_in)):
+            v = np.ascontiguousarray(np.asarray(a, dtype=float).ravel(order="F"))
+            if v.size != n:
+                raise ValueError(f"{self.name} input {i} needs {n} values, got {v.size}")
+            ins.append(v)
+        outs = [np.zeros(n) for n in self.nnz_out]
+        arg = (C.POINTER(Real) * max(self.n_in, 1))(*[v.ctypes.data_as(C.POINTER(Real)) for v in ins])
+        res = (C.POINTER(Real) * max(self.n_out, 1))(*[v.ctypes.data_as(C.POINTER(Real)) for v in outs])
+        if self._f(arg, res, self._iw, self._w, 0):
+            raise RuntimeError(f"{self.name} returned an error")
+        return outs
