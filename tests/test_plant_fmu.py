@@ -13,7 +13,7 @@ import math
 import casadi as ca
 import numpy as np
 import pytest
-from fmpy import extract
+from fmpy import extract, simulate_fmu
 from fmpy.validation import validate_fmu
 from scipy.integrate import solve_ivp
 
@@ -237,6 +237,18 @@ def test_encoder_quantisation(fmus, version):
 @pytest.mark.parametrize("version", VERSIONS)
 def test_validate_fmu_finds_no_problem(fmus, version):
     assert validate_fmu(str(fmus[version])) == []
+
+
+@pytest.mark.cosim
+@pytest.mark.parametrize("version", VERSIONS)
+def test_fmpy_simulate_fmu_runs_it(fmus, version):
+    params = NO_OBSTACLE | start((1.0, -0.5), (0.3, 0.0))
+    result = simulate_fmu(str(fmus[version]), stop_time=0.5, step_size=1e-3, output_interval=1e-3,
+                          start_values=params, output=["q[1]", "q[2]"])
+    t, y = simulate(fmus[version], params, 0.5, outputs=["q[1]", "q[2]"])
+    np.testing.assert_allclose(result["time"], t, atol=1e-12)
+    # fmpy computes the communication points its own way: the same steps up to rounding
+    np.testing.assert_allclose(np.column_stack([result["q[1]"], result["q[2]"]]), y, rtol=0, atol=1e-12)
 
 
 def test_build_is_idempotent(fmus):

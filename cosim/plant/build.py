@@ -95,12 +95,11 @@ def build_fmu(fmi_version: str = "3.0", sanitize: bool = False, cc: str | None =
     for part in [header, xml, cc, *flags, *(p.read_text() for p in sources),
                  *(p.read_text() for p in sorted(CSRC.glob("*.h"))), (GENERATED / "arm2r_model.h").read_text()]:
         digest.update(part.encode() + b"\0")
-    output = fmu_path(fmi_version, sanitize)
-    stamp = output.with_suffix(".fmu.sha256")
+    output, objects = fmu_path(fmi_version, sanitize), work / f"fmi{fmi_version[0]}"
+    stamp = objects / "inputs.sha256"
     if not force and output.exists() and stamp.exists() and stamp.read_text() == digest.hexdigest():
         return output
-    library = compile_shared(sources, work / f"fmi{fmi_version[0]}" / f"{MODEL_IDENTIFIER}.so",
-                             [CSRC, include, GENERATED], flags, cc)
+    library = compile_shared(sources, objects / f"{MODEL_IDENTIFIER}.so", [CSRC, include, GENERATED], flags, cc)
     output.parent.mkdir(parents=True, exist_ok=True)
     _zip(output, {
         "modelDescription.xml": xml.encode(),
