@@ -19,8 +19,17 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
-from fmpy import extract, read_model_description
+from fmpy import calloc, extract, free, read_model_description
 from fmpy.fmi1 import FMICallException
+from fmpy.fmi2 import (
+    FMU2Slave,
+    fmi2CallbackAllocateMemoryTYPE,
+    fmi2CallbackFreeMemoryTYPE,
+    fmi2CallbackFunctions,
+    fmi2CallbackLoggerTYPE,
+)
+from fmpy.fmi3 import FMU3Slave, fmi3Boolean
+from fmpy.logging import addLoggerProxy
 
 __all__ = ["PlantError", "PlantFMU"]
 
@@ -75,24 +84,23 @@ class PlantFMU:
         kwargs = {"guid": md.guid, "unzipDirectory": self._dir, "modelIdentifier": md.coSimulation.modelIdentifier,
                   "instanceName": instance_name}
         self._fmi3 = self.fmi_version.startswith("3")
-        if self._fmi3:
-            from fmpy.fmi3 import FMU3Slave
+        try:
+            self._instantiate(kwargs, logging)
+        except Exception:
+            if self._owned_dir:
+                shutil.rmtree(self._dir, ignore_errors=True)
+            raise
+        self._component = self._slave.component
+        self._inputs: list[str] = []
+        self._outputs: list[str] = []
 
+    def _instantiate(self, kwargs: dict, logging: bool) -> None:
+        if self._fmi3:
             self._slave = FMU3Slave(**kwargs)
             # fmpy keeps the ctypes callback made from this function alive on the slave
             self._call(self._slave.instantiate, loggingOn=logging,
                        logMessage=lambda env, status, category, message: self._record(status, message))
         else:
-            from fmpy import calloc, free
-            from fmpy.fmi2 import (
-                FMU2Slave,
-                fmi2CallbackAllocateMemoryTYPE,
-                fmi2CallbackFreeMemoryTYPE,
-                fmi2CallbackFunctions,
-                fmi2CallbackLoggerTYPE,
-            )
-            from fmpy.logging import addLoggerProxy
-
             self._slave = FMU2Slave(**kwargs)
             callbacks = fmi2CallbackFunctions()
             callbacks.logger = fmi2CallbackLoggerTYPE(
@@ -102,9 +110,6 @@ class PlantFMU:
             addLoggerProxy(ctypes.byref(callbacks))  # formats FMI 2's variadic messages in C
             self._callbacks = callbacks  # must outlive the instance
             self._call(self._slave.instantiate, callbacks=callbacks, loggingOn=logging)
-        self._component = self._slave.component
-        self._inputs: list[str] = []
-        self._outputs: list[str] = []
 
     # ---- errors and log ---------------------------------------------------------------------
     def _record(self, status: int, message: bytes) -> None:
@@ -228,8 +233,6 @@ class PlantFMU:
         self._in_view = np.frombuffer(self._in_buf, dtype=np.float64)
         vr = (ctypes.c_uint32 * n)(*in_groups["real"][1]) if n else (ctypes.c_uint32 * 0)()
         if self._fmi3:
-            from fmpy.fmi3 import fmi3Boolean
-
             flags = [fmi3Boolean() for _ in range(3)]
             last = ctypes.c_double()
             self._flags = (flags, last)  # kept alive for the byref pointers below

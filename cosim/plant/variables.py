@@ -17,6 +17,7 @@ from dataclasses import dataclass
 from functools import cache
 
 from codegen.robot_file import load_robot
+from cosim.scenario import MAX_OBSTACLES, load_scenario
 from symbolic.contact import OBSTACLE_FIELDS
 from symbolic.parameters import FIELDS as LINK_FIELDS
 
@@ -101,14 +102,10 @@ def n_joints() -> int:
 
 def n_obstacles() -> int:
     """Number of obstacle slots of the FMU (the scenario format's limit)."""
-    from cosim.scenario import MAX_OBSTACLES
-
     return MAX_OBSTACLES
 
 
 def _paper_starts() -> dict:
-    from cosim.scenario import load_scenario
-
     return load_scenario("paper").plant_parameters
 
 
