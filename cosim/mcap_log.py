@@ -14,6 +14,8 @@ from pathlib import Path
 
 from mcap.exceptions import McapError
 from mcap.reader import NonSeekingReader, make_reader
+from mcap.records import Metadata
+from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 
 from .run_data import TOPICS, RunData, json_schema
@@ -82,6 +84,18 @@ def _messages(reader):
         return
 
 
+def _stream_metadata(fh) -> dict[str, dict[str, str]]:
+    """Metadata records of a log read front to back (they precede the chunks)."""
+    out = {}
+    try:
+        for record in StreamReader(fh).records:
+            if isinstance(record, Metadata):
+                out[record.name] = dict(record.metadata)
+    except (McapError, EOFError, ValueError):
+        pass
+    return out
+
+
 def read_run(path: Path) -> tuple[RunData, dict[str, dict[str, str]]]:
     """Read a run log into columns and its metadata.
 
@@ -98,10 +112,11 @@ def read_run(path: Path) -> tuple[RunData, dict[str, dict[str, str]]]:
                 metadata[rec.name] = dict(rec.metadata)
             fh.seek(0)
             rows = list(_messages(make_reader(fh)))
-        except (McapError, EOFError, ValueError):
+        except (McapError, EOFError, ValueError):  # no summary section: a killed writer
             fh.seek(0)
-            reader = NonSeekingReader(fh)
-            rows = list(_messages(reader))
+            metadata = _stream_metadata(fh)
+            fh.seek(0)
+            rows = list(_messages(NonSeekingReader(fh)))
     per_topic: dict[str, list[tuple[int, dict]]] = {t.name: [] for t in TOPICS}
     for _schema, channel, message in rows:
         if channel.topic in per_topic:
