@@ -8,7 +8,7 @@ TARGET  ?= host
 PRECISION ?= double
 SCENARIO ?= paper
 
-.PHONY: all run test codegen generate controller fmu bench sanitize test-embedded lint clean check-generated
+.PHONY: all run test codegen generate controller fmu bench sanitize test-embedded lint clean check-generated gallery
 
 all: codegen fmu
 
@@ -51,11 +51,20 @@ sanitize: generate
 	$(VPY) -m codegen.build --sanitize
 	$(VPY) -m cosim.plant.build --sanitize
 
-test-embedded: generate
+test-embedded: controller
 	$(VPY) -m pytest -m embedded
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check symbolic codegen cosim tests
+
+# The README's pictures, from a fresh paper run.
+gallery: codegen fmu
+	rm -rf runs/gallery
+	$(VENV)/bin/cosim run paper --out runs/gallery
+	mkdir -p cosim/gallery
+	cp runs/gallery/figures/fig2_stroboscopic.png runs/gallery/figures/fig3_residuals.png \
+	   runs/gallery/figures/fig5_force_norm.png runs/gallery/figures/fig6_s.png \
+	   runs/gallery/figures/fig8_contact_angle.png cosim/gallery/
 
 clean:
 	rm -rf build
