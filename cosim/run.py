@@ -81,7 +81,7 @@ def _prepare(out_dir: Path) -> None:
 
 def _finish(data, scenario: Scenario, out_dir: Path, wall: float | None, notes: list[str]) -> dict:
     summary = {"status": "ok", "scenario": scenario.name,
-               **summarize(data, scenario.robot, scenario.controller.v_threshold, wall)}
+               **summarize(data, scenario.robot, scenario.controller.v_threshold, wall, min(scenario.controller.K))}
     figures = write_figures(data, summary, scenario.robot, scenario.obstacles, out_dir / "figures")
     write_atomic(out_dir / "report.md", render(summary, scenario.name, [p.name for p in figures], notes))
     write_atomic(out_dir / "summary.json", json.dumps(summary, indent=2) + "\n")

@@ -13,7 +13,7 @@ import numpy as np
 
 from symbolic.parameters import ArmParameters
 
-__all__ = ["HYBRID_SETTLE", "summarize", "joint_positions", "true_contact_distance"]
+__all__ = ["FALSE_ALARM_MEMORY", "HYBRID_SETTLE", "summarize", "joint_positions", "true_contact_distance"]
 
 #: Time after the switch before the hybrid phase is judged (s): the f integrator
 #: (K_If = 0.1) and the s loop need a few seconds to settle from the switch transient.
@@ -48,10 +48,22 @@ def true_contact_distance(robot: ArmParameters, data) -> np.ndarray:
     return np.where(link > 0, d, np.nan)
 
 
-def _false_alarms(data) -> int:
+#: A threshold crossing counts as a false alarm when no contact was active during this many
+#: residual time constants 1/K before it: the residual of eq. (6) still remembers a contact
+#: that just ended (e.g. a bounce right after the impact) for a few 1/K.
+FALSE_ALARM_MEMORY = 5.0
+
+
+def _false_alarms(data, K: float) -> int:
     alarm = np.max(np.abs(data["residual.r"]), axis=1) > data["residual.threshold"]
-    rising = alarm & ~np.concatenate([[False], alarm[:-1]])
-    return int(np.count_nonzero(rising & ~data["contact.active"].astype(bool)))
+    rising = np.flatnonzero(alarm & ~np.concatenate([[False], alarm[:-1]]))
+    t, active = data["t"], data["contact.active"].astype(bool)
+    contact_times = t[active]
+    count = 0
+    for k in rising:
+        recent = contact_times[(contact_times <= t[k]) & (contact_times >= t[k] - FALSE_ALARM_MEMORY / K)]
+        count += recent.size == 0
+    return count
 
 
 def _contact_estimate(robot: ArmParameters, data, v_threshold: float) -> dict:
@@ -111,7 +123,8 @@ def _torque_jump(data, t_detect, t_switch) -> dict:
     return {"max": float(dtau.max()), "at_detect": near(t_detect), "at_switch": near(t_switch)}
 
 
-def summarize(data, robot: ArmParameters, v_threshold: float, wall_time_s: float | None = None) -> dict:
+def summarize(data, robot: ArmParameters, v_threshold: float, wall_time_s: float | None = None,
+              K: float = 50.0) -> dict:
     """All summary figures of a run (times in s, forces in N, torques in N m).
 
     Parameters
@@ -125,6 +138,8 @@ def summarize(data, robot: ArmParameters, v_threshold: float, wall_time_s: float
         true joint speed is below it.
     wall_time_s : float, optional
         Wall-clock duration of the simulation, for the real-time factor.
+    K : float
+        The smallest residual gain, 1/s (the memory of :data:`FALSE_ALARM_MEMORY`).
     """
     t = data["t"]
     active = data["contact.active"].astype(bool)
@@ -138,7 +153,7 @@ def summarize(data, robot: ArmParameters, v_threshold: float, wall_time_s: float
         "t_first_contact": t_contact,
         "t_detect": t_detect,
         "detection_delay": (t_detect - t_contact) if (t_detect is not None and t_contact is not None) else None,
-        "false_alarms": _false_alarms(data),
+        "false_alarms": _false_alarms(data, K),
         "free_motion_residual_max": float(np.max(np.abs(data["residual.r"][free]))) if free.any() else None,
         "isolated_link": int(detected[-1]) if len(detected) else 0,
         "true_link": int(np.max(data["contact.link"])) if active.any() else 0,

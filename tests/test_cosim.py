@@ -37,6 +37,14 @@ def test_free_motion_has_no_false_alarm(paper_run):
     assert s["free_motion_residual_max"] < 0.02  # quantised encoders, the chosen observer
 
 
+def test_no_false_alarm_at_rest_without_contact(tmp_path):
+    """Free motion to q_d and rest there, encoders toggling: the residual never reaches 0.02."""
+    assert main(["run", "free", "--out", str(tmp_path)]) == 0
+    s = json.loads((tmp_path / "summary.json").read_text())
+    assert s["t_first_contact"] is None and s["t_detect"] is None and s["false_alarms"] == 0
+    assert s["free_motion_residual_max"] < 0.02
+
+
 def test_detection_within_tens_of_ms_and_link_2_isolated(paper_run):
     _, s = paper_run
     assert 0.75 < s["t_first_contact"] < 0.85  # the paper's t_c = 0.795 s
@@ -142,7 +150,7 @@ def test_sigkill_leaves_a_readable_log(tmp_path):
     proc.send_signal(signal.SIGKILL)
     proc.communicate(timeout=30)
     data, meta = read_run(tmp_path / "run.mcap")
-    assert data.rows > 1000 and np.all(np.diff(data["t"]) > 0)
+    assert data.rows >= 1000 and np.all(np.diff(data["t"]) > 0)  # at least one flushed block
     assert meta["scenario"]["name"] == "paper"
     assert not (tmp_path / "summary.json").exists()  # nothing that looks complete
 
