@@ -65,6 +65,8 @@ gallery: codegen fmu
 	cp runs/gallery/figures/fig2_stroboscopic.png runs/gallery/figures/fig3_residuals.png \
 	   runs/gallery/figures/fig5_force_norm.png runs/gallery/figures/fig6_s.png \
 	   runs/gallery/figures/fig8_contact_angle.png cosim/gallery/
+	$(VENV)/bin/cosim analyze paper --out runs/gallery-analysis
+	cp runs/gallery-analysis/residual_bode.png runs/gallery-analysis/sweep_K.png cosim/gallery/
 
 clean:
 	rm -rf build
