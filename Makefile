@@ -51,7 +51,7 @@ sanitize: generate
 	$(VPY) -m codegen.build --sanitize
 	$(VPY) -m cosim.plant.build --sanitize
 
-test-embedded: controller
+test-embedded: controller fmu
 	$(VPY) -m pytest -m embedded
 
 lint: $(STAMP)

@@ -112,13 +112,22 @@ def test_generate_writes_only_its_own_files(tmp_path):
     assert (GENERATED / "README.md").exists()
 
 
+def _recording_q_meas():
+    from cosim.master import simulate
+    from cosim.scenario import load_scenario
+
+    data, _ = simulate(load_scenario("paper"), stop_time=5.999)
+    return data["state.q_meas"]
+
+
 @pytest.mark.compiler
 def test_recording_has_free_collision_and_hybrid_phases():
     rec = _recording()
-    assert rec.counts.shape == (6000, 2) and (rec.status == 0).all()
+    assert rec.counts.shape == (6000, 2)
+    np.testing.assert_allclose(rec.counts * np.array(rec.quantum), _recording_q_meas(), rtol=0, atol=1e-12)
     first = {m: rec.t[np.argmax(rec.mode == m)] for m in (binding.Mode.COLLISION, binding.Mode.HYBRID)}
-    assert first[binding.Mode.COLLISION] == pytest.approx(0.813, abs=0.05)
-    assert first[binding.Mode.HYBRID] == pytest.approx(3.103, abs=0.1)
+    assert first[binding.Mode.COLLISION] == pytest.approx(0.814, abs=0.05)
+    assert first[binding.Mode.HYBRID] == pytest.approx(3.116, abs=0.1)
 
 
 def test_cross_cli_rejects_unknown_target():

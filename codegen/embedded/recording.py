@@ -1,44 +1,24 @@
-"""A recorded closed-loop run of the paper's scenario: encoder counts in, host controller outputs out.
+"""A recorded co-simulation of the paper's scenario: encoder counts in, host controller outputs out.
 
 The on-target test needs a realistic sequence of encoder readings that drives the controller
-through free motion, collision and the hybrid phase. Until the co-simulation records one, it is
-made here by a plain Python loop: the host library (:class:`codegen.binding.Controller`) closes
-the loop around the CasADi plant (``arm2r_plant_ddq`` plus the obstacle's ``arm2r_contact``)
-integrated by RK4 under a zero-order hold. Readings are kept as integer encoder counts, so the
-target rebuilds exactly the host's ``q_meas = count * quantum`` (bit-exact in double). The run
-also keeps the host's outputs at every sample, the reference the target is compared with.
+through free motion, collision and the hybrid phase. It comes from a real co-simulation
+(:func:`cosim.master.simulate` of the bundled ``paper`` scenario: the plant FMU with its
+quantised encoders, the host controller library in the loop). Readings are kept as integer
+encoder counts, so the target rebuilds exactly the host's ``q_meas = count * quantum``
+(bit-exact in double). The run also keeps the host's outputs at every sample, the reference
+the target is compared with.
 """
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from pathlib import Path
 
-import casadi as ca
 import numpy as np
 
-from symbolic.functions import build
+from ..binding import ControllerConfig
 
-from ..binding import Controller, ControllerConfig
-from ..robot_file import load_robot
-
-__all__ = ["OBSTACLE", "QUANTUM", "Recording", "paper_config", "record", "write_c"]
-
-#: Encoder resolution of joints 1 and 2, rad per count.
-QUANTUM = (math.pi / 4096, math.pi / 2048)
-#: Circular obstacle of the paper's Sect. VI: centre x, y (m), radius (m), K_c (N/m), D_c (N s/m).
-OBSTACLE = (0.4, 0.0, 0.2, 50.0, 0.0)
-RK4_SUBSTEPS = 4
-
-
-def paper_config() -> ControllerConfig:
-    """Controller parameters of the paper's Sect. VI simulation (SI units)."""
-    omega = 2.9  # computed-torque bandwidth, rad/s
-    return ControllerConfig(
-        theta=load_robot().vector(), Ts=1e-3, K=[50.0, 50.0], threshold=0.02, q_d=[math.pi / 2, 0.0],
-        Kp=[omega**2] * 2, Kd=[2 * omega] * 2, v_threshold=0.015, dwell=0.175, f_d=0.1,
-        s_amplitude=0.2, s_frequency=0.1, gains=[2.0, 1.0, 0.01, 0.1], observer_omega=150.0)
+__all__ = ["Recording", "record", "write_c"]
 
 
 @dataclass
@@ -48,65 +28,43 @@ class Recording:
     Attributes
     ----------
     counts : ndarray of int, (steps, 2)
-        Encoder counts; ``q_meas = counts * QUANTUM`` (rad).
+        Encoder counts; ``q_meas = counts * quantum`` (rad).
+    quantum : tuple of float
+        Encoder resolution per joint, rad per count.
     t : ndarray, (steps,)
         Sample times, s.
     tau, r : ndarray, (steps, 2)
         Host controller's torque and residual, N m.
     f : ndarray, (steps,)
         ``||r||`` outside HYBRID, the hybrid law's ``f`` inside, N m.
-    mode, status : ndarray of int, (steps,)
-        Supervisor mode and step status.
+    mode : ndarray of int, (steps,)
+        Supervisor mode.
     """
 
     config: ControllerConfig
+    quantum: tuple[float, float]
     counts: np.ndarray
     t: np.ndarray
     tau: np.ndarray
     r: np.ndarray
     f: np.ndarray
     mode: np.ndarray
-    status: np.ndarray
 
 
-def _plant_step(Ts: float) -> ca.Function:
-    """``(q, dq, tau) -> (q, dq)`` after ``Ts`` seconds of RK4 with the obstacle's contact torque."""
-    params = load_robot()
-    model = {f.name(): f for f in build(params)["model"]}
-    theta = ca.DM(params.vector())
-    x, tau = ca.SX.sym("x", 4), ca.SX.sym("tau", 2)
+def record(duration: float = 6.0, scenario: str = "paper") -> Recording:
+    """Co-simulate ``scenario`` from its start for ``duration`` seconds (``duration / Ts`` samples)."""
+    from cosim.master import simulate  # the co-simulation uses this package, not the other way round
+    from cosim.scenario import load_scenario
 
-    def rate(state):
-        q, dq = state[:2], state[2:]
-        tau_c = model["arm2r_contact"](q, dq, theta, ca.DM(OBSTACLE))[0]
-        return ca.vertcat(dq, model["arm2r_plant_ddq"](q, dq, tau + tau_c, theta))
-
-    h, state = Ts / RK4_SUBSTEPS, x
-    for _ in range(RK4_SUBSTEPS):
-        k1 = rate(state)
-        k2 = rate(state + h / 2 * k1)
-        k3 = rate(state + h / 2 * k2)
-        k4 = rate(state + h * k3)
-        state = state + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-    return ca.Function("plant_step", [x, tau], [state])
-
-
-def record(duration: float = 6.0, config: ControllerConfig | None = None) -> Recording:
-    """Run the closed loop from rest at ``q = (0, 0)`` (hanging down) for ``duration`` seconds."""
-    config = config or paper_config()
-    steps = round(duration / config.Ts)
-    ctl, plant = Controller(config), _plant_step(config.Ts)
-    quantum = np.array(QUANTUM)
-    x = np.zeros(4)
-    rec = Recording(config, np.zeros((steps, 2), dtype=np.int64), np.arange(steps) * config.Ts,
-                    np.zeros((steps, 2)), np.zeros((steps, 2)), np.zeros(steps),
-                    np.zeros(steps, dtype=np.int64), np.zeros(steps, dtype=np.int64))
-    for k in range(steps):
-        rec.counts[k] = np.round(x[:2] / quantum)
-        out = ctl.step(float(rec.t[k]), (rec.counts[k] * quantum).tolist(), strict=False)
-        rec.tau[k], rec.r[k], rec.f[k], rec.mode[k], rec.status[k] = out.tau, out.r, out.f, out.mode, ctl.status
-        x = np.asarray(plant(x, rec.tau[k])).ravel()
-    return rec
+    sc = load_scenario(scenario)
+    steps = round(duration / sc.sample_time)
+    data, info = simulate(sc, stop_time=(steps - 1) * sc.sample_time)
+    if info.degenerate_steps:
+        raise RuntimeError(f"the recorded run had {info.degenerate_steps} degenerate hybrid steps")
+    quantum = tuple(sc.plant_parameters[f"encoder_resolution[{i}]"] for i in (1, 2))
+    counts = np.round(data["state.q_meas"] / np.array(quantum)).astype(np.int64)
+    return Recording(sc.controller, quantum, counts, data["t"].copy(), data["command.tau"].copy(),
+                     data["residual.r"].copy(), data["command.f"].copy(), data["command.mode"].astype(np.int64))
 
 
 def _c_value(value) -> str:
@@ -130,7 +88,7 @@ def write_c(rec: Recording, path: Path) -> Path:
         "const sensorless_params rec_params = {",
         *fields,
         "};",
-        f"const casadi_real rec_quantum[SENSORLESS_N] = {_c_value(list(QUANTUM))};",
+        f"const casadi_real rec_quantum[SENSORLESS_N] = {_c_value(list(rec.quantum))};",
         f"const casadi_real rec_Ts = R({rec.config.Ts!r});",
         f"const int rec_steps = {len(rec.counts)};",
         f"const int32_t rec_counts[{len(rec.counts)}][SENSORLESS_N] = {{",
