@@ -9,17 +9,27 @@ once instead of corrupting memory. A bad status from C becomes a
 from __future__ import annotations
 
 import ctypes as C
+import re
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from .build import library_path
+from .build import ROOT, library_path
 
 __all__ = ["GeneratedFunction", "N", "THETA_SIZE", "IDENT_SIZE", "Mode", "Estimator", "ControllerConfig", "ControllerError",
            "Controller", "load_library", "STATUS"]
 
-N, THETA_SIZE, IDENT_SIZE = 2, 9, 6
+
+
+def _sizes() -> dict[str, int]:
+    """The ``#define NAME value`` integers of ``generated/arm2r_sizes.h`` (written by codegen)."""
+    text = (ROOT / "generated" / "arm2r_sizes.h").read_text()
+    return {m[1]: int(m[2]) for m in re.finditer(r"#define ARM2R_(\w+) (\d+)\b", text)}
+
+
+_SIZES = _sizes()
+N, THETA_SIZE, IDENT_SIZE = _SIZES["N"], _SIZES["THETA_SIZE"], _SIZES["IDENT_SIZE"]
 STATUS = {0: "OK", 1: "ERR_NULL", 2: "ERR_PARAM", 3: "ERR_INPUT", 4: "ERR_TIME", 5: "ERR_NUMERIC", 6: "ERR_DEGENERATE"}
 Real = C.c_double
 
@@ -168,7 +178,8 @@ class Controller:
         With ``strict`` a bad status raises :class:`ControllerError`; otherwise the status
         is in :attr:`status`.
         """
-        self._q[0], self._q[1] = q_meas[0], q_meas[1]
+        for i in range(N):
+            self._q[i] = q_meas[i]
         self.status = self.lib.sensorless_step(C.byref(self._state), t, self._q, C.byref(self._out))
         if self.status and strict:
             raise ControllerError(self.status, self.lib.sensorless_status_text(self.status).decode())
