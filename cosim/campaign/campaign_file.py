@@ -1,0 +1,265 @@
+"""Campaign files: a base scenario plus grids and distributions over its parameters.
+
+A campaign TOML names a base scenario (bundled name or path, relative paths resolved
+against the campaign file), the run length, a campaign seed and ``repeats``; ``[set]``
+edits the base, ``[grid]`` lists values whose every combination is run, ``[random]``
+gives distributions drawn afresh for each run (``{choice = [...]}`` or
+``{uniform = [lo, hi]}``, lo/hi scalars or equal-length lists), and ``[cases.<name>]``
+place obstacles (their fields may be distributions too) so that link 1 or link 2 is
+struck. Keys are dotted scenario keys (``controller.K``) or ``mismatch``: the controller's
+masses and inertias off by that percentage from the plant's. A case without obstacles,
+``none``, is part of every campaign (added if absent) to count false alarms. The file is
+checked against :data:`SCHEMA`; every fault raises :class:`~cosim.scenario.ScenarioError`
+naming the key and the file.
+"""
+
+from __future__ import annotations
+
+import copy
+from dataclasses import dataclass
+from pathlib import Path
+
+import jsonschema
+
+from codegen.robot_file import read_toml
+from symbolic.parameters import ParameterError
+
+from ..scenario import SCHEMA as SCENARIO_SCHEMA
+from ..scenario import ScenarioError, scenario_path
+
+__all__ = [
+    "DEFAULT_THRESHOLDS",
+    "MISMATCH",
+    "NO_CONTACT",
+    "SCHEMA",
+    "Campaign",
+    "load_campaign",
+    "parse_campaign",
+    "set_key",
+]
+
+#: Pseudo key: percentage by which the controller's masses and inertias differ from the plant's.
+MISMATCH = "mismatch"
+#: The case without obstacles that every campaign has.
+NO_CONTACT = "none"
+#: Thresholds of the offline ROC sweep (N m), geometric from 2 mN m to 0.5 N m.
+DEFAULT_THRESHOLDS = {"min": 0.002, "max": 0.5, "count": 60}
+
+_num = {"type": "number"}
+_numlist = {"type": "array", "items": _num, "minItems": 1}
+_bound = {"anyOf": [_num, _numlist]}
+_distribution = {"type": "object", "minProperties": 1, "maxProperties": 1, "additionalProperties": False,
+                 "properties": {"choice": {"type": "array", "minItems": 1},
+                                "uniform": {"type": "array", "items": _bound, "minItems": 2, "maxItems": 2}}}
+_params = {"type": "object"}  # keys are checked against the scenario schema by _check_key
+
+
+def _table(props: dict, required: tuple = ()) -> dict:
+    return {"type": "object", "properties": props, "additionalProperties": False, "required": list(required)}
+
+
+_obstacle = _table({k: {} for k in ("center", "radius", "stiffness", "damping")}, ("center", "radius", "stiffness"))
+
+SCHEMA = _table({
+    "name": {"type": "string", "pattern": r"^[A-Za-z0-9_.-]+$"},
+    "description": {"type": "string"},
+    "base": {"type": "string"},
+    "stop_time": {"type": "number", "exclusiveMinimum": 0},
+    "seed": {"type": "integer", "minimum": 0},
+    "repeats": {"type": "integer", "minimum": 1},
+    "set": _params, "grid": _params, "random": _params,
+    "cases": {"type": "object", "additionalProperties": _table({"obstacles": {"type": "array", "items": _obstacle}})},
+    "analysis": _table({
+        "thresholds": _table({"min": {"type": "number", "exclusiveMinimum": 0},
+                              "max": {"type": "number", "exclusiveMinimum": 0},
+                              "count": {"type": "integer", "minimum": 2}}, ("min", "max", "count")),
+        "group": {"type": "string"},
+    }),
+}, ("name", "base", "repeats"))
+
+
+@dataclass(frozen=True)
+class Campaign:
+    """A validated campaign.
+
+    Attributes
+    ----------
+    base : dict
+        The base scenario mapping with ``stop_time`` and ``[set]`` applied.
+    grid : dict
+        Dotted key -> list of values; every combination is run ``repeats`` times per case.
+    random : dict
+        Dotted key -> distribution (``{"choice": [...]}`` or ``{"uniform": [lo, hi]}``).
+    cases : dict
+        Case name -> list of obstacle mappings whose fields may be distributions.
+    thresholds : dict
+        ``min``, ``max`` (N m) and ``count`` of the offline threshold sweep.
+    group : str
+        Parameter whose levels get one ROC curve each (default ``mismatch`` if swept).
+    """
+
+    name: str
+    description: str
+    source: str
+    base: dict
+    seed: int
+    repeats: int
+    grid: dict
+    random: dict
+    cases: dict
+    thresholds: dict
+    group: str | None
+
+    @property
+    def size(self) -> int:
+        """Number of runs."""
+        n = len(self.cases) * self.repeats
+        for values in self.grid.values():
+            n *= len(values)
+        return n
+
+
+def _is_distribution(value) -> bool:
+    return isinstance(value, dict) and len(value) == 1 and next(iter(value)) in ("choice", "uniform")
+
+
+def _is_leaf(key: str) -> bool:
+    """``key`` names a scenario value (not a table) or is :data:`MISMATCH`."""
+    node = SCENARIO_SCHEMA
+    for part in key.split("."):
+        node = node.get("properties", {}).get(part)
+        if node is None:
+            return False
+    return "properties" not in node
+
+
+def _flatten(table: dict, prefix: str = "") -> dict:
+    """``{"controller": {"K": v}}`` and ``{"controller.K": v}`` both -> ``{"controller.K": v}``."""
+    out = {}
+    for key, value in table.items():
+        path = f"{prefix}{key}"
+        if isinstance(value, dict) and not _is_distribution(value) and not _is_leaf(path) and path != MISMATCH:
+            out.update(_flatten(value, f"{path}."))
+        else:
+            out[path] = value
+    return out
+
+
+def _check_key(key: str, where: str, source: str) -> None:
+    if key == MISMATCH:
+        return
+    node, seen = SCENARIO_SCHEMA, []
+    for part in key.split("."):
+        props = node.get("properties")
+        if props is None or part not in props:
+            known = ", ".join(sorted(props)) if props else "none: it is a value"
+            raise ScenarioError(f"{where}.{key}", f"is not a scenario key (known under "
+                                f"{'.'.join(seen) or 'the top level'}: {known}; or '{MISMATCH}')", source)
+        node, seen = props[part], [*seen, part]
+    if key in ("plant.obstacles", "name"):
+        raise ScenarioError(f"{where}.{key}", "cannot be set here (obstacles are placed by [cases.*])", source)
+
+
+def _check_distribution(value, field: str, source: str) -> None:
+    try:
+        jsonschema.validate(value, _distribution)
+    except jsonschema.ValidationError as exc:
+        raise ScenarioError(field, f"is not a distribution ({{choice = [...]}} or {{uniform = [lo, hi]}}): "
+                            f"{exc.message}", source) from None
+    if "uniform" in value:
+        lo, hi = value["uniform"]
+        if isinstance(lo, list) != isinstance(hi, list) or (isinstance(lo, list) and len(lo) != len(hi)):
+            raise ScenarioError(field, "uniform bounds must both be numbers or lists of one length", source)
+        if any(a > b for a, b in zip(*(([lo], [hi]) if not isinstance(lo, list) else (lo, hi)), strict=True)):
+            raise ScenarioError(field, f"uniform needs lo <= hi, got {lo} and {hi}", source)
+
+
+def set_key(mapping: dict, key: str, value) -> None:
+    """Set a dotted scenario key (or :data:`MISMATCH`, a percentage) in a scenario mapping."""
+    if key == MISMATCH:
+        scale = 1.0 + float(value) / 100.0
+        for k in ("mass_scale", "inertia_scale"):
+            mapping.setdefault("controller", {})[k] = scale
+        return
+    *parents, last = key.split(".")
+    for p in parents:
+        mapping = mapping.setdefault(p, {})
+    mapping[last] = value
+
+
+def _schema_error(err: jsonschema.ValidationError, source: str) -> ScenarioError:
+    path = ".".join(str(p) for p in err.absolute_path) or "campaign"
+    if err.validator == "additionalProperties":
+        extra = sorted(set(err.instance) - set(err.schema.get("properties", {})))
+        known = ", ".join(sorted(err.schema.get("properties", {})))
+        key = f"{path}.{extra[0]}" if path != "campaign" else extra[0]
+        return ScenarioError(key, f"is not a known key (known: {known})", source)
+    if err.validator == "required":
+        missing = err.message.split("'")[1]
+        return ScenarioError(f"{path}.{missing}" if path != "campaign" else missing, "is missing", source)
+    return ScenarioError(path, f"is invalid: {err.message}", source)
+
+
+def _base(data: dict, path: Path | None, source: str) -> dict:
+    name = data["base"]
+    candidate = scenario_path(name)
+    if path is not None and candidate.suffix == ".toml" and not candidate.is_absolute():
+        candidate = path.parent / candidate
+    try:
+        base = read_toml(candidate)
+    except ParameterError:
+        raise ScenarioError("base", f"'{name}' is neither a scenario file nor a bundled scenario", source) from None
+    if "stop_time" in data:
+        base["stop_time"] = data["stop_time"]
+    for key, value in _flatten(data.get("set", {})).items():
+        _check_key(key, "set", source)
+        set_key(base, key, value)
+    return base
+
+
+def parse_campaign(data: dict, source: str = "<campaign>", path: Path | None = None) -> Campaign:
+    """Validate a parsed campaign mapping; ``path`` (the file) resolves a relative ``base``."""
+    errors = sorted(jsonschema.Draft202012Validator(SCHEMA).iter_errors(data),
+                    key=lambda e: (list(map(str, e.absolute_path)), e.message))
+    if errors:
+        raise _schema_error(errors[0], source)
+    grid, random = _flatten(data.get("grid", {})), _flatten(data.get("random", {}))
+    for key, values in grid.items():
+        _check_key(key, "grid", source)
+        if not isinstance(values, list) or not values:
+            raise ScenarioError(f"grid.{key}", "must be a non-empty list of values", source)
+    for key, dist in random.items():
+        _check_key(key, "random", source)
+        _check_distribution(dist, f"random.{key}", source)
+        if key in grid:
+            raise ScenarioError(f"random.{key}", "is also in [grid]; sweep it in one of them", source)
+    base = _base(data, path, source)
+    cases = {name: copy.deepcopy(case.get("obstacles", [])) for name, case in data.get("cases", {}).items()}
+    if not cases:
+        cases["base"] = copy.deepcopy(base.get("plant", {}).get("obstacles", []))
+    if not any(not obstacles for obstacles in cases.values()):
+        cases[NO_CONTACT] = []
+    for name, obstacles in cases.items():
+        for i, ob in enumerate(obstacles):
+            for field, value in ob.items():
+                if isinstance(value, dict):
+                    _check_distribution(value, f"cases.{name}.obstacles[{i}].{field}", source)
+    th = {**DEFAULT_THRESHOLDS, **data.get("analysis", {}).get("thresholds", {})}
+    if th["min"] >= th["max"]:
+        raise ScenarioError("analysis.thresholds", f"needs min < max, got {th['min']} and {th['max']}", source)
+    group = data.get("analysis", {}).get("group", MISMATCH if MISMATCH in grid or MISMATCH in random else None)
+    if group is not None and group not in grid and group not in random:
+        raise ScenarioError("analysis.group", f"'{group}' is not a [grid] or [random] key", source)
+    return Campaign(name=data["name"], description=data.get("description", ""), source=source, base=base,
+                    seed=int(data.get("seed", 0)), repeats=int(data["repeats"]), grid=grid, random=random,
+                    cases=cases, thresholds=th, group=group)
+
+
+def load_campaign(path: str | Path) -> Campaign:
+    """Read and validate a campaign TOML; errors name the key and the file."""
+    path = Path(path)
+    try:
+        data = read_toml(path)
+    except ParameterError as exc:
+        raise ScenarioError(exc.field, exc.rule, str(path)) from None
+    return parse_campaign(data, str(path), path)

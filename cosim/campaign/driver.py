@@ -1,0 +1,130 @@
+"""Running a campaign's runs on ``dask.distributed``, recording each as it finishes.
+
+:func:`dask_client` gives a client of a local cluster (one single-threaded worker process
+per core asked for) or of any running scheduler by address, so the same campaign runs on a
+multi-machine cluster unchanged (each worker machine needs this package and the built plant
+FMU and controller library). :func:`run_campaign` submits every run not already in the
+results table, one task per run keyed by its id, retried once when it raises (and, on a
+local cluster, rescheduled once when it kills its worker), and appends a row per run as it
+completes: ``ok`` with its figures or ``failed`` with the error, never losing the campaign.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+
+import dask
+from distributed import Client, LocalCluster, as_completed
+from tqdm import tqdm
+
+from .sampling import RunSpec
+from .table import ResultsTable
+from .worker import RESULT_FIELDS, run_one
+
+__all__ = ["CampaignRun", "dask_client", "run_campaign"]
+
+
+@dataclass
+class CampaignRun:
+    """What one invocation of a campaign did.
+
+    Attributes
+    ----------
+    rows : list of dict
+        One row per run of the campaign (this invocation's and resumed ones), in spec order.
+    new : int
+        Runs executed by this invocation (the others were in the table already).
+    wall_time_s : float
+        Wall time of this invocation's runs, from the first submission to the last row, s.
+    workers : int
+        Dask workers the runs were spread over.
+    """
+
+    rows: list[dict]
+    new: int
+    wall_time_s: float
+    workers: int
+
+    @property
+    def throughput(self) -> float | None:
+        """Runs per second of this invocation (``None`` if it ran nothing)."""
+        return self.new / self.wall_time_s if self.new and self.wall_time_s > 0 else None
+
+
+@contextmanager
+def dask_client(workers: int = 2, scheduler: str | None = None) -> Iterator[Client]:
+    """A client of the scheduler at ``scheduler``, or of a local cluster of ``workers`` processes.
+
+    The local cluster allows one worker death per task: a run that crashes its worker
+    process is rescheduled once, then recorded as failed.
+    """
+    if scheduler:
+        with Client(scheduler) as client:
+            yield client
+        return
+    if workers < 1:
+        raise ValueError(f"--workers must be >= 1, got {workers}")
+    with (dask.config.set({"distributed.scheduler.allowed-failures": 1}),
+          LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None) as cluster,
+          Client(cluster) as client):
+        yield client
+
+
+def _row(spec: RunSpec, status: str, error: str | None, result: dict | None) -> dict:
+    return {"run_id": spec.run_id, "case": spec.case, "status": status, "error": error, **spec.params,
+            **{k: (result or {}).get(k) for k in RESULT_FIELDS}}
+
+
+def run_campaign(specs: list[RunSpec], out: Path, client: Client, resume: bool = False,
+                 runner: Callable[[dict], dict] = run_one, label: str = "campaign") -> CampaignRun:
+    """Run ``specs`` on ``client``'s cluster, appending each run to ``out``'s results table.
+
+    Parameters
+    ----------
+    specs : list of RunSpec
+        All runs of the campaign (:func:`~cosim.campaign.sampling.expand`).
+    out : Path
+        Output folder: ``runs.csv`` and ``summaries.jsonl``.
+    resume : bool
+        Keep the runs already in the table and run only the others; otherwise the table
+        must not exist yet.
+    runner : callable(dict) -> dict
+        The task, :func:`~cosim.campaign.worker.run_one` (replaceable, e.g. to inject faults).
+    label : str
+        Progress-bar label (the bar shows on a terminal only).
+
+    Raises
+    ------
+    TableError
+        A table exists and ``resume`` is false, or it was written by another campaign.
+    """
+    with ResultsTable(out, list(specs[0].params)) as table:
+        done = table.open(resume)
+        todo = [s for s in specs if s.run_id not in done]
+        by_key = {f"cosim-run-{s.run_id}": s for s in todo}
+        rows = dict(done)
+        workers = len(client.scheduler_info()["workers"])
+        start = time.perf_counter()
+        futures = [client.submit(runner, {"run_id": s.run_id, "scenario": s.scenario}, key=key, retries=1)
+                   for key, s in by_key.items()]
+        with tqdm(total=len(specs), initial=len(specs) - len(todo), unit="run", desc=label, disable=None) as bar:
+            for future in as_completed(futures):
+                spec = by_key[future.key]
+                if future.status == "finished":
+                    result = future.result()
+                    row = _row(spec, "ok", None, result)
+                    table.append(row, result["summary"])
+                else:
+                    exc = future.exception()
+                    row = _row(spec, "failed", f"{type(exc).__name__}: {exc}", None)
+                    table.append(row)
+                rows[spec.run_id] = row
+                future.release()
+                bar.update()
+        wall = time.perf_counter() - start
+    ordered = [rows[s.run_id] for s in specs]
+    return CampaignRun(ordered, len(todo), wall, workers)

@@ -1,0 +1,117 @@
+"""Expanding a campaign into run specifications: seeded, deterministic, and stable under edits.
+
+Runs are the product cases x grid points x ``repeats``. Each run draws its ``[random]``
+parameters, its obstacles' distributed fields and its scenario ``seed`` (torque noise) from
+a generator seeded by the campaign seed and a hash of (case, grid point, repeat index), so
+adding a grid value or a case leaves every other run's draws, and therefore its id,
+unchanged. A run's id is a hash of its complete scenario mapping: the results table is keyed
+by it, which is what lets ``--resume`` skip finished runs.
+"""
+
+from __future__ import annotations
+
+import copy
+import hashlib
+import itertools
+import json
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..scenario import ScenarioError, from_mapping
+from .campaign_file import Campaign, set_key
+
+__all__ = ["RunSpec", "expand", "run_id"]
+
+#: Scenario seeds are drawn from [0, SEED_RANGE).
+SEED_RANGE = 2**31
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """One run of a campaign.
+
+    Attributes
+    ----------
+    run_id : str
+        16 hex digits, a hash of ``scenario``.
+    case : str
+        The campaign case (obstacle placement) it belongs to.
+    params : dict
+        Campaign key -> the value this run uses (grid and random keys, plus ``seed``).
+    scenario : dict
+        The complete scenario mapping, valid for :func:`cosim.scenario.from_mapping`.
+    """
+
+    run_id: str
+    case: str
+    params: dict
+    scenario: dict
+
+
+def _canonical(value) -> str:
+    return json.dumps(value, sort_keys=True, separators=(",", ":"))
+
+
+def run_id(scenario: dict) -> str:
+    """Stable id of a scenario mapping: the first 16 hex digits of its canonical JSON's SHA-256."""
+    return hashlib.sha256(_canonical(scenario).encode()).hexdigest()[:16]
+
+
+def _draw(rng: np.random.Generator, value):
+    """A value, or a draw from a ``choice`` / ``uniform`` distribution (floats as Python floats)."""
+    if not isinstance(value, dict):
+        return value
+    if "choice" in value:
+        return copy.deepcopy(value["choice"][int(rng.integers(len(value["choice"])))])
+    lo, hi = value["uniform"]
+    x = rng.uniform(np.asarray(lo, float), np.asarray(hi, float))
+    return np.asarray(x).tolist()
+
+
+def _rng(campaign: Campaign, case: str, point: dict, repeat: int) -> np.random.Generator:
+    key = hashlib.sha256(_canonical([case, point, repeat]).encode()).digest()
+    return np.random.default_rng([campaign.seed, int.from_bytes(key[:8], "little")])
+
+
+def _spec(campaign: Campaign, case: str, point: dict, repeat: int) -> RunSpec:
+    rng = _rng(campaign, case, point, repeat)
+    params = dict(point)
+    params.update({key: _draw(rng, campaign.random[key]) for key in sorted(campaign.random)})
+    obstacles = [{field: _draw(rng, ob[field]) for field in sorted(ob)} for ob in campaign.cases[case]]
+    params.setdefault("seed", int(rng.integers(SEED_RANGE)))
+    scenario = copy.deepcopy(campaign.base)
+    scenario["name"] = f"{campaign.name}-{case}"
+    scenario.setdefault("plant", {})["obstacles"] = obstacles
+    for key, value in params.items():
+        set_key(scenario, key, value)
+    return RunSpec(run_id(scenario), case, params, scenario)
+
+
+def expand(campaign: Campaign, validate: bool = True) -> list[RunSpec]:
+    """All runs of ``campaign`` in a fixed order (case, grid point, repeat).
+
+    Raises
+    ------
+    ScenarioError
+        If a run's scenario is invalid (``validate``); names the campaign file, the
+        scenario key and the run's case and parameters.
+    """
+    keys = list(campaign.grid)
+    specs = []
+    for case in campaign.cases:
+        for values in itertools.product(*(campaign.grid[k] for k in keys)):
+            point = dict(zip(keys, values, strict=True))
+            for repeat in range(campaign.repeats):
+                spec = _spec(campaign, case, point, repeat)
+                if validate:
+                    try:
+                        from_mapping(spec.scenario, campaign.source)
+                    except ScenarioError as exc:
+                        raise ScenarioError(exc.field, f"{exc.rule} (case '{case}', parameters "
+                                            f"{_canonical(spec.params)})", campaign.source) from None
+                specs.append(spec)
+    if len({s.run_id for s in specs}) < len(specs):
+        raise ScenarioError("repeats", "gives identical runs: let a [random] parameter or the seed vary",
+                            campaign.source)
+    return specs

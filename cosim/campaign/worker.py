@@ -1,0 +1,76 @@
+"""One campaign run in a worker process: co-simulate, summarise, extract the detection features.
+
+:func:`run_one` is what the Dask workers execute: the real plant FMU and controller library
+(loaded by the worker process itself), :func:`cosim.summary.summarize` for the run's figures,
+and the two residual peaks that let any threshold be judged offline without re-running:
+``r_peak_free``, the largest ``max_i |r_i|`` before the first contact (the whole run if
+there is none), and ``r_peak_contact``, the largest one in the :data:`CONTACT_WINDOW` after
+it. At threshold θ the run alarms falsely iff ``r_peak_free > θ`` and detects the contact
+(within the window) iff ``r_peak_contact > θ``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..master import simulate
+from ..scenario import from_mapping
+from ..summary import summarize
+
+__all__ = ["CONTACT_WINDOW", "RESULT_FIELDS", "residual_peaks", "run_one"]
+
+#: Time after the first contact within which a detection counts for the offline sweep, s.
+CONTACT_WINDOW = 0.1
+#: The per-run figures :func:`run_one` returns besides the summary (times in s, torques in N m).
+RESULT_FIELDS = ("t_first_contact", "true_link", "t_detect", "detection_delay", "isolated_link", "false_alarms",
+                 "r_peak_free", "r_peak_contact", "wall_time_s")
+
+
+def residual_peaks(t: np.ndarray, r: np.ndarray, contact: np.ndarray, window: float = CONTACT_WINDOW):
+    """Largest ``max_i |r_i|`` (N m) before the first contact, and within ``window`` s after it.
+
+    Parameters
+    ----------
+    t : (rows,) array, s
+    r : (rows, n) array, N m
+    contact : (rows,) bool array
+        The plant's true contact flag.
+
+    Returns
+    -------
+    (float or None, float or None)
+        ``None`` for an empty part (contact from the start; no contact at all).
+    """
+    peak = np.max(np.abs(r), axis=1)
+    hits = np.flatnonzero(contact)
+    if hits.size == 0:
+        return float(peak.max()), None
+    t0 = t[hits[0]]
+    before, after = peak[: hits[0]], peak[(t >= t0) & (t < t0 + window)]
+    return (float(before.max()) if before.size else None), float(after.max())
+
+
+def run_one(spec: dict) -> dict:
+    """Co-simulate one campaign run.
+
+    Parameters
+    ----------
+    spec : dict
+        ``run_id`` and ``scenario`` (a scenario mapping).
+
+    Returns
+    -------
+    dict
+        :data:`RESULT_FIELDS` plus ``summary`` (the full :func:`~cosim.summary.summarize` dict).
+
+    Raises
+    ------
+    cosim.master.SimulationError
+        When the plant or the controller fails (the driver retries once, then records it).
+    """
+    scenario = from_mapping(spec["scenario"], spec["run_id"])
+    data, info = simulate(scenario)
+    summary = summarize(data, scenario.robot, scenario.controller.v_threshold, info.wall_time_s)
+    free, contact = residual_peaks(data["t"], data["residual.r"], data["contact.active"].astype(bool))
+    result = {k: summary[k] for k in RESULT_FIELDS if k in summary}
+    return {**result, "r_peak_free": free, "r_peak_contact": contact, "summary": summary}
