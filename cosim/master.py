@@ -23,12 +23,21 @@ import numpy as np
 
 from codegen.binding import Controller, ControllerError, Output
 
+from .kernel import CODES, Report, build_error, load_kernel
 from .plant.fmu import PlantFMU
 from .run_data import RunData
 from .scenario import Scenario
 
-__all__ = ["BLOCK", "REQUIRED_INPUTS", "REQUIRED_OUTPUTS", "VERIFY_OUTPUTS", "SimulationError", "RunInfo",
-           "default_plant", "simulate"]
+__all__ = [
+    "BLOCK",
+    "REQUIRED_INPUTS",
+    "REQUIRED_OUTPUTS",
+    "VERIFY_OUTPUTS",
+    "RunInfo",
+    "SimulationError",
+    "default_plant",
+    "simulate",
+]
 
 #: Rows handed to the log sink at once (1 s of a 1 kHz run).
 BLOCK = 1000
@@ -82,7 +91,7 @@ def _bind(plant: PlantFMU):
 
 
 def simulate(scenario: Scenario, plant_path: Path | None = None, stop_time: float | None = None,
-             sink=None, progress=None) -> tuple[RunData, RunInfo]:
+             sink=None, progress=None, loop: str = "auto") -> tuple[RunData, RunInfo]:
     """Run one co-simulation of ``scenario``.
 
     Parameters
@@ -96,6 +105,10 @@ def simulate(scenario: Scenario, plant_path: Path | None = None, stop_time: floa
         and at the end (also when the run fails), e.g. an MCAP writer's ``write``.
     progress : callable(float), optional
         Called with the simulated time after every block.
+    loop : {"auto", "c", "python"}
+        Where the per-step loop runs: ``"c"`` in :mod:`cosim.kernel` (the same FMI and
+        controller calls without Python in between), ``"python"`` here; ``"auto"`` takes C
+        when the kernel can be built. Both give identical rows.
 
     Raises
     ------
@@ -104,7 +117,7 @@ def simulate(scenario: Scenario, plant_path: Path | None = None, stop_time: floa
     """
     Ts = scenario.sample_time
     stop = scenario.stop_time if stop_time is None else stop_time
-    steps = int(round(stop / Ts))
+    steps = round(stop / Ts)
     plant = PlantFMU(plant_path or default_plant())
     outputs, absent = _bind(plant)
     plant.setup(scenario.plant_parameters, start_time=0.0)
@@ -121,6 +134,11 @@ def simulate(scenario: Scenario, plant_path: Path | None = None, stop_time: floa
     if scenario.torque_noise > 0:
         noise = np.random.default_rng(scenario.seed).normal(0.0, scenario.torque_noise, size=(steps, 2))
     rows, done, degenerate = 0, 0, 0
+    if loop not in ("auto", "c", "python"):
+        raise ValueError(f"loop must be 'auto', 'c' or 'python', got {loop!r}")
+    kernel = load_kernel() if loop != "python" else None
+    if loop == "c" and kernel is None:
+        raise RuntimeError(f"the C loop (cosim.kernel) could not be built: {build_error()}")
 
     def flush():
         nonlocal done
@@ -131,35 +149,72 @@ def simulate(scenario: Scenario, plant_path: Path | None = None, stop_time: floa
 
     start = time.perf_counter()
     try:
-        for k in range(steps + 1):
-            t = k * Ts
-            y = plant.read()
-            if not np.isfinite(y).all():
-                raise SimulationError("plant outputs are not finite (the simulation diverged)", t, k)
-            raw_plant[k] = y
-            out = controller.step(t, y, strict=False)
-            if controller.status not in (0, 6):  # 6: degenerate hybrid step, safe hold torque
-                raise SimulationError(f"controller: {ControllerError(controller.status, '').args[0]}", t, k)
-            degenerate += controller.status == 6
-            raw_ctl[k] = out_view[0]
-            rows = k + 1
-            if k == steps:
-                break
-            tau = out.tau if noise is None else np.asarray(out.tau) + noise[k]
-            try:
-                plant.step(t, Ts, tau)
-            except RuntimeError as exc:
-                raise SimulationError(f"plant doStep failed: {exc}", t, rows) from None
-            if rows % BLOCK == 0:
-                flush()
-                if progress is not None:
-                    progress(t + Ts)
+        if kernel is not None:
+            plan = kernel.plan(plant, controller, Ts, noise)
+            report = Report()
+            k0 = 0
+            while k0 <= steps:
+                k1 = min(k0 + BLOCK - k0 % BLOCK, steps + 1)
+                mark = plant.log_mark
+                code = kernel.run_block(plan, k0, k1, steps, raw_plant, raw_ctl, report)
+                degenerate += report.degenerate
+                k = report.k
+                rows = k1 if code == 0 else k + (code >= 4)  # a failed set/doStep leaves row k valid
+                if code:
+                    controller.status = report.status
+                    _kernel_failure(code, report, plant, mark, k * Ts, rows)
+                if rows % BLOCK == 0 and rows <= steps:  # as the Python loop: not after the final row
+                    flush()
+                    if progress is not None:
+                        progress((rows - 1) * Ts + Ts)
+                k0 = k1
+        else:
+            for k in range(steps + 1):
+                t = k * Ts
+                y = plant.read()
+                if not np.isfinite(y).all():
+                    raise SimulationError("plant outputs are not finite (the simulation diverged)", t, k)
+                raw_plant[k] = y
+                out = controller.step(t, y, strict=False)
+                if controller.status not in (0, 6):  # 6: degenerate hybrid step, safe hold torque
+                    raise SimulationError(f"controller: {ControllerError(controller.status, '').args[0]}", t, k)
+                degenerate += controller.status == 6
+                raw_ctl[k] = out_view[0]
+                rows = k + 1
+                if k == steps:
+                    break
+                tau = out.tau if noise is None else np.asarray(out.tau) + noise[k]
+                try:
+                    plant.step(t, Ts, tau)
+                except RuntimeError as exc:
+                    raise SimulationError(f"plant doStep failed: {exc}", t, rows) from None
+                if rows % BLOCK == 0:
+                    flush()
+                    if progress is not None:
+                        progress(t + Ts)
     finally:
         flush()
         plant.close()
     wall = time.perf_counter() - start
     info = RunInfo(wall, rows, str(plant.path), plant.fmi_version, absent, degenerate)
     return data, info
+
+
+def _kernel_failure(code: int, report: Report, plant: PlantFMU, mark: int, t: float, rows: int) -> None:
+    """Raise what the Python loop raises for the same failure."""
+    if code == 1:
+        raise SimulationError("plant outputs are not finite (the simulation diverged)", t, rows)
+    if code == 2:
+        raise SimulationError(f"controller: {ControllerError(report.status, '').args[0]}", t, rows)
+    names = ("fmi3GetFloat64", "fmi3GetInt32", "fmi3GetBoolean") if plant.fmi_version.startswith("3") else (
+        "fmi2GetReal", "fmi2GetInteger", "fmi2GetBoolean")
+    if code == 3:
+        raise plant.failure(names[report.failed_call], mark)
+    if code in (4, 5):
+        fmi3 = plant.fmi_version.startswith("3")
+        name = ("fmi3SetFloat64" if fmi3 else "fmi2SetReal") if code == 4 else ("fmi3DoStep" if fmi3 else "fmi2DoStep")
+        raise SimulationError(f"plant doStep failed: {plant.failure(name, mark, t)}", t, rows)
+    raise RuntimeError(f"cosim kernel: {CODES.get(code, code)}")
 
 
 def _materialize(data: RunData, raw_plant, raw_ctl, cols, a: int, b: int) -> None:

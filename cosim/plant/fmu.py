@@ -247,7 +247,9 @@ class PlantFMU:
             self._set_inputs = lambda: set_in(*set_args)
             self._do_step = lambda t, h: do(self._component, t, h, 1)
         self._reads = []
-        for kind, (pos, vrs) in self._groups(self._outputs).items():
+        self._in_vrs = list(in_groups["real"][1]) if n else []
+        self._out_groups = self._groups(self._outputs)
+        for kind, (pos, vrs) in self._out_groups.items():
             call, view = self._getter(kind, vrs)
             self._reads.append((call, view, np.asarray(pos)))
 
@@ -278,6 +280,35 @@ class PlantFMU:
             self._do_step(t, h)
         except FMICallException as exc:
             raise PlantError(f"{exc.function} failed at t = {t:.6g} s: {self._since(mark)}") from None
+
+    def fmi_pointers(self) -> dict:
+        """The FMU's own FMI functions and the selection of :meth:`select`, for a loop in C.
+
+        Returns addresses of the set-Real/Float64, doStep and get functions of this FMU
+        (FMI 2.0 or 3.0 signatures, ``fmi3`` says which), the instance handle, the input value
+        references, and per output type kind the positions and value references.
+        """
+        if not self._outputs:
+            raise RuntimeError("call select() first")
+        f = self._slave._functions
+        names = (("fmi3SetFloat64", "fmi3DoStep", "fmi3GetFloat64", "fmi3GetInt32", "fmi3GetBoolean") if self._fmi3
+                 else ("fmi2SetReal", "fmi2DoStep", "fmi2GetReal", "fmi2GetInteger", "fmi2GetBoolean"))
+        keys = ("set_real", "do_step", "get_real", "get_int", "get_bool")
+        spec = {k: ctypes.cast(f[name], ctypes.c_void_p).value for k, name in zip(keys, names, strict=True)}
+        instance = self._component if isinstance(self._component, int) else self._component.value
+        spec.update(fmi3=self._fmi3, instance=instance, inputs=list(self._in_vrs), n_out=len(self._outputs),
+                    outputs={k: (list(p), list(v)) for k, (p, v) in self._out_groups.items()})
+        return spec
+
+    def failure(self, function: str, mark: int, t: float | None = None) -> PlantError:
+        """The :class:`PlantError` of a failed FMI call made outside this wrapper (e.g. from C)."""
+        where = "" if t is None else f" at t = {t:.6g} s"
+        return PlantError(f"{function} failed{where}: {self._since(mark)}")
+
+    @property
+    def log_mark(self) -> int:
+        """Count of FMU log messages so far (pass to :meth:`failure`)."""
+        return self._mark
 
     def reset(self) -> None:
         """Back to the state after instantiation (start values); :meth:`setup` again before stepping."""
