@@ -5,25 +5,195 @@ Foxglove's plot panel shows every field as it is. Log time is simulation time in
 writer appends blocks of rows as the simulation produces them and zstd-compresses them in
 chunks of :data:`CHUNK_SIZE`, so a killed run leaves every completed chunk readable. The
 scenario and the versions of the build go into MCAP metadata records.
+
+:class:`ChunkedWriter` is the part of ``mcap.writer.Writer`` this log uses (chunked, zstd,
+all indexes, statistics, summary offsets, CRCs), built from the same library's record
+classes but taking a whole block of messages per call: the library's ``add_message``
+costs about 4 us per message in Python objects, this about 1 us with compression. Its
+output is byte for byte what ``Writer`` writes for the same calls (a test compares them).
 """
 
 from __future__ import annotations
 
 import json
+import struct
+import zlib
+from collections import defaultdict
 from pathlib import Path
 
+import zstandard
+from mcap.data_stream import RecordBuilder
 from mcap.exceptions import McapError
+from mcap.opcode import Opcode
 from mcap.reader import NonSeekingReader, make_reader
-from mcap.records import Metadata
+from mcap.records import (
+    Channel,
+    Chunk,
+    ChunkIndex,
+    DataEnd,
+    Footer,
+    Header,
+    Metadata,
+    MetadataIndex,
+    Schema,
+    Statistics,
+    SummaryOffset,
+)
 from mcap.stream_reader import StreamReader
-from mcap.writer import CompressionType, Writer
+from mcap.writer import MCAP0_MAGIC
 
 from .run_data import TOPICS, RunData, json_schema
 
-__all__ = ["CHUNK_SIZE", "RunLogWriter", "read_run"]
+__all__ = ["CHUNK_SIZE", "ChunkedWriter", "RunLogWriter", "read_run"]
 
 #: Bytes per chunk: small enough that a killed run loses little, large enough to compress.
 CHUNK_SIZE = 256 * 1024
+_MESSAGE_HEAD = struct.Struct("<BQHIQQ")  # opcode, record length, channel, sequence, log time, publish time
+
+
+class ChunkedWriter:
+    """MCAP writer of zstd chunks with every index and the summary, messages added in blocks.
+
+    Same calls and output as ``mcap.writer.Writer(stream, chunk_size, CompressionType.ZSTD)``
+    with its defaults, plus :meth:`add_messages`.
+    """
+
+    def __init__(self, stream, chunk_size: int = CHUNK_SIZE):
+        self._out, self._chunk_size = stream, chunk_size
+        self._schemas: list[Schema] = []
+        self._channels: list[Channel] = []
+        self._chunk_indexes: list[ChunkIndex] = []
+        self._metadata_indexes: list[MetadataIndex] = []
+        self._counts: dict[int, int] = defaultdict(int)
+        self._messages, self._metadata_count, self._start, self._end = 0, 0, 0, 0
+        self._reset_chunk()
+
+    def _reset_chunk(self) -> None:
+        self._parts: list[bytes] = []
+        self._size = 0
+        self._index: dict[int, list[int]] = {}  # channel -> flat [log_time, offset, ...]
+        self._n, self._c_start, self._c_end = 0, 0, 0
+
+    @staticmethod
+    def _record(record) -> bytes:
+        rb = RecordBuilder()
+        record.write(rb)
+        return rb.end()
+
+    def start(self, profile: str = "", library: str = "") -> None:
+        self._out.write(MCAP0_MAGIC + self._record(Header(profile, library)))
+
+    def register_schema(self, name: str, encoding: str, data: bytes) -> int:
+        schema = Schema(id=len(self._schemas) + 1, name=name, encoding=encoding, data=data)
+        self._schemas.append(schema)
+        self._into_chunk(self._record(schema))
+        return schema.id
+
+    def register_channel(self, topic: str, message_encoding: str, schema_id: int) -> int:
+        channel = Channel(id=len(self._channels) + 1, topic=topic, message_encoding=message_encoding,
+                          schema_id=schema_id, metadata={})
+        self._channels.append(channel)
+        self._into_chunk(self._record(channel))
+        return channel.id
+
+    def _into_chunk(self, rec: bytes) -> None:
+        self._parts.append(rec)
+        self._size += len(rec)
+        if self._size > self._chunk_size:
+            self._finalize_chunk()
+
+    def add_metadata(self, name: str, data: dict[str, str]) -> None:
+        offset = self._out.tell()
+        rec = self._record(Metadata(name=name, metadata=data))
+        self._out.write(rec)
+        self._metadata_count += 1
+        self._metadata_indexes.append(MetadataIndex(offset=offset, length=len(rec), name=name))
+
+    def add_messages(self, channel_id: int, log_times: list[int], payloads: list[bytes], first_sequence: int) -> None:
+        """Messages of one channel, ``log_times`` (ns, also the publish times) with sequence numbers from
+        ``first_sequence``; the same as one ``Writer.add_message`` per message."""
+        if not log_times:
+            return
+        head = _MESSAGE_HEAD.pack
+        op = Opcode.MESSAGE
+        if self._messages == 0:
+            self._start = log_times[0]
+        self._start, self._end = min(self._start, *log_times), max(self._end, *log_times)
+        self._counts[channel_id] += len(log_times)
+        self._messages += len(log_times)
+        limit = self._chunk_size
+        seq = first_sequence
+        for ns, data in zip(log_times, payloads, strict=True):
+            rec = head(op, 22 + len(data), channel_id, seq, ns, ns) + data
+            seq += 1
+            if self._n == 0:
+                self._c_start = self._c_end = ns
+            elif ns < self._c_start:
+                self._c_start = ns
+            elif ns > self._c_end:
+                self._c_end = ns
+            index = self._index.get(channel_id)
+            if index is None:
+                index = self._index[channel_id] = []
+            index += (ns, self._size)
+            self._n += 1
+            self._parts.append(rec)
+            self._size += len(rec)
+            if self._size > limit:
+                self._finalize_chunk()
+
+    def _finalize_chunk(self) -> None:
+        if self._n == 0:
+            return
+        data = b"".join(self._parts)
+        compressed = zstandard.compress(data)
+        chunk = Chunk(compression="zstd", data=compressed, message_start_time=self._c_start,
+                      message_end_time=self._c_end, uncompressed_crc=zlib.crc32(data), uncompressed_size=len(data))
+        start = self._out.tell()
+        rec = self._record(chunk)
+        self._out.write(rec)
+        offsets, parts, at = {}, [], start + len(rec)
+        for channel_id, flat in self._index.items():
+            n = len(flat) // 2
+            offsets[channel_id] = at
+            part = struct.pack(f"<BQHI{2 * n}Q", Opcode.MESSAGE_INDEX, 6 + 16 * n, channel_id, 16 * n, *flat)
+            parts.append(part)
+            at += len(part)
+        index_bytes = b"".join(parts)
+        self._out.write(index_bytes)
+        self._chunk_indexes.append(ChunkIndex(
+            message_start_time=chunk.message_start_time, message_end_time=chunk.message_end_time,
+            chunk_start_offset=start, chunk_length=len(rec), message_index_offsets=offsets,
+            message_index_length=len(index_bytes), compression="zstd", compressed_size=len(compressed),
+            uncompressed_size=len(data)))
+        self._reset_chunk()
+
+    def finish(self) -> None:
+        """Last chunk, data end, summary (schemas, channels, statistics, indexes, offsets) and footer."""
+        self._finalize_chunk()
+        self._out.write(self._record(DataEnd(0)))
+        summary_start = self._out.tell()
+        groups = [(Opcode.SCHEMA, self._schemas), (Opcode.CHANNEL, self._channels),
+                  (Opcode.STATISTICS, [Statistics(
+                      message_count=self._messages, schema_count=len(self._schemas),
+                      channel_count=len(self._channels), attachment_count=0, metadata_count=self._metadata_count,
+                      chunk_count=len(self._chunk_indexes), message_start_time=self._start,
+                      message_end_time=self._end, channel_message_counts=dict(self._counts))]),
+                  (Opcode.CHUNK_INDEX, self._chunk_indexes), (Opcode.ATTACHMENT_INDEX, []),
+                  (Opcode.METADATA_INDEX, self._metadata_indexes)]
+        body, offsets = b"", []
+        for opcode, records in groups:
+            group = b"".join(self._record(r) for r in records)
+            offsets.append(SummaryOffset(group_opcode=opcode, group_start=summary_start + len(body),
+                                         group_length=len(group)))
+            body += group
+        offset_start = summary_start + len(body)
+        summary = body + b"".join(self._record(o) for o in offsets)
+        crc = zlib.crc32(struct.pack("<BQQQ", Opcode.FOOTER, 20, summary_start, offset_start), zlib.crc32(summary))
+        self._out.write(summary)
+        self._out.write(self._record(Footer(summary_start=summary_start, summary_offset_start=offset_start,
+                                            summary_crc=crc)))
+        self._out.write(MCAP0_MAGIC)
 
 
 class RunLogWriter:
@@ -40,7 +210,7 @@ class RunLogWriter:
     def __init__(self, path: Path, metadata: dict[str, dict[str, str]]):
         self.path = Path(path)
         self._fh = self.path.open("wb")
-        self._w = Writer(self._fh, chunk_size=CHUNK_SIZE, compression=CompressionType.ZSTD)
+        self._w = ChunkedWriter(self._fh, chunk_size=CHUNK_SIZE)
         self._w.start(profile="", library="sensorless")
         self._channels = []
         for topic in TOPICS:
@@ -57,10 +227,8 @@ class RunLogWriter:
         if stop <= start:
             return
         times = (data["t"][start:stop] * 1e9).round().astype("int64").tolist()
-        for channel, topic in zip(self._channels, TOPICS):
-            add = self._w.add_message
-            for seq, (ns, msg) in enumerate(zip(times, data.encode(topic, start, stop)), start=start):
-                add(channel, ns, msg, ns, seq)
+        for channel, topic in zip(self._channels, TOPICS, strict=True):
+            self._w.add_messages(channel, times, data.encode(topic, start, stop), start)
         self.rows_written = stop
 
     def add_metadata(self, name: str, record: dict) -> None:

@@ -10,11 +10,9 @@ log and the code cannot drift apart.
 
 from __future__ import annotations
 
-import json
-
 import numpy as np
 
-__all__ = ["TOPICS", "Topic", "RunData", "json_schema", "MODE_NAMES"]
+__all__ = ["MODE_NAMES", "TOPICS", "RunData", "Topic", "json_schema"]
 
 MODE_NAMES = ("free", "collision", "hybrid")
 
@@ -151,7 +149,7 @@ class RunData(dict):
                 parts.append(f'"{name}":%s')
                 cols.append(["true" if b else "false" for b in arr.tolist()])
         template = "{" + ",".join(parts) + "}"
-        return [(template % row).encode() for row in zip(*cols)]
+        return [(template % row).encode() for row in zip(*cols, strict=True)]
 
     @classmethod
     def from_messages(cls, times: list[float], messages: dict[str, list[dict]]) -> RunData:
