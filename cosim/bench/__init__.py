@@ -1,0 +1,180 @@
+"""The benchmark suite (``cosim bench``, ``make bench``): controller step, plant step, whole runs.
+
+Everything is measured in one process, one after the other, and reported as ratios beside
+the absolute times (the machines are shared and noisy; ratios drift less). Results go to
+``bench/results.json`` and the table of the README to ``bench/README-table.md``, made from
+that file by :func:`render_table`. ``quick=True`` is the smoke run of CI: fewer steps and
+repeats, a 5 s run, written under ``build/bench/`` so the committed results stay.
+
+Targets (issue 7), stated beside what is reached: a controller step <= 200 ns in C and
+>= 100x faster than CasADi's evaluation from Python; the ``paper`` run with full logging
+>= 100x real time.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import json
+import sys
+from pathlib import Path
+
+from codegen.build import ROOT
+
+__all__ = ["TARGETS", "render_table", "run_bench"]
+
+TARGETS = {"controller_c_ns": 200.0, "casadi_over_c": 100.0, "full_log_realtime_factor": 100.0}
+RESULTS = ROOT / "bench" / "results.json"
+TABLE = ROOT / "bench" / "README-table.md"
+
+
+def _overheads(ctl: dict, plant: dict, runs: dict) -> dict:
+    """Per-step cost of the co-simulation split into plant, controller, logging and the rest, us."""
+    rows = runs["no_log"]["rows"]
+
+    def split(no_log, full, plant_ns, ctl_ns):
+        total = no_log["wall_s"] / rows * 1e9
+        logging = (full["wall_s"] - no_log["wall_s"]) / rows * 1e9
+        return {"step_total_no_log_ns": total, "plant_fmu_ns": plant_ns, "controller_ns": ctl_ns,
+                "loop_rest_ns": total - plant_ns - ctl_ns, "logging_ns": logging}
+
+    return {
+        "c_loop": split(runs["no_log"], runs["full_log"], plant["c_ns_per_step"], ctl["c_ns_per_step"]),
+        "python_loop_before": split(runs["before_no_log"], runs["before_full_log"], plant["plantfmu_ns_per_step"],
+                                    ctl["ctypes_ns_per_step"]),
+        "note": "totals include the run's setup spread over its steps; the plant and controller parts are "
+                "the isolated measurements (controller in HYBRID mode, plant replaying the paper run)",
+    }
+
+
+def run_bench(quick: bool = False, out: Path | None = None) -> int:
+    """Run the suite, write the JSON (and the README table for a full run), print the table; exit code."""
+    from ..master import simulate
+    from ..scenario import load_scenario
+    from .controller import bench_controller
+    from .plant import bench_plant
+    from .runs import bench_runs
+    from .timing import machine
+
+    work = ROOT / "build" / "bench"
+    work.mkdir(parents=True, exist_ok=True)
+    if out is None:
+        out = work / "results-quick.json" if quick else RESULTS
+    out = Path(out)
+    try:
+        scenario = load_scenario("paper")
+        data, _ = simulate(scenario)
+        print("controller step ...", file=sys.stderr, flush=True)
+        ctl = bench_controller(scenario, data, work, quick)
+        print("plant step ...", file=sys.stderr, flush=True)
+        plant = bench_plant(scenario, data, work, quick)
+        print("whole runs ...", file=sys.stderr, flush=True)
+        runs = bench_runs(scenario, quick)
+    except (FileNotFoundError, OSError, RuntimeError) as exc:
+        print(f"error: benchmark failed: {exc}", file=sys.stderr)
+        return 1
+    results = {
+        "generated": _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%d %H:%M UTC"), "quick": quick,
+        "machine": machine(), "targets": TARGETS,
+        "controller": ctl, "plant": plant, "runs": runs, "per_step": _overheads(ctl, plant, runs),
+    }
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(results, indent=2) + "\n")
+    table = render_table(results)
+    if out.resolve() == RESULTS.resolve():
+        TABLE.write_text(table)
+    print(table)
+    print(f"wrote {out}" + (f" and {TABLE}" if out.resolve() == RESULTS.resolve() else ""))
+    return 0
+
+
+def _t(ns: float) -> str:
+    """A time in ns with a readable unit."""
+    if ns >= 1e9:
+        return f"{ns / 1e9:.2f} s"
+    if ns >= 1e6:
+        return f"{ns / 1e6:.1f} ms"
+    if ns >= 1e3:
+        return f"{ns / 1e3:.1f} µs"
+    return f"{ns:.0f} ns"
+
+
+def _met(ok: bool) -> str:
+    return "met" if ok else "**missed**"
+
+
+def render_table(r: dict) -> str:
+    """The README table (markdown) from a results dictionary."""
+    c, p, w, m, tg = r["controller"], r["plant"], r["runs"], r["machine"], r["targets"]
+    fl = c["flops"]
+    lines = [
+        f"Measured {r['generated']} on {m['cpu_model']} ({m['cpus']} CPUs"
+        + (f", {m['hypervisor']} VM" if m.get("hypervisor") else "") + f"), {m['compiler']}, Python {m['python']}"
+        + (" — quick run" if r.get("quick") else "") + ". Regenerate with `make bench`.",
+        "",
+        "| what | time | ratio | target |",
+        "|---|---|---|---|",
+        f"| controller step in C (hybrid mode: observer + residual + supervisor + hybrid law + identification), "
+        f"median of {len(c['c_repeats_ns'])} × {c['c_steps_per_repeat']:.0e} steps | {_t(c['c_ns_per_step'])} | 1 | "
+        f"≤ {tg['controller_c_ns']:.0f} ns: {_met(c['c_ns_per_step'] <= tg['controller_c_ns'])} |",
+        f"| same step, CasADi `Function` calls from Python | {_t(c['casadi_python_ns_per_step'])} | "
+        f"{c['ratio_casadi_to_c']:.0f}× C | ≥ {tg['casadi_over_c']:.0f}×: "
+        f"{_met(c['ratio_casadi_to_c'] >= tg['casadi_over_c'])} |",
+        f"| same step, plain numpy | {_t(c['numpy_ns_per_step'])} | {c['ratio_numpy_to_c']:.0f}× C | |",
+        f"| same step, C library through the ctypes binding | {_t(c['ctypes_ns_per_step'])} | "
+        f"{c['ratio_ctypes_to_c']:.1f}× C | |",
+        f"| operations of the generated code per step (CasADi's SX algorithm) | {fl['arithmetic']} arithmetic + "
+        f"{fl['transcendental']} sin/cos/sqrt/exp | lower bound ≈ "
+        + (f"{_t(c['lower_bound_ns'])} ({c['c_ns_per_step'] / c['lower_bound_ns']:.1f}× above)"
+           if c.get("lower_bound_ns") else "n/a") + " | |",
+        f"| same, if the four functions were generated as one (CSE across them) | "
+        f"{c['flops_fused_step']['arithmetic']} + {c['flops_fused_step']['transcendental']} | lower bound ≈ "
+        + (_t(c["lower_bound_fused_ns"]) if c.get("lower_bound_fused_ns") else "n/a") + " | |",
+        f"| plant FMU step from C (set τ + `fmi3DoStep` 1 ms = {round(p['Ts_s'] / p['substep_s'])} RK4 substeps "
+        f"+ get {p['outputs_per_get']} outputs) | {_t(p['c_ns_per_step'])} (doStep {_t(p['c_doStep_ns'])}) | 1 | |",
+        f"| same, fmpy's `setFloat64` + `doStep` + `getFloat64` | {_t(p['fmpy_ns_per_step'])} | "
+        f"{p['ratio_fmpy_to_c']:.1f}× C | |",
+        f"| same, `PlantFMU.step` + `.read` (the Python loop's calls) | {_t(p['plantfmu_ns_per_step'])} | "
+        f"{p['ratio_plantfmu_to_c']:.1f}× C | |",
+    ]
+    for key, label in (("no_log", "no logging"), ("full_log", "full 1 kHz MCAP logging")):
+        x = w[key]
+        target = ""
+        if key == "full_log":
+            target = f"≥ {tg['full_log_realtime_factor']:.0f}× real time: " \
+                     f"{_met(x['realtime_factor'] >= tg['full_log_realtime_factor'])}"
+        lines.append(f"| `{w['scenario']}` run ({w['simulated_s']:.0f} s simulated), C loop, {label} | "
+                     f"{x['wall_s']:.2f} s | **{x['realtime_factor']:.0f}× real time** | {target} |")
+    for key, label in (("before_no_log", "no logging"), ("before_full_log", "full logging")):
+        x = w[key]
+        now = w[key.removeprefix("before_")]
+        lines.append(f"| same, before issue 7 (Python loop, `add_message` per message), {label} | "
+                     f"{x['wall_s']:.2f} s | "
+                     f"{x['realtime_factor']:.0f}× real time; now {x['wall_s'] / now['wall_s']:.1f}× faster | |")
+    b = w["batch"]
+    lines.append(f"| batch of {b['runs']} runs in one process, per run | {b['s_per_run_no_log']:.2f} s no log, "
+                 f"{b['s_per_run_full_log']:.2f} s full log | {b['realtime_factor_no_log']:.0f}× / "
+                 f"{b['realtime_factor_full_log']:.0f}× real time | |")
+    lg = w["logging"]
+    lines += [
+        "",
+        "Per control step (1 ms simulated), where the time goes (plant and controller measured alone, so the rest "
+        "is the difference and carries the noise of both):",
+        "",
+        "| loop | total (no log) | plant FMU | controller | rest of loop | logging (JSON + MCAP) |",
+        "|---|---|---|---|---|---|",
+    ]
+    for key, label in (("c_loop", "C inner loop (now)"), ("python_loop_before", "Python loop (before)")):
+        s = r["per_step"][key]
+        rest = s["loop_rest_ns"]
+        lines.append(f"| {label} | {_t(s['step_total_no_log_ns'])} | {_t(s['plant_fmu_ns'])} | "
+                     f"{_t(s['controller_ns'])} | {_t(rest) if rest > 0 else '≈ 0 (within noise)'} | "
+                     f"{_t(s['logging_ns'])} |")
+    lines += [
+        "",
+        f"Logging {lg['messages']} messages: JSON encoding {lg['encode_json_s']:.2f} s "
+        f"({lg['encode_ns_per_message']:.0f} ns/message, mostly Python's shortest-repr float formatting), "
+        f"MCAP {lg['mcap_ns_per_message_block_writer']:.0f} ns/message with the block writer against "
+        f"{lg['mcap_ns_per_message_add_message']:.0f} ns/message with `Writer.add_message` (same bytes).",
+        "",
+    ]
+    return "\n".join(lines)

@@ -1,0 +1,117 @@
+"""Benchmark of the plant FMU's step (1 ms with its RK4 substeps): from C, from fmpy, through PlantFMU.
+
+All three replay the commanded torques of a recorded ``paper`` run (so the plant goes
+through free motion, the collision and the contact phase) on the FMI 3.0 FMU with the
+scenario's parameters. Per step: set ``tau``, ``doStep``, get the Float64 outputs the
+master logs. The C harness (``cosim/bench/c/fmu_bench.c``) loads the FMU's binary with
+dlopen and calls its FMI functions directly.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+import zipfile
+from pathlib import Path
+
+import numpy as np
+from fmpy import read_model_description
+
+from codegen.build import WARNINGS
+
+from ..master import REQUIRED_INPUTS, _bind, default_plant
+from ..plant.fmu import PlantFMU
+from .timing import median, run_tool
+
+__all__ = ["bench_plant"]
+
+HERE = Path(__file__).resolve().parent
+
+
+def _harness(work: Path) -> Path:
+    exe = work / "fmu_bench"
+    run_tool(["cc", *WARNINGS, "-O2", HERE / "c" / "fmu_bench.c", "-o", exe, "-ldl"])
+    return exe
+
+
+def bench_plant(scenario, data, work: Path, quick: bool) -> dict:
+    fmu = default_plant("3.0")
+    md = read_model_description(str(fmu))
+    by_name = {v.name: v for v in md.modelVariables}
+    n = min(data.rows - 1, 5000 if quick else 40000)
+    tau = np.ascontiguousarray(data["command.tau"][:n])
+    Ts = scenario.sample_time
+    probe = PlantFMU(fmu)
+    outputs, _ = _bind(probe)
+    probe.close()
+    real_out = [o for o in outputs if by_name[o].type == "Float64"]
+    in_vrs = [by_name[i].valueReference for i in REQUIRED_INPUTS]
+    out_vrs = [by_name[o].valueReference for o in real_out]
+    repeats = 3 if quick else 5
+
+    # C: dlopen the FMU's binary
+    unzip = work / "fmu3"
+    with zipfile.ZipFile(fmu) as z:
+        z.extractall(unzip)
+    binary = unzip / "binaries" / "x86_64-linux" / f"{md.coSimulation.modelIdentifier}.so"
+    kinds = {"Float64": "r", "Int32": "i", "Boolean": "b"}
+    lines = [f"{Ts!r} {len(scenario.plant_parameters)} {len(in_vrs)} {len(out_vrs)} {n}"]
+    for name, value in scenario.plant_parameters.items():
+        v = by_name[name]
+        lines.append(f"{kinds[v.type]} {v.valueReference} {float(value)!r}")
+    lines += [" ".join(map(str, in_vrs)), " ".join(map(str, out_vrs))]
+    lines += [" ".join(repr(x) for x in row) for row in tau.tolist()]
+    inp = work / "fmu_replay.txt"
+    inp.write_text("\n".join(lines) + "\n")
+    exe = _harness(work)
+    c = json.loads(run_tool([exe, binary, md.guid, str(unzip / "resources") + "/", inp, repeats]))
+    c_step = median([r[0] for r in c["ns_per_step"]])
+    c_do = median([r[1] for r in c["ns_per_step"]])
+
+    # fmpy's own API (FMU3Slave.setFloat64 / doStep / getFloat64) and the PlantFMU wrapper
+    def replay_fmpy():
+        p = PlantFMU(fmu)
+        p.setup(scenario.plant_parameters)
+        s = p._slave
+        t0 = time.perf_counter_ns()
+        y = None
+        for k in range(n):
+            y = s.getFloat64(out_vrs)
+            s.setFloat64(in_vrs, tau[k].tolist())
+            s.doStep(k * Ts, Ts)
+        dt = (time.perf_counter_ns() - t0) / n
+        p.close()
+        return dt, y
+
+    def replay_wrapper():
+        p = PlantFMU(fmu)
+        p.setup(scenario.plant_parameters)
+        p.select(list(REQUIRED_INPUTS), outputs)
+        t_read = t_step = 0
+        clock = time.perf_counter_ns
+        for k in range(n):
+            a = clock()
+            p.read()
+            b = clock()
+            p.step(k * Ts, Ts, tau[k])
+            t_read += b - a
+            t_step += clock() - b
+        p.close()
+        return t_read / n, t_step / n
+
+    fm = [replay_fmpy() for _ in range(repeats)]
+    fmpy_ns = median([f[0] for f in fm])
+    if not np.allclose(fm[-1][1], c["final_outputs"], rtol=0, atol=1e-12):
+        raise RuntimeError("plant benchmark: the C replay and the fmpy replay end in different states")
+    wr = [replay_wrapper() for _ in range(repeats)]
+    read_ns, step_ns = median([w[0] for w in wr]), median([w[1] for w in wr])
+    return {
+        "fmu": str(fmu.relative_to(fmu.parents[2])), "steps": n, "Ts_s": Ts,
+        "substep_s": scenario.plant_parameters.get("integration_step"),
+        "outputs_per_get": len(out_vrs),
+        "c_ns_per_step": c_step, "c_doStep_ns": c_do, "c_set_get_ns": c_step - c_do,
+        "fmpy_ns_per_step": fmpy_ns, "ratio_fmpy_to_c": fmpy_ns / c_step,
+        "plantfmu_read_ns": read_ns, "plantfmu_step_ns": step_ns,
+        "plantfmu_ns_per_step": read_ns + step_ns, "ratio_plantfmu_to_c": (read_ns + step_ns) / c_step,
+        "note": "PlantFMU reads all master outputs (Float64, Int32 and Boolean: three get calls)",
+    }
