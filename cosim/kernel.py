@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from codegen.build import ROOT, SANITIZE, BuildError, compile_shared, sanitized
+from codegen.build import ROOT, SANITIZE, BuildError, compile_shared
 
 __all__ = ["CODES", "KERNEL_SOURCE", "Kernel", "Plan", "Report", "build_error", "kernel_path", "load_kernel"]
 
@@ -42,12 +42,17 @@ class Report(C.Structure):
                 ("degenerate", C.c_long)]
 
 
+def _sanitized() -> bool:
+    """The sanitized builds are the default ones (``SENSORLESS_SANITIZE=1``, as in :mod:`codegen.build`)."""
+    return os.environ.get("SENSORLESS_SANITIZE", "") not in ("", "0")
+
+
 def kernel_path() -> Path:
     """The built kernel library; its name carries the hash of its sources, so a change rebuilds it."""
     h = hashlib.sha256()
     for p in [KERNEL_SOURCE, *_HEADERS]:
         h.update(p.read_bytes())
-    folder = ROOT / "build" / ("sanitize/kernel" if sanitized() else "kernel")
+    folder = ROOT / "build" / ("sanitize/kernel" if _sanitized() else "kernel")
     return folder / f"libcosim_kernel-{h.hexdigest()[:12]}.so"
 
 
@@ -56,7 +61,7 @@ def _build(target: Path) -> None:
     target.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=".build-", dir=target.parent))
     try:
-        flags = [*SANITIZE, "-g"] if sanitized() else []
+        flags = [*SANITIZE, "-g"] if _sanitized() else []
         built = compile_shared([KERNEL_SOURCE], tmp / target.name, [ROOT / "codegen" / "c", ROOT / "generated"], flags)
         os.replace(built, target)
     finally:
