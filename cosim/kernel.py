@@ -119,9 +119,9 @@ def load_kernel() -> Kernel | None:
     """The kernel, built if needed; ``None`` when it cannot be built (:func:`build_error` says why)."""
     if "kernel" in _KERNEL:
         return _KERNEL["kernel"]
-    path = kernel_path()
     kernel = None
     try:
+        path = kernel_path()  # OSError when the C source is not installed
         if not path.exists():
             _build(path)
         kernel = Kernel(path)
