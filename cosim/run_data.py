@@ -74,8 +74,14 @@ TOPICS = (
 _NULLABLE = ("distance", "force_normal", "force_tangential")
 
 
+#: Numbers are logged with 10 significant digits (relative error < 5e-11, far below any
+#: signal's resolution here: the finest encoder step is 7.7e-4 rad); shortest-repr
+#: formatting of full doubles costs 3-4x as much and dominated the logging time.
+NUMBER_FORMAT = "%.10g"
+
+
 def _num_or_null(v: float) -> str:
-    return repr(v) if np.isfinite(v) else "null"
+    return NUMBER_FORMAT % v if np.isfinite(v) else "null"
 
 
 def json_schema(topic: Topic) -> dict:
@@ -134,7 +140,7 @@ class RunData(dict):
                 bad = ~np.isfinite(arr)
                 if unknown is not None and name in _NULLABLE:
                     bad |= unknown
-                fmt = "%s" if np.any(bad) else "%r"
+                fmt = "%s" if np.any(bad) else NUMBER_FORMAT
                 if fmt == "%s":
                     arr = np.where(bad, np.nan, arr)
                 conv = arr.T.tolist() if width > 1 else [arr.tolist()]

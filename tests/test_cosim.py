@@ -103,7 +103,23 @@ def test_report_rebuilds_from_log_alone(paper_run, tmp_path):
     again = json.loads((tmp_path / "summary.json").read_text())
     for key in ("t_first_contact", "t_detect", "t_switch", "false_alarms", "isolated_link", "hybrid",
                 "contact_estimate"):
-        assert again[key] == s[key], key
+        _assert_close(again[key], s[key], key)
+
+
+def _assert_close(a, b, where):
+    """Equal up to the log's 10 significant digits (run_data.NUMBER_FORMAT)."""
+    if isinstance(b, dict):
+        assert a.keys() == b.keys(), where
+        for k in b:
+            _assert_close(a[k], b[k], f"{where}.{k}")
+    elif isinstance(b, list):
+        assert len(a) == len(b), where
+        for i, (x, y) in enumerate(zip(a, b)):
+            _assert_close(x, y, f"{where}[{i}]")
+    elif isinstance(b, float):
+        assert a == pytest.approx(b, rel=1e-8, abs=1e-12), where
+    else:
+        assert a == b, where
 
 
 def test_collision_on_link_1_isolates_link_1(tmp_path):
