@@ -82,9 +82,24 @@ def run_bench(quick: bool = False, out: Path | None = None) -> int:
     table = render_table(results)
     if out.resolve() == RESULTS.resolve():
         TABLE.write_text(table)
+        splice_readme(table)
     print(table)
     print(f"wrote {out}" + (f" and {TABLE}" if out.resolve() == RESULTS.resolve() else ""))
     return 0
+
+
+README = ROOT / "README.md"
+_MARKS = ("<!-- bench:start (written by make bench) -->", "<!-- bench:end -->")
+
+
+def splice_readme(table: str, readme: Path = README) -> bool:
+    """Replace the README's text between the bench markers with ``table``; False if no markers."""
+    text = readme.read_text()
+    start, end = text.find(_MARKS[0]), text.find(_MARKS[1])
+    if start < 0 or end < start:
+        return False
+    readme.write_text(text[:start + len(_MARKS[0])] + "\n" + table.rstrip() + "\n" + text[end:])
+    return True
 
 
 def _t(ns: float) -> str:
