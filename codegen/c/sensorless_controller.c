@@ -4,6 +4,7 @@
  */
 #include "sensorless_controller.h"
 
+#include <float.h>
 #include <math.h>
 #include <string.h>
 
@@ -17,16 +18,21 @@
 #define M_SQRT sqrtf
 #define M_FABS fabsf
 #define M_EXP expf
+#define REAL_EPSILON FLT_EPSILON
 #else
 #define M_SIN sin
 #define M_COS cos
 #define M_SQRT sqrt
 #define M_FABS fabs
 #define M_EXP exp
+#define REAL_EPSILON DBL_EPSILON
 #endif
 #define TWO_PI R(6.283185307179586)
 /* ||r|| below this (N m) leaves r_hat of eq. (11) undefined. */
 #define R_NORM_FLOOR R(1e-9)
+/* Encoder readings beyond this (rad, ~160000 turns) are taken as a broken sensor: the
+ * differences and momenta they give would overflow or lose all precision. */
+#define Q_MAX R(1e6)
 
 typedef int (*casadi_fn)(const casadi_real **arg, casadi_real **res, casadi_int *iw, casadi_real *w, int mem);
 
@@ -69,6 +75,14 @@ static int positive_all(const casadi_real *x, int n) {
     return 1;
 }
 
+/* Readings a sensor can give: finite and |q_i| <= Q_MAX. */
+static int plausible(const casadi_real *q) {
+    int i;
+    for (i = 0; i < N; i++)
+        if (!isfinite(q[i]) || M_FABS(q[i]) > Q_MAX) return 0;
+    return 1;
+}
+
 sensorless_status sensorless_check_params(const sensorless_params *p, char *msg, int len) {
     if (!p) return SENSORLESS_ERR_NULL;
     if (!positive_all(p->theta, 3 * N)) return fail(msg, len, "theta (m, l, I)", "must be > 0 and finite");
@@ -82,10 +96,11 @@ sensorless_status sensorless_check_params(const sensorless_params *p, char *msg,
     }
     if (!(p->threshold > R(0)) || !isfinite(p->threshold)) return fail(msg, len, "threshold", "must be > 0");
     if (!positive_all(p->Kp, N) || !positive_all(p->Kd, N)) return fail(msg, len, "Kp, Kd", "must be > 0");
-    if (!all_finite(p->q_d, N)) return fail(msg, len, "q_d", "must be finite");
+    if (!plausible(p->q_d))
+        return fail(msg, len, "q_d", "must be finite, |q_d| <= 1e6 rad");
     if (!(p->v_threshold > R(0)) || !(p->dwell >= R(0))) return fail(msg, len, "v_threshold, dwell", "must be > 0, >= 0");
     if (!positive_all(p->gains, 4)) return fail(msg, len, "gains", "must be > 0 (K_Ps, K_Is, K_Pf, K_If)");
-    if (!isfinite(p->f_d) || !isfinite(p->s_amplitude) || !(p->s_frequency >= R(0)))
+    if (!isfinite(p->f_d) || !isfinite(p->s_amplitude) || !(p->s_frequency >= R(0)) || !isfinite(p->s_frequency))
         return fail(msg, len, "f_d, s_amplitude, s_frequency", "must be finite, frequency >= 0");
     if (p->estimator < 0 || p->estimator > 2) return fail(msg, len, "estimator", "must be 0, 1 or 2");
     if (p->estimator != SENSORLESS_VEL_DIFFERENCE && (!(p->observer_omega > R(0)) || !isfinite(p->observer_omega)))
@@ -221,11 +236,24 @@ static sensorless_status command(sensorless_state *s, casadi_real t, const casad
     return computed_torque(s, q, s->p.q_d, out->tau) ? SENSORLESS_ERR_NUMERIC : SENSORLESS_OK;
 }
 
+/* Every real of the state and of the output is finite: a state with an overflowed residual or
+ * estimate would poison every later sample, so such a step is rolled back instead. */
+static int finite_step(const sensorless_state *s, const sensorless_output *out) {
+    return all_finite(s->q_hat, N) && all_finite(s->v_hat, N) && all_finite(s->integral, N) && all_finite(s->r, N) &&
+           all_finite(s->xi, N) && all_finite(out->tau, N) && all_finite(out->s, N) && all_finite(out->s_d, N) &&
+           isfinite(out->f) && isfinite(out->f_d) && all_finite(out->estimate, ARM2R_IDENT_SIZE);
+}
+
+/* 1 while the rounding of t (its ulp, at most |t| eps) stays below Ts/4, so the +-50 % window of
+ * the time check is never hit by rounding alone; beyond, one sample cannot be resolved (double:
+ * |t| > 1e12 s at Ts = 1 ms; single precision: |t| > ~2000 s, so pass a time since start). */
+static int time_resolves(casadi_real t, casadi_real Ts) { return M_FABS(t) * REAL_EPSILON <= R(0.25) * Ts; }
+
 sensorless_status sensorless_step(sensorless_state *s, casadi_real t, const casadi_real *q, sensorless_output *out) {
     sensorless_state saved;
     sensorless_status st;
     if (!s || !q || !out) return SENSORLESS_ERR_NULL;
-    if (!isfinite(t) || !all_finite(q, N)) return SENSORLESS_ERR_INPUT;
+    if (!isfinite(t) || !plausible(q) || !time_resolves(t, s->p.Ts)) return SENSORLESS_ERR_INPUT;
     if (s->started && !(M_FABS(t - s->t_prev - s->p.Ts) <= R(0.5) * s->p.Ts)) return SENSORLESS_ERR_TIME;
     saved = *s;
     memset(out, 0, sizeof *out);
@@ -238,7 +266,7 @@ sensorless_status sensorless_step(sensorless_state *s, casadi_real t, const casa
     supervise(s, t);
     st = command(s, t, q, out);
     if (st == SENSORLESS_OK && s->mode != SENSORLESS_FREE && identify(s, q, out->estimate)) st = SENSORLESS_ERR_NUMERIC;
-    if (st == SENSORLESS_ERR_NUMERIC || !all_finite(out->tau, N) || !all_finite(s->v_hat, N)) {
+    if (st == SENSORLESS_ERR_NUMERIC || !finite_step(s, out)) {
         *s = saved;
         memset(out, 0, sizeof *out);
         return SENSORLESS_ERR_NUMERIC;
@@ -257,7 +285,7 @@ const char *sensorless_status_text(sensorless_status status) {
     case SENSORLESS_OK: return "ok";
     case SENSORLESS_ERR_NULL: return "a pointer argument is NULL";
     case SENSORLESS_ERR_PARAM: return "a parameter breaks its rule";
-    case SENSORLESS_ERR_INPUT: return "t or q_meas is NaN or infinite";
+    case SENSORLESS_ERR_INPUT: return "t or q_meas is NaN, infinite or out of range (|q| > 1e6 rad, t too large for Ts)";
     case SENSORLESS_ERR_TIME: return "t is not one sample time after the previous step";
     case SENSORLESS_ERR_NUMERIC: return "a law produced a non-finite value; state rolled back";
     case SENSORLESS_ERR_DEGENERATE: return "hybrid law with ||r|| ~ 0; holding position";

@@ -43,7 +43,8 @@ typedef enum {
     SENSORLESS_OK = 0,
     SENSORLESS_ERR_NULL = 1,           /* a pointer argument is NULL */
     SENSORLESS_ERR_PARAM = 2,          /* a parameter breaks its rule (see sensorless_check_params) */
-    SENSORLESS_ERR_INPUT = 3,          /* q_meas or t is NaN or infinite */
+    SENSORLESS_ERR_INPUT = 3,          /* q_meas or t is NaN or infinite, some |q_meas| > 1e6 rad, or
+                                          |t| * epsilon > Ts/4 (t too large to resolve one sample) */
     SENSORLESS_ERR_TIME = 4,           /* t is not one sample time (+-50 %) after the previous call */
     SENSORLESS_ERR_NUMERIC = 5,        /* a law produced a non-finite value; state rolled back */
     SENSORLESS_ERR_DEGENERATE = 6      /* hybrid law with ||r|| ~ 0: safe hold torque returned */
