@@ -176,10 +176,18 @@ fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t 
 
 /* ---- FMU state ------------------------------------------------------------------------- */
 
+/* A state allocated here is handed out only when it was filled: a failed call leaks nothing. */
 fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
+    PlantValues *state;
     REQUIRE_INSTANCE(c);
-    if (!*FMUstate && !(*FMUstate = plant_state_new(PLANT_OF(c)))) return fmi2Error;
-    return to_fmi2(plant_state_save(PLANT_OF(c), *FMUstate));
+    if (!FMUstate) return to_fmi2(plant_error(PLANT_OF(c), "fmi2GetFMUstate: FMUstate is NULL"));
+    if (!(state = *FMUstate ? *FMUstate : plant_state_new(PLANT_OF(c)))) return fmi2Error;
+    if (plant_state_save(PLANT_OF(c), state) != PLANT_OK) {
+        if (state != *FMUstate) plant_state_free(state);
+        return fmi2Error;
+    }
+    *FMUstate = state;
+    return fmi2OK;
 }
 
 fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate) {
@@ -190,6 +198,7 @@ fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate) {
 
 fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
     REQUIRE_INSTANCE(c);
+    if (!FMUstate) return to_fmi2(plant_error(PLANT_OF(c), "fmi2FreeFMUstate: FMUstate is NULL"));
     plant_state_free(*FMUstate);
     *FMUstate = NULL;
     return fmi2OK;
@@ -198,6 +207,7 @@ fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
 fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate FMUstate, size_t *size) {
     (void)FMUstate;
     REQUIRE_INSTANCE(c);
+    if (!size) return to_fmi2(plant_error(PLANT_OF(c), "fmi2SerializedFMUstateSize: size is NULL"));
     *size = plant_serialized_size();
     return fmi2OK;
 }
@@ -211,9 +221,11 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedSta
                                    fmi2FMUstate *FMUstate) {
     PlantValues *state;
     REQUIRE_INSTANCE(c);
-    if (!(state = plant_state_new(PLANT_OF(c)))) return fmi2Error;
+    if (!FMUstate) return to_fmi2(plant_error(PLANT_OF(c), "fmi2DeSerializeFMUstate: FMUstate is NULL"));
+    /* as fmi2GetFMUstate: a non-NULL *FMUstate is a previous state whose memory is reused */
+    if (!(state = *FMUstate ? *FMUstate : plant_state_new(PLANT_OF(c)))) return fmi2Error;
     if (plant_deserialize(PLANT_OF(c), (const unsigned char *)serializedState, size, state) != PLANT_OK) {
-        plant_state_free(state);
+        if (state != *FMUstate) plant_state_free(state);
         return fmi2Error;
     }
     *FMUstate = state;

@@ -238,10 +238,18 @@ fmi3Status fmi3GetVariableDependencies(fmi3Instance instance, fmi3ValueReference
 
 /* ---- FMU state ------------------------------------------------------------------------- */
 
+/* A state allocated here is handed out only when it was filled: a failed call leaks nothing. */
 fmi3Status fmi3GetFMUState(fmi3Instance instance, fmi3FMUState *FMUState) {
+    PlantValues *state;
     REQUIRE_INSTANCE(instance);
-    if (!*FMUState && !(*FMUState = plant_state_new(PLANT_OF(instance)))) return fmi3Error;
-    return to_fmi3(plant_state_save(PLANT_OF(instance), *FMUState));
+    if (!FMUState) return to_fmi3(plant_error(PLANT_OF(instance), "fmi3GetFMUState: FMUState is NULL"));
+    if (!(state = *FMUState ? *FMUState : plant_state_new(PLANT_OF(instance)))) return fmi3Error;
+    if (plant_state_save(PLANT_OF(instance), state) != PLANT_OK) {
+        if (state != *FMUState) plant_state_free(state);
+        return fmi3Error;
+    }
+    *FMUState = state;
+    return fmi3OK;
 }
 
 fmi3Status fmi3SetFMUState(fmi3Instance instance, fmi3FMUState FMUState) {
@@ -252,6 +260,7 @@ fmi3Status fmi3SetFMUState(fmi3Instance instance, fmi3FMUState FMUState) {
 
 fmi3Status fmi3FreeFMUState(fmi3Instance instance, fmi3FMUState *FMUState) {
     REQUIRE_INSTANCE(instance);
+    if (!FMUState) return to_fmi3(plant_error(PLANT_OF(instance), "fmi3FreeFMUState: FMUState is NULL"));
     plant_state_free(*FMUState);
     *FMUState = NULL;
     return fmi3OK;
@@ -260,6 +269,7 @@ fmi3Status fmi3FreeFMUState(fmi3Instance instance, fmi3FMUState *FMUState) {
 fmi3Status fmi3SerializedFMUStateSize(fmi3Instance instance, fmi3FMUState FMUState, size_t *size) {
     (void)FMUState;
     REQUIRE_INSTANCE(instance);
+    if (!size) return to_fmi3(plant_error(PLANT_OF(instance), "fmi3SerializedFMUStateSize: size is NULL"));
     *size = plant_serialized_size();
     return fmi3OK;
 }
@@ -274,9 +284,11 @@ fmi3Status fmi3DeserializeFMUState(fmi3Instance instance, const fmi3Byte seriali
                                    fmi3FMUState *FMUState) {
     PlantValues *state;
     REQUIRE_INSTANCE(instance);
-    if (!(state = plant_state_new(PLANT_OF(instance)))) return fmi3Error;
+    if (!FMUState) return to_fmi3(plant_error(PLANT_OF(instance), "fmi3DeserializeFMUState: FMUState is NULL"));
+    /* FMI 3: a non-NULL *FMUState is a previously returned state whose memory is reused. */
+    if (!(state = *FMUState ? *FMUState : plant_state_new(PLANT_OF(instance)))) return fmi3Error;
     if (plant_deserialize(PLANT_OF(instance), serializedState, size, state) != PLANT_OK) {
-        plant_state_free(state);
+        if (state != *FMUState) plant_state_free(state);
         return fmi3Error;
     }
     *FMUState = state;

@@ -19,6 +19,9 @@
 #define N ARM2R_N
 #define NX (2 * ARM2R_N) /* state x = [q, dq] */
 #define MODE(m) (1u << (m))
+/* At most this many RK4 substeps per doStep (~0.5 s of CPU): a huge step size, or a tiny
+ * integration_step, is refused instead of hanging the master. */
+#define MAX_SUBSTEPS 1e6
 
 /* The generated functions need no integer work and at most these real work arrays; +1 keeps
  * the arrays non-empty when CasADi needs none (zero-length arrays are not C99). */
@@ -116,7 +119,9 @@ static int finite_state(const double x[]) {
 
 /* Encoder: round to the nearest multiple of the resolution (0: ideal sensor). */
 static double quantise(double q, double resolution) {
-    return resolution > 0 ? round(q / resolution) * resolution : q;
+    double counts = resolution > 0 ? q / resolution : 0;
+    /* a resolution so fine that q / resolution overflows reads as an ideal sensor, not inf */
+    return resolution > 0 && isfinite(counts) ? round(counts) * resolution : q;
 }
 
 /* Outputs from the state: encoder readings, the contact with the largest force, the energy. */
@@ -225,6 +230,12 @@ PlantStatus plant_do_step(Plant *p, double t, double h) {
     size_t k, n;
     if (!allowed(p, MODE(PLANT_STEP), "doStep")) return PLANT_ERROR;
     if (!(h > 0) || !isfinite(h)) return plant_error(p, "doStep: the communication step size must be > 0, got %g s", h);
+    if (!isfinite(t)) return plant_error(p, "doStep: the communication point must be finite, got %g s", t);
+    if (!(dt > 0) || !isfinite(dt)) /* only a restored or deserialized state can bring this */
+        return plant_error(p, "doStep: Variable integration_step must be > 0, got %g", dt);
+    if (!(h / dt <= MAX_SUBSTEPS))
+        return plant_error(p, "doStep: the communication step size %g s needs more than %.0f substeps of "
+                           "integration_step %g s; take smaller steps", h, MAX_SUBSTEPS, dt);
     if (fabs(t - v->time) > 1e-9 * fmax(1.0, fabs(t)))
         return plant_error(p, "doStep: the communication point %.17g s is not the FMU time %.17g s", t, v->time);
     memcpy(x, v->q, sizeof v->q);
@@ -287,6 +298,10 @@ static PlantStatus unknown(Plant *p, uint32_t vr, const char *type) {
     return plant_error(p, "Value reference %u is not a %s variable", (unsigned)vr, type);
 }
 
+static PlantStatus null_arrays(Plant *p) {
+    return plant_error(p, "The value reference or value array is NULL with a nonzero count");
+}
+
 #define GET(vr_, name, member, causality, rule, start) \
     case vr_: values[i] = p->v.member; break;
 #define SET(vr_, name, member, causality, rule, start) \
@@ -297,6 +312,7 @@ static PlantStatus unknown(Plant *p, uint32_t vr, const char *type) {
 #define ACCESSORS(suffix, ctype, list, type_name)                                                \
     PlantStatus plant_get_##suffix(Plant *p, const uint32_t vr[], size_t n, ctype values[]) {    \
         size_t i;                                                                                \
+        if (n && (!vr || !values)) return null_arrays(p);                                        \
         if (!can_get(p)) return PLANT_ERROR;                                                     \
         for (i = 0; i < n; i++) {                                                                \
             switch (vr[i]) {                                                                     \
@@ -308,6 +324,7 @@ static PlantStatus unknown(Plant *p, uint32_t vr, const char *type) {
     }                                                                                            \
     PlantStatus plant_set_##suffix(Plant *p, const uint32_t vr[], size_t n, const ctype values[]) { \
         size_t i;                                                                                \
+        if (n && (!vr || !values)) return null_arrays(p);                                        \
         for (i = 0; i < n; i++) {                                                                \
             switch (vr[i]) {                                                                     \
             list(SET)                                                                            \
@@ -336,12 +353,14 @@ PlantValues *plant_state_new(Plant *p) {
 void plant_state_free(PlantValues *state) { free(state); }
 
 PlantStatus plant_state_save(Plant *p, PlantValues *state) {
+    if (!state) return plant_error(p, "Getting the FMU state: the state is NULL");
     if (!allowed(p, READABLE, "Getting the FMU state")) return PLANT_ERROR;
     *state = p->v;
     return PLANT_OK;
 }
 
 PlantStatus plant_state_restore(Plant *p, const PlantValues *state) {
+    if (!state) return plant_error(p, "Setting the FMU state: the state is NULL");
     if (!allowed(p, READABLE | MODE(PLANT_INSTANTIATED), "Setting the FMU state")) return PLANT_ERROR;
     p->v = *state;
     return PLANT_OK;
@@ -351,6 +370,7 @@ size_t plant_serialized_size(void) { return HEADER + sizeof(PlantValues); }
 
 PlantStatus plant_serialize(Plant *p, const PlantValues *state, unsigned char out[], size_t size) {
     uint32_t n = (uint32_t)sizeof *state;
+    if (!state || !out) return plant_error(p, "Serializing the FMU state: the state or the buffer is NULL");
     if (size < plant_serialized_size())
         return plant_error(p, "Serializing the FMU state needs %u bytes, got %u", (unsigned)plant_serialized_size(),
                            (unsigned)size);
@@ -362,9 +382,20 @@ PlantStatus plant_serialize(Plant *p, const PlantValues *state, unsigned char ou
 
 PlantStatus plant_deserialize(Plant *p, const unsigned char in[], size_t size, PlantValues *state) {
     uint32_t n = 0;
+    if (!in || !state) return plant_error(p, "Deserializing the FMU state: the buffer or the state is NULL");
     if (size >= HEADER) memcpy(&n, in + sizeof MAGIC, sizeof n);
     if (size != plant_serialized_size() || memcmp(in, MAGIC, sizeof MAGIC) != 0 || n != sizeof *state)
         return plant_error(p, "The serialized FMU state is not one of this FMU (%u bytes)", (unsigned)size);
     memcpy(state, in + HEADER, sizeof *state);
+    /* A corrupted blob may hold a byte other than 0 or 1 where a bool is: reading that is
+     * undefined behaviour, so every bool is rebuilt from its byte. */
+#define FIX_BOOL(vr, name, member, causality, rule, start)                      \
+    {                                                                           \
+        unsigned char byte;                                                     \
+        memcpy(&byte, &state->member, 1);                                       \
+        state->member = byte != 0;                                              \
+    }
+    PLANT_BOOLEAN(FIX_BOOL)
+#undef FIX_BOOL
     return PLANT_OK;
 }
