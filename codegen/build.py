@@ -3,7 +3,9 @@
 The compiler is called with an argument list (never a shell). Hand-written C is held to
 ``-Wall -Wextra -Wpedantic -Werror``; CasADi's generated files get the same flags except
 ``-Wno-unused-parameter`` (its API passes work arrays that small functions do not use).
-``--sanitize`` builds an ASan/UBSan variant into ``build/sanitize/lib``.
+``--sanitize`` builds an ASan/UBSan variant into ``build/sanitize/lib``. With the environment
+variable ``SENSORLESS_SANITIZE=1`` every default path (this library, the plant FMU) is the
+sanitized variant, so the same tests run against it (``make sanitize``).
 
 Usage: ``python -m codegen.build [--sanitize] [--cc CC]``.
 """
@@ -16,7 +18,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-__all__ = ["ROOT", "WARNINGS", "SANITIZE", "compile_shared", "build_controller", "library_path", "main"]
+__all__ = ["ROOT", "SANITIZE", "WARNINGS", "build_controller", "compile_shared", "library_path", "main", "sanitized"]
 
 ROOT = Path(__file__).resolve().parent.parent
 GENERATED = ROOT / "generated"
@@ -58,13 +60,22 @@ def compile_shared(sources: list[Path], output: Path, includes: list[Path], flag
     return output
 
 
-def library_path(sanitize: bool = False) -> Path:
-    """Where the controller library is built."""
+def sanitized(sanitize: bool | None = None) -> bool:
+    """``sanitize`` if given, else whether ``SENSORLESS_SANITIZE`` asks for the sanitized builds."""
+    if sanitize is not None:
+        return sanitize
+    return os.environ.get("SENSORLESS_SANITIZE", "") not in ("", "0")
+
+
+def library_path(sanitize: bool | None = None) -> Path:
+    """Where the controller library is built (default: see :func:`sanitized`)."""
+    sanitize = sanitized(sanitize)
     return ROOT / "build" / ("sanitize/lib" if sanitize else "lib") / "libarm2r_controller.so"
 
 
-def build_controller(sanitize: bool = False, cc: str | None = None) -> Path:
+def build_controller(sanitize: bool | None = None, cc: str | None = None) -> Path:
     """Build the controller library; return its path."""
+    sanitize = sanitized(sanitize)
     flags = ["-DCASADI_SYMBOL_EXPORT=__attribute__((visibility(\"default\")))", "-DSENSORLESS_EXPORT"]
     if sanitize:
         flags += SANITIZE + ["-g"]

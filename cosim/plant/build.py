@@ -24,7 +24,7 @@ from pathlib import Path
 
 import fmpy
 
-from codegen.build import GENERATED, ROOT, SANITIZE, BuildError, compile_shared
+from codegen.build import GENERATED, ROOT, SANITIZE, BuildError, compile_shared, sanitized
 
 from .generate import MODEL_IDENTIFIER, c_header, model_description
 
@@ -39,9 +39,9 @@ _PLATFORMS = {  # (FMI 3 platform tuple, FMI 2 platform folder) by machine
 }
 
 
-def fmu_path(fmi_version: str = "3.0", sanitize: bool = False) -> Path:
-    """Where the FMU of ``fmi_version`` (``"3.0"`` or ``"2.0"``) is built."""
-    base = ROOT / "build" / ("sanitize/fmus" if sanitize else "fmus")
+def fmu_path(fmi_version: str = "3.0", sanitize: bool | None = None) -> Path:
+    """Where the FMU of ``fmi_version`` (``"3.0"`` or ``"2.0"``) is built (``SENSORLESS_SANITIZE``: sanitized)."""
+    base = ROOT / "build" / ("sanitize/fmus" if sanitized(sanitize) else "fmus")
     return base / f"{MODEL_IDENTIFIER}.fmu" if fmi_version == "3.0" else base / "fmi2" / f"{MODEL_IDENTIFIER}.fmu"
 
 
@@ -71,7 +71,8 @@ def _zip(output: Path, members: dict[str, bytes]) -> None:
     tmp.replace(output)
 
 
-def build_fmu(fmi_version: str = "3.0", sanitize: bool = False, cc: str | None = None, force: bool = False) -> Path:
+def build_fmu(fmi_version: str = "3.0", sanitize: bool | None = None, cc: str | None = None,
+              force: bool = False) -> Path:
     """Build one FMU; return its path.
 
     Raises
@@ -81,6 +82,7 @@ def build_fmu(fmi_version: str = "3.0", sanitize: bool = False, cc: str | None =
     """
     if fmi_version not in _GLUE:
         raise ValueError(f"fmi_version must be one of {sorted(_GLUE)}, got {fmi_version!r}")
+    sanitize = sanitized(sanitize)
     model_c = GENERATED / "arm2r_model.c"
     if not model_c.exists():
         raise BuildError(f"{model_c} is missing: run `python -m codegen.generate` (make generate) first")
@@ -109,7 +111,7 @@ def build_fmu(fmi_version: str = "3.0", sanitize: bool = False, cc: str | None =
     return output
 
 
-def build_all(sanitize: bool = False, cc: str | None = None, force: bool = False) -> list[Path]:
+def build_all(sanitize: bool | None = None, cc: str | None = None, force: bool = False) -> list[Path]:
     """Build the FMI 3.0 and FMI 2.0 FMUs."""
     return [build_fmu(version, sanitize, cc, force) for version in ("3.0", "2.0")]
 
