@@ -17,7 +17,7 @@ import json
 
 import numpy as np
 
-__all__ = ["LINKS", "TABLE_FACTORS", "analyze", "breakdown", "confusion", "cross_table", "delays",
+__all__ = ["LINKS", "TABLE_FACTORS", "analyze", "breakdown", "confusion", "cross_table", "delays", "label",
            "operating_point", "roc", "thresholds"]
 
 #: Thresholds of the report's ROC table, as multiples of the operating threshold.
@@ -123,6 +123,17 @@ def _level(value) -> str:
     return json.dumps(value) if isinstance(value, list | dict) else str(value)
 
 
+def label(level: str) -> str:
+    """A level for display: numbers to 4 significant digits (``[0.0003835, 0.000767]``)."""
+    try:
+        value = json.loads(level)
+    except ValueError:
+        return level
+    if isinstance(value, list) and all(isinstance(v, int | float) for v in value):
+        return "[" + ", ".join(f"{v:.4g}" for v in value) + "]"
+    return f"{value:.4g}" if isinstance(value, float) else level
+
+
 def breakdown(rows, key: str, theta: float) -> list[dict]:
     """Per level of parameter ``key``: runs, operating point, noise floor, offline rates at ``theta``.
 
@@ -133,7 +144,7 @@ def breakdown(rows, key: str, theta: float) -> list[dict]:
     for level in levels:
         sub = [r for r in rows if _level(r[key]) == level]
         sweep = roc(sub, np.array([theta]))
-        out.append({"level": level, "runs": len(_ok(sub)), **operating_point(sub),
+        out.append({"level": level, "label": label(level), "runs": len(_ok(sub)), **operating_point(sub),
                     "noise_floor": _stats([r["r_peak_free"] for r in _free(sub)]),
                     "delay": _stats([d for ds in delays(sub).values() for d in ds]),
                     "offline_detection_rate": sweep["detection_rate"][0],
@@ -171,15 +182,21 @@ def cross_table(rows, key_a: str, key_b: str) -> dict:
     def each(f):
         return [[f(c) for c in line] for line in cells]
 
-    return {"keys": [key_a, key_b], "rows": la, "cols": lb,
+    return {"keys": [key_a, key_b], "rows": [label(a) for a in la], "cols": [label(b) for b in lb],
             "false_alarm_rate": each(lambda c: operating_point(c)["false_alarm_rate"]),
             "detection_rate": each(lambda c: operating_point(c)["detection_rate"]),
             "free_runs": each(lambda c: len(_free(c))),
             "noise_floor": each(lambda c: _stats([r["r_peak_free"] for r in _free(c)])["median"])}
 
 
+def _at_reference(rows, reference: dict, free_key: str):
+    """The rows whose reference parameters other than ``free_key`` have their reference values."""
+    fixed = {k: _level(v) for k, v in reference.items() if k != free_key}
+    return [r for r in rows if all(_level(r[k]) == v for k, v in fixed.items())]
+
+
 def analyze(rows, theta: np.ndarray, operating_threshold: float, group: str | None, params: list[str],
-            window: float) -> dict:
+            window: float, reference: dict | None = None) -> dict:
     """Every statistic of a campaign, JSON-ready.
 
     Parameters
@@ -198,12 +215,17 @@ def analyze(rows, theta: np.ndarray, operating_threshold: float, group: str | No
         are); the first two also get a :func:`cross_table`.
     window : float
         The contact window of ``r_peak_contact``, s (recorded with the statistics).
+    reference : dict, optional
+        Parameter -> reference value (the base scenario's, e.g. mismatch 0 and K 50): each
+        breakdown holds the other reference parameters there, one at a time around the base.
     """
+    reference = {k: v for k, v in (reference or {}).items() if any(_level(r[k]) == _level(v) for r in _ok(rows))}
     ok = _ok(rows)
     theta = np.union1d(theta, [operating_threshold])
     cases = sorted({r["case"] for r in rows})
     placement = {c: {str(k): sum(r["case"] == c and r["true_link"] == k for r in ok) for k in LINKS} for c in cases}
-    by = {k: breakdown(rows, k, operating_threshold) for k in params if len({_level(r[k]) for r in ok}) > 1}
+    by = {k: breakdown(_at_reference(rows, reference, k), k, operating_threshold) for k in params
+          if len({_level(r[k]) for r in ok}) > 1}
     roc_groups = {}
     if group is not None:
         for level in (b["level"] for b in by.get(group, [])):
@@ -218,5 +240,6 @@ def analyze(rows, theta: np.ndarray, operating_threshold: float, group: str | No
         "roc_by_group": roc_groups, "delays": d,
         "delay_stats": {link: _stats(v) for link, v in d.items()} | {"all": _stats([x for v in d.values() for x in v])},
         "confusion": confusion(rows), "isolation_accuracy": _isolation_accuracy(rows), "breakdown": by,
+        "reference": {k: label(_level(v)) for k, v in reference.items()},
         "cross": cross_table(rows, *list(by)[:2]) if len(by) >= 2 else None,
     }

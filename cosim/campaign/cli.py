@@ -16,21 +16,32 @@ from codegen.binding import load_library
 from ..master import default_plant
 from ..run import write_atomic
 from .analysis import analyze, thresholds
-from .campaign_file import Campaign, load_campaign
+from .campaign_file import MISMATCH, Campaign, load_campaign
 from .driver import CampaignRun, dask_client, run_campaign
 from .plots import write_plots
 from .report import campaign_markdown
 from .sampling import expand
 from .worker import CONTACT_WINDOW
 
-__all__ = ["run_campaign_command", "write_report"]
+__all__ = ["reference_values", "run_campaign_command", "write_report"]
+
+
+def reference_values(campaign: Campaign) -> dict:
+    """The base scenario's value of each grid parameter (``mismatch``: 0 %)."""
+    out = {}
+    for key in campaign.grid:
+        node = campaign.base
+        for part in key.split(".") if key != MISMATCH else ():
+            node = node.get(part, {}) if isinstance(node, dict) else {}
+        out[key] = 0 if key == MISMATCH else node
+    return {k: v for k, v in out.items() if v != {}}
 
 
 def write_report(campaign: Campaign, run: CampaignRun, out: Path) -> dict:
     """Statistics, figures and ``campaign.md`` of a finished campaign into ``out``; returns the statistics."""
     params = [*campaign.grid, *(k for k, d in campaign.random.items() if "choice" in d)]
     stats = analyze(run.rows, thresholds(campaign.thresholds), float(campaign.base["controller"]["threshold"]),
-                    campaign.group, params, CONTACT_WINDOW)
+                    campaign.group, params, CONTACT_WINDOW, reference_values(campaign))
     speed = {"new": run.new, "wall_time_s": run.wall_time_s, "workers": run.workers, "throughput": run.throughput,
              "stop_time": float(campaign.base["stop_time"])}
     write_atomic(out / "campaign.json", json.dumps({"campaign": campaign.name, "speed": speed, **stats}, indent=1))

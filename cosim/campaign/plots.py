@@ -18,7 +18,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
-from .analysis import LINKS
+from .analysis import LINKS, label
 
 __all__ = ["plot_breakdown", "plot_confusion", "plot_cross", "plot_delays", "plot_roc", "write_plots"]
 
@@ -38,10 +38,10 @@ def plot_roc(stats: dict, path: Path) -> Path:
     fig, (ax, bx) = plt.subplots(1, 2, figsize=(10.5, 4.2), layout="constrained")
     th = np.asarray(stats["roc"]["threshold"])
     k = int(np.flatnonzero(th == stats["operating_threshold"])[0])
-    curves = [(f"{stats['roc_group']} {lvl}", c) for lvl, c in stats["roc_by_group"].items()]
+    curves = [(f"{stats['roc_group']} {label(lvl)}", c) for lvl, c in stats["roc_by_group"].items()]
     colors = plt.cm.viridis(np.linspace(0, 0.9, max(len(curves), 1)))
-    for (label, c), color in zip(curves, colors, strict=False):
-        ax.plot(c["false_alarm_rate"], c["detection_rate"], "-", color=color, lw=1.2, label=label)
+    for (name, c), color in zip(curves, colors, strict=False):
+        ax.plot(c["false_alarm_rate"], c["detection_rate"], "-", color=color, lw=1.2, label=name)
         ax.plot(c["false_alarm_rate"][k], c["detection_rate"][k], "o", color=color, ms=5)
     r = stats["roc"]
     ax.plot(r["false_alarm_rate"], r["detection_rate"], "k-", lw=2.2, label="all runs")
@@ -106,7 +106,7 @@ def plot_breakdown(stats: dict, key: str, path: Path) -> Path:
     """Noise floor (free runs' max|r|) and the rates at the operating threshold per level of ``key``."""
     rows = stats["breakdown"][key]
     x = np.arange(len(rows))
-    labels = [r["level"] for r in rows]
+    labels = [r["label"] for r in rows]
     theta = stats["operating_threshold"]
     fig, (ax, bx) = plt.subplots(1, 2, figsize=(10.5, 3.8), layout="constrained")
 
@@ -119,7 +119,7 @@ def plot_breakdown(stats: dict, key: str, path: Path) -> Path:
     ax.semilogy(x, top, "^:", color="tab:blue", alpha=0.7, label="max")
     ax.axhline(theta, color="k", ls="-.", lw=0.9, label=f"threshold {theta:g} N·m")
     ax.set_ylabel("free-motion max|r| [N·m]")
-    ax.set_title(f"Noise floor of the residual in runs without contact, by {key}", fontsize=10)
+    ax.set_title(f"Noise floor (free-run max|r|) by {key}", fontsize=10)
 
     def rate(name):
         return np.array([np.nan if r[name] is None else r[name] for r in rows], float)
@@ -129,7 +129,8 @@ def plot_breakdown(stats: dict, key: str, path: Path) -> Path:
     bx.plot(x, rate("early_alarm_rate"), "d--", color="tab:orange", label="alarm before contact")
     bx.set_ylim(-0.03, 1.03)
     bx.set_ylabel("share of runs")
-    bx.set_title(f"Outcomes at θ = {theta:g} N·m, by {key}", fontsize=10)
+    fixed = ", ".join(f"{k} {v}" for k, v in stats["reference"].items() if k != key)
+    bx.set_title(f"Outcomes at θ = {theta:g} N·m" + (f" ({fixed})" if fixed else ""), fontsize=9)
     for a in (ax, bx):
         a.set_xticks(x, labels, fontsize=8)
         a.set_xlabel(key + (" [%]" if key == "mismatch" else ""))

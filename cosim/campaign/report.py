@@ -92,9 +92,11 @@ def _cross(s: dict, figures: dict) -> list[str]:
 def _breakdowns(s: dict, figures: dict) -> list[str]:
     out = ["## Effect of the parameters", "",
            "Noise floor: the largest max|r| [N·m] of each run without contact (its whole free motion). Rates at the "
-           "runs' threshold. `mismatch` is the controller's masses and inertias off from the plant's, in %.", ""]
+           "runs' threshold. `mismatch` is the controller's masses and inertias off from the plant's, in %."
+           + (" One parameter at a time: each table holds the other grid parameters at the base scenario's values ("
+              + ", ".join(f"{k} {v}" for k, v in s["reference"].items()) + ")." if s["reference"] else ""), ""]
     for key, rows in s["breakdown"].items():
-        body = [[f"`{r['level']}`", r["runs"], r["free_runs"], _floor(r["noise_floor"]["median"]),
+        body = [[f"`{r['label']}`", r["runs"], r["free_runs"], _floor(r["noise_floor"]["median"]),
                  _floor(r["noise_floor"]["p90"]), _floor(r["noise_floor"]["max"]), _pct(r["false_alarm_rate"]),
                  _pct(r["detection_rate"]), _pct(r["early_alarm_rate"]), _ms(r["delay"]["median"])] for r in rows]
         out += [f"### {key}", "", *_table([key, "runs", "free runs", "floor median", "floor p90", "floor max",
