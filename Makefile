@@ -8,7 +8,7 @@ TARGET  ?= host
 PRECISION ?= double
 SCENARIO ?= paper
 
-.PHONY: all run test codegen generate controller fmu bench sanitize test-embedded lint clean check-generated gallery
+.PHONY: all run test codegen generate controller fmu bench sanitize valgrind test-embedded lint clean check-generated gallery
 
 all: codegen fmu
 
@@ -47,9 +47,27 @@ test: codegen fmu
 bench: codegen fmu
 	$(VENV)/bin/cosim bench
 
+# ASan/UBSan builds of the controller library and the plant FMU, then the C-facing tests
+# against them (SENSORLESS_SANITIZE=1 makes them the default paths): the library and FMU
+# tests, the fuzzers, the C closed loop with LeakSanitizer, and the paper run through the
+# Python master. Python gets the ASan runtime preloaded (libstdc++ too, for C++ exceptions
+# of casadi) and PYTHONMALLOC=malloc so ctypes buffers are checked too; leaks are checked
+# in the C closed loop, not in the interpreter (whose own would drown them).
+SANITIZE_TESTS := tests/test_controller_library.py tests/test_plant_fmu.py tests/test_fuzz_controller.py \
+                  tests/test_fuzz_fmu.py tests/test_memcheck.py
+SANITIZE_ENV = SENSORLESS_SANITIZE=1 PYTHONMALLOC=malloc ASAN_OPTIONS=detect_leaks=0 \
+               UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1 \
+               LD_PRELOAD="$$($(CC) -print-file-name=libasan.so) $$($(CC) -print-file-name=libstdc++.so)"
 sanitize: generate
 	$(VPY) -m codegen.build --sanitize
 	$(VPY) -m cosim.plant.build --sanitize
+	$(SANITIZE_ENV) $(VPY) -m pytest -p no:cacheprovider $(SANITIZE_TESTS)
+	rm -rf build/sanitize/paper-run
+	$(SANITIZE_ENV) $(VENV)/bin/cosim run paper --plant build/sanitize/fmus/Arm2RPlant.fmu --out build/sanitize/paper-run
+
+# valgrind memcheck on the paper's 40 s closed loop in C (tests/c/closed_loop.c): zero errors, zero leaks.
+valgrind: codegen fmu
+	SENSORLESS_VALGRIND=1 $(VPY) -m pytest -p no:cacheprovider tests/test_memcheck.py
 
 test-embedded: controller fmu
 	$(VPY) -m pytest -m embedded
@@ -67,6 +85,9 @@ gallery: codegen fmu
 	   runs/gallery/figures/fig8_contact_angle.png cosim/gallery/
 	$(VENV)/bin/cosim analyze paper --out runs/gallery-analysis
 	cp runs/gallery-analysis/residual_bode.png runs/gallery-analysis/sweep_K.png cosim/gallery/
+	rm -rf runs/gallery-campaign
+	$(VENV)/bin/cosim campaign cosim/campaigns/example.toml --workers 2 --out runs/gallery-campaign
+	cp runs/gallery-campaign/roc.png runs/gallery-campaign/cross.png cosim/gallery/
 
 clean:
 	rm -rf build
