@@ -44,7 +44,7 @@ from mcap.writer import MCAP0_MAGIC
 
 from .run_data import TOPICS, RunData, json_schema
 
-__all__ = ["CHUNK_SIZE", "ChunkedWriter", "RunLogWriter", "read_run"]
+__all__ = ["CHUNK_SIZE", "ChunkedWriter", "RunLogWriter", "read_run", "register_topics"]
 
 #: Bytes per chunk: small enough that a killed run loses little, large enough to compress.
 CHUNK_SIZE = 256 * 1024
@@ -196,6 +196,19 @@ class ChunkedWriter:
         self._out.write(MCAP0_MAGIC)
 
 
+def register_topics(writer) -> list[int]:
+    """Register every topic of :data:`TOPICS` (jsonschema schema, JSON channel); channel ids in order.
+
+    ``writer`` is a :class:`ChunkedWriter` or an ``mcap.writer.Writer``.
+    """
+    channels = []
+    for topic in TOPICS:
+        sid = writer.register_schema(topic.name.strip("/").replace("/", "."), "jsonschema",
+                                     json.dumps(json_schema(topic)).encode())
+        channels.append(writer.register_channel(topic.name, "json", sid))
+    return channels
+
+
 class RunLogWriter:
     """Incremental MCAP writer of a run.
 
@@ -212,11 +225,7 @@ class RunLogWriter:
         self._fh = self.path.open("wb")
         self._w = ChunkedWriter(self._fh, chunk_size=CHUNK_SIZE)
         self._w.start(profile="", library="sensorless")
-        self._channels = []
-        for topic in TOPICS:
-            sid = self._w.register_schema(topic.name.strip("/").replace("/", "."), "jsonschema",
-                                          json.dumps(json_schema(topic)).encode())
-            self._channels.append(self._w.register_channel(topic.name, "json", sid))
+        self._channels = register_topics(self._w)
         for name, record in metadata.items():
             self._w.add_metadata(name, {k: str(v) for k, v in record.items()})
         self.rows_written = 0

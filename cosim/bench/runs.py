@@ -7,7 +7,6 @@ message) so that every speed-up is a ratio measured side by side.
 
 from __future__ import annotations
 
-import json
 import tempfile
 import time
 from pathlib import Path
@@ -15,8 +14,8 @@ from pathlib import Path
 from mcap.writer import CompressionType, Writer
 
 from ..master import simulate
-from ..mcap_log import CHUNK_SIZE, RunLogWriter
-from ..run_data import TOPICS, json_schema
+from ..mcap_log import CHUNK_SIZE, RunLogWriter, register_topics
+from ..run_data import TOPICS
 from .timing import median
 
 __all__ = ["MessageWriter", "bench_runs"]
@@ -29,11 +28,7 @@ class MessageWriter:
         self._fh = Path(path).open("wb")
         self._w = Writer(self._fh, chunk_size=CHUNK_SIZE, compression=CompressionType.ZSTD)
         self._w.start(profile="", library="sensorless")
-        self._channels = []
-        for topic in TOPICS:
-            sid = self._w.register_schema(topic.name.strip("/").replace("/", "."), "jsonschema",
-                                          json.dumps(json_schema(topic)).encode())
-            self._channels.append(self._w.register_channel(topic.name, "json", sid))
+        self._channels = register_topics(self._w)
         self.rows_written = 0
 
     def write(self, data, stop: int) -> None:
