@@ -12,13 +12,25 @@ import ctypes as C
 import re
 from dataclasses import dataclass
 from pathlib import Path
+from typing import ClassVar
 
 import numpy as np
 
 from .build import ROOT, library_path
 
-__all__ = ["GeneratedFunction", "N", "THETA_SIZE", "IDENT_SIZE", "Mode", "Estimator", "ControllerConfig", "ControllerError",
-           "Controller", "load_library", "STATUS"]
+__all__ = [
+    "IDENT_SIZE",
+    "STATUS",
+    "THETA_SIZE",
+    "Controller",
+    "ControllerConfig",
+    "ControllerError",
+    "Estimator",
+    "GeneratedFunction",
+    "Mode",
+    "N",
+    "load_library",
+]
 
 
 
@@ -44,7 +56,7 @@ class Mode:
 class Estimator:
     """Velocity estimators (sensorless_velocity), by name as scenarios spell them."""
 
-    BY_NAME = {"observer": 0, "difference": 1, "filtered": 2}
+    BY_NAME: ClassVar[dict[str, int]] = {"observer": 0, "difference": 1, "filtered": 2}
 
 
 class _Params(C.Structure):
@@ -231,7 +243,7 @@ class GeneratedFunction:
         if len(args) != self.n_in:
             raise TypeError(f"{self.name} takes {self.n_in} inputs, got {len(args)}")
         ins = []
-        for i, (a, n) in enumerate(zip(args, self.nnz_in)):
+        for i, (a, n) in enumerate(zip(args, self.nnz_in, strict=True)):
             v = np.ascontiguousarray(np.asarray(a, dtype=float).ravel(order="F"))
             if v.size != n:
                 raise ValueError(f"{self.name} input {i} needs {n} values, got {v.size}")

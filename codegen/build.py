@@ -52,7 +52,8 @@ def compile_shared(sources: list[Path], output: Path, includes: list[Path], flag
     for src in sources:
         obj = output.parent / f"{output.stem}.{Path(src).stem}.o"
         relax = GENERATED_RELAX if Path(src).resolve().parent == GENERATED else []
-        _run([cc, *WARNINGS, *relax, "-O2", "-fPIC", "-fvisibility=hidden", *flags, *inc, "-c", str(src), "-o", str(obj)])
+        _run([cc, *WARNINGS, *relax, "-O2", "-fPIC", "-fvisibility=hidden", *flags, *inc,
+              "-c", str(src), "-o", str(obj)])
         objects.append(str(obj))
     tmp = output.with_suffix(".so.tmp")
     _run([cc, "-shared", *flags, *objects, "-o", str(tmp), "-lm"])
@@ -78,7 +79,7 @@ def build_controller(sanitize: bool | None = None, cc: str | None = None) -> Pat
     sanitize = sanitized(sanitize)
     flags = ["-DCASADI_SYMBOL_EXPORT=__attribute__((visibility(\"default\")))", "-DSENSORLESS_EXPORT"]
     if sanitize:
-        flags += SANITIZE + ["-g"]
+        flags += [*SANITIZE, "-g"]
     sources = [CSRC / "sensorless_controller.c", GENERATED / "arm2r_laws.c"]
     return compile_shared(sources, library_path(sanitize), [GENERATED, CSRC], flags, cc)
 

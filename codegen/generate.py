@@ -26,7 +26,7 @@ from symbolic.parameters import ArmParameters, ParameterError
 
 from .robot_file import load_robot
 
-__all__ = ["generate", "CODEGEN_OPTIONS", "main"]
+__all__ = ["CODEGEN_OPTIONS", "generate", "main"]
 
 ROOT = Path(__file__).resolve().parent.parent
 #: ``casadi_int = int`` keeps index arithmetic native on 32-bit microcontrollers.

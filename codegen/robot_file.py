@@ -11,7 +11,7 @@ from pathlib import Path
 
 from symbolic.parameters import ArmParameters, ParameterError
 
-__all__ = ["ROBOTS_DIR", "robot_path", "load_robot", "read_toml"]
+__all__ = ["ROBOTS_DIR", "load_robot", "read_toml", "robot_path"]
 
 ROBOTS_DIR = Path(__file__).resolve().parent / "robots"
 

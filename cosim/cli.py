@@ -14,7 +14,7 @@ import time
 import traceback
 from pathlib import Path
 
-__all__ = ["main", "build_parser"]
+__all__ = ["build_parser", "main"]
 
 EPILOG = """examples:
   cosim run paper                         the paper's Sect. V experiment into runs/paper-<time>/
@@ -166,7 +166,7 @@ def main(argv: list[str] | None = None) -> int:
         code, msg = 2, str(exc)
     except SimulationError as exc:
         code, msg = 1, f"simulation failed at {exc}"
-    except Exception as exc:  # noqa: BLE001 - one clear line unless --debug
+    except Exception as exc:
         code, msg = 1, f"{type(exc).__name__}: {exc}"
     if args.debug:
         traceback.print_exc()

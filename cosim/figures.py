@@ -13,10 +13,10 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
 
-from .summary import joint_positions  # noqa: E402
+from .summary import joint_positions
 
 __all__ = ["FIGURES", "write_figures"]
 

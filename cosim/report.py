@@ -7,7 +7,7 @@ the Markdown. Pure text building, no file I/O.
 
 from __future__ import annotations
 
-__all__ = ["PAPER", "rows", "render"]
+__all__ = ["PAPER", "render", "rows"]
 
 #: Sect. V's numbers: (key, statement, paper value, where in the paper).
 PAPER = (

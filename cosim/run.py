@@ -27,7 +27,7 @@ from .report import render
 from .scenario import Scenario, from_mapping
 from .summary import summarize
 
-__all__ = ["run_scenario", "report_from_log", "write_atomic", "versions", "OutputDirError"]
+__all__ = ["OutputDirError", "report_from_log", "run_scenario", "versions", "write_atomic"]
 
 ROOT = Path(__file__).resolve().parent.parent
 

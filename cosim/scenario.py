@@ -22,8 +22,16 @@ from codegen.binding import ControllerConfig
 from codegen.robot_file import load_robot, read_toml
 from symbolic.parameters import ArmParameters, ParameterError
 
-__all__ = ["SCHEMA", "SCENARIOS_DIR", "Scenario", "ScenarioError", "load_scenario", "from_mapping",
-           "scenario_path", "MAX_OBSTACLES"]
+__all__ = [
+    "MAX_OBSTACLES",
+    "SCENARIOS_DIR",
+    "SCHEMA",
+    "Scenario",
+    "ScenarioError",
+    "from_mapping",
+    "load_scenario",
+    "scenario_path",
+]
 
 SCENARIOS_DIR = Path(__file__).resolve().parent / "scenarios"
 MAX_OBSTACLES = 4

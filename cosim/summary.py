@@ -13,7 +13,7 @@ import numpy as np
 
 from symbolic.parameters import ArmParameters
 
-__all__ = ["FALSE_ALARM_MEMORY", "HYBRID_SETTLE", "summarize", "joint_positions", "true_contact_distance"]
+__all__ = ["FALSE_ALARM_MEMORY", "HYBRID_SETTLE", "joint_positions", "summarize", "true_contact_distance"]
 
 #: Time after the switch before the hybrid phase is judged (s): the f integrator
 #: (K_If = 0.1) and the s loop need a few seconds to settle from the switch transient.

@@ -8,4 +8,4 @@ named CasADi functions that code generation and the tests use come from
 from .arm import PlanarArm
 from .parameters import ArmParameters, Link, ParameterError
 
-__all__ = ["PlanarArm", "ArmParameters", "Link", "ParameterError"]
+__all__ = ["ArmParameters", "Link", "ParameterError", "PlanarArm"]

@@ -54,7 +54,8 @@ def _model(arm: PlanarArm, prefix: str) -> list[ca.Function]:
         _fn(f"{prefix}_plant_ddq", {"q": q, "dq": dq, "tau": tau, "theta": th}, {"ddq": arm.forward_dynamics()}),
         _fn(f"{prefix}_contact", {"q": q, "dq": dq, "theta": th, "obstacle": obstacle}, contact),
         _fn(f"{prefix}_energy", {"q": q, "dq": dq, "theta": th}, {"E": arm.energy}),
-        _fn(f"{prefix}_point", {"q": q, "theta": th}, {"joints": ca.horzcat(*[arm.joint(k) for k in range(1, arm.n + 2)])}),
+        _fn(f"{prefix}_point", {"q": q, "theta": th},
+            {"joints": ca.horzcat(*[arm.joint(k) for k in range(1, arm.n + 2)])}),
     ]
 
 
@@ -69,7 +70,8 @@ def _laws(arm: PlanarArm, prefix: str) -> list[ca.Function]:
     res = laws.residual_step(arm, q, v, tau, r, integ, K, Ts)
     out = [
         _fn(f"{prefix}_velocity_observer",
-            {"q_meas": q_meas, "q_hat": q_hat, "v_hat": v_hat, "tau": tau, "r": r, "omega": omega, "Ts": Ts, "theta": th},
+            {"q_meas": q_meas, "q_hat": q_hat, "v_hat": v_hat, "tau": tau, "r": r, "omega": omega, "Ts": Ts,
+             "theta": th},
             {"q_hat_next": obs[0], "v_hat_next": obs[1]}),
         _fn(f"{prefix}_residual_step",
             {"q": q, "v": v, "tau_prev": tau, "r_prev": r, "integral": integ, "K": K, "Ts": Ts, "theta": th},
@@ -85,10 +87,11 @@ def _laws(arm: PlanarArm, prefix: str) -> list[ca.Function]:
         out.append(_fn(f"{prefix}_hybrid_torque",
                        {"q": q, "v": v, "r": r, "s_d": s_d, "ds_d": ds_d, "f_d": f_d, "xi": xi, "gains": gains,
                         "Ts": Ts, "theta": th},
-                       dict(zip(("tau", "s", "f", "xi_next"), hyb))))
+                       dict(zip(("tau", "s", "f", "xi_next"), hyb, strict=True))))
     for model in ("internal", "tip"):
         est = arm.bind(ca.vertcat(*identify_any(arm, r, thr, model)), q=q)
-        out.append(_fn(f"{prefix}_identify_{model}", {"q": q, "r": r, "threshold": thr, "theta": th}, {"estimate": est}))
+        out.append(_fn(f"{prefix}_identify_{model}", {"q": q, "r": r, "threshold": thr, "theta": th},
+                       {"estimate": est}))
     return out
 
 

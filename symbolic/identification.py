@@ -17,7 +17,7 @@ import casadi as ca
 
 from .arm import PlanarArm
 
-__all__ = ["isolated_link", "identify", "identify_any", "MODELS", "IDENT_OUTPUTS"]
+__all__ = ["IDENT_OUTPUTS", "MODELS", "identify", "identify_any", "isolated_link"]
 
 MODELS = ("internal", "tip")
 IDENT_OUTPUTS = ("link", "distance", "force_normal", "force_tangential", "moment", "identifiable")
@@ -91,5 +91,5 @@ def identify_any(arm: PlanarArm, r, threshold, model: str = "internal") -> list:
     out = [ca.SX(0)] * 5
     for k in range(1, arm.n + 1):
         est = identify(arm, r, k, model)
-        out = [ca.if_else(link == k, e, o) for e, o in zip(est, out)]
-    return [link] + out
+        out = [ca.if_else(link == k, e, o) for e, o in zip(est, out, strict=True)]
+    return [link, *out]

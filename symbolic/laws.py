@@ -21,12 +21,12 @@ import casadi as ca
 from .arm import PlanarArm
 
 __all__ = [
-    "observer_gains",
-    "velocity_observer",
-    "residual_step",
     "computed_torque",
-    "tangent_basis",
     "hybrid_torque",
+    "observer_gains",
+    "residual_step",
+    "tangent_basis",
+    "velocity_observer",
 ]
 
 

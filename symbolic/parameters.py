@@ -12,7 +12,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-__all__ = ["ParameterError", "Link", "ArmParameters", "theta_size"]
+__all__ = ["ArmParameters", "Link", "ParameterError", "theta_size"]
 
 FIELDS = ("m", "l", "I", "h")
 
@@ -63,7 +63,7 @@ class Link:
 
     m: float
     l: float
-    I: float  # noqa: E741 - the paper's symbol
+    I: float
     h: float
 
 
@@ -86,15 +86,15 @@ class ArmParameters:
     def vector(self) -> list[float]:
         """The flat parameter vector ``theta`` (length ``4 n + 1``)."""
         out = [float(getattr(link, f)) for f in FIELDS for link in self.links]
-        return out + [float(self.g0)]
+        return [*out, float(self.g0)]
 
-    def scaled(self, mass_factor: float = 1.0, inertia_factor: float = 1.0) -> "ArmParameters":
+    def scaled(self, mass_factor: float = 1.0, inertia_factor: float = 1.0) -> ArmParameters:
         """A copy with masses and inertias multiplied (model mismatch studies)."""
         links = tuple(Link(k.m * mass_factor, k.l, k.I * inertia_factor, k.h) for k in self.links)
         return ArmParameters(links, self.g0, self.name)
 
     @classmethod
-    def from_mapping(cls, data: dict, source: str | None = None, name: str = "arm") -> "ArmParameters":
+    def from_mapping(cls, data: dict, source: str | None = None, name: str = "arm") -> ArmParameters:
         """Validate a mapping ``{"g0": .., "links": [{"m":..,"l":..,"I":..,"h":..}, ...]}``.
 
         Raises

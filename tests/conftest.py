@@ -40,7 +40,7 @@ class RigidPlant:
 
     def step(self, tau, Ts):
         x, h = self.x, self.h
-        for _ in range(int(round(Ts / h))):
+        for _ in range(round(Ts / h)):
             k1 = self._f(x, tau)
             k2 = self._f(x + h / 2 * k1, tau)
             k3 = self._f(x + h / 2 * k2, tau)

@@ -41,7 +41,7 @@ def test_compiled_functions_equal_symbolic(functions, robot, name):
             elif symbolic.name_in(i) in ("omega", "K", "Kp", "Kd", "gains"):
                 args[i] = np.abs(args[i]) * 50 + 1
         expected = symbolic.call(args)
-        for a, b in zip(compiled(*args), expected):
+        for a, b in zip(compiled(*args), expected, strict=True):
             np.testing.assert_allclose(a, np.array(b).ravel(order="F"), rtol=1e-12, atol=1e-13)
 
 
@@ -128,7 +128,7 @@ def test_theta_with_negative_mass_rejected(paper):
 
 
 def test_wrong_array_size_names_field(paper):
-    with pytest.raises(ValueError, match="ControllerConfig.K must have 2 values, got 3"):
+    with pytest.raises(ValueError, match=r"ControllerConfig\.K must have 2 values, got 3"):
         Controller(_config(paper, K=[1.0, 2.0, 3.0]))
 
 

@@ -73,11 +73,11 @@ def test_contact_estimate_matches_plant(paper_run):
 
 
 def test_run_outputs_and_log_contract(paper_run):
-    out, s = paper_run
+    out, _s = paper_run
     assert sorted(p.name for p in (out / "figures").glob("*.png")) == sorted(
         f"fig{k}_{n}.png" for k, n in zip(range(2, 10), ["stroboscopic", "residuals", "joint_velocities",
                                                          "force_norm", "s", "normal_force", "contact_angle",
-                                                         "torques"]))
+                                                         "torques"], strict=True))
     assert "| collision detected" in (out / "report.md").read_text()
     with (out / "run.mcap").open("rb") as fh:
         reader = make_reader(fh)
@@ -114,7 +114,7 @@ def _assert_close(a, b, where):
             _assert_close(a[k], b[k], f"{where}.{k}")
     elif isinstance(b, list):
         assert len(a) == len(b), where
-        for i, (x, y) in enumerate(zip(a, b)):
+        for i, (x, y) in enumerate(zip(a, b, strict=True)):
             _assert_close(x, y, f"{where}[{i}]")
     elif isinstance(b, float):
         assert a == pytest.approx(b, rel=1e-8, abs=1e-12), where
@@ -147,7 +147,7 @@ def test_same_run_twice_gives_identical_payloads(tmp_path):
 
 
 def _start(out: Path) -> subprocess.Popen:
-    return subprocess.Popen(COSIM + ["run", "paper", "--out", str(out)], stdout=subprocess.DEVNULL,
+    return subprocess.Popen([*COSIM, "run", "paper", "--out", str(out)], stdout=subprocess.DEVNULL,
                             stderr=subprocess.PIPE)
 
 
@@ -203,7 +203,7 @@ def test_bad_scenario_names_key_and_file(tmp_path, edit, key):
         text = text.replace("[controller]\n", edit, 1)
     path = tmp_path / "bad.toml"
     path.write_text(text)
-    proc = subprocess.run(COSIM + ["run", str(path), "--out", str(tmp_path / "o")], capture_output=True, text=True)
+    proc = subprocess.run([*COSIM, "run", str(path), "--out", str(tmp_path / "o")], capture_output=True, text=True)
     assert proc.returncode == 2
     assert str(path) in proc.stderr and key in proc.stderr and "Traceback" not in proc.stderr
     assert len(proc.stderr.strip().splitlines()) == 1
@@ -221,7 +221,7 @@ def test_plant_lacking_an_input_is_named(tmp_path):
             if item.filename == "modelDescription.xml":
                 data = data.replace(b'name="tau[2]"', b'name="torque[2]"')
             zout.writestr(item, data)
-    proc = subprocess.run(COSIM + ["run", "paper", "--plant", str(broken), "--out", str(tmp_path / "o")],
+    proc = subprocess.run([*COSIM, "run", "paper", "--plant", str(broken), "--out", str(tmp_path / "o")],
                           capture_output=True, text=True)
     assert proc.returncode == 2 and "tau[2]" in proc.stderr and "Traceback" not in proc.stderr
 
@@ -237,5 +237,5 @@ def test_fmi2_plant_gives_the_same_run(tmp_path):
 
 
 def test_help_shows_examples():
-    proc = subprocess.run(COSIM + ["run", "--help"], capture_output=True, text=True)
+    proc = subprocess.run([*COSIM, "run", "--help"], capture_output=True, text=True)
     assert proc.returncode == 0 and "cosim run paper" in proc.stdout

@@ -18,7 +18,7 @@ RNG = np.random.default_rng(7)
 def numeric(arm: PlanarArm, expr, params: ArmParameters):
     """A numeric function (q, dq) -> expr with the parameters substituted."""
     f = ca.Function("f", [arm.q, arm.dq], [arm.bind(expr, theta=ca.DM(params.vector()))])
-    return lambda q, dq=np.zeros(arm.n): np.array(f(q, dq)).squeeze()
+    return lambda q, dq=None: np.array(f(q, np.zeros(arm.n) if dq is None else dq)).squeeze()
 
 
 def random_arm(n: int) -> ArmParameters:
@@ -35,9 +35,11 @@ def test_2r_terms_match_closed_form(robot):
     for _ in range(5):
         q, dq = RNG.uniform(-np.pi, np.pi, 2), RNG.uniform(-3, 3, 2)
         c2, s2 = np.cos(q[1]), np.sin(q[1])
-        M_ref = np.array([[I1 + m1 * h1**2 + I2 + m2 * (l1**2 + h2**2 + 2 * l1 * h2 * c2), I2 + m2 * (h2**2 + l1 * h2 * c2)],
-                          [I2 + m2 * (h2**2 + l1 * h2 * c2), I2 + m2 * h2**2]])
-        g_ref = g0 * np.array([(m1 * h1 + m2 * l1) * np.sin(q[0]) + m2 * h2 * np.sin(q.sum()), m2 * h2 * np.sin(q.sum())])
+        m12 = I2 + m2 * (h2**2 + l1 * h2 * c2)
+        M_ref = np.array([[I1 + m1 * h1**2 + I2 + m2 * (l1**2 + h2**2 + 2 * l1 * h2 * c2), m12],
+                          [m12, I2 + m2 * h2**2]])
+        s12 = np.sin(q.sum())
+        g_ref = g0 * np.array([(m1 * h1 + m2 * l1) * np.sin(q[0]) + m2 * h2 * s12, m2 * h2 * s12])
         k = m2 * l1 * h2 * s2
         c_ref = np.array([-k * (2 * dq[0] * dq[1] + dq[1] ** 2), k * dq[0] ** 2])
         alpha_ref = g_ref + np.array([0.0, k * (dq[0] ** 2 + dq[0] * dq[1])])  # eq. (4)
@@ -59,7 +61,8 @@ def test_inertia_spd_and_skew_symmetry(n):
             for k in range(n):
                 C[i, j] += 0.5 * (dM[j][i, k] + dM[k][i, j] - dM[j][k, i]) * arm.dq[k]
     Mdot = ca.jtimes(ca.vec(M), arm.q, arm.dq).reshape((n, n))
-    f = ca.Function("f", [arm.q, arm.dq], [arm.bind(e, theta=ca.DM(params.vector())) for e in (M, Mdot - 2 * C, C @ arm.dq - arm.c)])
+    exprs = (M, Mdot - 2 * C, C @ arm.dq - arm.c)
+    f = ca.Function("f", [arm.q, arm.dq], [arm.bind(e, theta=ca.DM(params.vector())) for e in exprs])
     for _ in range(5):
         Mv, S, dc = (np.array(x) for x in f(RNG.uniform(-3, 3, n), RNG.uniform(-2, 2, n)))
         assert np.allclose(Mv, Mv.T, atol=1e-14) and np.linalg.eigvalsh(Mv).min() > 0
@@ -205,11 +208,11 @@ def test_hybrid_law_decouples_eq_16(robot):
     np.testing.assert_allclose(xn, np.array(xv) + Ts * np.array([0.15 - sv[0], 0.1 - fv[0]]))
 
 
-@pytest.mark.parametrize("field,value,rule", [("m", -1.0, "> 0 and finite"), ("l", 0.0, "> 0 and finite"), ("I", float("nan"), "> 0 and finite")])
-def test_bad_link_parameters_name_the_field(field, value, rule):
+@pytest.mark.parametrize("field,value", [("m", -1.0), ("l", 0.0), ("I", float("nan"))])
+def test_bad_link_parameters_name_the_field(field, value):
     data = {"links": [{"m": 1.0, "l": 0.3, "I": 0.01, "h": 0.1}, {"m": 1.0, "l": 0.3, "I": 0.01, "h": 0.1}]}
     data["links"][1][field] = value
-    with pytest.raises(ParameterError, match=rf"robot.toml: links\[2\]\.{field} must be {rule}"):
+    with pytest.raises(ParameterError, match=rf"robot\.toml: links\[2\]\.{field} must be > 0 and finite"):
         ArmParameters.from_mapping(data, source="robot.toml")
 
 
@@ -218,5 +221,5 @@ def test_missing_link_parameter_and_file(tmp_path):
         ArmParameters.from_mapping({"links": [{"m": 1.0, "l": 0.3, "I": 0.01}]})
     from codegen.robot_file import load_robot
 
-    with pytest.raises(ParameterError, match="nope.toml: file does not exist"):
+    with pytest.raises(ParameterError, match=r"nope\.toml: file does not exist"):
         load_robot(tmp_path / "nope.toml")
