@@ -1,5 +1,8 @@
 """The master's inner loop in C (``cosim/c/cosim_kernel.c``), built on first use into ``build/kernel``.
 
+The same library carries the log's JSON encoder (``cosim/c/json_rows.c``, used by
+:meth:`cosim.run_data.RunData.encode`).
+
 The loop calls the plant FMU's own FMI functions (FMI 2.0 or 3.0, taken from the loaded
 FMU) and the controller library's ``sensorless_step``, so behaviour is that of the
 Python loop of :mod:`cosim.master` step for step, without its per-step Python overhead
@@ -20,9 +23,12 @@ import numpy as np
 
 from codegen.build import ROOT, SANITIZE, BuildError, compile_shared
 
-__all__ = ["CODES", "KERNEL_SOURCE", "Kernel", "Plan", "Report", "build_error", "kernel_path", "load_kernel"]
+__all__ = ["CODES", "JSON_SOURCE", "KERNEL_SOURCE", "Kernel", "Plan", "Report", "build_error", "kernel_path",
+           "load_kernel"]
 
 KERNEL_SOURCE = Path(__file__).resolve().parent / "c" / "cosim_kernel.c"
+JSON_SOURCE = Path(__file__).resolve().parent / "c" / "json_rows.c"
+_SOURCES = [KERNEL_SOURCE, JSON_SOURCE]
 _HEADERS = [ROOT / "codegen" / "c" / "sensorless_controller.h", ROOT / "generated" / "arm2r_sizes.h"]
 MAX_VARS = 64
 CODES = {0: "ok", 1: "nonfinite", 2: "controller", 3: "get", 4: "set", 5: "doStep", 6: "bad plan"}
@@ -50,7 +56,7 @@ def _sanitized() -> bool:
 def kernel_path() -> Path:
     """The built kernel library; its name carries the hash of its sources, so a change rebuilds it."""
     h = hashlib.sha256()
-    for p in [KERNEL_SOURCE, *_HEADERS]:
+    for p in [*_SOURCES, *_HEADERS]:
         h.update(p.read_bytes())
     folder = ROOT / "build" / ("sanitize/kernel" if _sanitized() else "kernel")
     return folder / f"libcosim_kernel-{h.hexdigest()[:12]}.so"
@@ -62,7 +68,7 @@ def _build(target: Path) -> None:
     tmp = Path(tempfile.mkdtemp(prefix=".build-", dir=target.parent))
     try:
         flags = [*SANITIZE, "-g"] if _sanitized() else []
-        built = compile_shared([KERNEL_SOURCE], tmp / target.name, [ROOT / "codegen" / "c", ROOT / "generated"], flags)
+        built = compile_shared(_SOURCES, tmp / target.name, [ROOT / "codegen" / "c", ROOT / "generated"], flags)
         os.replace(built, target)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
@@ -75,6 +81,11 @@ class Kernel:
         self.lib = C.CDLL(str(path))
         self.lib.cosim_run_block.argtypes = [C.POINTER(Plan), C.c_long, C.c_long, C.c_long, C.c_void_p, C.c_void_p,
                                              C.POINTER(Report)]
+        self.lib.json_rows.restype = C.c_long
+        self.lib.json_rows.argtypes = [C.c_void_p, C.c_long, C.c_int, C.c_void_p, C.c_void_p, C.c_void_p, C.c_int,
+                                       C.c_int, C.c_void_p, C.c_long, C.c_void_p]
+        self.lib.json_number.restype = C.c_int
+        self.lib.json_number.argtypes = [C.c_double, C.c_char_p]
         sizes = (C.c_int * 3)()
         self.lib.cosim_kernel_sizes(sizes)
         from codegen.binding import Output

@@ -10,6 +10,8 @@ log and the code cannot drift apart.
 
 from __future__ import annotations
 
+import ctypes
+
 import numpy as np
 
 __all__ = ["MODE_NAMES", "TOPICS", "RunData", "Topic", "json_schema"]
@@ -127,7 +129,29 @@ class RunData(dict):
         """JSON messages of ``topic`` for rows ``start:stop``, built in one pass per block.
 
         Non-finite numbers and the distance/forces of unidentifiable estimates become null.
+        The C encoder of the kernel library (``cosim/c/json_rows.c``) writes them; without a
+        kernel, :meth:`encode_reference` does, byte for byte the same.
         """
+        if stop <= start:
+            return []
+        encoded = _encode_c(self, topic, start, stop, sep=_SEP)
+        if encoded is None:
+            return self.encode_reference(topic, start, stop)
+        out, size, _ = encoded
+        return out[:size - 1].tobytes().split(_SEP_BYTE) if size else []  # no separator after the last row
+
+    def encode_buffer(self, topic: Topic, start: int, stop: int) -> tuple[bytes, np.ndarray]:
+        """The messages of :meth:`encode` back to back in one buffer, and the end offset of each."""
+        if stop > start:
+            encoded = _encode_c(self, topic, start, stop, sep=-1)
+            if encoded is not None:
+                out, size, ends = encoded
+                return out[:size].tobytes(), ends
+        msgs = self.encode_reference(topic, start, stop)
+        return b"".join(msgs), np.cumsum([len(m) for m in msgs], dtype=np.int64)
+
+    def encode_reference(self, topic: Topic, start: int, stop: int) -> list[bytes]:
+        """:meth:`encode` in pure Python: the reference of the C encoder, used when there is no kernel."""
         parts, cols = [], []
         unknown = ~self["estimate.identifiable"][start:stop] if topic.short == "estimate" else None
         for name, jtype, width, _, _ in topic.fields:
@@ -172,3 +196,96 @@ class RunData(dict):
                 col = [m[name] if m[name] is not None else np.nan for m in msgs]
                 data[f"{topic.short}.{name}"] = np.asarray(col, dtype=_DTYPE[jtype])
         return data
+
+
+# --- C encoder ------------------------------------------------------------------------------------
+
+_SEP = 0x0A  # rows are written newline-separated and split in one call; JSON here never holds a newline
+_SEP_BYTE = b"\n"
+_KINDS = {"number": 0, "integer": 1, "boolean": 2}
+_NAME = 3
+_VALUE_BOUND = 24  # bytes of the longest number or integer, as json_rows.c's VALUE_BOUND
+_PLANS: dict = {}
+
+
+class _Plan:
+    """How one topic's rows are laid out for ``json_rows``: literals, kinds and where each column comes from."""
+
+    def __init__(self, topic: Topic):
+        self.columns = []  # (key, nullable) per field in order; key "command.mode" for mode_name
+        literals, text, kinds = [], "{", []
+        for i, (name, jtype, width, _, _) in enumerate(topic.fields):
+            text += ("," if i else "") + f'"{name}":'
+            if name == "mode_name":
+                literals.append(text + '"')
+                text = '"'
+                kinds.append(_NAME)
+                self.columns.append(("command.mode", False))
+                continue
+            kind = _KINDS[jtype]
+            if width > 1:
+                text += "["
+            for w in range(width):
+                literals.append(text)
+                text = "," if w < width - 1 else ""
+                kinds.append(kind)
+            if width > 1:
+                text += "]"
+            self.columns.append((f"{topic.short}.{name}", jtype == "number" and topic.short == "estimate"
+                                 and name in _NULLABLE))
+        literals.append(text + "}")
+        if any("\n" in t for t in literals) or any("\n" in m for m in MODE_NAMES):
+            raise ValueError("a newline in a literal would break the row split")
+        self.n = len(kinds)
+        self._literals = [t.encode() for t in literals]  # kept alive: ctypes points into them
+        self._names = [m.encode() for m in MODE_NAMES]
+        self.literals = (ctypes.c_char_p * len(self._literals))(*self._literals)
+        self.names = (ctypes.c_char_p * len(self._names))(*self._names)
+        self.kinds = (ctypes.c_int * self.n)(*kinds)
+        self.row_bound = 1 + sum(len(t) for t in self._literals) + sum(
+            max(5, *map(len, self._names)) if k == _NAME else _VALUE_BOUND for k in kinds)
+
+    def matrix(self, data: RunData, start: int, stop: int) -> np.ndarray:
+        unknown = ~data["estimate.identifiable"][start:stop] if any(c[1] for c in self.columns) else None
+        cols = []
+        for key, nullable in self.columns:
+            arr = data[key][start:stop]
+            cols.append(np.where(unknown, np.nan, arr) if nullable else arr)
+        out = np.column_stack(cols).astype(np.float64, copy=False)
+        return np.ascontiguousarray(out)
+
+
+def _json_lib():
+    if "lib" not in _PLANS:
+        from .kernel import load_kernel
+
+        kernel = load_kernel()
+        _PLANS["lib"] = kernel.lib if kernel is not None else None
+    return _PLANS["lib"]
+
+
+def _encode_c(data: RunData, topic: Topic, start: int, stop: int, sep: int):
+    """Rows ``start:stop`` of ``topic`` by ``json_rows`` (each followed by byte ``sep`` unless it is -1): the
+    output array, the bytes written and the end offset of each row; ``None`` when there is no kernel or it
+    declines the values."""
+    lib = _json_lib()
+    if lib is None:
+        return None
+    plan = _PLANS.get(topic.name)
+    if plan is None or plan[0] is not topic:
+        plan = _PLANS[topic.name] = (topic, _Plan(topic))
+    plan = plan[1]
+    values = plan.matrix(data, start, stop)
+    rows = values.shape[0]
+    ends = np.empty(rows, dtype=np.int64)
+    cap = rows * plan.row_bound
+    while True:
+        out = np.empty(max(cap, 1), dtype=np.uint8)
+        size = lib.json_rows(values.ctypes.data, rows, plan.n, plan.kinds, plan.literals, plan.names,
+                             len(plan._names), sep, out.ctypes.data, cap, ends.ctypes.data)
+        if size != -1:
+            break
+        cap *= 2
+    if size < 0:
+        return None
+    return out, size, ends
