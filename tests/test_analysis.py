@@ -73,7 +73,8 @@ def test_library_residual_matches_discrete_filter(paper, w):
 
     g = library_sinusoid_response(paper, w, periods=10)
     lin = linearize_free_motion(paper)
-    for sys in (lin[0, 0], implemented_residual(50.0, 1e-3, "observer", 150.0)[0, 0]):
+    c = paper.controller
+    for sys in (lin[0, 0], implemented_residual(c.K[0], c.Ts, c.estimator, c.observer_omega)[0, 0]):
         G = response_at(sys, w)[0]
         assert abs(g) == pytest.approx(abs(G), rel=0.01)
         assert np.angle(g) == pytest.approx(np.angle(G), rel=0.01)
