@@ -15,6 +15,7 @@ Usage: ``python -m codegen.generate [--robot arm2r] [--out generated] [--check]`
 from __future__ import annotations
 
 import argparse
+import contextlib
 import sys
 import tempfile
 from pathlib import Path
@@ -86,8 +87,13 @@ def generate(params: ArmParameters, out: Path, prefix: str | None = None, option
         if path.exists() and path.read_text() == text:
             continue
         tmp = path.with_suffix(path.suffix + ".tmp")
-        tmp.write_text(text)
-        tmp.replace(path)
+        try:
+            tmp.write_text(text)
+            tmp.replace(path)
+        except OSError as exc:
+            with contextlib.suppress(OSError):  # never a half-written file beside the real one
+                tmp.unlink(missing_ok=True)
+            raise OSError(exc.errno, exc.strerror, str(path)) from None
         changed.append(path)
     return changed
 
@@ -110,7 +116,12 @@ def main(argv: list[str] | None = None) -> int:
         for name in stale:
             print(f"stale: {args.out / name}", file=sys.stderr)
         return 1 if stale else 0
-    for path in generate(params, args.out):
+    try:
+        changed = generate(params, args.out)
+    except OSError as exc:  # e.g. a read-only generated/ whose files are stale
+        print(f"error: cannot write {exc.filename or args.out}: {exc.strerror or exc}", file=sys.stderr)
+        return 1
+    for path in changed:
         print(f"wrote {path}")
     return 0
 

@@ -152,11 +152,16 @@ def main(argv: list[str] | None = None) -> int:
     from symbolic.parameters import ParameterError
 
     from .master import SimulationError
-    from .run import OutputDirError
+    from .run import OutputDirError, RunWriteError
 
     args = build_parser().parse_args(argv)
     try:
-        return args.func(args)
+        try:
+            return args.func(args)
+        except Exception:
+            if args.debug:  # here, while the exception is still the one being handled
+                traceback.print_exc()
+            raise
     except KeyboardInterrupt:
         print("cosim: interrupted; the log was closed", file=sys.stderr)
         return 130
@@ -166,10 +171,10 @@ def main(argv: list[str] | None = None) -> int:
         code, msg = 2, str(exc)
     except SimulationError as exc:
         code, msg = 1, f"simulation failed at {exc}"
+    except RunWriteError as exc:  # e.g. the disk filled up during the run
+        code, msg = 1, str(exc)
     except Exception as exc:
         code, msg = 1, f"{type(exc).__name__}: {exc}"
-    if args.debug:
-        traceback.print_exc()
     print(f"cosim: error: {msg}", file=sys.stderr)
     return code
 

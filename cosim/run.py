@@ -4,30 +4,39 @@
 while the co-simulation runs, and writes the summary and report atomically (temporary
 name, then rename). A run that fails or is interrupted still closes its MCAP file and
 leaves a ``summary.json`` whose ``status`` says so, never a file that looks complete.
+Before anything is written, :func:`check_plant` rejects a file that cannot be a plant
+(not a zip, no modelDescription.xml, FMI 1.0, Model Exchange only, no binary for this
+platform) and the controller library checks the scenario's controller parameters, each
+with one line naming the problem.
 :func:`report_from_log` rebuilds summary, figures and report from a log alone: the scenario
 travels in the log's metadata.
 """
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
+import math
 import os
 import subprocess
 import sys
+import zipfile
 from importlib import metadata as importlib_metadata
 from pathlib import Path
 
+from codegen.binding import Controller, ControllerError
 from codegen.build import library_path
 
 from .figures import write_figures
 from .master import SimulationError, default_plant, simulate
 from .mcap_log import RunLogWriter, read_run
 from .report import render
-from .scenario import Scenario, from_mapping
+from .scenario import Scenario, ScenarioError, from_mapping
 from .summary import summarize
 
-__all__ = ["OutputDirError", "report_from_log", "run_scenario", "versions", "write_atomic"]
+__all__ = ["OutputDirError", "PlantFileError", "RunWriteError", "check_plant", "report_from_log", "run_scenario",
+           "versions", "write_atomic"]
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -36,11 +45,71 @@ class OutputDirError(OSError):
     """The output folder cannot be created or written."""
 
 
+class PlantFileError(ValueError):
+    """The plant file is not a Co-Simulation FMU of FMI 2.0 or 3.0 for this platform."""
+
+
+class RunWriteError(RuntimeError):
+    """Writing the run's outputs failed after the run started (e.g. the disk filled up)."""
+
+
+def check_plant(path: Path) -> None:
+    """Raise :class:`PlantFileError` (or ``FileNotFoundError``) unless ``path`` can be loaded as the plant.
+
+    The required variables are checked when the FMU is bound (:mod:`cosim.master`).
+    """
+    from fmpy import platform, platform_tuple, read_model_description, supported_platforms
+
+    path = Path(path)
+    if not path.is_file():
+        hint = ": run `make fmu`" if path == default_plant() else ""
+        raise FileNotFoundError(f"plant FMU {path} does not exist{hint}")
+    if not zipfile.is_zipfile(path):
+        raise PlantFileError(f"plant {path} is not an FMU: not a zip archive")
+    with zipfile.ZipFile(path) as zf:
+        if "modelDescription.xml" not in zf.namelist():
+            raise PlantFileError(f"plant {path} is not an FMU: it has no modelDescription.xml")
+    try:
+        md = read_model_description(str(path))
+    except Exception as exc:  # fmpy raises bare Exceptions with multi-line validation reports
+        detail = " ".join(str(exc).split())
+        raise PlantFileError(f"plant FMU {path}: modelDescription.xml is not valid: {detail[:300]}") from None
+    if md.fmiVersion not in ("2.0",) and not str(md.fmiVersion).startswith("3."):
+        raise PlantFileError(f"plant FMU {path} is FMI {md.fmiVersion}: only FMI 2.0 and 3.0 are supported")
+    if md.coSimulation is None:
+        raise PlantFileError(f"plant FMU {path} is Model Exchange only: a Co-Simulation FMU is needed")
+    platforms = supported_platforms(str(path))
+    if not {platform, platform_tuple} & set(platforms):
+        raise PlantFileError(f"plant FMU {path} has no binary for {platform_tuple} "
+                             f"(it has: {', '.join(platforms) or 'none'})")
+
+
+def _check_controller(scenario: Scenario) -> None:
+    """The C library's own parameter rules, before any output is written."""
+    try:
+        Controller(scenario.controller)
+    except ControllerError as exc:
+        message = str(exc).split(": ", 2)[-1]
+        raise ScenarioError("controller", f"is rejected by the controller library: {message}",
+                            scenario.source) from None
+
+
+def _write_failed_summary(out_dir: Path, summary: dict) -> None:
+    """``summary.json`` saying the run did not finish; nothing if even that cannot be written."""
+    with contextlib.suppress(OSError):
+        write_atomic(out_dir / "summary.json", json.dumps(summary) + "\n")
+
+
 def write_atomic(path: Path, text: str) -> None:
     """Write ``text`` to ``path`` through a temporary file and a rename."""
     tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(text)
-    os.replace(tmp, path)
+    try:
+        tmp.write_text(text)
+        os.replace(tmp, path)
+    except OSError:
+        with contextlib.suppress(OSError):
+            tmp.unlink(missing_ok=True)
+        raise
 
 
 def _sha256(path: Path) -> str:
@@ -73,8 +142,11 @@ def _prepare(out_dir: Path) -> None:
     try:
         (out_dir / "figures").mkdir(parents=True, exist_ok=True)
         probe = out_dir / ".write-test"
-        probe.write_bytes(b"x" * 65536)  # a full disk fails here, before any simulation
-        probe.unlink()
+        try:
+            probe.write_bytes(b"x" * 65536)  # a full disk fails here, before any simulation
+        finally:
+            with contextlib.suppress(OSError):
+                probe.unlink(missing_ok=True)
     except OSError as exc:
         raise OutputDirError(f"output folder {out_dir} is not writable: {exc.strerror or exc}") from None
 
@@ -94,14 +166,22 @@ def run_scenario(scenario: Scenario, out_dir: Path, plant: Path | None = None, s
 
     Raises
     ------
-    OutputDirError
-        Before simulating, when ``out_dir`` is not writable.
+    PlantFileError, ScenarioError, OutputDirError
+        Before anything is written: the plant file, the controller parameters or ``out_dir``.
     SimulationError
         When the run fails; ``run.mcap`` is closed and ``summary.json`` has ``status: failed``.
+    RunWriteError
+        When writing the outputs fails during the run (disk full); what could be written is closed.
     """
     out_dir = Path(out_dir)
-    _prepare(out_dir)
+    Ts = scenario.sample_time
+    if stop_time is not None and not (math.isfinite(stop_time) and stop_time >= Ts):
+        raise ScenarioError("stop_time", f"override must be finite and >= controller.sample_time ({Ts} s), "
+                            f"got {stop_time}", scenario.source)
     plant = Path(plant) if plant else default_plant()
+    check_plant(plant)
+    _check_controller(scenario)
+    _prepare(out_dir)
     meta = {"scenario": {"name": scenario.name, "source": scenario.source, "json": json.dumps(scenario.raw)},
             "versions": versions(plant)}
     writer = RunLogWriter(out_dir / "run.mcap", meta)
@@ -111,31 +191,50 @@ def run_scenario(scenario: Scenario, out_dir: Path, plant: Path | None = None, s
                               progress=progress)
         status = "ok"
     except SimulationError as exc:
-        write_atomic(out_dir / "summary.json", json.dumps(
-            {"status": "failed", "error": str(exc), "time": exc.time, "rows_logged": writer.rows_written}) + "\n")
+        _write_failed_summary(out_dir, {"status": "failed", "error": str(exc), "time": exc.time,
+                                        "rows_logged": writer.rows_written})
         raise
     except KeyboardInterrupt:
         status = "interrupted"
-        write_atomic(out_dir / "summary.json", json.dumps(
-            {"status": "interrupted", "rows_logged": writer.rows_written}) + "\n")
+        _write_failed_summary(out_dir, {"status": "interrupted", "rows_logged": writer.rows_written})
         raise
+    except OSError as exc:  # the log's disk filled up, or its folder went away
+        t = writer.rows_written * scenario.sample_time
+        message = f"writing {out_dir / 'run.mcap'} failed at t = {t:.3f} s: {exc.strerror or exc}"
+        _write_failed_summary(out_dir, {"status": "failed", "error": message, "time": t,
+                                        "rows_logged": writer.rows_written})
+        raise RunWriteError(message) from None
     finally:
-        writer.add_metadata("run", {"status": status})
-        writer.close()
+        try:
+            writer.add_metadata("run", {"status": status})
+            writer.close()
+        except OSError as exc:
+            if status == "ok":  # the run itself worked: its log did not
+                raise RunWriteError(f"closing {out_dir / 'run.mcap'} failed: {exc.strerror or exc}") from None
     notes = []
     if info.missing_outputs:
         notes.append(f"the plant FMU lacks {', '.join(info.missing_outputs)}; those columns are zero")
     if info.degenerate_steps:
         notes.append(f"{info.degenerate_steps} hybrid steps had ||r|| ~ 0 and held position")
-    return _finish(data, scenario, out_dir, info.wall_time_s, notes)
+    try:
+        return _finish(data, scenario, out_dir, info.wall_time_s, notes)
+    except OSError as exc:
+        message = f"writing the figures and report into {out_dir} failed: {exc.strerror or exc}"
+        _write_failed_summary(out_dir, {"status": "failed", "error": message})
+        raise RunWriteError(message) from None
 
 
 def report_from_log(log: Path, out_dir: Path | None = None) -> dict:
     """Rebuild ``summary.json``, figures and ``report.md`` from ``run.mcap`` alone."""
     log = Path(log)
-    data, meta = read_run(log)
+    try:
+        data, meta = read_run(log)
+    except Exception as exc:  # the mcap reader raises struct/MCAP errors on a file that is not one
+        raise ValueError(f"{log}: not a readable run log ({type(exc).__name__}: {exc})") from None
     if "scenario" not in meta or "json" not in meta["scenario"]:
         raise ValueError(f"{log}: no scenario metadata (not written by cosim run?)")
+    if data.rows == 0:
+        raise ValueError(f"{log}: the log holds no complete block of rows (the run stopped before the first flush)")
     scenario = from_mapping(json.loads(meta["scenario"]["json"]), meta["scenario"].get("source"))
     out_dir = Path(out_dir) if out_dir else log.parent
     _prepare(out_dir)

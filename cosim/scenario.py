@@ -96,7 +96,22 @@ def _key_path(error: jsonschema.ValidationError) -> str:
     return parts or "scenario"
 
 
+def _non_finite(value, path: str = "") -> tuple[str, float] | None:
+    """The first (key, value) holding nan or inf: TOML allows them and JSON Schema's bounds let them pass."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return path or "scenario", value
+    items = value.items() if isinstance(value, dict) else enumerate(value) if isinstance(value, list) else ()
+    for key, item in items:
+        found = _non_finite(item, f"{path}[{key}]" if isinstance(key, int) else (f"{path}.{key}" if path else key))
+        if found:
+            return found
+    return None
+
+
 def _validate(data: dict, source: str | None) -> None:
+    bad = _non_finite(data)
+    if bad:
+        raise ScenarioError(bad[0], f"must be finite, got {bad[1]}", source)
     validator = jsonschema.Draft202012Validator(SCHEMA)
     errors = sorted(validator.iter_errors(data), key=lambda e: (list(map(str, e.absolute_path)), e.message))
     if not errors:
