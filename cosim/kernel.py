@@ -83,7 +83,7 @@ class Kernel:
                                              C.POINTER(Report)]
         self.lib.json_rows.restype = C.c_long
         self.lib.json_rows.argtypes = [C.c_void_p, C.c_long, C.c_int, C.c_void_p, C.c_void_p, C.c_void_p, C.c_int,
-                                       C.c_int, C.c_void_p, C.c_long, C.c_void_p]
+                                       C.c_int, C.c_int, C.c_void_p, C.c_long, C.c_void_p]
         self.lib.json_number.restype = C.c_int
         self.lib.json_number.argtypes = [C.c_double, C.c_char_p]
         sizes = (C.c_int * 3)()

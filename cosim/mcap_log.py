@@ -21,6 +21,7 @@ import zlib
 from collections import defaultdict
 from pathlib import Path
 
+import numpy as np
 import zstandard
 from mcap.data_stream import RecordBuilder
 from mcap.exceptions import McapError
@@ -44,11 +45,17 @@ from mcap.writer import MCAP0_MAGIC
 
 from .run_data import TOPICS, RunData, json_schema
 
-__all__ = ["CHUNK_SIZE", "ChunkedWriter", "RunLogWriter", "read_run", "register_topics"]
+__all__ = ["CHUNK_SIZE", "HEADER_SIZE", "ZSTD_LEVEL", "ChunkedWriter", "RunLogWriter", "read_run", "register_topics"]
 
 #: Bytes per chunk: small enough that a killed run loses little, large enough to compress.
 CHUNK_SIZE = 256 * 1024
+#: zstd level of the run log: on these JSON messages level 1 is both faster and smaller than
+#: mcap.Writer's 3 (measured on the paper run: 1.1 MB against 1.3 MB per 6 MB of messages).
+ZSTD_LEVEL = 1
 _MESSAGE_HEAD = struct.Struct("<BQHIQQ")  # opcode, record length, channel, sequence, log time, publish time
+HEADER_SIZE = _MESSAGE_HEAD.size
+_MESSAGE_DTYPE = np.dtype([("opcode", "u1"), ("length", "<u8"), ("channel", "<u2"), ("sequence", "<u4"),
+                           ("log_time", "<u8"), ("publish_time", "<u8")])  # packed: the same 31 bytes
 
 
 class ChunkedWriter:
@@ -58,8 +65,9 @@ class ChunkedWriter:
     with its defaults, plus :meth:`add_messages`.
     """
 
-    def __init__(self, stream, chunk_size: int = CHUNK_SIZE):
+    def __init__(self, stream, chunk_size: int = CHUNK_SIZE, level: int = 3):
         self._out, self._chunk_size = stream, chunk_size
+        self._compress = zstandard.ZstdCompressor(level=level).compress  # level 3 is mcap.Writer's
         self._schemas: list[Schema] = []
         self._channels: list[Channel] = []
         self._chunk_indexes: list[ChunkIndex] = []
@@ -142,11 +150,53 @@ class ChunkedWriter:
             if self._size > limit:
                 self._finalize_chunk()
 
+    def add_message_records(self, channel_id: int, log_times: np.ndarray, records: np.ndarray, ends: np.ndarray,
+                            first_sequence: int) -> None:
+        """:meth:`add_messages` for a block whose Message records are laid out in ``records`` already:
+        each a :data:`HEADER_SIZE`-byte hole then the payload, ``ends`` the end offset of each record.
+
+        The headers are filled in one numpy pass and the block is cut at chunk boundaries by slicing,
+        so there is no per-message Python work; the bytes are those :meth:`add_messages` writes.
+        """
+        n = len(ends)
+        if n == 0:
+            return
+        log_times = np.asarray(log_times, dtype=np.uint64)
+        starts = np.concatenate([[0], ends[:-1]]).astype(np.int64)
+        head = np.zeros(n, dtype=_MESSAGE_DTYPE)
+        head["opcode"], head["channel"] = Opcode.MESSAGE, channel_id
+        head["length"] = ends - starts - 9  # record length excludes opcode and the length field
+        head["sequence"] = np.arange(first_sequence, first_sequence + n)
+        head["log_time"] = head["publish_time"] = log_times
+        records[(starts[:, None] + np.arange(HEADER_SIZE)).ravel()] = head.view(np.uint8)
+        if self._messages == 0:
+            self._start = int(log_times[0])
+        self._start, self._end = min(self._start, int(log_times.min())), max(self._end, int(log_times.max()))
+        self._counts[channel_id] += n
+        self._messages += n
+        a = 0
+        while a < n:
+            # the chunk closes after the first record that takes it past the limit, as in add_messages
+            over = np.flatnonzero(self._size + ends[a:] - starts[a] > self._chunk_size)
+            b = a + int(over[0]) + 1 if over.size else n
+            if self._n == 0:
+                self._c_start = self._c_end = int(log_times[a])
+            self._c_start = min(self._c_start, int(log_times[a:b].min()))
+            self._c_end = max(self._c_end, int(log_times[a:b].max()))
+            offsets = (starts[a:b] - starts[a] + self._size).astype(np.uint64)
+            self._index.setdefault(channel_id, []).extend(np.column_stack([log_times[a:b], offsets]).ravel().tolist())
+            self._n += b - a
+            self._parts.append(records[starts[a]:ends[b - 1]].tobytes())
+            self._size += int(ends[b - 1] - starts[a])
+            if over.size:
+                self._finalize_chunk()
+            a = b
+
     def _finalize_chunk(self) -> None:
         if self._n == 0:
             return
         data = b"".join(self._parts)
-        compressed = zstandard.compress(data)
+        compressed = self._compress(data)
         chunk = Chunk(compression="zstd", data=compressed, message_start_time=self._c_start,
                       message_end_time=self._c_end, uncompressed_crc=zlib.crc32(data), uncompressed_size=len(data))
         start = self._out.tell()
@@ -223,7 +273,7 @@ class RunLogWriter:
     def __init__(self, path: Path, metadata: dict[str, dict[str, str]]):
         self.path = Path(path)
         self._fh = self.path.open("wb")
-        self._w = ChunkedWriter(self._fh, chunk_size=CHUNK_SIZE)
+        self._w = ChunkedWriter(self._fh, chunk_size=CHUNK_SIZE, level=ZSTD_LEVEL)
         self._w.start(profile="", library="sensorless")
         self._channels = register_topics(self._w)
         for name, record in metadata.items():
@@ -235,9 +285,10 @@ class RunLogWriter:
         start = self.rows_written
         if stop <= start:
             return
-        times = (data["t"][start:stop] * 1e9).round().astype("int64").tolist()
+        times = (data["t"][start:stop] * 1e9).round().astype(np.int64)
         for channel, topic in zip(self._channels, TOPICS, strict=True):
-            self._w.add_messages(channel, times, data.encode(topic, start, stop), start)
+            records, ends = data.encode_records(topic, start, stop, HEADER_SIZE)
+            self._w.add_message_records(channel, times, records, ends, start)
         self.rows_written = stop
 
     def add_metadata(self, name: str, record: dict) -> None:

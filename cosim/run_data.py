@@ -140,15 +140,22 @@ class RunData(dict):
         out, size, _ = encoded
         return out[:size - 1].tobytes().split(_SEP_BYTE) if size else []  # no separator after the last row
 
-    def encode_buffer(self, topic: Topic, start: int, stop: int) -> tuple[bytes, np.ndarray]:
-        """The messages of :meth:`encode` back to back in one buffer, and the end offset of each."""
+    def encode_records(self, topic: Topic, start: int, stop: int, gap: int) -> tuple[np.ndarray, np.ndarray]:
+        """The messages with ``gap`` free bytes before each (for a record header) in one uint8 array,
+        and the end offset of each; the free bytes are zero."""
         if stop > start:
-            encoded = _encode_c(self, topic, start, stop, sep=-1)
+            encoded = _encode_c(self, topic, start, stop, sep=-1, gap=gap)
             if encoded is not None:
                 out, size, ends = encoded
-                return out[:size].tobytes(), ends
+                out = out[:size]
+                if not len(ends):
+                    return out, ends
+                starts = np.concatenate([[0], ends[:-1]])
+                out[(starts[:, None] + np.arange(gap)).ravel()] = 0
+                return out, ends
         msgs = self.encode_reference(topic, start, stop)
-        return b"".join(msgs), np.cumsum([len(m) for m in msgs], dtype=np.int64)
+        out = np.frombuffer(b"".join(b"\0" * gap + m for m in msgs), dtype=np.uint8).copy()
+        return out, np.cumsum([gap + len(m) for m in msgs], dtype=np.int64)
 
     def encode_reference(self, topic: Topic, start: int, stop: int) -> list[bytes]:
         """:meth:`encode` in pure Python: the reference of the C encoder, used when there is no kernel."""
@@ -264,7 +271,7 @@ def _json_lib():
     return _PLANS["lib"]
 
 
-def _encode_c(data: RunData, topic: Topic, start: int, stop: int, sep: int):
+def _encode_c(data: RunData, topic: Topic, start: int, stop: int, sep: int, gap: int = 0):
     """Rows ``start:stop`` of ``topic`` by ``json_rows`` (each followed by byte ``sep`` unless it is -1): the
     output array, the bytes written and the end offset of each row; ``None`` when there is no kernel or it
     declines the values."""
@@ -278,11 +285,11 @@ def _encode_c(data: RunData, topic: Topic, start: int, stop: int, sep: int):
     values = plan.matrix(data, start, stop)
     rows = values.shape[0]
     ends = np.empty(rows, dtype=np.int64)
-    cap = rows * plan.row_bound
+    cap = rows * (plan.row_bound + gap)
     while True:
         out = np.empty(max(cap, 1), dtype=np.uint8)
         size = lib.json_rows(values.ctypes.data, rows, plan.n, plan.kinds, plan.literals, plan.names,
-                             len(plan._names), sep, out.ctypes.data, cap, ends.ctypes.data)
+                             len(plan._names), sep, gap, out.ctypes.data, cap, ends.ctypes.data)
         if size != -1:
             break
         cap *= 2

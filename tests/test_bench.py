@@ -12,7 +12,7 @@ from mcap.writer import CompressionType, Writer
 
 from cosim.bench import render_table, run_bench
 from cosim.master import default_plant, simulate
-from cosim.mcap_log import CHUNK_SIZE, ChunkedWriter
+from cosim.mcap_log import CHUNK_SIZE, HEADER_SIZE, ChunkedWriter
 from cosim.run_data import TOPICS, json_schema
 from cosim.scenario import load_scenario
 
@@ -72,8 +72,15 @@ def test_block_writer_writes_the_libraries_bytes():
         for seq, (ns, msg) in enumerate(zip(times, payloads, strict=True), start=start):
             w.add_message(channel, ns, msg, ns, seq)
 
-    ref, lean = io.BytesIO(), io.BytesIO()
+    def as_records(w, channel, times, payloads, start):
+        blob = b"".join(b"\0" * HEADER_SIZE + p for p in payloads)
+        ends = np.cumsum([HEADER_SIZE + len(p) for p in payloads], dtype=np.int64)
+        w.add_message_records(channel, np.array(times), np.frombuffer(blob, dtype=np.uint8).copy(), ends, start)
+
+    ref, lean, records = io.BytesIO(), io.BytesIO(), io.BytesIO()
     fill(Writer(ref, chunk_size=CHUNK_SIZE, compression=CompressionType.ZSTD), per_message)
     fill(ChunkedWriter(lean, CHUNK_SIZE), lambda w, c, t, p, s: w.add_messages(c, t, p, s))
+    fill(ChunkedWriter(records, CHUNK_SIZE), as_records)
     assert len(ref.getvalue()) > 2 * CHUNK_SIZE // 10  # several chunks
     assert lean.getvalue() == ref.getvalue()
+    assert records.getvalue() == ref.getvalue()

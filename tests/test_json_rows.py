@@ -54,7 +54,8 @@ def _c_numbers(values) -> list[str]:
     lits = (ctypes.c_char_p * 2)(b"", b"")
     kinds = (ctypes.c_int * 1)(0)
     out = np.empty(v.size * 32 + 1, dtype=np.uint8)
-    size = KERNEL.lib.json_rows(v.ctypes.data, v.size, 1, kinds, lits, None, 0, 10, out.ctypes.data, out.size, None)
+    size = KERNEL.lib.json_rows(v.ctypes.data, v.size, 1, kinds, lits, None, 0, 10, 0, out.ctypes.data, out.size,
+                                None)
     assert size >= 0
     return out[:size - 1].tobytes().decode().split("\n")
 
@@ -127,12 +128,12 @@ def test_real_run_every_topic_matches_reference(paper_run, topic):
         stop = min(n, start + 1000)
         ref = paper_run.encode_reference(topic, start, stop)
         assert paper_run.encode(topic, start, stop) == ref
-        buf, ends = paper_run.encode_buffer(topic, start, stop)
-        assert buf == b"".join(ref)
-        assert ends.tolist() == np.cumsum([len(m) for m in ref]).tolist()
+        records, ends = paper_run.encode_records(topic, start, stop, 31)
+        assert records.tobytes() == b"".join(b"\0" * 31 + m for m in ref)
+        assert ends.tolist() == np.cumsum([31 + len(m) for m in ref]).tolist()
     assert paper_run.encode(topic, 5, 5) == [] == paper_run.encode_reference(topic, 5, 5)
     assert paper_run.encode(topic, n + 5, n + 9) == [] == paper_run.encode_reference(topic, n + 5, n + 9)
-    assert paper_run.encode_buffer(topic, n + 5, n + 9)[0] == b""
+    assert paper_run.encode_records(topic, n + 5, n + 9, 31)[0].size == 0
 
 
 def test_without_kernel_the_reference_encodes(paper_run, monkeypatch):
@@ -156,7 +157,7 @@ def test_capacity_too_small_returns_minus_one():
     lits = (ctypes.c_char_p * 2)(b"{", b"}")
     kinds = (ctypes.c_int * 1)(0)
     out = np.empty(8, dtype=np.uint8)
-    assert KERNEL.lib.json_rows(v.ctypes.data, 2, 1, kinds, lits, None, 0, -1, out.ctypes.data, 8, None) == -1
+    assert KERNEL.lib.json_rows(v.ctypes.data, 2, 1, kinds, lits, None, 0, -1, 0, out.ctypes.data, 8, None) == -1
 
 
 @needs_kernel

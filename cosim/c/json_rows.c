@@ -18,6 +18,10 @@
  * the decimal exponent could change) or |x| is outside the range of exact scalings, the
  * number goes to snprintf instead, so the output is always that of "%.10g".
  *
+ * Each row can be preceded by `gap` reserved bytes (left as they are), so that a caller can
+ * lay a fixed-size record header before every message in the same buffer (the MCAP Message
+ * records of the run log); ends[r] is the offset just after row r either way.
+ *
  * No heap, no mutable state: the caller provides the output buffer; json_rows returns the
  * bytes written, -1 when `cap` is too small (nothing useful written; retry larger), -2 for
  * arguments it does not handle (too many columns, an integer out of range, a name index
@@ -164,16 +168,18 @@ JSON_API int json_number(double x, char *out) {
 }
 
 JSON_API long json_rows(const double *values, long rows, int n, const int *kinds, const char *const *literals,
-                        const char *const *names, int n_names, int sep, char *out, long cap, int64_t *ends) {
+                        const char *const *names, int n_names, int sep, int gap, char *out, long cap,
+                        int64_t *ends) {
     size_t lit_len[JSON_MAX_COLUMNS + 1];
     size_t name_len[JSON_MAX_COLUMNS];
-    if (n < 0 || n > JSON_MAX_COLUMNS || n_names < 0 || n_names > JSON_MAX_COLUMNS || rows < 0 || cap < 0) return -2;
+    if (n < 0 || n > JSON_MAX_COLUMNS || n_names < 0 || n_names > JSON_MAX_COLUMNS || rows < 0 || cap < 0 || gap < 0)
+        return -2;
     size_t name_max = 5; /* "false" */
     for (int j = 0; j < n_names; j++) {
         name_len[j] = strlen(names[j]);
         if (name_len[j] > name_max) name_max = name_len[j];
     }
-    size_t row_bound = 1; /* separator */
+    size_t row_bound = 1 + (size_t)gap; /* separator, reserved header */
     for (int j = 0; j <= n; j++) {
         lit_len[j] = strlen(literals[j]);
         row_bound += lit_len[j];
@@ -184,7 +190,7 @@ JSON_API long json_rows(const double *values, long rows, int n, const int *kinds
     for (long r = 0; r < rows; r++) {
         if ((size_t)(cap - pos) < row_bound) return -1;
         const double *v = values + r * (long)n;
-        char *p = out + pos;
+        char *p = out + pos + gap;
         for (int j = 0; j < n; j++) {
             memcpy(p, literals[j], lit_len[j]);
             p += lit_len[j];
