@@ -145,6 +145,12 @@ def test_single_build_leaves_generated_untouched(toolchain, capsys):
     assert "sinf(" in laws and " sin(" not in laws and "=2.;" not in laws
 
 
+#: Soft-float helpers the single build may use: sensorless_step keeps the time t in double
+#: (a float t could not resolve 1 ms after ~2000 s): compare, subtract, scale, convert.
+TIME_HELPERS = {"__aeabi_d2f", "__aeabi_f2d", "__aeabi_dcmple", "__aeabi_dcmpgt", "__aeabi_dcmplt",
+                "__aeabi_dcmpge", "__aeabi_dcmpun", "__aeabi_dsub", "__aeabi_dmul", "__aeabi_dadd"}
+
+
 @embedded
 @pytest.mark.parametrize("precision", ["single", "double"])
 def test_library_has_no_heap_stdio_or_globals(toolchain, precision):
@@ -154,8 +160,9 @@ def test_library_has_no_heap_stdio_or_globals(toolchain, precision):
     assert not any("printf" in s or "alloc" in s for s in external)
     assert report["data"] == 0 and report["bss"] == 0  # all state in the caller's structs
     assert 0 < report["text"] <= TEXT_BOUND[precision]
-    if precision == "single":  # really single: no double helper or double libm call
-        assert not [s for s in external if s.startswith("__aeabi_d") or s in {"sin", "cos", "sqrt", "exp"}]
+    if precision == "single":  # really single: no double libm call; soft double only for the time t
+        assert not [s for s in external if s in {"sin", "cos", "sqrt", "exp", "fmax", "fabs"}]
+        assert {s for s in external if s.startswith("__aeabi_d")} <= TIME_HELPERS
         assert {"sinf", "cosf", "sqrtf"} <= external
 
 

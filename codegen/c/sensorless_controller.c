@@ -18,14 +18,12 @@
 #define M_SQRT sqrtf
 #define M_FABS fabsf
 #define M_EXP expf
-#define REAL_EPSILON FLT_EPSILON
 #else
 #define M_SIN sin
 #define M_COS cos
 #define M_SQRT sqrt
 #define M_FABS fabs
 #define M_EXP exp
-#define REAL_EPSILON DBL_EPSILON
 #endif
 #define TWO_PI R(6.283185307179586)
 /* ||r|| below this (N m) leaves r_hat of eq. (11) undefined. */
@@ -120,7 +118,7 @@ sensorless_status sensorless_init(sensorless_state *s, const sensorless_params *
 }
 
 /* Start the estimator at rest at the first reading; integral = -p(q0, 0) = 0 keeps r(0) = 0. */
-static void start(sensorless_state *s, casadi_real t, const casadi_real *q) {
+static void start(sensorless_state *s, double t, const casadi_real *q) {
     memcpy(s->q_hat, q, sizeof s->q_hat);
     s->t_prev = t;
     s->started = 1;
@@ -166,7 +164,7 @@ static int isolated_link(const casadi_real *r, casadi_real threshold) {
     return link;
 }
 
-static void supervise(sensorless_state *s, casadi_real t) {
+static void supervise(sensorless_state *s, double t) {
     const sensorless_params *p = &s->p;
     int link = isolated_link(s->r, p->threshold);
     if (s->mode == SENSORLESS_FREE) {
@@ -195,10 +193,10 @@ static int computed_torque(sensorless_state *s, const casadi_real *q, const casa
     return eval(arm2r_computed_torque, arg, res);
 }
 
-static int hybrid_torque(sensorless_state *s, casadi_real t, const casadi_real *q, casadi_real *tau,
+static int hybrid_torque(sensorless_state *s, double t, const casadi_real *q, casadi_real *tau,
                          sensorless_output *out) {
     const sensorless_params *p = &s->p;
-    casadi_real phase = TWO_PI * p->s_frequency * (t - s->t_switch);
+    casadi_real phase = TWO_PI * p->s_frequency * (casadi_real)(t - s->t_switch); /* exact in double */
     casadi_real s_d[N], ds_d[N], xi[N], sv[N];
     const casadi_real *arg[10] = {q, s->v_hat, s->r, s_d, ds_d, &p->f_d, s->xi, p->gains, &p->Ts, p->theta};
     casadi_real *res[4] = {tau, sv, &out->f, xi};
@@ -224,7 +222,7 @@ static int identify(const sensorless_state *s, const casadi_real *q, casadi_real
 }
 
 /* Torque of the current mode; SENSORLESS_ERR_DEGENERATE when r_hat is undefined. */
-static sensorless_status command(sensorless_state *s, casadi_real t, const casadi_real *q, sensorless_output *out) {
+static sensorless_status command(sensorless_state *s, double t, const casadi_real *q, sensorless_output *out) {
     if (s->mode == SENSORLESS_HYBRID) {
         if (norm(s->r) <= R_NORM_FLOOR) {
             /* Safe output: computed torque holding the estimated position. */
@@ -245,16 +243,16 @@ static int finite_step(const sensorless_state *s, const sensorless_output *out) 
 }
 
 /* 1 while the rounding of t (its ulp, at most |t| eps) stays below Ts/4, so the +-50 % window of
- * the time check is never hit by rounding alone; beyond, one sample cannot be resolved (double:
- * |t| > 1e12 s at Ts = 1 ms; single precision: |t| > ~2000 s, so pass a time since start). */
-static int time_resolves(casadi_real t, casadi_real Ts) { return M_FABS(t) * REAL_EPSILON <= R(0.25) * Ts; }
+ * the time check is never hit by rounding alone. Time is a double in every precision build (a
+ * float t could not resolve 1 ms after ~2000 s), so this holds up to |t| ~ 1e12 s at Ts = 1 ms. */
+static int time_resolves(double t, casadi_real Ts) { return fabs(t) * DBL_EPSILON <= 0.25 * (double)Ts; }
 
-sensorless_status sensorless_step(sensorless_state *s, casadi_real t, const casadi_real *q, sensorless_output *out) {
+sensorless_status sensorless_step(sensorless_state *s, double t, const casadi_real *q, sensorless_output *out) {
     sensorless_state saved;
     sensorless_status st;
     if (!s || !q || !out) return SENSORLESS_ERR_NULL;
     if (!isfinite(t) || !plausible(q) || !time_resolves(t, s->p.Ts)) return SENSORLESS_ERR_INPUT;
-    if (s->started && !(M_FABS(t - s->t_prev - s->p.Ts) <= R(0.5) * s->p.Ts)) return SENSORLESS_ERR_TIME;
+    if (s->started && !(fabs(t - s->t_prev - (double)s->p.Ts) <= 0.5 * (double)s->p.Ts)) return SENSORLESS_ERR_TIME;
     saved = *s;
     memset(out, 0, sizeof *out);
     if (!s->started) {

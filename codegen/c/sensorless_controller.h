@@ -86,7 +86,8 @@ typedef struct {
     casadi_real r[SENSORLESS_N];        /* residual, N m */
     casadi_real tau[SENSORLESS_N];      /* torque commanded at the last sample, N m */
     casadi_real xi[SENSORLESS_N];       /* integrals of s_d - s and f_d - f, eq. (17) */
-    casadi_real t_prev, t_detect, t_switch, quiet_time; /* s */
+    double t_prev, t_detect, t_switch;  /* s; double in every precision build (see sensorless_step) */
+    casadi_real quiet_time;             /* s */
     int mode, detected_link, started;
 } sensorless_state;
 
@@ -107,9 +108,10 @@ typedef struct {
 SENSORLESS_API sensorless_status sensorless_check_params(const sensorless_params *p, char *msg, int msg_len);
 /* Validate p and reset s; the first sensorless_step then starts the estimator at q_meas. */
 SENSORLESS_API sensorless_status sensorless_init(sensorless_state *s, const sensorless_params *p, char *msg, int msg_len);
-/* One sample at time t (s) with encoder readings q_meas (rad). On any error the state is
- * left as it was before the call, except SENSORLESS_ERR_DEGENERATE (see the enum). */
-SENSORLESS_API sensorless_status sensorless_step(sensorless_state *s, casadi_real t, const casadi_real *q_meas,
+/* One sample at time t (s) with encoder readings q_meas (rad). t is a double also in a
+ * single-precision build: one 1 ms sample stays resolvable for ~1e12 s of run time. On any
+ * error the state is left as it was before the call, except SENSORLESS_ERR_DEGENERATE. */
+SENSORLESS_API sensorless_status sensorless_step(sensorless_state *s, double t, const casadi_real *q_meas,
                                   sensorless_output *out);
 SENSORLESS_API const char *sensorless_status_text(sensorless_status status);
 /* sizeof of the three structs, so bindings can check their layout. */

@@ -52,7 +52,7 @@ static sensorless_status step(int k, uint32_t *ticks) {
     int i;
     for (i = 0; i < SENSORLESS_N; i++) q[i] = (casadi_real)rec_counts[k][i] * rec_quantum[i];
     start = SYST_CVR;
-    st = sensorless_step(&state, (casadi_real)k * rec_Ts, q, &out);
+    st = sensorless_step(&state, (double)k * (double)rec_Ts, q, &out);
     *ticks = elapsed(start, SYST_CVR);
     return st;
 }
