@@ -187,7 +187,7 @@ def render_table(r: dict) -> str:
     lines += [
         "",
         f"Logging {lg['messages']} messages: JSON encoding {lg['encode_json_s']:.2f} s "
-        f"({lg['encode_ns_per_message']:.0f} ns/message, mostly Python's shortest-repr float formatting), "
+        f"({lg['encode_ns_per_message']:.0f} ns/message, `RunData.encode`: C when the kernel builds, else Python), "
         f"MCAP {lg['mcap_ns_per_message_block_writer']:.0f} ns/message with the block writer against "
         f"{lg['mcap_ns_per_message_add_message']:.0f} ns/message with `Writer.add_message` (same bytes).",
         "",
