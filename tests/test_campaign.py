@@ -220,3 +220,41 @@ def test_a_worker_crash_is_retried_once_then_recorded(tmp_path, client):
     assert status == {"link1": "failed", "link2": "ok", "none": "ok", "diverge": "failed"}
     crashed = next(r for r in run.rows if r["case"] == "link1")
     assert crashed["error"].startswith("KilledWorker") and "died" in crashed["error"]
+
+
+def _free_port() -> int:
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_campaign_against_a_separate_scheduler(tmp_path):
+    """`--scheduler ADDRESS`: the same campaign on a scheduler and workers in other processes
+    (loopback here; another machine's address works the same), with the local cluster's results."""
+    import subprocess
+    import sys
+    import time
+
+    dask = str(Path(sys.executable).with_name("dask"))
+    address = f"tcp://127.0.0.1:{_free_port()}"
+    host, port = address[6:].split(":")
+    procs = [subprocess.Popen([dask, "scheduler", "--host", host, "--port", port, "--dashboard-address", ":0"],
+                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)]
+    try:
+        time.sleep(2.0)
+        procs.append(subprocess.Popen([dask, "worker", address, "--nworkers", "2", "--nthreads", "1",
+                                       "--no-dashboard"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
+        path = _write(tmp_path, CAMPAIGN.replace("repeats = 3", "repeats = 1").replace(
+            "[cases.diverge]\nobstacles = [{ center = [0.4, 0.0], radius = 0.2, stiffness = 1e9 }]\n", ""))
+        assert main(["campaign", str(path), "--scheduler", address, "--out", str(tmp_path / "remote")]) == 0
+        assert main(["campaign", str(path), "--workers", "2", "--out", str(tmp_path / "local")]) == 0
+    finally:
+        for p in reversed(procs):
+            p.terminate()
+            p.wait(timeout=30)
+    remote = json.loads((tmp_path / "remote" / "campaign.json").read_text())
+    local = json.loads((tmp_path / "local" / "campaign.json").read_text())
+    assert len(read_rows(tmp_path / "remote" / TABLE)) == 6
+    assert remote["operating_point"] == local["operating_point"] and remote["confusion"] == local["confusion"]

@@ -68,8 +68,12 @@ def dask_client(workers: int = 2, scheduler: str | None = None) -> Iterator[Clie
         return
     if workers < 1:
         raise ValueError(f"--workers must be >= 1, got {workers}")
-    with (dask.config.set({"distributed.scheduler.allowed-failures": 1}),
-          LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None) as cluster,
+    # worker-saturation 1.0: a worker holds only the run it executes, so a crashing run takes no
+    # queued neighbour down with it (each crash then counts against that run alone)
+    with (dask.config.set({"distributed.scheduler.allowed-failures": 1,
+                           "distributed.scheduler.worker-saturation": 1.0}),
+          LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                       dashboard_address=":0") as cluster,  # any free port: runs can coexist
           Client(cluster) as client):
         yield client
 
