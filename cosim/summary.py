@@ -9,8 +9,12 @@ I/O, so ``cosim run`` and ``cosim report RUN.mcap`` give the same numbers.
 
 from __future__ import annotations
 
+import functools
+
+import casadi as ca
 import numpy as np
 
+from symbolic.arm import PlanarArm
 from symbolic.parameters import ArmParameters
 
 __all__ = ["FALSE_ALARM_MEMORY", "HYBRID_SETTLE", "joint_positions", "summarize", "true_contact_distance"]
@@ -25,16 +29,25 @@ def _first(t: np.ndarray, mask: np.ndarray):
     return float(t[idx[0]]) if idx.size else None
 
 
+@functools.cache
+def _joints_function(n: int) -> ca.Function:
+    """CasADi function (q, theta) -> joint positions (2 x n+1) of :class:`symbolic.PlanarArm`."""
+    arm = PlanarArm(n)
+    return ca.Function("joints", [arm.q, arm.theta], [ca.horzcat(*[arm.joint(k) for k in range(1, n + 2)])])
+
+
 def joint_positions(robot: ArmParameters, q: np.ndarray) -> np.ndarray:
     """Joint positions (m) for rows of ``q``: shape (rows, n + 1, 2), base first.
 
-    Plain forward kinematics of the conventions of :mod:`symbolic.arm` (vectorised numpy;
-    the symbolic model is checked against it in the tests).
+    The symbolic model's kinematics (:meth:`symbolic.PlanarArm.joint`), evaluated for all rows at
+    once with CasADi's ``map``.
     """
-    q = np.atleast_2d(q)
-    phi = np.cumsum(q, axis=1)
-    steps = np.stack([np.sin(phi), -np.cos(phi)], axis=2) * np.array([k.l for k in robot.links])[None, :, None]
-    return np.concatenate([np.zeros((q.shape[0], 1, 2)), np.cumsum(steps, axis=1)], axis=1)
+    q = np.atleast_2d(np.asarray(q, dtype=float))
+    rows, n = q.shape
+    if rows == 0:
+        return np.zeros((0, n + 1, 2))
+    out = np.array(_joints_function(n).map(rows)(q.T, np.array(robot.vector())))  # 2 x rows (n+1)
+    return out.reshape(2, rows, n + 1).transpose(1, 2, 0)
 
 
 def true_contact_distance(robot: ArmParameters, data) -> np.ndarray:
