@@ -1,8 +1,9 @@
 """The ``cosim`` command: run, report, analyze, campaign, bench.
 
-Exit codes: 0 success, 1 runtime failure (the simulation diverged, a build is missing),
-2 bad usage or input (a scenario key, a plant FMU that breaks the naming contract, an
-output folder that cannot be written), 130 interrupted. Errors are one line on stderr;
+Exit codes: 0 success, 1 runtime failure (the simulation diverged, the disk filled up
+mid-run), 2 bad usage or input (a scenario key, a plant FMU that breaks the naming
+contract, an output folder that cannot be written, a library or FMU not built yet: the
+message says which `make` target builds it), 130 interrupted. Errors are one line on stderr;
 ``--debug`` adds the traceback.
 """
 
