@@ -37,6 +37,14 @@ _STYLE = {"continuous": ("K/(s+K), eq. (7)", "k", "-"), "euler": ("Euler, exact 
           "linearised": ("whole loop, linearised", "tab:orange", ":")}
 
 
+
+def _save(fig, path: Path) -> Path:
+    """Lay out, write as PNG and close ``fig``; return ``path``."""
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
 def _markers(ax, a, labels=True):
     marks = [(a["references"]["s_d"]["w_rad_s"], "s_d 0.1 Hz", "tab:green"),
              (a["references"]["computed_torque"]["bandwidth_rad_s"], "computed torque", "tab:purple"),
@@ -81,10 +89,7 @@ def residual_bode(a, path: Path) -> Path:
                   f"estimator {a['estimator']} ({a['observer_omega']:g} rad/s)", fontsize=9)
     for ax in (ax1, ax2):
         ax.grid(True, which="both", alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def residual_step(a, path: Path) -> Path:
@@ -108,10 +113,7 @@ def residual_step(a, path: Path) -> Path:
     ax.set_title("Residual response to a step of contact torque (noise-free)", fontsize=9)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def loops_step(a, path: Path) -> Path:
@@ -138,10 +140,7 @@ def loops_step(a, path: Path) -> Path:
         ax.set_xlabel("time (s)")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def loops_bode(a, path: Path) -> Path:
@@ -169,10 +168,7 @@ def loops_bode(a, path: Path) -> Path:
     ax1.legend(fontsize=8, loc="lower left")
     for ax in (ax1, ax2):
         ax.grid(True, which="both", alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def noise_trace(a, path: Path) -> Path:
@@ -212,10 +208,7 @@ def noise_trace(a, path: Path) -> Path:
         m = nz["measured"]
         axes[0].set_title(f"Free motion without obstacle ({m['source']}): encoder noise in r. RMS in the window: "
                           f"measured {m['moving']['rms'][0]:.2g}, predicted {p['rms'][0]:.2g} N m", fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def sweep_K(a, path: Path) -> Path:
@@ -268,10 +261,7 @@ def sweep_K(a, path: Path) -> Path:
     title = f"K sweep (Ts {a['sample_time_s'] * 1e3:g} ms, {a['estimator']} estimator). Green: noise peak < threshold "
     title += f"and bandwidth margin held, K = {rng[0]:.3g}..{rng[1]:.3g}" if rng else "and margin: no K"
     axes[0].set_title(title + f"; red: K = {a['K'][0]:g}", fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def write_figures(a, out_dir: Path) -> list[Path]:
