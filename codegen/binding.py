@@ -1,9 +1,10 @@
-"""Thin ctypes binding of the compiled controller library (``libarm2r_controller.so``).
+"""Thin ctypes binding of a robot's compiled controller library (``lib<name>_controller.so``).
 
-The structs mirror ``codegen/c/sensorless_controller.h``; their sizes are checked against
-the library's own ``sensorless_struct_sizes`` when it is loaded, so a layout drift fails at
-once instead of corrupting memory. A bad status from C becomes a
-:class:`ControllerError` carrying the status and the library's message.
+The structs mirror ``codegen/c/sensorless_controller.h``; their array sizes are read from the
+robot's generated ``generated/<name>_sizes.h`` (one set of struct classes per robot, built on
+first use), and checked against the library's own ``sensorless_struct_sizes`` when it is
+loaded, so a layout drift fails at once instead of corrupting memory. A bad status from C
+becomes a :class:`ControllerError` carrying the status and the library's message.
 """
 
 from __future__ import annotations
@@ -11,39 +12,58 @@ from __future__ import annotations
 import ctypes as C
 import re
 from dataclasses import dataclass
+from functools import cache
 from pathlib import Path
 from typing import ClassVar
 
 import numpy as np
 
-from .build import ROOT, library_path
+from .build import GENERATED, library_path
+from .robot_file import DEFAULT_ROBOT
 
 __all__ = [
-    "IDENT_SIZE",
     "STATUS",
-    "THETA_SIZE",
     "Controller",
     "ControllerConfig",
     "ControllerError",
     "Estimator",
     "GeneratedFunction",
     "Mode",
-    "N",
+    "RobotSizes",
+    "Structs",
     "load_library",
+    "structs",
 ]
 
-
-
-def _sizes() -> dict[str, int]:
-    """The ``#define NAME value`` integers of ``generated/arm2r_sizes.h`` (written by codegen)."""
-    text = (ROOT / "generated" / "arm2r_sizes.h").read_text()
-    return {m[1]: int(m[2]) for m in re.finditer(r"#define ARM2R_(\w+) (\d+)\b", text)}
-
-
-_SIZES = _sizes()
-N, THETA_SIZE, IDENT_SIZE = _SIZES["N"], _SIZES["THETA_SIZE"], _SIZES["IDENT_SIZE"]
 STATUS = {0: "OK", 1: "ERR_NULL", 2: "ERR_PARAM", 3: "ERR_INPUT", 4: "ERR_TIME", 5: "ERR_NUMERIC", 6: "ERR_DEGENERATE"}
 Real = C.c_double
+
+
+@dataclass(frozen=True)
+class RobotSizes:
+    """Dimensions of one robot's generated functions (``generated/<name>_sizes.h``).
+
+    Attributes
+    ----------
+    name : str
+        Robot name, the prefix of its generated symbols.
+    n, theta_size, ident_size : int
+        Joints, length of the model vector ``theta``, length of the contact estimate.
+    """
+
+    name: str
+    n: int
+    theta_size: int
+    ident_size: int
+
+    @classmethod
+    def read(cls, robot: str, folder: Path = GENERATED) -> RobotSizes:
+        """Parse ``<folder>/<robot>_sizes.h``; a missing file says which command writes it."""
+        path = Path(folder) / f"{robot}_sizes.h"
+        if not path.exists():
+            raise FileNotFoundError(f"{path} not generated: run `make codegen ROBOT={robot}`")
+        defines = {m[1]: int(m[2]) for m in re.finditer(rf"#define {robot.upper()}_(\w+) (\d+)\b", path.read_text())}
+        return cls(robot, defines["N"], defines["THETA_SIZE"], defines["IDENT_SIZE"])
 
 
 class Mode:
@@ -59,38 +79,52 @@ class Estimator:
     BY_NAME: ClassVar[dict[str, int]] = {"observer": 0, "difference": 1, "filtered": 2}
 
 
-class _Params(C.Structure):
-    _fields_ = [
-        ("theta", Real * THETA_SIZE), ("Ts", Real), ("K", Real * N), ("threshold", Real), ("q_d", Real * N),
-        ("Kp", Real * N), ("Kd", Real * N), ("v_threshold", Real), ("dwell", Real), ("f_d", Real),
-        ("s_amplitude", Real), ("s_frequency", Real), ("gains", Real * 4), ("observer_omega", Real),
-        ("estimator", C.c_int), ("contact_model", C.c_int), ("enable_hybrid", C.c_int),
-    ]
-
-
-class _State(C.Structure):
-    _fields_ = [("p", _Params)] + [(k, Real * N) for k in ("q_hat", "v_hat", "integral", "r", "tau", "xi")] + [
-        (k, Real) for k in ("t_prev", "t_detect", "t_switch", "quiet_time")] + [
-        (k, C.c_int) for k in ("mode", "detected_link", "started")]
-
-
-class Output(C.Structure):
-    """One sample's outputs (sensorless_output); arrays are ctypes arrays, see :meth:`as_dict`."""
-
-    _fields_ = [(k, Real * N) for k in ("tau", "r", "dq_est", "s", "s_d")] + [
-        ("f", Real), ("f_d", Real), ("estimate", Real * IDENT_SIZE), ("mode", C.c_int), ("detected_link", C.c_int)]
-
+class _OutputBase(C.Structure):
     def as_dict(self) -> dict:
         """Plain Python values (lists for vectors)."""
         return {name: (list(v) if not isinstance(v, (int, float)) else v)
                 for name, v in ((f[0], getattr(self, f[0])) for f in self._fields_)}
 
 
+@dataclass(frozen=True)
+class Structs:
+    """The ctypes mirrors of the C structs for one robot: ``Params``, ``State``, ``Output``."""
+
+    sizes: RobotSizes
+    Params: type
+    State: type
+    Output: type
+
+
+@cache
+def structs(robot: str = DEFAULT_ROBOT) -> Structs:
+    """Struct classes sized for ``robot`` (from its generated sizes header)."""
+    sz = RobotSizes.read(robot)
+    N = sz.n
+    params = type("Params", (C.Structure,), {"_fields_": [
+        ("theta", Real * sz.theta_size), ("Ts", Real), ("K", Real * N), ("threshold", Real), ("q_d", Real * N),
+        ("Kp", Real * N), ("Kd", Real * N), ("v_threshold", Real), ("dwell", Real), ("f_d", Real),
+        ("s_amplitude", Real), ("s_frequency", Real), ("gains", Real * 4), ("observer_omega", Real),
+        ("estimator", C.c_int), ("contact_model", C.c_int), ("enable_hybrid", C.c_int),
+    ]})
+    state = type("State", (C.Structure,), {"_fields_": [("p", params)] + [
+        (k, Real * N) for k in ("q_hat", "v_hat", "integral", "r", "tau", "xi")] + [
+        (k, Real) for k in ("t_prev", "t_detect", "t_switch", "quiet_time")] + [
+        (k, C.c_int) for k in ("mode", "detected_link", "started")]})
+    output = type("Output", (_OutputBase,), {
+        "__doc__": "One sample's outputs (sensorless_output); arrays are ctypes arrays, see ``as_dict``.",
+        "_fields_": [(k, Real * N) for k in ("tau", "r", "dq_est", "s", "s_d")] + [
+            ("f", Real), ("f_d", Real), ("estimate", Real * sz.ident_size), ("mode", C.c_int),
+            ("detected_link", C.c_int)]})
+    return Structs(sz, params, state, output)
+
+
 @dataclass
 class ControllerConfig:
     """Parameters of one controller instance (SI units; see the C header for each field).
 
-    ``theta`` is the controller's model of the robot (``ArmParameters.vector()``).
+    ``theta`` is the controller's model of the robot (``ArmParameters.vector()``); ``robot``
+    names the generated controller it runs on (``lib<robot>_controller.so``).
     """
 
     theta: list[float]
@@ -110,10 +144,13 @@ class ControllerConfig:
     estimator: str = "observer"
     contact_model: str = "internal"
     enable_hybrid: bool = True
+    robot: str = DEFAULT_ROBOT
 
-    def to_struct(self) -> _Params:
-        p = _Params()
-        for name, _ in _Params._fields_:
+    def to_struct(self):
+        """The C ``sensorless_params`` of :attr:`robot`."""
+        params = structs(self.robot).Params
+        p = params()
+        for name, _ in params._fields_:
             value = getattr(self, name)
             if name == "estimator":
                 value = Estimator.BY_NAME[value]
@@ -124,7 +161,8 @@ class ControllerConfig:
             if isinstance(value, (list, tuple, np.ndarray)):
                 target = getattr(p, name)
                 if len(value) != len(target):
-                    raise ValueError(f"ControllerConfig.{name} must have {len(target)} values, got {len(value)}")
+                    raise ValueError(f"ControllerConfig.{name} must have {len(target)} values for robot "
+                                     f"{self.robot}, got {len(value)}")
                 target[:] = [float(v) for v in value]
             else:
                 setattr(p, name, value)
@@ -142,55 +180,58 @@ class ControllerError(RuntimeError):
 _LIBS: dict[str, C.CDLL] = {}
 
 
-def load_library(path: str | Path | None = None) -> C.CDLL:
-    """Load (once) and check the controller library; default ``build/lib/libarm2r_controller.so``."""
-    path = str(path or library_path())
+def load_library(path: str | Path | None = None, robot: str = DEFAULT_ROBOT) -> C.CDLL:
+    """Load (once) and check ``robot``'s controller library; default ``build/lib/lib<robot>_controller.so``."""
+    path = str(path or library_path(robot))
     if path in _LIBS:
         return _LIBS[path]
     if not Path(path).exists():
-        raise FileNotFoundError(f"controller library {path} not built: run `make codegen`")
+        raise FileNotFoundError(f"controller library {path} not built: run `make codegen ROBOT={robot}`")
+    st = structs(robot)
     lib = C.CDLL(path)
-    lib.sensorless_init.argtypes = [C.POINTER(_State), C.POINTER(_Params), C.c_char_p, C.c_int]
-    lib.sensorless_step.argtypes = [C.POINTER(_State), Real, C.POINTER(Real), C.POINTER(Output)]
+    lib.sensorless_init.argtypes = [C.POINTER(st.State), C.POINTER(st.Params), C.c_char_p, C.c_int]
+    lib.sensorless_step.argtypes = [C.POINTER(st.State), Real, C.POINTER(Real), C.POINTER(st.Output)]
     lib.sensorless_status_text.restype = C.c_char_p
     sizes = (C.c_int * 3)()
     lib.sensorless_struct_sizes(sizes)
-    expect = [C.sizeof(_Params), C.sizeof(_State), C.sizeof(Output)]
+    expect = [C.sizeof(st.Params), C.sizeof(st.State), C.sizeof(st.Output)]
     if list(sizes) != expect:
-        raise RuntimeError(f"{path}: struct sizes {list(sizes)} differ from the binding's {expect}")
+        raise RuntimeError(f"{path}: struct sizes {list(sizes)} differ from the binding's {expect} for robot {robot}")
     _LIBS[path] = lib
     return lib
 
 
 class Controller:
-    """One controller instance; state is owned by this object.
+    """One controller instance of ``config.robot``; state is owned by this object.
 
     Examples
     --------
-    >>> ctl = Controller(ControllerConfig(theta=load_robot().vector()))   # doctest: +SKIP
-    >>> out = ctl.step(0.0, [0.0, 0.0]); out.tau[0]                       # doctest: +SKIP
+    >>> ctl = Controller(ControllerConfig(theta=load_robot().vector(), ...))  # doctest: +SKIP
+    >>> out = ctl.step(0.0, [0.0, 0.0]); out.tau[0]                           # doctest: +SKIP
     """
 
     def __init__(self, config: ControllerConfig, library: str | Path | None = None):
-        self.lib = load_library(library)
+        self.lib = load_library(library, config.robot)
         self.config = config
+        self.structs = structs(config.robot)
+        self.n = self.structs.sizes.n
         self._params = config.to_struct()
-        self._state = _State()
-        self._out = Output()
-        self._q = (Real * N)()
+        self._state = self.structs.State()
+        self._out = self.structs.Output()
+        self._q = (Real * self.n)()
         msg = C.create_string_buffer(256)
         status = self.lib.sensorless_init(C.byref(self._state), C.byref(self._params), msg, 256)
         if status:
             raise ControllerError(status, msg.value.decode())
 
-    def step(self, t: float, q_meas, strict: bool = True) -> Output:
+    def step(self, t: float, q_meas, strict: bool = True):
         """One sample at time ``t`` (s) with encoder readings ``q_meas`` (rad).
 
         Returns the library's output struct (reused between calls: copy what you keep).
         With ``strict`` a bad status raises :class:`ControllerError`; otherwise the status
         is in :attr:`status`.
         """
-        for i in range(N):
+        for i in range(self.n):
             self._q[i] = q_meas[i]
         self.status = self.lib.sensorless_step(C.byref(self._state), t, self._q, C.byref(self._out))
         if self.status and strict:
@@ -198,12 +239,12 @@ class Controller:
         return self._out
 
     @property
-    def output(self) -> Output:
+    def output(self):
         """The output struct every :meth:`step` fills in place."""
         return self._out
 
     @property
-    def state(self) -> _State:
+    def state(self):
         """The C state struct (read-only use)."""
         return self._state
 
@@ -217,8 +258,8 @@ class GeneratedFunction:
     symbolic model.
     """
 
-    def __init__(self, name: str, library: str | Path | None = None):
-        lib = load_library(library)
+    def __init__(self, name: str, library: str | Path | None = None, robot: str = DEFAULT_ROBOT):
+        lib = load_library(library, robot)
         self.name = name
         self._f = getattr(lib, name)
         sp = C.POINTER(C.c_int)

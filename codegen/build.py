@@ -1,4 +1,7 @@
-"""Compile the generated C and the controller layer into ``build/lib/libarm2r_controller.so``.
+"""Compile the generated C and the controller layer into ``build/lib/lib<name>_controller.so``.
+
+One library per robot: the robot-independent layer of ``codegen/c`` is compiled against the
+robot's generated ``<name>_robot.h`` and ``<name>_laws.c``.
 
 The compiler is called with an argument list (never a shell). Hand-written C is held to
 ``-Wall -Wextra -Wpedantic -Werror``; CasADi's generated files get the same flags except
@@ -7,7 +10,7 @@ The compiler is called with an argument list (never a shell). Hand-written C is 
 variable ``SENSORLESS_SANITIZE=1`` every default path (this library, the plant FMU) is the
 sanitized variant, so the same tests run against it (``make sanitize``).
 
-Usage: ``python -m codegen.build [--sanitize] [--cc CC]``.
+Usage: ``python -m codegen.build [--robot NAME] [--sanitize] [--cc CC]`` (default: every bundled robot).
 """
 
 from __future__ import annotations
@@ -18,7 +21,10 @@ import subprocess
 import sys
 from pathlib import Path
 
-__all__ = ["ROOT", "SANITIZE", "WARNINGS", "build_controller", "compile_shared", "library_path", "main", "sanitized"]
+from .robot_file import DEFAULT_ROBOT, bundled_robots
+
+__all__ = ["ROOT", "SANITIZE", "WARNINGS", "build_controller", "compile_shared", "library_path", "main",
+           "robot_define", "sanitized"]
 
 ROOT = Path(__file__).resolve().parent.parent
 GENERATED = ROOT / "generated"
@@ -68,30 +74,41 @@ def sanitized(sanitize: bool | None = None) -> bool:
     return os.environ.get("SENSORLESS_SANITIZE", "") not in ("", "0")
 
 
-def library_path(sanitize: bool | None = None) -> Path:
-    """Where the controller library is built (default: see :func:`sanitized`)."""
+def library_path(robot: str = DEFAULT_ROBOT, sanitize: bool | None = None) -> Path:
+    """Where the controller library of ``robot`` is built (sanitized variant: see :func:`sanitized`)."""
     sanitize = sanitized(sanitize)
-    return ROOT / "build" / ("sanitize/lib" if sanitize else "lib") / "libarm2r_controller.so"
+    return ROOT / "build" / ("sanitize/lib" if sanitize else "lib") / f"lib{robot}_controller.so"
 
 
-def build_controller(sanitize: bool | None = None, cc: str | None = None) -> Path:
-    """Build the controller library; return its path."""
+def robot_define(robot: str) -> str:
+    """The compiler flag that binds the controller layer to ``robot``'s generated header."""
+    return f'-DSENSORLESS_ROBOT_HEADER="{robot}_robot.h"'
+
+
+def build_controller(robot: str = DEFAULT_ROBOT, sanitize: bool | None = None, cc: str | None = None) -> Path:
+    """Build the controller library of ``robot`` (generated files must exist); return its path."""
     sanitize = sanitized(sanitize)
-    flags = ["-DCASADI_SYMBOL_EXPORT=__attribute__((visibility(\"default\")))", "-DSENSORLESS_EXPORT"]
+    laws = GENERATED / f"{robot}_laws.c"
+    if not laws.exists():
+        raise BuildError(f"{laws} is missing: run `make codegen ROBOT={robot}` (python -m codegen.generate)")
+    flags = ["-DCASADI_SYMBOL_EXPORT=__attribute__((visibility(\"default\")))", "-DSENSORLESS_EXPORT",
+             robot_define(robot)]
     if sanitize:
         flags += [*SANITIZE, "-g"]
-    sources = [CSRC / "sensorless_controller.c", GENERATED / "arm2r_laws.c"]
-    return compile_shared(sources, library_path(sanitize), [GENERATED, CSRC], flags, cc)
+    sources = [CSRC / "sensorless_controller.c", laws]
+    return compile_shared(sources, library_path(robot, sanitize), [GENERATED, CSRC], flags, cc)
 
 
 def main(argv: list[str] | None = None) -> int:
     """Command line entry point."""
     ap = argparse.ArgumentParser(prog="python -m codegen.build", description=__doc__.split("\n\n")[0])
+    ap.add_argument("--robot", action="append", help="robot name; repeatable (default: every bundled robot)")
     ap.add_argument("--sanitize", action="store_true", help="ASan + UBSan build into build/sanitize/lib")
     ap.add_argument("--cc", default=None, help="C compiler (default $CC or cc)")
     args = ap.parse_args(argv)
     try:
-        print(f"built {build_controller(args.sanitize, args.cc)}")
+        for robot in args.robot or bundled_robots():
+            print(f"built {build_controller(robot, args.sanitize, args.cc)}")
     except BuildError as exc:
         print(f"error: build failed: {exc}", file=sys.stderr)
         return 1

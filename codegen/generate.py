@@ -2,14 +2,22 @@
 
 For robot ``<name>`` this writes ``<name>_dynamics.c/.h``, ``<name>_model.c/.h`` and
 ``<name>_laws.c/.h`` (one CasADi code generator per group of :mod:`symbolic.functions`,
-each file self-contained) and ``<name>_sizes.h`` (dimensions, the largest work-array
-sizes of the laws, and the robot's default parameter vector), so that the hand-written C
-layer can size every buffer at compile time and needs no heap.
+each file self-contained), ``<name>_sizes.h`` (dimensions, the largest work-array sizes of
+the laws, and the robot's default parameter vector) and ``<name>_robot.h``, which binds the
+robot-independent controller layer to this robot (``SENSORLESS_N``, ``SENSORLESS_LAW(fn)``
+-> ``<name>_fn`` ...), so that the hand-written C sizes every buffer at compile time, needs
+no heap and names no robot. Every artefact is named after the robot, acados-style.
+
+``<name>_dynamics.c`` is the model for users on a host: it is generated with CasADi's own
+``casadi_int`` so that ``casadi.external("<name>_mass_matrix", "lib.so")`` loads it. The
+files the controller and the plant compile use ``casadi_int = int``, native on 32-bit
+microcontrollers (they are called only from our C, never through ``casadi.external``).
 
 Generation is idempotent: a file is rewritten only when its text changes, so running it
 twice leaves ``git diff`` empty and timestamps untouched.
 
-Usage: ``python -m codegen.generate [--robot arm2r] [--out generated] [--check]``.
+Usage: ``python -m codegen.generate [--robot NAME|PATH] [--out generated] [--check]`` (default:
+every bundled robot of ``codegen/robots``).
 """
 
 from __future__ import annotations
@@ -25,13 +33,16 @@ import casadi as ca
 from symbolic.functions import build
 from symbolic.parameters import ArmParameters, ParameterError
 
-from .robot_file import load_robot
+from .robot_file import bundled_robots, load_robot
 
-__all__ = ["CODEGEN_OPTIONS", "generate", "main"]
+__all__ = ["CODEGEN_OPTIONS", "HOST_GROUPS", "generate", "main", "render_all"]
 
 ROOT = Path(__file__).resolve().parent.parent
 #: ``casadi_int = int`` keeps index arithmetic native on 32-bit microcontrollers.
 CODEGEN_OPTIONS = {"with_header": True, "casadi_int": "int", "verbose": False}
+#: Groups generated with CasADi's default ``casadi_int`` (``long long``): the documented host
+#: contract, loadable with ``casadi.external``.
+HOST_GROUPS = ("dynamics",)
 
 
 def _render(functions: list[ca.Function], filename: str, options: dict) -> dict[str, str]:
@@ -49,16 +60,40 @@ def _sizes_header(params: ArmParameters, laws: list[ca.Function], prefix: str) -
     up = prefix.upper()
     theta = ", ".join(repr(v) for v in params.vector())
     sizes = {k: max(getattr(f, f"sz_{k}")() for f in laws) for k in ("arg", "res", "iw", "w")}
+    ident = next(f for f in laws if f.name().startswith(f"{prefix}_identify_")).size1_out(0)
     lines = [
         f"/* Sizes of the generated {prefix} functions (written by codegen.generate; do not edit). */",
         f"#ifndef {up}_SIZES_H",
         f"#define {up}_SIZES_H",
         f"#define {up}_N {params.n} /* joints */",
-        f"#define {up}_THETA_SIZE {len(params.vector())} /* [m_i, l_i, I_i, h_i, g0] */",
-        f"#define {up}_IDENT_SIZE 6 /* link, distance, force_normal, force_tangential, moment, identifiable */",
+        f"#define {up}_THETA_SIZE {len(params.vector())} /* {params.theta_layout} */",
+        f"#define {up}_THETA_POSITIVE {params.theta_positive} /* leading entries of theta that must be > 0 */",
+        f"#define {up}_IDENT_SIZE {ident} /* link, distance, force_normal, force_tangential, moment, identifiable */",
         *(f"#define {up}_SZ_{k.upper()} {v}" for k, v in sizes.items()),
-        f"/* Parameters of codegen/robots/{prefix}.toml: kg, m, kg m^2, m, m/s^2. */",
+        f"/* Default parameters of {prefix}, from its robot file: {params.theta_units}. */",
         f"#define {up}_THETA_DEFAULT {{{theta}}}",
+        "#endif",
+        "",
+    ]
+    return "\n".join(lines)
+
+
+#: What the controller layer needs of a robot, in its own generic names.
+_ROBOT_ALIASES = ("N", "THETA_SIZE", "THETA_POSITIVE", "IDENT_SIZE", "SZ_IW", "SZ_W")
+
+
+def _robot_header(prefix: str) -> str:
+    up = prefix.upper()
+    lines = [
+        f"/* Binds the robot-independent controller layer (codegen/c) to {prefix}: build it with",
+        f' * -DSENSORLESS_ROBOT_HEADER=\'"{prefix}_robot.h"\' (written by codegen.generate; do not edit). */',
+        f"#ifndef {up}_ROBOT_H",
+        f"#define {up}_ROBOT_H",
+        f'#include "{prefix}_sizes.h"',
+        f'#define SENSORLESS_ROBOT_NAME "{prefix}"',
+        f'#define SENSORLESS_LAWS_HEADER "{prefix}_laws.h"',
+        f"#define SENSORLESS_LAW(fn) {prefix}_##fn",
+        *(f"#define SENSORLESS_{k} {up}_{k}" for k in _ROBOT_ALIASES),
         "#endif",
         "",
     ]
@@ -72,8 +107,10 @@ def render_all(params: ArmParameters, prefix: str | None = None, options: dict |
     groups = build(params, prefix)
     files: dict[str, str] = {}
     for group, functions in groups.items():
-        files.update(_render(functions, f"{prefix}_{group}.c", options))
+        group_options = {k: v for k, v in options.items() if not (k == "casadi_int" and group in HOST_GROUPS)}
+        files.update(_render(functions, f"{prefix}_{group}.c", group_options))
     files[f"{prefix}_sizes.h"] = _sizes_header(params, groups["laws"], prefix)
+    files[f"{prefix}_robot.h"] = _robot_header(prefix)
     return files
 
 
@@ -98,31 +135,37 @@ def generate(params: ArmParameters, out: Path, prefix: str | None = None, option
     return changed
 
 
+def _stale(params: ArmParameters, out: Path) -> list[str]:
+    return [n for n, t in render_all(params).items() if not (out / n).exists() or (out / n).read_text() != t]
+
+
 def main(argv: list[str] | None = None) -> int:
     """Command line: generate, or with ``--check`` report stale files and exit 1."""
-    ap = argparse.ArgumentParser(prog="python -m codegen.generate", description=__doc__.split("\n\n")[0])
-    ap.add_argument("--robot", default="arm2r", help="bundled robot name or TOML path (default arm2r)")
+    ap = argparse.ArgumentParser(prog="python -m codegen.generate", description=__doc__.split("\n\n")[0],
+                                 epilog="example: python -m codegen.generate --robot arm3r")
+    ap.add_argument("--robot", action="append",
+                    help="robot name (codegen/robots) or robot file path; repeatable (default: every bundled robot)")
     ap.add_argument("--out", type=Path, default=ROOT / "generated", help="output folder (default generated/)")
     ap.add_argument("--check", action="store_true", help="do not write; exit 1 if any file is stale")
     args = ap.parse_args(argv)
     try:
-        params = load_robot(args.robot)
+        robots = [load_robot(r) for r in (args.robot or bundled_robots())]
     except ParameterError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     if args.check:
-        stale = [n for n, t in render_all(params).items()
-                 if not (args.out / n).exists() or (args.out / n).read_text() != t]
+        stale = [name for params in robots for name in _stale(params, args.out)]
         for name in stale:
             print(f"stale: {args.out / name}", file=sys.stderr)
         return 1 if stale else 0
-    try:
-        changed = generate(params, args.out)
-    except OSError as exc:  # e.g. a read-only generated/ whose files are stale
-        print(f"error: cannot write {exc.filename or args.out}: {exc.strerror or exc}", file=sys.stderr)
-        return 1
-    for path in changed:
-        print(f"wrote {path}")
+    for params in robots:
+        try:
+            changed = generate(params, args.out)
+        except OSError as exc:  # e.g. a read-only generated/ whose files are stale
+            print(f"error: cannot write {exc.filename or args.out}: {exc.strerror or exc}", file=sys.stderr)
+            return 1
+        for path in changed:
+            print(f"wrote {path}")
     return 0
 
 

@@ -6,14 +6,22 @@ its values. This is the only place a robot file is parsed.
 
 from __future__ import annotations
 
+import re
 import tomllib
 from pathlib import Path
 
 from symbolic.parameters import ArmParameters, ParameterError
 
-__all__ = ["ROBOTS_DIR", "load_robot", "read_toml", "robot_path"]
+__all__ = ["DEFAULT_ROBOT", "ROBOTS_DIR", "bundled_robots", "load_robot", "read_toml", "robot_path"]
 
 ROBOTS_DIR = Path(__file__).resolve().parent / "robots"
+#: The robot of a scenario or a command that names none: the paper's arm.
+DEFAULT_ROBOT = "arm2r"
+
+
+def bundled_robots() -> list[str]:
+    """Names of the robots shipped in :data:`ROBOTS_DIR`, sorted."""
+    return sorted(p.stem for p in ROBOTS_DIR.glob("*.toml"))
 
 
 def read_toml(path: Path) -> dict:
@@ -36,8 +44,12 @@ def robot_path(name_or_path: str | Path) -> Path:
     return ROBOTS_DIR / f"{name_or_path}.toml"
 
 
-def load_robot(name_or_path: str | Path = "arm2r") -> ArmParameters:
+def load_robot(name_or_path: str | Path = DEFAULT_ROBOT) -> ArmParameters:
     """Load and validate a robot file; errors name the field and the file."""
     path = robot_path(name_or_path)
     data = read_toml(path)
-    return ArmParameters.from_mapping(data, source=str(path), name=data.get("name", path.stem))
+    name = data.get("name", path.stem)
+    if not isinstance(name, str) or not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*", name):
+        raise ParameterError("name", f"must be a C identifier (it prefixes every generated symbol), got {name!r}",
+                             str(path))
+    return ArmParameters.from_mapping(data, source=str(path), name=name)

@@ -21,7 +21,8 @@ from pathlib import Path
 
 import numpy as np
 
-from codegen.build import ROOT, SANITIZE, BuildError, compile_shared
+from codegen.build import GENERATED, ROOT, SANITIZE, BuildError, compile_shared, robot_define
+from codegen.robot_file import DEFAULT_ROBOT
 
 __all__ = ["CODES", "JSON_SOURCE", "KERNEL_SOURCE", "Kernel", "Plan", "Report", "build_error", "kernel_path",
            "load_kernel"]
@@ -29,7 +30,7 @@ __all__ = ["CODES", "JSON_SOURCE", "KERNEL_SOURCE", "Kernel", "Plan", "Report", 
 KERNEL_SOURCE = Path(__file__).resolve().parent / "c" / "cosim_kernel.c"
 JSON_SOURCE = Path(__file__).resolve().parent / "c" / "json_rows.c"
 _SOURCES = [KERNEL_SOURCE, JSON_SOURCE]
-_HEADERS = [ROOT / "codegen" / "c" / "sensorless_controller.h", ROOT / "generated" / "arm2r_sizes.h"]
+_HEADER = ROOT / "codegen" / "c" / "sensorless_controller.h"
 MAX_VARS = 64
 CODES = {0: "ok", 1: "nonfinite", 2: "controller", 3: "get", 4: "set", 5: "doStep", 6: "bad plan"}
 
@@ -53,21 +54,22 @@ def _sanitized() -> bool:
     return os.environ.get("SENSORLESS_SANITIZE", "") not in ("", "0")
 
 
-def kernel_path() -> Path:
-    """The built kernel library; its name carries the hash of its sources, so a change rebuilds it."""
+def kernel_path(robot: str = DEFAULT_ROBOT) -> Path:
+    """The built kernel library of ``robot`` (its structs are sized for it); the name carries the
+    hash of its sources, so a change rebuilds it."""
     h = hashlib.sha256()
-    for p in [*_SOURCES, *_HEADERS]:
+    for p in [*_SOURCES, _HEADER, GENERATED / f"{robot}_sizes.h", GENERATED / f"{robot}_robot.h"]:
         h.update(p.read_bytes())
     folder = ROOT / "build" / ("sanitize/kernel" if _sanitized() else "kernel")
-    return folder / f"libcosim_kernel-{h.hexdigest()[:12]}.so"
+    return folder / f"lib{robot}_cosim_kernel-{h.hexdigest()[:12]}.so"
 
 
-def _build(target: Path) -> None:
+def _build(target: Path, robot: str) -> None:
     """Compile into a private folder, then rename: concurrent processes never see half a library."""
     target.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=".build-", dir=target.parent))
     try:
-        flags = [*SANITIZE, "-g"] if _sanitized() else []
+        flags = [robot_define(robot), *([*SANITIZE, "-g"] if _sanitized() else [])]
         built = compile_shared(_SOURCES, tmp / target.name, [ROOT / "codegen" / "c", ROOT / "generated"], flags)
         os.replace(built, target)
     finally:
@@ -77,7 +79,7 @@ def _build(target: Path) -> None:
 class Kernel:
     """The loaded kernel: :meth:`plan` binds a plant and a controller, :meth:`run_block` runs steps."""
 
-    def __init__(self, path: Path):
+    def __init__(self, path: Path, robot: str):
         self.lib = C.CDLL(str(path))
         self.lib.cosim_run_block.argtypes = [C.POINTER(Plan), C.c_long, C.c_long, C.c_long, C.c_void_p, C.c_void_p,
                                              C.POINTER(Report)]
@@ -88,9 +90,9 @@ class Kernel:
         self.lib.json_number.argtypes = [C.c_double, C.c_char_p]
         sizes = (C.c_int * 3)()
         self.lib.cosim_kernel_sizes(sizes)
-        from codegen.binding import Output
+        from codegen.binding import structs
 
-        expect = [C.sizeof(Plan), C.sizeof(Report), C.sizeof(Output)]
+        expect = [C.sizeof(Plan), C.sizeof(Report), C.sizeof(structs(robot).Output)]
         if list(sizes) != expect:
             raise RuntimeError(f"{path}: struct sizes {list(sizes)} differ from the binding's {expect}")
 
@@ -126,19 +128,19 @@ class Kernel:
 _KERNEL: dict = {}
 
 
-def load_kernel() -> Kernel | None:
-    """The kernel, built if needed; ``None`` when it cannot be built (:func:`build_error` says why)."""
-    if "kernel" in _KERNEL:
-        return _KERNEL["kernel"]
+def load_kernel(robot: str = DEFAULT_ROBOT) -> Kernel | None:
+    """``robot``'s kernel, built if needed; ``None`` when it cannot be built (:func:`build_error` says why)."""
+    if robot in _KERNEL:
+        return _KERNEL[robot]
     kernel = None
     try:
-        path = kernel_path()  # OSError when the C source is not installed
+        path = kernel_path(robot)  # OSError when the C source is not installed
         if not path.exists():
-            _build(path)
-        kernel = Kernel(path)
+            _build(path, robot)
+        kernel = Kernel(path, robot)
     except (BuildError, OSError) as exc:
         _KERNEL["error"] = str(exc).splitlines()[-1] if str(exc) else type(exc).__name__
-    _KERNEL["kernel"] = kernel
+    _KERNEL[robot] = kernel
     return kernel
 
 

@@ -9,7 +9,7 @@ stops the run with :class:`SimulationError` naming the time, after the rows so f
 been handed to the sink.
 
 The plant is any co-simulation FMU (FMI 2.0 or 3.0) with inputs ``tau[i]`` and outputs
-``q_meas[i]``; the verification outputs of the bundled plant (:data:`VERIFY_OUTPUTS`) are
+``q_meas[i]``; the verification outputs of the bundled plant (:func:`verify_outputs`) are
 logged when the FMU has them.
 """
 
@@ -21,7 +21,9 @@ from pathlib import Path
 
 import numpy as np
 
-from codegen.binding import Controller, ControllerError, Output
+from codegen.binding import Controller, ControllerError
+from codegen.build import ROOT
+from codegen.robot_file import DEFAULT_ROBOT
 
 from .kernel import CODES, Report, build_error, load_kernel
 from .plant.fmu import PlantFMU
@@ -30,27 +32,35 @@ from .scenario import Scenario
 
 __all__ = [
     "BLOCK",
-    "REQUIRED_INPUTS",
-    "REQUIRED_OUTPUTS",
-    "VERIFY_OUTPUTS",
     "RunInfo",
     "SimulationError",
     "default_plant",
+    "required_inputs",
+    "required_outputs",
     "simulate",
+    "verify_outputs",
 ]
 
 #: Rows handed to the log sink at once (1 s of a 1 kHz run).
 BLOCK = 1000
-REQUIRED_INPUTS = ("tau[1]", "tau[2]")
-REQUIRED_OUTPUTS = ("q_meas[1]", "q_meas[2]")
-#: Plant output name -> (column, index within the column or None for a scalar column).
-VERIFY_OUTPUTS = {
-    "q[1]": ("state.q", 0), "q[2]": ("state.q", 1), "dq[1]": ("state.dq", 0), "dq[2]": ("state.dq", 1),
-    "tau_contact[1]": ("contact.tau_contact", 0), "tau_contact[2]": ("contact.tau_contact", 1),
-    "contact.active": ("contact.active", None), "contact.link": ("contact.link", None),
-    "contact.force": ("contact.force", None), "contact.x": ("contact.x", None), "contact.y": ("contact.y", None),
-    "contact.angle": ("contact.angle", None),
-}
+_CONTACT_SCALARS = ("active", "link", "force", "x", "y", "angle")
+
+
+def required_inputs(n: int) -> tuple[str, ...]:
+    """The plant inputs the master sets: ``tau[1..n]`` (N m)."""
+    return tuple(f"tau[{i}]" for i in range(1, n + 1))
+
+
+def required_outputs(n: int) -> tuple[str, ...]:
+    """The plant outputs the controller reads: ``q_meas[1..n]`` (rad)."""
+    return tuple(f"q_meas[{i}]" for i in range(1, n + 1))
+
+
+def verify_outputs(n: int) -> dict[str, tuple[str, int | None]]:
+    """Plant output name -> (column, index within the column or None for a scalar column)."""
+    out = {f"{name}[{i + 1}]": (col, i) for name, col in (("q", "state.q"), ("dq", "state.dq"),
+                                                         ("tau_contact", "contact.tau_contact")) for i in range(n)}
+    return out | {f"contact.{k}": (f"contact.{k}", None) for k in _CONTACT_SCALARS}
 
 
 class SimulationError(RuntimeError):
@@ -73,21 +83,22 @@ class RunInfo:
     degenerate_steps: int
 
 
-def default_plant(fmi_version: str = "3.0") -> Path:
-    """The bundled plant FMU built by ``make fmu``."""
-    root = Path(__file__).resolve().parent.parent / "build" / "fmus"
-    return root / "Arm2RPlant.fmu" if fmi_version.startswith("3") else root / "fmi2" / "Arm2RPlant.fmu"
+def default_plant(fmi_version: str = "3.0", robot: str = DEFAULT_ROBOT) -> Path:
+    """The bundled plant FMU of ``robot`` built by ``make fmu``."""
+    root = ROOT / "build" / "fmus"
+    name = f"{robot}_plant.fmu"
+    return root / name if fmi_version.startswith("3") else root / "fmi2" / name
 
 
-def _bind(plant: PlantFMU):
+def _bind(plant: PlantFMU, n: int):
     names = plant.variable_names()
-    missing = [n for n in REQUIRED_INPUTS + REQUIRED_OUTPUTS if n not in names]
+    missing = [v for v in required_inputs(n) + required_outputs(n) if v not in names]
     if missing:
         raise ValueError(f"plant FMU {plant.path} lacks required variables: {', '.join(missing)} "
-                         f"(naming contract: inputs tau[i], outputs q_meas[i])")
-    verify = [n for n in VERIFY_OUTPUTS if n in names]
-    absent = tuple(n for n in VERIFY_OUTPUTS if n not in names)
-    return list(REQUIRED_OUTPUTS) + verify, absent
+                         f"(naming contract for {n} joints: inputs tau[i], outputs q_meas[i])")
+    verify = [v for v in verify_outputs(n) if v in names]
+    absent = tuple(v for v in verify_outputs(n) if v not in names)
+    return list(required_outputs(n)) + verify, absent
 
 
 def simulate(scenario: Scenario, plant_path: Path | None = None, stop_time: float | None = None,
@@ -118,25 +129,27 @@ def simulate(scenario: Scenario, plant_path: Path | None = None, stop_time: floa
     Ts = scenario.sample_time
     stop = scenario.stop_time if stop_time is None else stop_time
     steps = round(stop / Ts)
-    plant = PlantFMU(plant_path or default_plant())
-    outputs, absent = _bind(plant)
+    n = scenario.robot.n
+    plant = PlantFMU(plant_path or default_plant(robot=scenario.robot.name))
+    outputs, absent = _bind(plant, n)
     plant.setup(scenario.plant_parameters, start_time=0.0)
-    plant.select(inputs=list(REQUIRED_INPUTS), outputs=outputs)
+    plant.select(inputs=list(required_inputs(n)), outputs=outputs)
     controller = Controller(scenario.controller)
-    data = RunData.allocate(steps + 1)
+    data = RunData.allocate(steps + 1, n)
     data["t"][:] = np.arange(steps + 1) * Ts
     data["residual.threshold"][:] = scenario.controller.threshold
     raw_plant = np.zeros((steps + 1, len(outputs)))
-    raw_ctl = np.zeros(steps + 1, dtype=np.dtype(Output))
-    out_view = np.frombuffer(controller.output, dtype=np.dtype(Output))  # aliases the reused C struct
-    cols = [VERIFY_OUTPUTS[n] for n in outputs[2:]]
+    output_type = controller.structs.Output
+    raw_ctl = np.zeros(steps + 1, dtype=np.dtype(output_type))
+    out_view = np.frombuffer(controller.output, dtype=np.dtype(output_type))  # aliases the reused C struct
+    cols = [verify_outputs(n)[v] for v in outputs[n:]]
     noise = None
     if scenario.torque_noise > 0:
-        noise = np.random.default_rng(scenario.seed).normal(0.0, scenario.torque_noise, size=(steps, 2))
+        noise = np.random.default_rng(scenario.seed).normal(0.0, scenario.torque_noise, size=(steps, n))
     rows, done, degenerate = 0, 0, 0
     if loop not in ("auto", "c", "python"):
         raise ValueError(f"loop must be 'auto', 'c' or 'python', got {loop!r}")
-    kernel = load_kernel() if loop != "python" else None
+    kernel = load_kernel(scenario.robot.name) if loop != "python" else None
     if loop == "c" and kernel is None:
         raise RuntimeError(f"the C loop (cosim.kernel) could not be built: {build_error()}")
 
@@ -221,17 +234,19 @@ def _materialize(data: RunData, raw_plant, raw_ctl, cols, a: int, b: int) -> Non
     """Copy rows ``a:b`` of the raw per-step records into the named columns."""
     if b <= a:
         return
-    y, c = raw_plant[a:b], raw_ctl[a:b]
-    data["state.q_meas"][a:b] = y[:, :2]
-    for j, (col, idx) in enumerate(cols, start=2):
+    y, c, n = raw_plant[a:b], raw_ctl[a:b], data.joints
+    data["state.q_meas"][a:b] = y[:, :n]
+    for j, (col, idx) in enumerate(cols, start=n):
         if idx is None:
             data[col][a:b] = y[:, j]
         else:
             data[col][a:b, idx] = y[:, j]
     for name in ("tau", "dq_est", "f", "f_d", "mode", "detected_link"):
-        data[f"command.{name}"][a:b] = c[name] if c[name].ndim == 1 else c[name][:, :2]
-    data["command.s"][a:b], data["command.s_d"][a:b] = c["s"][:, 0], c["s_d"][:, 0]
-    data["residual.r"][a:b] = c["r"][:, :2]
+        data[f"command.{name}"][a:b] = c[name]
+    m = n - 1  # s of eq. (12) has n - 1 components; a two-joint arm's is a scalar column
+    data["command.s"][a:b] = c["s"][:, 0] if m == 1 else c["s"][:, :m]
+    data["command.s_d"][a:b] = c["s_d"][:, 0] if m == 1 else c["s_d"][:, :m]
+    data["residual.r"][a:b] = c["r"]
     est = c["estimate"]
     data["estimate.link"][a:b] = est[:, 0].astype(np.int32)
     for j, name in enumerate(("distance", "force_normal", "force_tangential", "moment"), start=1):

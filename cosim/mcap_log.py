@@ -246,15 +246,16 @@ class ChunkedWriter:
         self._out.write(MCAP0_MAGIC)
 
 
-def register_topics(writer) -> list[int]:
-    """Register every topic of :data:`TOPICS` (jsonschema schema, JSON channel); channel ids in order.
+def register_topics(writer, n: int) -> list[int]:
+    """Register every topic of :data:`TOPICS` for a robot of ``n`` joints (jsonschema schema, JSON
+    channel); channel ids in order.
 
     ``writer`` is a :class:`ChunkedWriter` or an ``mcap.writer.Writer``.
     """
     channels = []
     for topic in TOPICS:
         sid = writer.register_schema(topic.name.strip("/").replace("/", "."), "jsonschema",
-                                     json.dumps(json_schema(topic)).encode())
+                                     json.dumps(json_schema(topic, n)).encode())
         channels.append(writer.register_channel(topic.name, "json", sid))
     return channels
 
@@ -268,14 +269,16 @@ class RunLogWriter:
         Output file (opened now, so an unwritable place fails before the run starts).
     metadata : dict of str to dict of str
         Metadata records, e.g. ``{"scenario": {...}, "versions": {...}}``.
+    n : int
+        Joints of the run's robot (the width of the per-joint fields).
     """
 
-    def __init__(self, path: Path, metadata: dict[str, dict[str, str]]):
+    def __init__(self, path: Path, metadata: dict[str, dict[str, str]], n: int):
         self.path = Path(path)
         self._fh = self.path.open("wb")
         self._w = ChunkedWriter(self._fh, chunk_size=CHUNK_SIZE, level=ZSTD_LEVEL)
         self._w.start(profile="", library="sensorless")
-        self._channels = register_topics(self._w)
+        self._channels = register_topics(self._w, n)
         for name, record in metadata.items():
             self._w.add_metadata(name, {k: str(v) for k, v in record.items()})
         self.rows_written = 0

@@ -178,13 +178,13 @@ def run_scenario(scenario: Scenario, out_dir: Path, plant: Path | None = None, s
     if stop_time is not None and not (math.isfinite(stop_time) and stop_time >= Ts):
         raise ScenarioError("stop_time", f"override must be finite and >= controller.sample_time ({Ts} s), "
                             f"got {stop_time}", scenario.source)
-    plant = Path(plant) if plant else default_plant()
+    plant = Path(plant) if plant else default_plant(robot=scenario.robot.name)
     check_plant(plant)
     _check_controller(scenario)
     _prepare(out_dir)
     meta = {"scenario": {"name": scenario.name, "source": scenario.source, "json": json.dumps(scenario.raw)},
             "versions": versions(plant)}
-    writer = RunLogWriter(out_dir / "run.mcap", meta)
+    writer = RunLogWriter(out_dir / "run.mcap", meta, scenario.robot.n)
     status = "failed"
     try:
         data, info = simulate(scenario, plant, stop_time, sink=lambda d, rows: writer.write(d, rows),

@@ -1,7 +1,8 @@
 """The columns of a run and the MCAP topics they are logged on: one table for writing and reading.
 
-:data:`TOPICS` is the logging contract of DESIGN.md: for each topic, its fields with a
-JSON type and a width (1 = scalar, 2 = one value per joint). A run's data in memory is a
+:data:`TOPICS` is the logging contract: for each topic, its fields with a JSON type and a
+width (1 = scalar, :data:`JOINTS` = one value per joint of the run's robot, so one table
+serves every robot). A run's data in memory is a
 :class:`RunData`, a mapping ``"<short>.<field>" -> numpy array`` (``"contact.force"``,
 ``"command.tau"`` ...) with one row per control step plus ``"t"`` (s). The JSON schemas that
 Foxglove reads and the message encoding/decoding are derived from the same table, so the
@@ -14,9 +15,17 @@ import ctypes
 
 import numpy as np
 
-__all__ = ["MODE_NAMES", "TOPICS", "RunData", "Topic", "json_schema"]
+__all__ = ["JOINTS", "MODE_NAMES", "TANGENT", "TOPICS", "RunData", "Topic", "json_schema"]
 
 MODE_NAMES = ("free", "collision", "hybrid")
+#: Width of a per-joint field: resolved to the robot's joint count where a run is laid out.
+JOINTS = "joints"
+#: Width of the tangential coordinates s of eq. (12): n - 1 (a scalar for a two-joint arm).
+TANGENT = "tangent"
+
+
+def _width(width, n: int) -> int:
+    return {JOINTS: n, TANGENT: n - 1}.get(width, width)
 
 
 class Topic:
@@ -34,9 +43,9 @@ class Topic:
 
 TOPICS = (
     Topic("/plant/state", "state", "Plant joint state (true) and encoder readings", (
-        ("q", "number", 2, "rad", "true joint angles"),
-        ("dq", "number", 2, "rad/s", "true joint velocities"),
-        ("q_meas", "number", 2, "rad", "quantised encoder readings"),
+        ("q", "number", JOINTS, "rad", "true joint angles"),
+        ("dq", "number", JOINTS, "rad/s", "true joint velocities"),
+        ("q_meas", "number", JOINTS, "rad", "quantised encoder readings"),
     )),
     Topic("/plant/contact", "contact", "True contact of the plant (unknown to the controller)", (
         ("active", "boolean", 1, "", "a link touches an obstacle"),
@@ -45,22 +54,22 @@ TOPICS = (
         ("x", "number", 1, "m", "contact point x"),
         ("y", "number", 1, "m", "contact point y"),
         ("angle", "number", 1, "rad", "contact point angle on the obstacle contour"),
-        ("tau_contact", "number", 2, "N.m", "joint torque of the contact force, J_c^T F_c (eq. 2)"),
+        ("tau_contact", "number", JOINTS, "N.m", "joint torque of the contact force, J_c^T F_c (eq. 2)"),
     )),
     Topic("/controller/residual", "residual", "Generalized-momentum residual, eq. (5)", (
-        ("r", "number", 2, "N.m", "residual"),
+        ("r", "number", JOINTS, "N.m", "residual"),
         ("threshold", "number", 1, "N.m", "detection threshold"),
     )),
     Topic("/controller/command", "command", "Controller output and supervisor state", (
-        ("tau", "number", 2, "N.m", "commanded joint torque"),
+        ("tau", "number", JOINTS, "N.m", "commanded joint torque"),
         ("mode", "integer", 1, "", "0 free, 1 collision, 2 hybrid"),
         ("mode_name", "string", 1, "", "supervisor mode"),
         ("detected_link", "integer", 1, "", "isolated link, eq. (8)"),
         ("f", "number", 1, "N.m", "||r||"),
         ("f_d", "number", 1, "N.m", "desired f"),
-        ("s", "number", 1, "rad/s", "s = T^# dq_est, eq. (12)"),
-        ("s_d", "number", 1, "rad/s", "desired s"),
-        ("dq_est", "number", 2, "rad/s", "estimated joint velocity"),
+        ("s", "number", TANGENT, "rad/s", "s = T^# dq_est, eq. (12)"),
+        ("s_d", "number", TANGENT, "rad/s", "desired s"),
+        ("dq_est", "number", JOINTS, "rad/s", "estimated joint velocity"),
     )),
     Topic("/controller/contact_estimate", "estimate", "Contact identified from the residual, Sect. III", (
         ("link", "integer", 1, "", "link (0 none)"),
@@ -86,10 +95,11 @@ def _num_or_null(v: float) -> str:
     return NUMBER_FORMAT % v if np.isfinite(v) else "null"
 
 
-def json_schema(topic: Topic) -> dict:
-    """JSON Schema (draft 2020-12) of one topic's messages."""
+def json_schema(topic: Topic, n: int) -> dict:
+    """JSON Schema (draft 2020-12) of one topic's messages for a robot of ``n`` joints."""
     props = {}
     for name, jtype, width, unit, desc in topic.fields:
+        width = _width(width, n)
         item = {"type": [jtype, "null"] if name in _NULLABLE else jtype,
                 "description": f"{desc}" + (f" [{unit}]" if unit else "")}
         props[name] = item if width == 1 else {"type": "array", "items": item, "minItems": width, "maxItems": width,
@@ -105,13 +115,14 @@ class RunData(dict):
     """Columns of a run: ``"t"`` plus every ``"<short>.<field>"`` of :data:`TOPICS`."""
 
     @classmethod
-    def allocate(cls, rows: int) -> RunData:
-        """Zero-filled columns for ``rows`` control steps."""
+    def allocate(cls, rows: int, n: int) -> RunData:
+        """Zero-filled columns for ``rows`` control steps of a robot of ``n`` joints."""
         data = cls(t=np.zeros(rows))
         for topic in TOPICS:
             for name, jtype, width, _, _ in topic.fields:
                 if jtype == "string":
                     continue
+                width = _width(width, n)
                 shape = (rows,) if width == 1 else (rows, width)
                 data[f"{topic.short}.{name}"] = np.zeros(shape, dtype=_DTYPE[jtype])
         return data
@@ -124,6 +135,11 @@ class RunData(dict):
     def rows(self) -> int:
         """Number of control steps."""
         return len(self["t"])
+
+    @property
+    def joints(self) -> int:
+        """Number of joints of the run's robot."""
+        return self["state.q"].shape[1]
 
     def encode(self, topic: Topic, start: int, stop: int) -> list[bytes]:
         """JSON messages of ``topic`` for rows ``start:stop``, built in one pass per block.
@@ -162,6 +178,7 @@ class RunData(dict):
         parts, cols = [], []
         unknown = ~self["estimate.identifiable"][start:stop] if topic.short == "estimate" else None
         for name, jtype, width, _, _ in topic.fields:
+            width = _width(width, self.joints)
             if name == "mode_name":
                 parts.append(f'"{name}":"%s"')
                 cols.append([MODE_NAMES[m] for m in self["command.mode"][start:stop].tolist()])
@@ -191,7 +208,8 @@ class RunData(dict):
     @classmethod
     def from_messages(cls, times: list[float], messages: dict[str, list[dict]]) -> RunData:
         """Rebuild columns from decoded messages per topic name (all topics share ``times``)."""
-        data = cls.allocate(len(times))
+        first = messages.get(TOPICS[0].name) or [{}]
+        data = cls.allocate(len(times), len(first[0].get("q", [0])))
         data["t"] = np.asarray(times, dtype=float)
         for topic in TOPICS:
             msgs = messages.get(topic.name, [])
@@ -218,10 +236,11 @@ _PLANS: dict = {}
 class _Plan:
     """How one topic's rows are laid out for ``json_rows``: literals, kinds and where each column comes from."""
 
-    def __init__(self, topic: Topic):
+    def __init__(self, topic: Topic, n: int):
         self.columns = []  # (key, nullable) per field in order; key "command.mode" for mode_name
         literals, text, kinds = [], "{", []
         for i, (name, jtype, width, _, _) in enumerate(topic.fields):
+            width = _width(width, n)
             text += ("," if i else "") + f'"{name}":'
             if name == "mode_name":
                 literals.append(text + '"')
@@ -278,9 +297,10 @@ def _encode_c(data: RunData, topic: Topic, start: int, stop: int, sep: int, gap:
     lib = _json_lib()
     if lib is None:
         return None
-    plan = _PLANS.get(topic.name)
+    key = (topic.name, data.joints)
+    plan = _PLANS.get(key)
     if plan is None or plan[0] is not topic:
-        plan = _PLANS[topic.name] = (topic, _Plan(topic))
+        plan = _PLANS[key] = (topic, _Plan(topic, data.joints))
     plan = plan[1]
     values = plan.matrix(data, start, stop)
     rows = values.shape[0]

@@ -19,10 +19,11 @@ from pathlib import Path
 import jsonschema
 
 from codegen.binding import ControllerConfig
-from codegen.robot_file import load_robot, read_toml
+from codegen.robot_file import DEFAULT_ROBOT, load_robot, read_toml
 from symbolic.parameters import ArmParameters, ParameterError
 
 __all__ = [
+    "INTEGRATION_STEP",
     "MAX_OBSTACLES",
     "SCENARIOS_DIR",
     "SCHEMA",
@@ -35,15 +36,21 @@ __all__ = [
 
 SCENARIOS_DIR = Path(__file__).resolve().parent / "scenarios"
 MAX_OBSTACLES = 4
+#: Default RK4 substep of the plant inside each communication step, s.
+INTEGRATION_STEP = 1e-4
 
 _num = {"type": "number"}
 _pos = {"type": "number", "exclusiveMinimum": 0}
 _nonneg = {"type": "number", "minimum": 0}
-_vec2 = {"type": "array", "items": _num, "minItems": 2, "maxItems": 2}
+#: Per-joint vectors: any length here; :func:`_check_sizes` holds them to the robot's joint count.
+_JOINT_VECTORS = ("plant.q_start", "plant.dq_start", "plant.encoder_resolution", "controller.K",
+                  "controller.free_motion.q_d")
+_vec = {"type": "array", "items": _num, "minItems": 1}
+_vec2 = {"type": "array", "items": _num, "minItems": 2, "maxItems": 2}  # planar points, m
 
 
-def _vec2_of(item):
-    return {"type": "array", "items": item, "minItems": 2, "maxItems": 2}
+def _vec_of(item):
+    return {"type": "array", "items": item, "minItems": 1}
 
 
 def _table(props: dict, required: tuple = ()) -> dict:
@@ -57,8 +64,8 @@ SCHEMA = _table({
     "stop_time": _pos,
     "seed": {"type": "integer", "minimum": 0},
     "plant": _table({
-        "q_start": _vec2, "dq_start": _vec2,
-        "encoder_resolution": _vec2_of(_nonneg),
+        "q_start": _vec, "dq_start": _vec,
+        "encoder_resolution": _vec_of(_nonneg),
         "integration_step": {"type": "number", "exclusiveMinimum": 0, "maximum": 0.01},
         "torque_noise": _nonneg,
         "obstacles": {"type": "array", "maxItems": MAX_OBSTACLES, "items": _table({
@@ -67,13 +74,13 @@ SCHEMA = _table({
     }),
     "controller": _table({
         "sample_time": {"type": "number", "exclusiveMinimum": 0, "maximum": 0.1},
-        "K": _vec2_of(_pos),
+        "K": _vec_of(_pos),
         "threshold": _pos,
         "estimator": {"enum": ["observer", "difference", "filtered"]},
         "observer_omega": _pos,
         "contact_model": {"enum": ["internal", "tip"]},
         "mass_scale": _pos, "inertia_scale": _pos,
-        "free_motion": _table({"q_d": _vec2, "omega": _pos}, ("q_d", "omega")),
+        "free_motion": _table({"q_d": _vec, "omega": _pos}, ("q_d", "omega")),
         "switch": _table({"enabled": {"type": "boolean"}, "v_threshold": _pos, "dwell": _nonneg}),
         "hybrid": _table({k: _pos for k in ("K_Ps", "K_Is", "K_Pf", "K_If")} | {
             "f_d": _num, "s_amplitude": _num, "s_frequency": _nonneg}),
@@ -193,7 +200,19 @@ def _controller(robot: ArmParameters, c: dict) -> ControllerConfig:
         gains=[float(hy.get(k, 1.0)) for k in ("K_Ps", "K_Is", "K_Pf", "K_If")],
         observer_omega=float(c.get("observer_omega", 150.0)), estimator=c.get("estimator", "observer"),
         contact_model=c.get("contact_model", "internal"), enable_hybrid=bool(sw["enabled"]) and bool(hy),
+        robot=robot.name,
     )
+
+
+def _check_sizes(data: dict, robot: ArmParameters, source: str | None) -> None:
+    """Every per-joint vector has one value per joint of the scenario's robot."""
+    for key in _JOINT_VECTORS:
+        node = data
+        for part in key.split("."):
+            node = node.get(part) if isinstance(node, dict) else None
+        if node is not None and len(node) != robot.n:
+            raise ScenarioError(key, f"must have {robot.n} values (one per joint of robot {robot.name}), "
+                                f"got {len(node)}", source)
 
 
 def _check_consistency(data: dict, source: str | None) -> None:
@@ -203,7 +222,7 @@ def _check_consistency(data: dict, source: str | None) -> None:
         if k * Ts >= 2:
             raise ScenarioError(f"controller.K[{i}]", f"must satisfy K*sample_time < 2 for a stable discrete "
                                 f"residual, got {k}*{Ts} = {k * Ts:g}", source)
-    step = data["plant"].get("integration_step", 1e-4)
+    step = data["plant"].get("integration_step", INTEGRATION_STEP)
     if step > Ts:
         raise ScenarioError("plant.integration_step", f"must be <= controller.sample_time ({Ts}), got {step}",
                             source)
@@ -217,9 +236,10 @@ def from_mapping(data: dict, source: str | None = None) -> Scenario:
     _validate(data, source)
     _check_consistency(data, source)
     try:
-        base = load_robot(data.get("robot", "arm2r"))
+        base = load_robot(_robot_reference(data.get("robot", DEFAULT_ROBOT), source))
     except ParameterError as exc:
         raise ScenarioError("robot", f"cannot be loaded: {exc}", source) from None
+    _check_sizes(data, base, source)
     plant, robot = data["plant"], base
     obstacles = plant.get("obstacles", [])
     return Scenario(
@@ -228,6 +248,13 @@ def from_mapping(data: dict, source: str | None = None) -> Scenario:
         obstacles=obstacles, torque_noise=float(plant.get("torque_noise", 0.0)), seed=int(data.get("seed", 0)),
         raw=data,
     )
+
+
+def _robot_reference(robot: str, source: str | None) -> str | Path:
+    """A bundled robot's name as it is; a robot file path relative to the scenario file's folder."""
+    if robot.endswith(".toml") and source and not Path(robot).is_absolute():
+        return Path(source).parent / robot
+    return robot
 
 
 def scenario_path(name_or_path: str | Path) -> Path:

@@ -3,11 +3,12 @@
 #define ARM2R_SIZES_H
 #define ARM2R_N 2 /* joints */
 #define ARM2R_THETA_SIZE 9 /* [m_i, l_i, I_i, h_i, g0] */
+#define ARM2R_THETA_POSITIVE 6 /* leading entries of theta that must be > 0 */
 #define ARM2R_IDENT_SIZE 6 /* link, distance, force_normal, force_tangential, moment, identifiable */
 #define ARM2R_SZ_ARG 10
 #define ARM2R_SZ_RES 4
 #define ARM2R_SZ_IW 0
 #define ARM2R_SZ_W 47
-/* Parameters of codegen/robots/arm2r.toml: kg, m, kg m^2, m, m/s^2. */
+/* Default parameters of arm2r, from its robot file: kg, m, kg m^2, m, m/s^2. */
 #define ARM2R_THETA_DEFAULT {0.193, 0.073, 0.1492, 0.381, 0.0015, 0.0001949, 0.1032, 0.084, 9.81}
 #endif

@@ -83,6 +83,15 @@ class ArmParameters:
         """Number of joints."""
         return len(self.links)
 
+    #: What ``theta`` holds and in which units, for generated headers and messages.
+    theta_layout = "[m_i, l_i, I_i, h_i, g0]"
+    theta_units = "kg, m, kg m^2, m, m/s^2"
+
+    @property
+    def theta_positive(self) -> int:
+        """Leading entries of ``theta`` that must be > 0 (masses, lengths, inertias)."""
+        return 3 * self.n
+
     def vector(self) -> list[float]:
         """The flat parameter vector ``theta`` (length ``4 n + 1``)."""
         out = [float(getattr(link, f)) for f in FIELDS for link in self.links]

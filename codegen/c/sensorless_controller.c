@@ -8,7 +8,7 @@
 #include <math.h>
 #include <string.h>
 
-#include "arm2r_laws.h"
+#include SENSORLESS_LAWS_HEADER
 
 #define N SENSORLESS_N
 #define R(x) ((casadi_real)(x))
@@ -34,10 +34,10 @@
 
 typedef int (*casadi_fn)(const casadi_real **arg, casadi_real **res, casadi_int *iw, casadi_real *w, int mem);
 
-/* Evaluate one generated function with stack work arrays sized by arm2r_sizes.h. */
+/* Evaluate one generated function with stack work arrays sized by the robot's sizes header. */
 static int eval(casadi_fn fn, const casadi_real **arg, casadi_real **res) {
-    casadi_int iw[ARM2R_SZ_IW > 0 ? ARM2R_SZ_IW : 1];
-    casadi_real w[ARM2R_SZ_W > 0 ? ARM2R_SZ_W : 1];
+    casadi_int iw[SENSORLESS_SZ_IW > 0 ? SENSORLESS_SZ_IW : 1];
+    casadi_real w[SENSORLESS_SZ_W > 0 ? SENSORLESS_SZ_W : 1];
     return fn(arg, res, iw, w, 0);
 }
 
@@ -83,8 +83,9 @@ static int plausible(const casadi_real *q) {
 
 sensorless_status sensorless_check_params(const sensorless_params *p, char *msg, int len) {
     if (!p) return SENSORLESS_ERR_NULL;
-    if (!positive_all(p->theta, 3 * N)) return fail(msg, len, "theta (m, l, I)", "must be > 0 and finite");
-    if (!all_finite(p->theta, ARM2R_THETA_SIZE)) return fail(msg, len, "theta", "must be finite");
+    if (!positive_all(p->theta, SENSORLESS_THETA_POSITIVE))
+        return fail(msg, len, "theta (masses, lengths, inertias)", "must be > 0 and finite");
+    if (!all_finite(p->theta, SENSORLESS_THETA_SIZE)) return fail(msg, len, "theta", "must be finite");
     if (!(p->Ts > R(0)) || !isfinite(p->Ts)) return fail(msg, len, "Ts", "must be > 0 and finite");
     if (!positive_all(p->K, N)) return fail(msg, len, "K", "must be > 0");
     {
@@ -131,7 +132,7 @@ static int estimate_velocity(sensorless_state *s, const casadi_real *q) {
         casadi_real qn[N], vn[N];
         const casadi_real *arg[8] = {q, s->q_hat, s->v_hat, s->tau, s->r, &p->observer_omega, &p->Ts, p->theta};
         casadi_real *res[2] = {qn, vn};
-        if (eval(arm2r_velocity_observer, arg, res)) return 1;
+        if (eval(SENSORLESS_LAW(velocity_observer), arg, res)) return 1;
         memcpy(s->q_hat, qn, sizeof qn);
         memcpy(s->v_hat, vn, sizeof vn);
         return 0;
@@ -151,7 +152,7 @@ static int update_residual(sensorless_state *s, const casadi_real *q) {
     casadi_real integ[N], r[N];
     const casadi_real *arg[8] = {q, s->v_hat, s->tau, s->r, s->integral, s->p.K, &s->p.Ts, s->p.theta};
     casadi_real *res[2] = {integ, r};
-    if (eval(arm2r_residual_step, arg, res)) return 1;
+    if (eval(SENSORLESS_LAW(residual_step), arg, res)) return 1;
     memcpy(s->integral, integ, sizeof integ);
     memcpy(s->r, r, sizeof r);
     return 0;
@@ -190,7 +191,7 @@ static int computed_torque(sensorless_state *s, const casadi_real *q, const casa
     static const casadi_real zero[N];
     const casadi_real *arg[8] = {q, s->v_hat, q_d, zero, zero, s->p.Kp, s->p.Kd, s->p.theta};
     casadi_real *res[1] = {tau};
-    return eval(arm2r_computed_torque, arg, res);
+    return eval(SENSORLESS_LAW(computed_torque), arg, res);
 }
 
 static int hybrid_torque(sensorless_state *s, double t, const casadi_real *q, casadi_real *tau,
@@ -205,7 +206,7 @@ static int hybrid_torque(sensorless_state *s, double t, const casadi_real *q, ca
         s_d[i] = p->s_amplitude * M_SIN(phase);
         ds_d[i] = p->s_amplitude * TWO_PI * p->s_frequency * M_COS(phase);
     }
-    if (eval(arm2r_hybrid_torque, arg, res)) return 1;
+    if (eval(SENSORLESS_LAW(hybrid_torque), arg, res)) return 1;
     memcpy(s->xi, xi, sizeof xi);
     for (i = 0; i < N - 1; i++) {
         out->s[i] = sv[i];
@@ -218,7 +219,7 @@ static int hybrid_torque(sensorless_state *s, double t, const casadi_real *q, ca
 static int identify(const sensorless_state *s, const casadi_real *q, casadi_real *est) {
     const casadi_real *arg[4] = {q, s->r, &s->p.threshold, s->p.theta};
     casadi_real *res[1] = {est};
-    return eval(s->p.contact_model ? arm2r_identify_tip : arm2r_identify_internal, arg, res);
+    return eval(s->p.contact_model ? SENSORLESS_LAW(identify_tip) : SENSORLESS_LAW(identify_internal), arg, res);
 }
 
 /* Torque of the current mode; SENSORLESS_ERR_DEGENERATE when r_hat is undefined. */
@@ -239,7 +240,7 @@ static sensorless_status command(sensorless_state *s, double t, const casadi_rea
 static int finite_step(const sensorless_state *s, const sensorless_output *out) {
     return all_finite(s->q_hat, N) && all_finite(s->v_hat, N) && all_finite(s->integral, N) && all_finite(s->r, N) &&
            all_finite(s->xi, N) && all_finite(out->tau, N) && all_finite(out->s, N) && all_finite(out->s_d, N) &&
-           isfinite(out->f) && isfinite(out->f_d) && all_finite(out->estimate, ARM2R_IDENT_SIZE);
+           isfinite(out->f) && isfinite(out->f_d) && all_finite(out->estimate, SENSORLESS_IDENT_SIZE);
 }
 
 /* 1 while the rounding of t (its ulp, at most |t| eps) stays below Ts/4, so the +-50 % window of

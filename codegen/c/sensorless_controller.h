@@ -1,8 +1,11 @@
 /*
- * sensorless_controller.h - collision detection and hybrid force/motion control for the
- * arm2r robot (De Luca & Mattone), one call per sample, no heap, no globals.
+ * sensorless_controller.h - collision detection and hybrid force/motion control (De Luca &
+ * Mattone) for any robot of codegen/robots, one call per sample, no heap, no globals.
  *
- * The dynamics and every law come from CasADi (generated/arm2r_laws.c); this layer holds
+ * The robot is chosen at compile time: build with -DSENSORLESS_ROBOT_HEADER='"<name>_robot.h"'
+ * (generated/<name>_robot.h), which gives the joint count SENSORLESS_N, the sizes, and
+ * SENSORLESS_LAW(fn) -> <name>_fn. Nothing here names a robot or a joint count.
+ * The dynamics and every law come from CasADi (generated/<name>_laws.c); this layer holds
  * the state, the velocity estimator choice and the supervisor of the paper's Sect. V:
  *
  *   FREE      computed torque to q_d; residual r of eq. (5) watched
@@ -17,7 +20,10 @@
 #ifndef SENSORLESS_CONTROLLER_H
 #define SENSORLESS_CONTROLLER_H
 
-#include "arm2r_sizes.h"
+#ifndef SENSORLESS_ROBOT_HEADER
+#error "build with -DSENSORLESS_ROBOT_HEADER='\"<name>_robot.h\"' (generated/<name>_robot.h names the robot)"
+#endif
+#include SENSORLESS_ROBOT_HEADER
 
 #ifndef casadi_real
 #define casadi_real double
@@ -25,8 +31,6 @@
 #ifndef casadi_int
 #define casadi_int int
 #endif
-
-#define SENSORLESS_N ARM2R_N
 
 /* Exported from a shared library built with -fvisibility=hidden -DSENSORLESS_EXPORT. */
 #if defined(SENSORLESS_EXPORT) && defined(__GNUC__)
@@ -59,7 +63,7 @@ typedef enum {
 } sensorless_velocity;
 
 typedef struct {
-    casadi_real theta[ARM2R_THETA_SIZE]; /* controller's robot model [m_i, l_i, I_i, h_i, g0] */
+    casadi_real theta[SENSORLESS_THETA_SIZE]; /* controller's robot model (layout: <name>_sizes.h) */
     casadi_real Ts;                      /* sample time, s */
     casadi_real K[SENSORLESS_N];         /* residual gains of eq. (5), 1/s */
     casadi_real threshold;               /* detection threshold on |r_i|, N m */
@@ -99,7 +103,7 @@ typedef struct {
     casadi_real s_d[SENSORLESS_N];      /* desired s, rad/s */
     casadi_real f;                      /* ||r||, N m */
     casadi_real f_d;                    /* desired f (0 outside HYBRID), N m */
-    casadi_real estimate[ARM2R_IDENT_SIZE]; /* link, distance m, F_n N, F_t N, moment N m, identifiable */
+    casadi_real estimate[SENSORLESS_IDENT_SIZE]; /* link, distance m, F_n N, F_t N, moment N m, identifiable */
     int mode;                           /* sensorless_mode */
     int detected_link;                  /* eq. (8) at detection time, 0 before */
 } sensorless_output;

@@ -19,7 +19,7 @@ from fmpy import read_model_description
 
 from codegen.build import WARNINGS
 
-from ..master import REQUIRED_INPUTS, _bind, default_plant
+from ..master import _bind, default_plant, required_inputs
 from ..plant.fmu import PlantFMU
 from .timing import median, run_tool
 
@@ -35,17 +35,18 @@ def _harness(work: Path) -> Path:
 
 
 def bench_plant(scenario, data, work: Path, quick: bool) -> dict:
-    fmu = default_plant("3.0")
+    fmu = default_plant("3.0", scenario.robot.name)
+    joints = scenario.robot.n
     md = read_model_description(str(fmu))
     by_name = {v.name: v for v in md.modelVariables}
     n = min(data.rows - 1, 5000 if quick else 40000)
     tau = np.ascontiguousarray(data["command.tau"][:n])
     Ts = scenario.sample_time
     probe = PlantFMU(fmu)
-    outputs, _ = _bind(probe)
+    outputs, _ = _bind(probe, joints)
     probe.close()
     real_out = [o for o in outputs if by_name[o].type == "Float64"]
-    in_vrs = [by_name[i].valueReference for i in REQUIRED_INPUTS]
+    in_vrs = [by_name[i].valueReference for i in required_inputs(joints)]
     out_vrs = [by_name[o].valueReference for o in real_out]
     repeats = 3 if quick else 5
 
@@ -86,7 +87,7 @@ def bench_plant(scenario, data, work: Path, quick: bool) -> dict:
     def replay_wrapper():
         p = PlantFMU(fmu)
         p.setup(scenario.plant_parameters)
-        p.select(list(REQUIRED_INPUTS), outputs)
+        p.select(list(required_inputs(joints)), outputs)
         t_read = t_step = 0
         clock = time.perf_counter_ns
         for k in range(n):

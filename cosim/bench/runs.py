@@ -24,11 +24,11 @@ __all__ = ["MessageWriter", "bench_runs"]
 class MessageWriter:
     """The run log writer as it was before issue 7: one ``Writer.add_message`` per message (same bytes)."""
 
-    def __init__(self, path: Path):
+    def __init__(self, path: Path, n: int):
         self._fh = Path(path).open("wb")
         self._w = Writer(self._fh, chunk_size=CHUNK_SIZE, compression=CompressionType.ZSTD)
         self._w.start(profile="", library="sensorless")
-        self._channels = register_topics(self._w)
+        self._channels = register_topics(self._w, n)
         self.rows_written = 0
 
     def write(self, data, stop: int) -> None:
@@ -99,7 +99,7 @@ def bench_runs(scenario, quick: bool) -> dict:
         logs = {}
         for cls in (RunLogWriter, MessageWriter):
             t0 = time.perf_counter()
-            w = RunLogWriter(folder / "x.mcap", {}) if cls is RunLogWriter else MessageWriter(folder / "x.mcap")
+            w = cls(folder / "x.mcap", {}, data.joints) if cls is RunLogWriter else cls(folder / "x.mcap", data.joints)
             for _, b in blocks:
                 w.write(data, b)
             w.close()

@@ -1,15 +1,17 @@
-"""Build the plant FMU ``Arm2RPlant`` for FMI 3.0 and FMI 2.0 from one set of C sources.
+"""Build the plant FMU ``<robot>_plant`` of each planar robot, FMI 3.0 and FMI 2.0, from one set of C sources.
 
-For each version the build writes ``plant_variables.h`` (from :mod:`cosim.plant.generate`)
-into ``build/plant/include``, compiles ``c/model.c``, the version's glue (``c/fmi3.c`` or
-``c/fmi2.c``) and ``generated/arm2r_model.c`` with :func:`codegen.build.compile_shared`
+For each robot and version the build writes ``plant_variables.h`` (from
+:mod:`cosim.plant.generate`; it also binds ``model.c`` to the robot's generated model) into
+``build/plant/<robot>/include``, compiles ``c/model.c``, the version's glue (``c/fmi3.c`` or
+``c/fmi2.c``) and ``generated/<robot>_model.c`` with :func:`codegen.build.compile_shared`
 (strict warnings, hidden visibility: only the FMI functions are exported; FMI headers from
 fmpy as system headers) and zips modelDescription.xml and the binary reproducibly into
-``build/fmus/Arm2RPlant.fmu`` (FMI 3.0) and ``build/fmus/fmi2/Arm2RPlant.fmu`` (FMI 2.0).
+``build/fmus/<robot>_plant.fmu`` (FMI 3.0) and ``build/fmus/fmi2/<robot>_plant.fmu`` (FMI 2.0).
 A build whose inputs are unchanged is skipped. ``--sanitize`` builds an ASan/UBSan variant
 into ``build/sanitize/fmus``.
 
-Usage: ``python -m cosim.plant.build [--sanitize] [--cc CC] [--force]``.
+Usage: ``python -m cosim.plant.build [--robot NAME] [--sanitize] [--cc CC] [--force]`` (default:
+every bundled robot).
 """
 
 from __future__ import annotations
@@ -26,7 +28,9 @@ import fmpy
 
 from codegen.build import GENERATED, ROOT, SANITIZE, BuildError, compile_shared, sanitized
 
-from .generate import MODEL_IDENTIFIER, c_header, model_description
+from codegen.robot_file import DEFAULT_ROBOT, bundled_robots
+
+from .generate import c_header, model_description, model_identifier
 
 __all__ = ["CSRC", "build_all", "build_fmu", "fmu_path", "main"]
 
@@ -39,10 +43,11 @@ _PLATFORMS = {  # (FMI 3 platform tuple, FMI 2 platform folder) by machine
 }
 
 
-def fmu_path(fmi_version: str = "3.0", sanitize: bool | None = None) -> Path:
-    """Where the FMU of ``fmi_version`` (``"3.0"`` or ``"2.0"``) is built (``SENSORLESS_SANITIZE``: sanitized)."""
+def fmu_path(fmi_version: str = "3.0", sanitize: bool | None = None, robot: str = DEFAULT_ROBOT) -> Path:
+    """Where ``robot``'s FMU of ``fmi_version`` (``"3.0"`` or ``"2.0"``) is built (``SENSORLESS_SANITIZE``: sanitized)."""
     base = ROOT / "build" / ("sanitize/fmus" if sanitized(sanitize) else "fmus")
-    return base / f"{MODEL_IDENTIFIER}.fmu" if fmi_version == "3.0" else base / "fmi2" / f"{MODEL_IDENTIFIER}.fmu"
+    name = f"{model_identifier(robot)}.fmu"
+    return base / name if fmi_version == "3.0" else base / "fmi2" / name
 
 
 def _platform_dir(fmi_version: str) -> str:
@@ -72,7 +77,7 @@ def _zip(output: Path, members: dict[str, bytes]) -> None:
 
 
 def build_fmu(fmi_version: str = "3.0", sanitize: bool | None = None, cc: str | None = None,
-              force: bool = False) -> Path:
+              force: bool = False, robot: str = DEFAULT_ROBOT) -> Path:
     """Build one FMU; return its path.
 
     Raises
@@ -83,49 +88,52 @@ def build_fmu(fmi_version: str = "3.0", sanitize: bool | None = None, cc: str | 
     if fmi_version not in _GLUE:
         raise ValueError(f"fmi_version must be one of {sorted(_GLUE)}, got {fmi_version!r}")
     sanitize = sanitized(sanitize)
-    model_c = GENERATED / "arm2r_model.c"
+    model_c = GENERATED / f"{robot}_model.c"
     if not model_c.exists():
-        raise BuildError(f"{model_c} is missing: run `python -m codegen.generate` (make generate) first")
-    work = ROOT / "build" / ("sanitize/plant" if sanitize else "plant")
+        raise BuildError(f"{model_c} is missing: run `make codegen ROBOT={robot}` (python -m codegen.generate) first")
+    work = ROOT / "build" / ("sanitize/plant" if sanitize else "plant") / robot
     include = work / "include"
-    header, xml = c_header(), model_description(fmi_version)
+    header, xml, ident = c_header(robot), model_description(fmi_version, robot), model_identifier(robot)
     _write_if_changed(include / "plant_variables.h", header)
     sources = [CSRC / "model.c", CSRC / _GLUE[fmi_version], model_c]
     flags = ["-isystem", str(FMI_HEADERS), *([*SANITIZE, "-g"] if sanitize else [])]
     cc = cc or os.environ.get("CC", "cc")
     digest = hashlib.sha256()
     for part in [header, xml, cc, *flags, *(p.read_text() for p in sources),
-                 *(p.read_text() for p in sorted(CSRC.glob("*.h"))), (GENERATED / "arm2r_model.h").read_text()]:
+                 *(p.read_text() for p in sorted(CSRC.glob("*.h"))), model_c.with_suffix(".h").read_text()]:
         digest.update(part.encode() + b"\0")
-    output, objects = fmu_path(fmi_version, sanitize), work / f"fmi{fmi_version[0]}"
+    output, objects = fmu_path(fmi_version, sanitize, robot), work / f"fmi{fmi_version[0]}"
     stamp = objects / "inputs.sha256"
     if not force and output.exists() and stamp.exists() and stamp.read_text() == digest.hexdigest():
         return output
-    library = compile_shared(sources, objects / f"{MODEL_IDENTIFIER}.so", [CSRC, include, GENERATED], flags, cc)
+    library = compile_shared(sources, objects / f"{ident}.so", [CSRC, include, GENERATED], flags, cc)
     output.parent.mkdir(parents=True, exist_ok=True)
     _zip(output, {
         "modelDescription.xml": xml.encode(),
-        f"binaries/{_platform_dir(fmi_version)}/{MODEL_IDENTIFIER}.so": library.read_bytes(),
+        f"binaries/{_platform_dir(fmi_version)}/{ident}.so": library.read_bytes(),
     })
     stamp.write_text(digest.hexdigest())
     return output
 
 
-def build_all(sanitize: bool | None = None, cc: str | None = None, force: bool = False) -> list[Path]:
-    """Build the FMI 3.0 and FMI 2.0 FMUs."""
-    return [build_fmu(version, sanitize, cc, force) for version in ("3.0", "2.0")]
+def build_all(sanitize: bool | None = None, cc: str | None = None, force: bool = False,
+              robots: list[str] | None = None) -> list[Path]:
+    """Build the FMI 3.0 and FMI 2.0 FMUs of ``robots`` (default: every bundled robot)."""
+    return [build_fmu(version, sanitize, cc, force, robot)
+            for robot in robots or bundled_robots() for version in ("3.0", "2.0")]
 
 
 def main(argv: list[str] | None = None) -> int:
     """Command line entry point."""
     ap = argparse.ArgumentParser(prog="python -m cosim.plant.build", description=__doc__.split("\n\n")[0],
                                  epilog="example: python -m cosim.plant.build --sanitize")
+    ap.add_argument("--robot", action="append", help="robot name; repeatable (default: every bundled robot)")
     ap.add_argument("--sanitize", action="store_true", help="ASan + UBSan build into build/sanitize/fmus")
     ap.add_argument("--cc", default=None, help="C compiler (default $CC or cc)")
     ap.add_argument("--force", action="store_true", help="rebuild even if the inputs are unchanged")
     args = ap.parse_args(argv)
     try:
-        for path in build_all(args.sanitize, args.cc, args.force):
+        for path in build_all(args.sanitize, args.cc, args.force, args.robot):
             print(f"built {path.relative_to(ROOT)}")
     except BuildError as exc:
         print(f"error: build failed: {exc}", file=sys.stderr)

@@ -20,11 +20,11 @@ from symbolic.contact import OBSTACLE_FIELDS
 from symbolic.parameters import FIELDS as LINK_FIELDS
 from symbolic.parameters import theta_size
 
+from codegen.robot_file import DEFAULT_ROBOT
+
 from .variables import RULES, Variable, n_joints, n_obstacles, variables
 
-__all__ = ["MODEL_IDENTIFIER", "c_header", "instantiation_token", "model_description"]
-
-MODEL_IDENTIFIER = "Arm2RPlant"
+__all__ = ["c_header", "instantiation_token", "model_description", "model_identifier"]
 _C_TYPE = {"Real": "double", "Integer": "int32_t", "Boolean": "bool"}
 _FMI3_TYPE = {"Real": "Float64", "Integer": "Int32", "Boolean": "Boolean"}
 _BASE_UNITS = {  # SI exponents of every unit the table uses
@@ -33,13 +33,18 @@ _BASE_UNITS = {  # SI exponents of every unit the table uses
     "N/m": {"kg": 1, "s": -2}, "N.s/m": {"kg": 1, "s": -1}, "N.m": {"kg": 1, "m": 2, "s": -2},
     "J": {"kg": 1, "m": 2, "s": -2},
 }
-_DESCRIPTION = "Two-link planar arm of De Luca & Mattone (Sect. V) with encoders and compliant circular obstacles"
+_DESCRIPTION = "{n}-joint planar arm {robot} with encoders and compliant circular obstacles (De Luca & Mattone, Sect. V)"
 
 
-def instantiation_token() -> str:
+def model_identifier(robot: str = DEFAULT_ROBOT) -> str:
+    """FMI model identifier (and FMU file stem) of ``robot``'s plant: ``<robot>_plant``."""
+    return f"{robot}_plant"
+
+
+def instantiation_token(robot: str = DEFAULT_ROBOT) -> str:
     """FMI 3 instantiationToken / FMI 2 guid: changes whenever the variable table does."""
-    digest = hashlib.sha256(repr(variables()).encode()).hexdigest()
-    return "{" + str(uuid.uuid5(uuid.NAMESPACE_URL, f"sensorless:{MODEL_IDENTIFIER}:{digest}")) + "}"
+    digest = hashlib.sha256(repr(variables(robot)).encode()).hexdigest()
+    return "{" + str(uuid.uuid5(uuid.NAMESPACE_URL, f"sensorless:{model_identifier(robot)}:{digest}")) + "}"
 
 
 def _c_value(v: Variable) -> str:
@@ -91,21 +96,26 @@ def _xmacro(macro: str, vs: list[Variable]) -> list[str]:
     return [*lines, "    /* end */"]
 
 
-def c_header() -> str:
-    """Text of ``plant_variables.h``."""
-    vs, n = variables(), n_joints()
+def c_header(robot: str = DEFAULT_ROBOT) -> str:
+    """Text of ``plant_variables.h`` for ``robot``'s plant (also binds model.c to its generated model)."""
+    vs, n = variables(robot), n_joints(robot)
     theta = [f"(v)->{f}[{i}]" for f in LINK_FIELDS for i in range(n)] + ["(v)->g0"]
     if len(theta) != theta_size(n):
         raise ValueError(f"theta packing has {len(theta)} entries, symbolic.parameters expects {theta_size(n)}")
     obstacle = [f"(o)->{f}" for f in OBSTACLE_FIELDS]
     lines = [
-        "/* Variables of the Arm2RPlant FMU, written by cosim.plant.build from cosim/plant/variables.py;",
+        f"/* Variables of the {model_identifier(robot)} FMU, written by cosim.plant.build from "
+        "cosim/plant/variables.py;",
         " * do not edit. X(vr, name, member, causality, rule, start) lists drive model.c's get/set. */",
         "#ifndef PLANT_VARIABLES_H",
         "#define PLANT_VARIABLES_H",
         "#include <stdbool.h>",
         "#include <stdint.h>",
-        f"#define PLANT_INSTANTIATION_TOKEN \"{instantiation_token()}\"",
+        f'#include "{robot}_model.h"',
+        f"#define PLANT_MODEL_IDENTIFIER \"{model_identifier(robot)}\"",
+        f"#define PLANT_N {n} /* joints */",
+        f"#define PLANT_FN(f) {robot}_##f /* the robot's generated model functions */",
+        f"#define PLANT_INSTANTIATION_TOKEN \"{instantiation_token(robot)}\"",
         f"#define PLANT_N_OBSTACLES {n_obstacles()}",
         "typedef struct {",
         *_struct(vs),
@@ -136,18 +146,19 @@ def _attributes(v: Variable) -> tuple[dict, dict]:
     return var, typ
 
 
-def model_description(fmi_version: str) -> str:
-    """Text of modelDescription.xml for ``fmi_version`` ``"3.0"`` or ``"2.0"``."""
+def model_description(fmi_version: str, robot: str = DEFAULT_ROBOT) -> str:
+    """Text of modelDescription.xml of ``robot``'s plant for ``fmi_version`` ``"3.0"`` or ``"2.0"``."""
     if fmi_version not in ("3.0", "2.0"):
         raise ValueError(f"fmi_version must be '3.0' or '2.0', got {fmi_version!r}")
-    fmi3, vs = fmi_version == "3.0", variables()
+    fmi3, vs, ident = fmi_version == "3.0", variables(robot), model_identifier(robot)
     root = ET.Element("fmiModelDescription", {
-        "fmiVersion": fmi_version, "modelName": MODEL_IDENTIFIER, "description": _DESCRIPTION,
-        ("instantiationToken" if fmi3 else "guid"): instantiation_token(),
+        "fmiVersion": fmi_version, "modelName": ident,
+        "description": _DESCRIPTION.format(n=n_joints(robot), robot=robot),
+        ("instantiationToken" if fmi3 else "guid"): instantiation_token(robot),
         "generationTool": "sensorless cosim.plant.build", "variableNamingConvention": "structured",
         **({} if fmi3 else {"numberOfEventIndicators": "0"}),
     })
-    cs = {"modelIdentifier": MODEL_IDENTIFIER, "canHandleVariableCommunicationStepSize": "true"}
+    cs = {"modelIdentifier": ident, "canHandleVariableCommunicationStepSize": "true"}
     if fmi3:
         cs |= {"canGetAndSetFMUState": "true", "canSerializeFMUState": "true", "hasEventMode": "false"}
     else:

@@ -5,9 +5,11 @@ Each scalar variable has a Modelica-style name (``tau[1]``, ``obstacle[2].radius
 causality, a unit, a description, a validity rule and a value reference (its position in
 :data:`VARIABLES`). The C struct member of a variable is its name with 0-based indices
 (``obstacle[2].radius`` -> ``obstacle[1].radius``), so the generated struct mirrors the
-names. Start values are not typed here: the robot's come from ``codegen/robots/arm2r.toml``
-and the paper's plant settings (encoders, obstacle, RK4 step) from the ``paper`` scenario
-(:mod:`cosim.scenario`); the remaining ones are neutral (at rest, obstacle absent).
+names. There is one table per robot (one FMU per planar robot, its vectors sized by the robot's
+joint count). Start values are not typed here: the robot's come from its robot file
+(``codegen/robots/<name>.toml``); the plant settings are neutral (at rest, exact encoders,
+obstacles absent, the default RK4 step): a co-simulation sets every parameter from its
+scenario.
 """
 
 from __future__ import annotations
@@ -16,8 +18,8 @@ import re
 from dataclasses import dataclass
 from functools import cache
 
-from codegen.robot_file import load_robot
-from cosim.scenario import MAX_OBSTACLES, load_scenario
+from codegen.robot_file import DEFAULT_ROBOT, load_robot
+from cosim.scenario import INTEGRATION_STEP, MAX_OBSTACLES
 from symbolic.contact import OBSTACLE_FIELDS
 from symbolic.parameters import FIELDS as LINK_FIELDS
 
@@ -95,9 +97,9 @@ class Variable:
         return {"parameter": "exact", "output": "calculated"}.get(self.causality)
 
 
-def n_joints() -> int:
+def n_joints(robot: str = DEFAULT_ROBOT) -> int:
     """Number of joints of the plant's robot."""
-    return load_robot("arm2r").n
+    return load_robot(robot).n
 
 
 def n_obstacles() -> int:
@@ -105,26 +107,22 @@ def n_obstacles() -> int:
     return MAX_OBSTACLES
 
 
-def _paper_starts() -> dict:
-    return load_scenario("paper").plant_parameters
-
-
 @cache
-def variables() -> tuple[Variable, ...]:
-    """All variables in value-reference order (``time`` is 0).
+def variables(robot: str = DEFAULT_ROBOT) -> tuple[Variable, ...]:
+    """All variables of ``robot``'s plant FMU in value-reference order (``time`` is 0).
 
     Raises
     ------
     ValueError
-        If the paper scenario names a parameter the FMU does not have, or a parameter has
-        no start value.
+        If a parameter has no start value.
     """
-    robot, n, n_obs = load_robot("arm2r"), n_joints(), n_obstacles()
-    starts = {f"{f}[{i}]": getattr(link, f) for f in LINK_FIELDS for i, link in enumerate(robot.links, 1)}
-    starts["g0"] = robot.g0
-    starts |= {f"{key}[{i}]": 0.0 for key in ("q_start", "dq_start") for i in range(1, n + 1)}
+    params = load_robot(robot)
+    n, n_obs = params.n, n_obstacles()
+    starts = {f"{f}[{i}]": getattr(link, f) for f in LINK_FIELDS for i, link in enumerate(params.links, 1)}
+    starts["g0"] = params.g0
+    starts |= {f"{key}[{i}]": 0.0 for key in ("q_start", "dq_start", "encoder_resolution") for i in range(1, n + 1)}
     starts |= {f"obstacle[{k}].{f}": 0.0 for k in range(1, n_obs + 1) for f in OBSTACLE_FIELDS}
-    starts |= _paper_starts()
+    starts["integration_step"] = INTEGRATION_STEP
     rows: list[tuple] = [("time", "Real", "independent", "s", "simulation time", "none")]
 
     def vector(name, unit, description, causality="output", rule="none", kind="Real"):
@@ -163,10 +161,10 @@ def variables() -> tuple[Variable, ...]:
             raise ValueError(f"Variable {name} has no start value")
         out.append(Variable(name, kind, causality, unit, description, start, rule, vr))
     if starts:
-        raise ValueError(f"the paper scenario sets {sorted(starts)}, which the plant FMU does not have")
+        raise ValueError(f"start values {sorted(starts)} have no variable in the plant FMU")
     return tuple(out)
 
 
-def by_name() -> dict[str, Variable]:
-    """The variables keyed by name."""
-    return {v.name: v for v in variables()}
+def by_name(robot: str = DEFAULT_ROBOT) -> dict[str, Variable]:
+    """The variables of ``robot``'s plant keyed by name."""
+    return {v.name: v for v in variables(robot)}

@@ -1,4 +1,4 @@
-/* FMI 2.0 Co-Simulation interface of Arm2RPlant over the common model API (model.h).
+/* FMI 2.0 Co-Simulation interface of the plant over the common model API (model.h).
  *
  * The FMI 2 counterpart of fmi3.c: only plumbing (instance with callbacks, status mapping,
  * fmi2Boolean <-> bool); all functions of fmi2Functions.h are exported and the Model
@@ -36,7 +36,7 @@ static fmi2Status to_fmi2(PlantStatus status) { return status == PLANT_OK ? fmi2
 
 static fmi2Status unsupported(fmi2Component c, const char *function) {
     REQUIRE_INSTANCE(c);
-    return to_fmi2(plant_error(PLANT_OF(c), "%s is not supported by Arm2RPlant (Co-Simulation only)", function));
+    return to_fmi2(plant_error(PLANT_OF(c), "%s is not supported by %s (Co-Simulation only)", function, PLANT_MODEL_IDENTIFIER));
 }
 
 /* ---- common functions ------------------------------------------------------------------ */
@@ -57,13 +57,13 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
                               fmi2String fmuResourceLocation, const fmi2CallbackFunctions *functions,
                               fmi2Boolean visible, fmi2Boolean loggingOn) {
     Instance *inst;
-    const char *problem = NULL, *name = instanceName ? instanceName : "Arm2RPlant";
+    const char *problem = NULL, *name = instanceName ? instanceName : PLANT_MODEL_IDENTIFIER;
     (void)fmuResourceLocation, (void)visible;
     if (fmuType != fmi2CoSimulation)
         problem = "fmi2Instantiate: only Co-Simulation is supported";
     else if (!fmuGUID || strcmp(fmuGUID, PLANT_INSTANTIATION_TOKEN) != 0)
         problem = "fmi2Instantiate: the GUID does not match this binary "
-                  "(modelDescription.xml and Arm2RPlant.so come from different builds)";
+                  "(modelDescription.xml and " PLANT_MODEL_IDENTIFIER ".so come from different builds)";
     if (!problem && !(inst = calloc(1, sizeof *inst))) problem = "fmi2Instantiate: out of memory";
     if (!problem && !(inst->name = malloc(strlen(name) + 1))) {
         free(inst);

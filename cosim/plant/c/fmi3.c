@@ -1,4 +1,4 @@
-/* FMI 3.0 Co-Simulation interface of Arm2RPlant over the common model API (model.h).
+/* FMI 3.0 Co-Simulation interface of the plant over the common model API (model.h).
  *
  * Only the FMI plumbing lives here: the instance wraps a Plant with the environment's log
  * callback, statuses are mapped, and every function of fmi3Functions.h is exported (a master
@@ -33,7 +33,7 @@ static fmi3Status to_fmi3(PlantStatus status) { return status == PLANT_OK ? fmi3
 
 static fmi3Status unsupported(fmi3Instance instance, const char *function) {
     REQUIRE_INSTANCE(instance);
-    return to_fmi3(plant_error(PLANT_OF(instance), "%s is not supported by Arm2RPlant (Co-Simulation only)", function));
+    return to_fmi3(plant_error(PLANT_OF(instance), "%s is not supported by %s (Co-Simulation only)", function, PLANT_MODEL_IDENTIFIER));
 }
 
 /* ---- common functions ------------------------------------------------------------------ */
@@ -68,7 +68,7 @@ fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, fmi3String ins
     (void)intermediateUpdate;
     if (!instantiationToken || strcmp(instantiationToken, PLANT_INSTANTIATION_TOKEN) != 0)
         problem = "fmi3InstantiateCoSimulation: the instantiationToken does not match this binary "
-                  "(modelDescription.xml and Arm2RPlant.so come from different builds)";
+                  "(modelDescription.xml and " PLANT_MODEL_IDENTIFIER ".so come from different builds)";
     else if (eventModeUsed)
         problem = "fmi3InstantiateCoSimulation: event mode is not supported (the plant has no events)";
     if (problem) {

@@ -1,10 +1,11 @@
-/* The Arm2RPlant model: switch-based get/set over the generated variable lists, parameter
- * checks, the right-hand side of eq. (1) with the contact torque of eq. (2), fixed-step RK4,
- * the encoder model and the contact outputs.
+/* The plant model of one planar robot: switch-based get/set over the generated variable
+ * lists, parameter checks, the right-hand side of eq. (1) with the contact torque of eq. (2),
+ * fixed-step RK4, the encoder model and the contact outputs.
  *
- * All dynamics come from generated/arm2r_model.c (CasADi, parametric in theta):
- * arm2r_plant_ddq solves M ddq = tau + tau_c - c - g, arm2r_contact gives tau_c = J_c^T n F
- * per obstacle, arm2r_energy the total energy. Nothing of the model is retyped here. */
+ * All dynamics come from the robot's generated/<robot>_model.c (CasADi, parametric in theta),
+ * bound by the build's plant_variables.h (PLANT_FN(f) -> <robot>_f, PLANT_N joints):
+ * plant_ddq solves M ddq = tau + tau_c - c - g, contact gives tau_c = J_c^T n F per
+ * obstacle, energy the total energy. Nothing of the model is retyped here. */
 #include "model.h"
 
 #include <math.h>
@@ -13,11 +14,8 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "arm2r_model.h"
-#include "arm2r_sizes.h"
-
-#define N ARM2R_N
-#define NX (2 * ARM2R_N) /* state x = [q, dq] */
+#define N PLANT_N
+#define NX (2 * PLANT_N) /* state x = [q, dq] */
 #define MODE(m) (1u << (m))
 /* At most this many RK4 substeps per doStep (~0.5 s of CPU): a huge step size, or a tiny
  * integration_step, is refused instead of hanging the master. */
@@ -25,7 +23,7 @@
 
 /* The generated functions need no integer work and at most these real work arrays; +1 keeps
  * the arrays non-empty when CasADi needs none (zero-length arrays are not C99). */
-#define WORK(f) (f##_SZ_W + 1)
+#define WORK(f) (PLANT_FN(f##_SZ_W) + 1)
 
 static const char *mode_name(PlantMode mode) {
     switch (mode) {
@@ -73,19 +71,19 @@ static int obstacle_present(const PlantValues *v, int k) { return v->obstacle[k]
 static void contact(const PlantValues *v, int k, const double theta[], const double q[], const double dq[],
                     double tau_c[], double force[], double x[], double y[]) {
     const double obstacle[] = PLANT_OBSTACLE(&v->obstacle[k]);
-    const casadi_real *arg[arm2r_contact_SZ_ARG] = {q, dq, theta, obstacle};
-    casadi_real *res[arm2r_contact_SZ_RES] = {tau_c, force, x, y, NULL};
-    casadi_real w[WORK(arm2r_contact)];
+    const casadi_real *arg[PLANT_FN(contact_SZ_ARG)] = {q, dq, theta, obstacle};
+    casadi_real *res[PLANT_FN(contact_SZ_RES)] = {tau_c, force, x, y, NULL};
+    casadi_real w[WORK(contact)];
     /* CasADi SX functions cannot fail once their work arrays are given; the status is always 0. */
-    (void)arm2r_contact(arg, res, NULL, w, 0);
+    (void)PLANT_FN(contact)(arg, res, NULL, w, 0);
 }
 
 /* dx/dt of x = [q, dq]: eq. (1) with the commanded torque plus the contact torques of eq. (2). */
 static void derivatives(const PlantValues *v, const double theta[], const double x[], double dx[]) {
     double tau[N], tau_c[N];
-    const casadi_real *arg[arm2r_plant_ddq_SZ_ARG] = {x, x + N, tau, theta};
-    casadi_real *res[arm2r_plant_ddq_SZ_RES] = {dx + N};
-    casadi_real w[WORK(arm2r_plant_ddq)];
+    const casadi_real *arg[PLANT_FN(plant_ddq_SZ_ARG)] = {x, x + N, tau, theta};
+    casadi_real *res[PLANT_FN(plant_ddq_SZ_RES)] = {dx + N};
+    casadi_real w[WORK(plant_ddq)];
     int i, k;
     memcpy(tau, v->tau, sizeof tau);
     for (k = 0; k < PLANT_N_OBSTACLES; k++) {
@@ -93,7 +91,7 @@ static void derivatives(const PlantValues *v, const double theta[], const double
         contact(v, k, theta, x, x + N, tau_c, NULL, NULL, NULL);
         for (i = 0; i < N; i++) tau[i] += tau_c[i];
     }
-    (void)arm2r_plant_ddq(arg, res, NULL, w, 0);
+    (void)PLANT_FN(plant_ddq)(arg, res, NULL, w, 0);
     memcpy(dx, x + N, N * sizeof(double));
 }
 
@@ -127,9 +125,9 @@ static double quantise(double q, double resolution) {
 /* Outputs from the state: encoder readings, the contact with the largest force, the energy. */
 static void update_outputs(PlantValues *v) {
     const double theta[] = PLANT_THETA(v);
-    const casadi_real *arg[arm2r_energy_SZ_ARG] = {v->q, v->dq, theta};
-    casadi_real *res[arm2r_energy_SZ_RES] = {&v->energy};
-    casadi_real w[WORK(arm2r_energy)];
+    const casadi_real *arg[PLANT_FN(energy_SZ_ARG)] = {v->q, v->dq, theta};
+    casadi_real *res[PLANT_FN(energy_SZ_RES)] = {&v->energy};
+    casadi_real w[WORK(energy)];
     double tau_c[N], force[N], x[N], y[N];
     int i, k;
     for (i = 0; i < N; i++) {
@@ -154,7 +152,7 @@ static void update_outputs(PlantValues *v) {
             }
         }
     }
-    (void)arm2r_energy(arg, res, NULL, w, 0);
+    (void)PLANT_FN(energy)(arg, res, NULL, w, 0);
 }
 
 /* In Initialization Mode the state follows the start parameters, so outputs can be read early. */

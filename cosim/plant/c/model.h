@@ -1,4 +1,4 @@
-/* Common model API of the Arm2RPlant FMU, written once under both FMI glues (fmi3.c, fmi2.c).
+/* Common model API of the plant FMU, written once under both FMI glues (fmi3.c, fmi2.c).
  *
  * A Plant holds the values of every variable (PlantValues, generated from
  * cosim/plant/variables.py into plant_variables.h), the FMI-like mode it is in and a log

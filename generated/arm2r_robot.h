@@ -1,0 +1,15 @@
+/* Binds the robot-independent controller layer (codegen/c) to arm2r: build it with
+ * -DSENSORLESS_ROBOT_HEADER='"arm2r_robot.h"' (written by codegen.generate; do not edit). */
+#ifndef ARM2R_ROBOT_H
+#define ARM2R_ROBOT_H
+#include "arm2r_sizes.h"
+#define SENSORLESS_ROBOT_NAME "arm2r"
+#define SENSORLESS_LAWS_HEADER "arm2r_laws.h"
+#define SENSORLESS_LAW(fn) arm2r_##fn
+#define SENSORLESS_N ARM2R_N
+#define SENSORLESS_THETA_SIZE ARM2R_THETA_SIZE
+#define SENSORLESS_THETA_POSITIVE ARM2R_THETA_POSITIVE
+#define SENSORLESS_IDENT_SIZE ARM2R_IDENT_SIZE
+#define SENSORLESS_SZ_IW ARM2R_SZ_IW
+#define SENSORLESS_SZ_W ARM2R_SZ_W
+#endif

@@ -1,0 +1,15 @@
+/* Binds the robot-independent controller layer (codegen/c) to arm3r: build it with
+ * -DSENSORLESS_ROBOT_HEADER='"arm3r_robot.h"' (written by codegen.generate; do not edit). */
+#ifndef ARM3R_ROBOT_H
+#define ARM3R_ROBOT_H
+#include "arm3r_sizes.h"
+#define SENSORLESS_ROBOT_NAME "arm3r"
+#define SENSORLESS_LAWS_HEADER "arm3r_laws.h"
+#define SENSORLESS_LAW(fn) arm3r_##fn
+#define SENSORLESS_N ARM3R_N
+#define SENSORLESS_THETA_SIZE ARM3R_THETA_SIZE
+#define SENSORLESS_THETA_POSITIVE ARM3R_THETA_POSITIVE
+#define SENSORLESS_IDENT_SIZE ARM3R_IDENT_SIZE
+#define SENSORLESS_SZ_IW ARM3R_SZ_IW
+#define SENSORLESS_SZ_W ARM3R_SZ_W
+#endif
