@@ -7,6 +7,9 @@ STAMP   := $(VENV)/.installed
 TARGET  ?= host
 PRECISION ?= double
 SCENARIO ?= paper
+# ROBOT: one robot of codegen/robots (or a robot file); empty means every bundled robot.
+ROBOT   ?=
+ROBOT_ARGS := $(if $(ROBOT),--robot $(ROBOT),)
 
 .PHONY: all run test codegen generate controller fmu bench sanitize valgrind test-embedded lint clean check-generated gallery
 
@@ -21,22 +24,22 @@ $(STAMP): pyproject.toml
 venv: $(STAMP)
 
 generate: $(STAMP)
-	$(VPY) -m codegen.generate
+	$(VPY) -m codegen.generate $(ROBOT_ARGS)
 
 controller: generate
-	$(VPY) -m codegen.build
+	$(VPY) -m codegen.build $(ROBOT_ARGS)
 
 # `make codegen` regenerates generated/ and builds the controller for TARGET.
 codegen: controller
 ifneq ($(TARGET),host)
-	$(VPY) -m codegen.cross --target $(TARGET) --precision $(PRECISION)
+	$(VPY) -m codegen.cross --target $(TARGET) --precision $(PRECISION) $(ROBOT_ARGS)
 endif
 
 check-generated: $(STAMP)
 	$(VPY) -m codegen.generate --check
 
 fmu: generate
-	$(VPY) -m cosim.plant.build
+	$(VPY) -m cosim.plant.build $(ROBOT_ARGS)
 
 run: codegen fmu
 	$(VENV)/bin/cosim run $(SCENARIO)
@@ -63,7 +66,7 @@ sanitize: generate
 	$(VPY) -m cosim.plant.build --sanitize
 	$(SANITIZE_ENV) $(VPY) -m pytest -p no:cacheprovider $(SANITIZE_TESTS)
 	rm -rf build/sanitize/paper-run
-	$(SANITIZE_ENV) $(VENV)/bin/cosim run paper --plant build/sanitize/fmus/Arm2RPlant.fmu --out build/sanitize/paper-run
+	$(SANITIZE_ENV) $(VENV)/bin/cosim run paper --plant build/sanitize/fmus/arm2r_plant.fmu --out build/sanitize/paper-run
 
 # valgrind memcheck on the paper's 40 s closed loop in C (tests/c/closed_loop.c): zero errors, zero leaks.
 valgrind: codegen fmu

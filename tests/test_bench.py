@@ -57,7 +57,7 @@ def test_block_writer_writes_the_libraries_bytes():
         w.start(profile="", library="sensorless")
         channels = []
         for topic in TOPICS:
-            sid = w.register_schema(topic.name, "jsonschema", json.dumps(json_schema(topic)).encode())
+            sid = w.register_schema(topic.name, "jsonschema", json.dumps(json_schema(topic, 2)).encode())
             channels.append(w.register_channel(topic.name, "json", sid))
         w.add_metadata("scenario", {"name": "paper"})
         for start in range(0, data.rows, 1000):

@@ -128,7 +128,7 @@ def test_theta_with_negative_mass_rejected(paper):
 
 
 def test_wrong_array_size_names_field(paper):
-    with pytest.raises(ValueError, match=r"ControllerConfig\.K must have 2 values, got 3"):
+    with pytest.raises(ValueError, match=r"ControllerConfig\.K must have 2 values for robot arm2r, got 3"):
         Controller(_config(paper, K=[1.0, 2.0, 3.0]))
 
 

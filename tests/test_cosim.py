@@ -94,7 +94,7 @@ def test_run_outputs_and_log_contract(paper_run):
             if k % 997 == 0:
                 jsonschema.validate(json.loads(message.data), schemas[channel.topic])
     for topic in TOPICS:
-        assert schemas[topic.name] == json_schema(topic)
+        assert schemas[topic.name] == json_schema(topic, 2)
 
 
 def test_report_rebuilds_from_log_alone(paper_run, tmp_path):

@@ -183,7 +183,7 @@ def test_target_double_matches_host(toolchain):
     for host, tgt in ((rec.tau, run.tau), (rec.r, run.r), (rec.f, run.f)):
         assert np.abs(tgt - host).max() <= DOUBLE_RELATIVE * np.abs(host).max()
     assert (run.mode == rec.mode).all() and (run.status == 0).all()
-    params, state, output = (ctypes.sizeof(s) for s in (binding._Params, binding._State, binding.Output))
+    params, state, output = (ctypes.sizeof(s) for s in (binding.structs().Params, binding.structs().State, binding.structs().Output))
     assert run.struct_sizes == (params, state, output)  # ARM EABI layout equals the host binding's
 
 

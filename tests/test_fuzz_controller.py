@@ -28,7 +28,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from codegen.binding import Controller, ControllerConfig, ControllerError, Mode, Output, load_library
+from codegen.binding import Controller, ControllerConfig, ControllerError, Mode, load_library, structs
 from cosim.scenario import load_scenario
 
 pytestmark = pytest.mark.compiler
@@ -59,7 +59,7 @@ def _state_reals(ctl) -> np.ndarray:
                           + [np.array([s.t_prev, s.t_detect, s.t_switch, s.quiet_time])])
 
 
-def _output_reals(out: Output) -> np.ndarray:
+def _output_reals(out) -> np.ndarray:
     return np.concatenate([np.asarray(getattr(out, k)) for k in ("tau", "r", "dq_est", "s", "s_d", "estimate")]
                           + [np.array([out.f, out.f_d])])
 

@@ -236,8 +236,9 @@ def test_disk_filling_up_during_the_run(tmp_path):
 
 # ---- 4. a read-only generated/ ----------------------------------------------------------------
 
-def _generate(out: Path) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "codegen.generate", "--out", str(out)], capture_output=True,
+def _generate(out: Path, *robots: str) -> subprocess.CompletedProcess:
+    args = [a for r in robots for a in ("--robot", r)]
+    return subprocess.run([sys.executable, "-m", "codegen.generate", *args, "--out", str(out)], capture_output=True,
                           text=True, timeout=600)
 
 
@@ -256,12 +257,12 @@ def test_read_only_generated(tmp_path):
             (gen / src.name).write_bytes(src.read_bytes())
         stale = gen / "arm2r_laws.c"
         subprocess.run(["mount", "-o", "remount,ro", str(gen)], check=True)
-        proc = _generate(gen)
+        proc = _generate(gen, "arm2r")
         assert proc.returncode == 0 and proc.stderr == "", proc.stderr
         subprocess.run(["mount", "-o", "remount,rw", str(gen)], check=True)
         stale.write_text("/* stale */\n")
         subprocess.run(["mount", "-o", "remount,ro", str(gen)], check=True)
-        proc = _generate(gen)
+        proc = _generate(gen, "arm2r")
         assert proc.returncode == 1 and "Traceback" not in proc.stderr
         lines = proc.stderr.strip().splitlines()
         assert len(lines) == 1 and lines[0] == f"error: cannot write {stale}: Read-only file system"

@@ -89,7 +89,7 @@ def _synthetic(rows: int, seed: int = 1) -> RunData:
     """Every column of every topic filled with edge and random values, random identifiability and modes."""
     rng = np.random.default_rng(seed)
     pool = np.concatenate([np.array(EDGES), _random_values(2000, seed)])
-    data = RunData.allocate(rows)
+    data = RunData.allocate(rows, 2)
     data["t"] = np.arange(rows) * 1e-3
     for key, col in data.items():
         if key == "t":
@@ -145,9 +145,9 @@ def test_without_kernel_the_reference_encodes(paper_run, monkeypatch):
 @needs_kernel
 def test_small_buffer_is_retried_larger(paper_run, monkeypatch):
     topic = TOPICS[3]
-    plan = rd._Plan(topic)
+    plan = rd._Plan(topic, paper_run.joints)
     plan.row_bound = 3  # json_rows reports -1 until the doubled capacity holds a row bound per row
-    monkeypatch.setitem(rd._PLANS, topic.name, (topic, plan))
+    monkeypatch.setitem(rd._PLANS, (topic.name, paper_run.joints), (topic, plan))
     assert paper_run.encode(topic, 0, 500) == paper_run.encode_reference(topic, 0, 500)
 
 

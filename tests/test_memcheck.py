@@ -22,8 +22,10 @@ from pathlib import Path
 import pytest
 from fmpy import extract, read_model_description
 
-from codegen.build import GENERATED, SANITIZE, build_controller, library_path, sanitized
+from codegen.build import GENERATED, SANITIZE, build_controller, library_path, robot_define, sanitized
+from codegen.robot_file import DEFAULT_ROBOT
 from cosim.plant.build import FMI_HEADERS, build_fmu, fmu_path
+from cosim.plant.generate import model_identifier
 from cosim.scenario import load_scenario
 
 pytestmark = [pytest.mark.compiler, pytest.mark.cosim]
@@ -36,7 +38,7 @@ SANITIZED = sanitized()
 def _plant_binary(tmp: Path) -> Path:
     fmu = build_fmu("3.0")
     unzip = Path(extract(str(fmu), str(tmp / "fmu")))
-    return next((unzip / "binaries").glob("*/Arm2RPlant.so"))
+    return next((unzip / "binaries").glob(f"*/{model_identifier()}.so"))
 
 
 def _write_params(path: Path, fmu: Path) -> None:
@@ -52,10 +54,10 @@ def driver(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("closed_loop")
     build_controller()
     exe = tmp / "closed_loop"
-    include = ROOT / "build" / ("sanitize/plant" if SANITIZED else "plant") / "include"
+    include = ROOT / "build" / ("sanitize/plant" if SANITIZED else "plant") / DEFAULT_ROBOT / "include"
     flags = [*SANITIZE] if SANITIZED else []
     cc = os.environ.get("CC", "cc")
-    subprocess.run([cc, "-std=c99", "-D_POSIX_C_SOURCE=200809L", "-Wall", "-Wextra", "-Werror", "-g", "-O1", *flags,
+    subprocess.run([cc, "-std=c99", "-D_POSIX_C_SOURCE=200809L", robot_define(DEFAULT_ROBOT), "-Wall", "-Wextra", "-Werror", "-g", "-O1", *flags,
                     f"-I{ROOT / 'codegen' / 'c'}", f"-I{GENERATED}", f"-I{include}", "-isystem", str(FMI_HEADERS),
                     str(DRIVER), "-o", str(exe), "-ldl"], check=True)
     params = tmp / "paper.params"

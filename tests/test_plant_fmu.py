@@ -20,6 +20,7 @@ from scipy.integrate import solve_ivp
 from codegen.robot_file import load_robot
 from cosim.plant.build import build_all, build_fmu, fmu_path
 from cosim.plant.fmu import PlantError, PlantFMU
+from cosim.scenario import load_scenario
 from symbolic import PlanarArm
 
 pytestmark = pytest.mark.compiler
@@ -29,6 +30,7 @@ ROBOT = load_robot("arm2r")
 THETA = np.array(ROBOT.vector())
 L1, L2 = ROBOT.links[0].l, ROBOT.links[1].l
 NO_OBSTACLE = {"obstacle[1].radius": 0.0}
+PAPER_PLANT = load_scenario("paper").plant_parameters
 STATE = ["q[1]", "q[2]", "dq[1]", "dq[2]"]
 ALL_OUT = ["q_meas[1]", "q_meas[2]", *STATE, "tau_contact[1]", "tau_contact[2]", "contact.active", "contact.link",
            "contact.force", "contact.x", "contact.y", "contact.angle", "energy"]
@@ -71,7 +73,8 @@ def reference_swing(model, q0, dq0, duration, tau=(0.0, 0.0)):
 
 
 def start(q, dq=(0.0, 0.0)):
-    return {"q_start[1]": q[0], "q_start[2]": q[1], "dq_start[1]": dq[0], "dq_start[2]": dq[1]}
+    """The paper's plant settings (encoders, obstacle, RK4 step) started at ``q``, ``dq``."""
+    return PAPER_PLANT | {"q_start[1]": q[0], "q_start[2]": q[1], "dq_start[1]": dq[0], "dq_start[2]": dq[1]}
 
 
 # ---- dynamics ------------------------------------------------------------------------------
@@ -80,7 +83,7 @@ def start(q, dq=(0.0, 0.0)):
 @pytest.mark.parametrize("version", VERSIONS)
 def test_free_swing_matches_solve_ivp(fmus, symbolic_model, version):
     q0, dq0 = (1.0, -0.5), (0.3, 0.0)
-    t, y = simulate(fmus[version], NO_OBSTACLE | start(q0, dq0), 2.0, outputs=STATE)
+    t, y = simulate(fmus[version], start(q0, dq0) | NO_OBSTACLE, 2.0, outputs=STATE)
     ref = reference_swing(symbolic_model, q0, dq0, 2.0).sol(t).T
     assert np.max(np.abs(y[:, :2] - ref[:, :2])) < 1e-6
     assert np.max(np.abs(y[:, 2:] - ref[:, 2:])) < 1e-5
@@ -91,7 +94,7 @@ def test_free_swing_matches_solve_ivp(fmus, symbolic_model, version):
 @pytest.mark.parametrize("h", [1.37e-3, 2.5e-4])
 def test_step_not_a_multiple_of_the_integration_step(fmus, symbolic_model, h):
     q0 = (0.8, 0.6)
-    t, y = simulate(fmus["3.0"], NO_OBSTACLE | start(q0), 0.5, h=h, outputs=STATE)
+    t, y = simulate(fmus["3.0"], start(q0) | NO_OBSTACLE, 0.5, h=h, outputs=STATE)
     ref = reference_swing(symbolic_model, q0, (0, 0), t[-1]).sol(t).T
     assert np.max(np.abs(y[:, :2] - ref[:, :2])) < 1e-6
 
@@ -102,7 +105,7 @@ def test_holds_still_under_gravity_torque(fmus, symbolic_model, version):
     q0 = (0.7, -0.4)
     tau = np.array(symbolic_model["g"](q0, THETA)).ravel()
     assert np.linalg.norm(tau) > 0.05  # gravity matters here
-    _, y = simulate(fmus[version], NO_OBSTACLE | start(q0), 1.0, tau=tau, outputs=STATE)
+    _, y = simulate(fmus[version], start(q0) | NO_OBSTACLE, 1.0, tau=tau, outputs=STATE)
     assert np.max(np.abs(y[:, :2] - q0)) < 1e-9
     assert np.max(np.abs(y[:, 2:])) < 1e-9
 
@@ -111,7 +114,7 @@ def test_holds_still_under_gravity_torque(fmus, symbolic_model, version):
 @pytest.mark.slow
 def test_energy_drift_of_a_free_swing_over_10_s(fmus, symbolic_model):
     q0 = (2.0, 0.5)
-    _, y = simulate(fmus["3.0"], NO_OBSTACLE | start(q0), 10.0, outputs=[*STATE, "energy"])
+    _, y = simulate(fmus["3.0"], start(q0) | NO_OBSTACLE, 10.0, outputs=[*STATE, "energy"])
     e0 = float(symbolic_model["E"](q0, (0, 0), THETA))
     e_rest = float(symbolic_model["E"]((0, 0), (0, 0), THETA))
     assert y[0, 4] == pytest.approx(e0, abs=1e-14)
@@ -221,13 +224,13 @@ def test_no_contact_reports_zeros(fmus):
 @pytest.mark.parametrize("version", VERSIONS)
 def test_encoder_quantisation(fmus, version):
     res = np.array([math.pi / 4096, math.pi / 2048])  # the paper's encoders (Sect. V)
-    _, y = simulate(fmus[version], NO_OBSTACLE | start((1.5, 0.3)), 2.0)
+    _, y = simulate(fmus[version], start((1.5, 0.3)) | NO_OBSTACLE, 2.0)
     q_meas, q = y[:, :2], y[:, 2:4]
     assert np.all(np.abs(q_meas - q) <= res / 2 + 1e-15)
     steps = q_meas / res
     np.testing.assert_allclose(steps, np.round(steps), atol=1e-9)
     assert np.any(q_meas != q)
-    _, ideal = simulate(fmus[version], NO_OBSTACLE | start((1.5, 0.3)) | {"encoder_resolution[1]": 0.0,
+    _, ideal = simulate(fmus[version], start((1.5, 0.3)) | NO_OBSTACLE | {"encoder_resolution[1]": 0.0,
                                                                           "encoder_resolution[2]": 0.0}, 0.1)
     np.testing.assert_array_equal(ideal[:, :2], ideal[:, 2:4])
 
@@ -242,7 +245,7 @@ def test_validate_fmu_finds_no_problem(fmus, version):
 @pytest.mark.cosim
 @pytest.mark.parametrize("version", VERSIONS)
 def test_fmpy_simulate_fmu_runs_it(fmus, version):
-    params = NO_OBSTACLE | start((1.0, -0.5), (0.3, 0.0))
+    params = start((1.0, -0.5), (0.3, 0.0)) | NO_OBSTACLE
     result = simulate_fmu(str(fmus[version]), stop_time=0.5, step_size=1e-3, output_interval=1e-3,
                           start_values=params, output=["q[1]", "q[2]"])
     t, y = simulate(fmus[version], params, 0.5, outputs=["q[1]", "q[2]"])
