@@ -21,6 +21,15 @@ from .summary import joint_positions
 __all__ = ["FIGURES", "write_figures"]
 
 _BLUE, _RED = "tab:blue", "tab:red"
+#: Joint i is drawn in colour i: blue and red as the paper's first two, then the tab cycle.
+_JOINT_COLORS = (_BLUE, _RED, "tab:green", "tab:purple", "tab:orange", "tab:brown", "tab:pink", "tab:olive")
+
+
+def _per_joint(ax, t, values, symbol: str, **style) -> None:
+    """One line per joint (column of ``values``), labelled ``symbol_i``."""
+    for i in range(values.shape[1]):
+        ax.plot(t, values[:, i], color=_JOINT_COLORS[i % len(_JOINT_COLORS)], lw=0.8, label=f"${symbol}_{i + 1}$",
+                **style)
 
 
 def _axes(title: str, ylabel: str, size=(7.0, 3.4)):
@@ -71,8 +80,7 @@ def fig3_residuals(data, summary, *_):
     """Fig. 3: residuals with the threshold and the phase lines."""
     fig, ax = _axes("Fig. 3 - residuals r (eq. 5)", "r [N m]")
     r, thr = data["residual.r"], data["residual.threshold"][0]
-    ax.plot(data["t"], r[:, 0], color=_BLUE, lw=0.8, label="$r_1$")
-    ax.plot(data["t"], r[:, 1], color=_RED, lw=0.8, label="$r_2$")
+    _per_joint(ax, data["t"], r, "r")
     ax.axhline(thr, color="0.5", ls=":", lw=0.8, label=f"threshold ±{thr:g}")
     ax.axhline(-thr, color="0.5", ls=":", lw=0.8)
     _phases(ax, summary)
@@ -83,7 +91,8 @@ def fig3_residuals(data, summary, *_):
 def fig4_joint_velocities(data, summary, *_):
     """Fig. 4: joint velocities, true and as estimated by the controller."""
     fig, ax = _axes("Fig. 4 - joint velocities", "dq [rad/s]")
-    for i, color in enumerate((_BLUE, _RED)):
+    for i in range(data.joints):
+        color = _JOINT_COLORS[i % len(_JOINT_COLORS)]
         ax.plot(data["t"], data["state.dq"][:, i], color=color, lw=0.9, label=f"$\\dot q_{i + 1}$ true")
         ax.plot(data["t"], data["command.dq_est"][:, i], color=color, lw=0.6, ls="--", alpha=0.7,
                 label=f"$\\dot q_{i + 1}$ estimated")
@@ -136,8 +145,7 @@ def fig8_contact_angle(data, summary, *_):
 def fig9_torques(data, summary, *_):
     """Fig. 9: commanded joint torques."""
     fig, ax = _axes("Fig. 9 - control torques", "tau [N m]")
-    ax.plot(data["t"], data["command.tau"][:, 0], color=_BLUE, lw=0.8, label="$\\tau_1$")
-    ax.plot(data["t"], data["command.tau"][:, 1], color=_RED, lw=0.8, label="$\\tau_2$")
+    _per_joint(ax, data["t"], data["command.tau"], "\\tau")
     _phases(ax, summary)
     ax.legend(fontsize=8, ncol=2)
     return fig
