@@ -103,9 +103,15 @@ def fig4_joint_velocities(data, summary, *_):
 
 def _hybrid_axes(data, summary, title, ylabel, actual, desired):
     fig, ax = _axes(title, ylabel)
-    ax.plot(data["t"], actual, color=_BLUE, lw=0.8, label="actual")
     hyb = data["command.mode"] == 2
-    ax.plot(data["t"][hyb], desired[hyb], color=_RED, ls="--", lw=1.2, label="desired")
+    actual, desired = np.atleast_2d(actual.T).T, np.atleast_2d(desired.T).T  # one column per component
+    many = actual.shape[1] > 1
+    for i in range(actual.shape[1]):
+        tag = f" {i + 1}" if many else ""
+        ax.plot(data["t"], actual[:, i], color=_JOINT_COLORS[2 * i % len(_JOINT_COLORS)], lw=0.8,
+                label=f"actual{tag}")
+        ax.plot(data["t"][hyb], desired[hyb, i], color=_JOINT_COLORS[(2 * i + 1) % len(_JOINT_COLORS)], ls="--",
+                lw=1.2, label=f"desired{tag}")
     _phases(ax, summary)
     ax.legend(fontsize=8, ncol=2)
     return fig, ax
