@@ -77,6 +77,14 @@ def render(summary: dict, scenario_name: str, figures: list[str], notes: list[st
         lines.append(f"- contact estimate (Sect. III, quasi-static, {ce['samples']} samples): distance "
                      f"{_fmt(ce['distance_estimated'], ' m')} vs true {_fmt(ce['distance_true'], ' m')}, normal force "
                      f"{_fmt(ce['force_estimated'], ' N')} vs true {_fmt(ce['force_true'], ' N')}")
+    ch = summary.get("contact_estimate_hybrid")
+    if ch:
+        lines.append(f"- contact estimate over the hybrid phase ({ch['samples']} samples, normal force "
+                     f"{_fmt(ch['force_true'], ' N')}): median relative error of the distance "
+                     f"{_fmt(100 * ch['distance_rel_error'], ' %', 1)} per sample, "
+                     f"{_fmt(100 * ch['distance_rel_error_averaged'], ' %', 1)} after a {ch['average_s'] * 1e3:.0f} ms "
+                     f"moving mean; of the normal force {_fmt(100 * ch['force_rel_error'], ' %', 1)}, "
+                     f"{_fmt(100 * ch['force_rel_error_averaged'], ' %', 1)}")
     h = summary.get("hybrid")
     if h:
         lines += ["", "## Hybrid phase", "", f"Judged from {h['window'][0]:.2f} s to {h['window'][1]:.2f} s.", "",

@@ -97,6 +97,45 @@ def _contact_estimate(robot: ArmParameters, data, v_threshold: float) -> dict:
     }
 
 
+#: Moving-mean window (s) of the hybrid-phase contact estimate: 2.5 residual time constants 1/K
+#: at K = 50 1/s, long enough to average the residual's quantisation noise, short against the
+#: contact point's sliding (s_d has a 10 s period in the paper's scenario).
+ESTIMATE_AVERAGE = 0.05
+
+
+def _moving_mean(values: np.ndarray, valid: np.ndarray, width: int) -> np.ndarray:
+    kernel = np.ones(width)
+    total = np.convolve(np.where(valid, values, 0.0), kernel, "same")
+    return total / np.maximum(np.convolve(valid.astype(float), kernel, "same"), 1.0)
+
+
+def _contact_estimate_hybrid(robot: ArmParameters, data, t_switch, Ts: float) -> dict | None:
+    """The Sect. III estimate judged over the settled hybrid phase, where the normal force is ~10x
+    that of the wait before the switch and the arm slides slowly (|dq| <= ~0.2 rad/s): relative
+    errors of the distance and the normal force, per sample and after a :data:`ESTIMATE_AVERAGE`
+    moving mean of the estimate."""
+    if t_switch is None:
+        return None
+    use = (data["t"] >= t_switch + HYBRID_SETTLE) & (data["command.mode"] == 2) & data["contact.active"].astype(bool)
+    use &= data["estimate.identifiable"].astype(bool) & (data["estimate.link"] == data["contact.link"])
+    if not np.any(use):
+        return None
+    d_true, f_true = true_contact_distance(robot, data), data["contact.force"]
+    d_est, f_est = data["estimate.distance"], np.abs(data["estimate.force_normal"])
+    width = max(1, round(ESTIMATE_AVERAGE / Ts))
+
+    def rel(est, true):
+        return float(np.median(np.abs(est[use] - true[use]) / true[use]))
+
+    return {
+        "samples": int(use.sum()), "average_s": width * Ts,
+        "distance_true": float(np.median(d_true[use])), "force_true": float(np.median(f_true[use])),
+        "distance_rel_error": rel(d_est, d_true), "force_rel_error": rel(f_est, f_true),
+        "distance_rel_error_averaged": rel(_moving_mean(d_est, use, width), d_true),
+        "force_rel_error_averaged": rel(_moving_mean(f_est, use, width), f_true),
+    }
+
+
 def _hybrid(data, t_switch) -> dict | None:
     if t_switch is None:
         return None
@@ -172,6 +211,8 @@ def summarize(data, robot: ArmParameters, v_threshold: float, wall_time_s: float
         "true_link": int(np.max(data["contact.link"])) if active.any() else 0,
         "t_switch": t_switch,
         "contact_estimate": _contact_estimate(robot, data, v_threshold),
+        "contact_estimate_hybrid": _contact_estimate_hybrid(robot, data, t_switch, float(t[1] - t[0]) if t.size > 1
+                                                            else 1.0),
         "hybrid": _hybrid(data, t_switch),
         "torque_jump": _torque_jump(data, t_detect, t_switch),
         "simulated_time_s": sim_time,

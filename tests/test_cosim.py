@@ -239,3 +239,13 @@ def test_fmi2_plant_gives_the_same_run(tmp_path):
 def test_help_shows_examples():
     proc = subprocess.run([*COSIM, "run", "--help"], capture_output=True, text=True)
     assert proc.returncode == 0 and "cosim run paper" in proc.stdout
+
+
+def test_contact_estimate_over_the_hybrid_phase(paper_run):
+    """Sect. III judged where the normal force is ~0.35 N (10x the wait before the switch): distance
+    and normal force within 5 % of the plant's truth once the residual's noise is averaged over 50 ms."""
+    _, s = paper_run
+    ch = s["contact_estimate_hybrid"]
+    assert ch["samples"] > 20000 and ch["force_true"] > 0.3
+    assert ch["distance_rel_error_averaged"] < 0.05 and ch["force_rel_error_averaged"] < 0.05
+    assert ch["distance_rel_error"] < 0.1 and ch["force_rel_error"] < 0.1  # per sample: noise of r only
