@@ -67,7 +67,8 @@ def _sizes_header(params: ArmParameters, laws: list[ca.Function], prefix: str) -
         f"#define {up}_SIZES_H",
         f"#define {up}_N {params.n} /* joints */",
         f"#define {up}_THETA_SIZE {len(params.vector())} /* {params.theta_layout} */",
-        f"#define {up}_THETA_POSITIVE {params.theta_positive} /* leading entries of theta that must be > 0 */",
+        f"#define {up}_THETA_POSITIVE_INDEX {{{', '.join(map(str, params.theta_positive))}}}"
+        " /* entries of theta that must be > 0 */",
         f"#define {up}_IDENT_SIZE {ident} /* link, distance, force_normal, force_tangential, moment, identifiable */",
         *(f"#define {up}_SZ_{k.upper()} {v}" for k, v in sizes.items()),
         f"/* Default parameters of {prefix}, from its robot file: {params.theta_units}. */",
@@ -79,7 +80,7 @@ def _sizes_header(params: ArmParameters, laws: list[ca.Function], prefix: str) -
 
 
 #: What the controller layer needs of a robot, in its own generic names.
-_ROBOT_ALIASES = ("N", "THETA_SIZE", "THETA_POSITIVE", "IDENT_SIZE", "SZ_IW", "SZ_W")
+_ROBOT_ALIASES = ("N", "THETA_SIZE", "THETA_POSITIVE_INDEX", "IDENT_SIZE", "SZ_IW", "SZ_W")
 
 
 def _robot_header(prefix: str) -> str:

@@ -3,7 +3,7 @@
 #define ARM2R_SIZES_H
 #define ARM2R_N 2 /* joints */
 #define ARM2R_THETA_SIZE 9 /* [m_i, l_i, I_i, h_i, g0] */
-#define ARM2R_THETA_POSITIVE 6 /* leading entries of theta that must be > 0 */
+#define ARM2R_THETA_POSITIVE_INDEX {0, 1, 2, 3, 4, 5} /* entries of theta that must be > 0 */
 #define ARM2R_IDENT_SIZE 6 /* link, distance, force_normal, force_tangential, moment, identifiable */
 #define ARM2R_SZ_ARG 10
 #define ARM2R_SZ_RES 4

@@ -88,9 +88,9 @@ class ArmParameters:
     theta_units = "kg, m, kg m^2, m, m/s^2"
 
     @property
-    def theta_positive(self) -> int:
-        """Leading entries of ``theta`` that must be > 0 (masses, lengths, inertias)."""
-        return 3 * self.n
+    def theta_positive(self) -> tuple[int, ...]:
+        """Indices of the entries of ``theta`` that must be > 0 (masses, lengths, inertias)."""
+        return tuple(range(3 * self.n))
 
     def vector(self) -> list[float]:
         """The flat parameter vector ``theta`` (length ``4 n + 1``)."""

@@ -73,6 +73,15 @@ static int positive_all(const casadi_real *x, int n) {
     return 1;
 }
 
+/* The entries of theta the robot's sizes header lists as physically positive. */
+static int theta_positive(const casadi_real *theta) {
+    static const int index[] = SENSORLESS_THETA_POSITIVE_INDEX;
+    int i;
+    for (i = 0; i < (int)(sizeof index / sizeof index[0]); i++)
+        if (!(theta[index[i]] > R(0)) || !isfinite(theta[index[i]])) return 0;
+    return 1;
+}
+
 /* Readings a sensor can give: finite and |q_i| <= Q_MAX. */
 static int plausible(const casadi_real *q) {
     int i;
@@ -83,8 +92,7 @@ static int plausible(const casadi_real *q) {
 
 sensorless_status sensorless_check_params(const sensorless_params *p, char *msg, int len) {
     if (!p) return SENSORLESS_ERR_NULL;
-    if (!positive_all(p->theta, SENSORLESS_THETA_POSITIVE))
-        return fail(msg, len, "theta (masses, lengths, inertias)", "must be > 0 and finite");
+    if (!theta_positive(p->theta)) return fail(msg, len, "theta (masses, lengths, inertias)", "must be > 0 and finite");
     if (!all_finite(p->theta, SENSORLESS_THETA_SIZE)) return fail(msg, len, "theta", "must be finite");
     if (!(p->Ts > R(0)) || !isfinite(p->Ts)) return fail(msg, len, "Ts", "must be > 0 and finite");
     if (!positive_all(p->K, N)) return fail(msg, len, "K", "must be > 0");
