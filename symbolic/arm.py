@@ -17,12 +17,13 @@ from __future__ import annotations
 
 import casadi as ca
 
+from .joint_space import JointSpaceModel
 from .parameters import theta_size
 
 __all__ = ["PlanarArm"]
 
 
-class PlanarArm:
+class PlanarArm(JointSpaceModel):
     """Symbolic dynamics of an ``n``-joint planar arm.
 
     Parameters
@@ -103,17 +104,3 @@ class PlanarArm:
         self.c = mdot_dq - half_dm
         self.alpha = self.g - half_dm  # eq. (4)
         self.p = ca.mtimes(self.M, dq)  # eq. (3)
-
-    def forward_dynamics(self, tau_total=None) -> ca.SX:
-        """Joint accelerations (rad/s^2) from eq. (1) with total joint torque ``tau_total``."""
-        tau_total = self.tau if tau_total is None else tau_total
-        return ca.solve(self.M, tau_total - self.c - self.g)
-
-    def bind(self, expr, q=None, dq=None, theta=None) -> ca.SX:
-        """``expr`` with q, dq or theta replaced by other expressions (e.g. estimates)."""
-        old, new = [], []
-        for sym, val in ((self.q, q), (self.dq, dq), (self.theta, theta)):
-            if val is not None:
-                old.append(sym)
-                new.append(val)
-        return ca.substitute([expr], old, new)[0] if old else expr
