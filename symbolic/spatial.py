@@ -61,11 +61,14 @@ class SpatialArm(JointSpaceModel):
         Kinetic, potential (zero at the root's z = 0) and total energy, J.
     link_names, joint_names : tuple of str
         URDF names of the moving links (link k is moved by joint k) and of the joints.
+    tip : str
+        URDF name of the tip link (fixed to link n, or link n itself).
     """
 
     def __init__(self, params: SpatialParameters):
         self.n = n = params.n
         self.link_names, self.joint_names = params.link_names, params.joint_names
+        self.tip = params.tip
         self.q = ca.SX.sym("q", n)
         self.dq = ca.SX.sym("dq", n)
         self.tau = ca.SX.sym("tau", n)
@@ -92,6 +95,12 @@ class SpatialArm(JointSpaceModel):
     def _frame_of(self, name: str, q=None) -> ca.SX:
         q = self.q if q is None else q
         return self._rbd.forward_kinematics(name, self._base, q).array
+
+    def tip_offset(self) -> ca.DM:
+        """Origin of the tip link (m, 3) in the frame of link n: the chain's tip as a point of link n."""
+        H_n, H_tip = self.frame(self.n), self._frame_of(self.tip)
+        local = ca.mtimes(H_n[:3, :3].T, H_tip[:3, 3] - H_n[:3, 3])
+        return ca.Function("tip_offset", [self.q], [local])(ca.DM.zeros(self.n))
 
     def point(self, k: int, offset, q=None) -> ca.SX:
         """World position (m, 3) of the point ``offset`` (m, 3, in link ``k``'s frame)."""

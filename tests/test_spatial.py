@@ -1,0 +1,341 @@
+"""The spatial arm model (ADAM) against Pinocchio, an independent rigid-body library, and physics.
+
+Pinocchio builds its model from the same URDF text; nothing of the code under test is used
+to compute a reference. States are drawn inside the joint limits.
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+import pinocchio as pin
+import pytest
+from scipy.integrate import solve_ivp
+
+from codegen.robot_file import load_robot
+from symbolic import laws
+from symbolic.spatial import SpatialArm
+from symbolic.spatial_identification import (
+    IDENT_SPATIAL_OUTPUTS,
+    SIGMA_FLOOR,
+    identify_any_point,
+    identify_point,
+    smallest_eigenvalue,
+)
+
+RNG = np.random.default_rng(12)
+RTOL = 1e-9
+
+
+@pytest.fixture(scope="module")
+def panda():
+    return load_robot("panda")
+
+
+@pytest.fixture(scope="module")
+def arm(panda):
+    return SpatialArm(panda)
+
+
+def pin_model(params, mass_factor=1.0, inertia_factor=1.0):
+    model = pin.buildModelFromXML(params.urdf)
+    model.gravity.linear[:] = [0.0, 0.0, -params.g0]
+    for k in range(1, model.njoints):
+        old = model.inertias[k]
+        model.inertias[k] = pin.Inertia(old.mass * mass_factor, old.lever, old.inertia * inertia_factor)
+    return model, model.createData()
+
+
+def numeric(arm, params, *exprs, inputs=None):
+    """(q, dq[, tau]) -> numpy arrays of ``exprs`` at the parameters' theta."""
+    inputs = inputs or [arm.q, arm.dq, arm.tau]
+    f = ca.Function("f", [*inputs, arm.theta], list(exprs))
+    theta = params.vector()
+
+    def call(*args):
+        out = f(*args, theta)
+        out = out if isinstance(out, (list, tuple)) else [out]
+        return [np.array(o).squeeze() for o in out]
+
+    return call
+
+
+def random_state(params):
+    lo, hi = np.array(params.joint_limits).T
+    return RNG.uniform(lo, hi), RNG.uniform(-2, 2, params.n), RNG.uniform(-20, 20, params.n)
+
+
+def close(actual, reference, rtol=RTOL):
+    """Relative agreement, with the absolute floor scaled by the reference's size."""
+    np.testing.assert_allclose(actual, reference, rtol=rtol, atol=rtol * max(np.max(np.abs(reference)), 1e-300))
+
+
+def test_terms_match_pinocchio(arm, panda):
+    model, data = pin_model(panda)
+    f = numeric(arm, panda, arm.M, arm.c, arm.g, arm.alpha, arm.p, arm.forward_dynamics())
+    for _ in range(10):
+        q, dq, tau = random_state(panda)
+        M, c, g, alpha, p, ddq = f(q, dq, tau)
+        M_ref = pin.crba(model, data, q)
+        M_ref = np.triu(M_ref) + np.triu(M_ref, 1).T
+        g_ref = pin.computeGeneralizedGravity(model, data, q)
+        C_ref = pin.computeCoriolisMatrix(model, data, q, dq)  # M_dot = C + C^T
+        close(M, M_ref)
+        close(g, g_ref)
+        close(c, pin.nonLinearEffects(model, data, q, dq) - g_ref)
+        close(c, C_ref @ dq)
+        close(alpha, g_ref - C_ref.T @ dq)  # eq. (4): g + C dq - M_dot dq
+        close(p, M_ref @ dq)
+        close(ddq, pin.aba(model, data, q, dq, tau))
+
+
+def test_theta_drives_the_model(arm, panda):
+    """A scaled theta gives the dynamics of the scaled robot: the parameters are live symbols."""
+    scaled = panda.scaled(mass_factor=1.3, inertia_factor=0.7)
+    model, data = pin_model(panda, 1.3, 0.7)
+    f = numeric(arm, scaled, arm.M, arm.forward_dynamics())
+    q, dq, tau = random_state(panda)
+    M, ddq = f(q, dq, tau)
+    M_ref = pin.crba(model, data, q)
+    close(M, np.triu(M_ref) + np.triu(M_ref, 1).T)
+    close(ddq, pin.aba(model, data, q, dq, tau))
+    assert not np.allclose(M, numeric(arm, panda, arm.M)(q, dq, tau)[0])
+
+
+def test_inertia_spd_and_christoffel_skew(arm, panda):
+    n = arm.n
+    f = numeric(arm, panda, arm.M, ca.jacobian(ca.vec(arm.M), arm.q), arm.c)
+    for _ in range(5):
+        q, dq, tau = random_state(panda)
+        M, dM, c = f(q, dq, tau)
+        np.testing.assert_allclose(M, M.T, rtol=0, atol=1e-14)
+        assert np.linalg.eigvalsh(M)[0] > 0
+        dM = dM.reshape(n, n, n, order="F")  # dM[i, j, k] = d M_ij / d q_k
+        C = 0.5 * (np.einsum("ijk,k->ij", dM, dq) + np.einsum("ikj,k->ij", dM, dq) - np.einsum("kji,k->ij", dM, dq))
+        Mdot = np.einsum("ijk,k->ij", dM, dq)
+        close(C @ dq, c)  # the Newton-Euler c equals the Christoffel form
+        np.testing.assert_allclose(Mdot - 2 * C, -(Mdot - 2 * C).T, atol=1e-12 * np.abs(Mdot).max())
+        assert abs(dq @ (Mdot @ dq - 2 * c)) < 1e-10 * np.abs(Mdot).max() * dq @ dq
+
+
+def _integrate(arm, params, torque, extra, t_end=1.0):
+    f = numeric(arm, params, arm.forward_dynamics(), *extra)
+    n = arm.n
+
+    def rhs(t, x):
+        q, dq = x[:n], x[n:2 * n]
+        ddq, *rest = f(q, dq, torque(t))
+        return np.concatenate([dq, ddq, *[np.atleast_1d(r) for r in rest]])
+
+    q0 = np.array([0.0, -0.4, 0.2, -1.8, 0.1, 1.6, 0.5])
+    x0 = np.concatenate([q0, np.zeros(n), np.zeros(sum(int(e.numel()) for e in extra))])
+    return solve_ivp(rhs, (0, t_end), x0, rtol=1e-11, atol=1e-12, method="DOP853")
+
+
+def test_momentum_rate_is_tau_minus_alpha(arm, panda):
+    """Eq. (4)-(5): p(t) - p(0) = integral of (tau - alpha) along a forced trajectory."""
+    n = arm.n
+
+    def torque(t):
+        return 3.0 * np.sin(2 * np.pi * (t + np.arange(n) / n))
+
+    sol = _integrate(arm, panda, torque, [arm.tau - arm.alpha])
+    p = numeric(arm, panda, arm.p)
+    x = sol.y[:, -1]
+    p0, pT = p(sol.y[:n, 0], sol.y[n:2 * n, 0], np.zeros(n))[0], p(x[:n], x[n:2 * n], np.zeros(n))[0]
+    assert np.abs(pT - p0).max() > 0.1
+    np.testing.assert_allclose(pT - p0, x[2 * n:], atol=1e-7)
+
+
+def test_energy_conserved_without_torque(arm, panda):
+    n = arm.n
+    sol = _integrate(arm, panda, lambda t: np.zeros(n), [])
+    energy = numeric(arm, panda, arm.energy, arm.kinetic)
+    E = np.array([energy(x[:n], x[n:], np.zeros(n)) for x in sol.y.T])
+    assert E[:, 1].max() > 1.0  # it falls: kinetic energy is exchanged with potential
+    np.testing.assert_allclose(E[:, 0], E[0, 0], atol=1e-8 * E[:, 1].max())
+
+
+def test_gravity_is_the_gradient_of_the_potential(arm, panda):
+    f = numeric(arm, panda, arm.g, ca.gradient(arm.potential, arm.q))
+    q, dq, tau = random_state(panda)
+    g, grad = f(q, dq, tau)
+    close(grad, g)
+
+
+def test_point_and_jacobian_match_pinocchio(arm, panda):
+    model, data = pin_model(panda)
+    offset = ca.SX.sym("offset", 3)
+    n = arm.n
+    for k in range(1, n + 1):
+        f = numeric(arm, panda, arm.point(k, offset), arm.point_jacobian(k, offset), inputs=[arm.q, offset])
+        frame_id = model.getFrameId(panda.link_names[k - 1])
+        q, _, _ = random_state(panda)
+        d = RNG.uniform(-0.1, 0.1, 3)
+        point, J = f(q, d)
+        pin.computeJointJacobians(model, data, q)
+        pin.updateFramePlacements(model, data)
+        pose = data.oMf[frame_id]
+        J6 = pin.getFrameJacobian(model, data, frame_id, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+        arm_ = pose.rotation @ d
+        J_ref = J6[:3] - pin.skew(arm_) @ J6[3:]  # v_point = v_origin + omega x (R d)
+        close(point, pose.translation + arm_)
+        close(J.reshape(3, n), J_ref)
+        assert np.all(J.reshape(3, n)[:, k:] == 0)
+
+
+def test_urdf_kinematics_is_the_dh_table(arm, panda):
+    """The link frames of panda.urdf are those of Franka's modified DH table (transcription check)."""
+    d = [0.333, 0, 0.316, 0, 0.384, 0, 0]
+    a = [0, 0, 0, 0.0825, -0.0825, 0, 0.088]
+    alpha = np.pi / 2 * np.array([0, -1, 1, 1, -1, 1, 1])
+    frames = ca.Function("H", [arm.q], [ca.vertcat(*[arm.frame(k) for k in range(1, 8)])])
+    q, _, _ = random_state(panda)
+    H = np.array(frames(q)).reshape(7, 4, 4)
+    T = np.eye(4)
+    for i in range(7):
+        ca_, sa, ct, st = np.cos(alpha[i]), np.sin(alpha[i]), np.cos(q[i]), np.sin(q[i])
+        step = np.array([[ct, -st, 0, a[i]], [st * ca_, ct * ca_, -sa, -sa * d[i]],
+                         [st * sa, ct * sa, ca_, ca_ * d[i]], [0, 0, 0, 1]])
+        T = T @ step
+        np.testing.assert_allclose(H[i], T, atol=1e-14)
+    np.testing.assert_allclose(np.array(arm.tip_offset()).ravel(), [0, 0, 0.107], atol=1e-15)
+
+
+# --- identification ------------------------------------------------------------------
+def _ident(arm, k):
+    r, offset = ca.SX.sym("r", arm.n), ca.SX.sym("offset", 3)
+    est = identify_point(arm, r, k, offset)
+    return ca.Function("ident", [arm.q, r, offset, arm.theta], [ca.vertcat(*est)])
+
+
+@pytest.mark.parametrize("k", [3, 4, 5, 6, 7])
+def test_force_at_a_known_point_is_recovered_where_identifiable(arm, panda, k):
+    """r = J_c^T F from Pinocchio's Jacobian; the estimate returns F exactly where J_k has rank 3.
+
+    The rank check must agree with the smallest singular value numpy finds. On the Panda's
+    link 3 it never passes: axes 1-3 meet at the shoulder centre, so a force through it
+    makes no torque and J_3 has rank 2 everywhere.
+    """
+    model, data = pin_model(panda)
+    ident = _ident(arm, k)
+    frame_id = model.getFrameId(panda.link_names[k - 1])
+    identified = 0
+    for _ in range(20):
+        q, _, _ = random_state(panda)
+        offset, force = RNG.uniform(-0.08, 0.08, 3), RNG.uniform(-30, 30, 3)
+        pin.computeJointJacobians(model, data, q)
+        pin.updateFramePlacements(model, data)
+        J6 = pin.getFrameJacobian(model, data, frame_id, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+        Jc = J6[:3] - pin.skew(data.oMf[frame_id].rotation @ offset) @ J6[3:]
+        r = Jc.T @ force  # eq. (2): the contact torque the residual converges to
+        assert np.all(r[k:] == 0)  # eq. (8): nothing on the joints beyond link k
+        fx, fy, fz, x, y, z, sigma, fit, ok = np.array(ident(q, r, offset, panda.vector())).ravel()
+        sigma_ref = np.linalg.svd(Jc[:, :k], compute_uv=False)[2]
+        np.testing.assert_allclose(sigma, sigma_ref, rtol=1e-7, atol=1e-7)  # sqrt of an eigenvalue near 0
+        close(np.array([x, y, z]), data.oMf[frame_id].translation + data.oMf[frame_id].rotation @ offset)
+        assert ok == (sigma_ref > SIGMA_FLOOR)
+        if ok:
+            identified += 1
+            close(np.array([fx, fy, fz]), force, rtol=1e-9 / sigma_ref)
+            assert fit < 1e-9 * np.abs(r).max() / sigma_ref
+        else:
+            assert fx == fy == fz == 0
+    assert (identified == 0) if k == 3 else (identified > 0)
+
+
+@pytest.mark.parametrize("k", [1, 2])
+def test_links_1_and_2_are_not_identifiable(arm, panda, k):
+    q, _, _ = random_state(panda)
+    est = np.array(_ident(arm, k)(q, RNG.normal(size=7) * (np.arange(7) < k), [0.02, 0.03, 0.05],
+                                  panda.vector())).ravel()
+    assert est[-1] == 0 and np.all(est[:3] == 0)
+    assert est[6] < 1e-12  # sigma_min: fewer than three joints move the link
+
+
+def test_isolation_then_identification(arm, panda):
+    r, thr, offsets = ca.SX.sym("r", 7), ca.SX.sym("thr"), ca.SX.sym("offsets", 3, 7)
+    est = ca.vertcat(*identify_any_point(arm, r, thr, offsets))
+    assert est.shape[0] == len(IDENT_SPATIAL_OUTPUTS)
+    f = ca.Function("any", [arm.q, r, thr, offsets, arm.theta], [est])
+    q, _, _ = random_state(panda)
+    q[1] = 0.8
+    points = RNG.uniform(-0.05, 0.05, (3, 7))
+    k = 5
+    J = numeric(arm, panda, arm.point_jacobian(k, points[:, k - 1]), inputs=[arm.q])(q)[0]
+    force = np.array([10.0, -20.0, 15.0])
+    out = np.array(f(q, J.T @ force + 1e-3 * (np.arange(7) >= k), 0.05, points, panda.vector())).ravel()
+    assert out[0] == k and out[-1] == 1
+    np.testing.assert_allclose(out[1:4], force, atol=0.5)
+    assert np.all(np.array(f(q, np.full(7, 0.01), 0.05, points, panda.vector())).ravel() == 0)
+
+
+def test_smallest_eigenvalue_closed_form():
+    A = ca.SX.sym("A", 3, 3)
+    f = ca.Function("eig", [A], [smallest_eigenvalue(A)])
+    for _ in range(20):
+        B = RNG.normal(size=(3, 3))
+        S = B @ B.T
+        np.testing.assert_allclose(float(f(S)), np.linalg.eigvalsh(S)[0], atol=1e-12 * np.abs(S).max())
+    assert float(f(2.0 * np.eye(3))) == 2.0
+
+
+# --- laws and robot files -----------------------------------------------------------
+@pytest.mark.slow
+def test_laws_build_and_evaluate_on_the_spatial_arm(arm, panda):
+    n, sym = arm.n, ca.SX.sym
+    q, v, r, tau = sym("q", n), sym("v", n), sym("r", n), sym("tau", n)
+    Ts, omega, K = 1e-3, 120.0, np.full(n, 50.0)
+    obs = laws.velocity_observer(arm, q, q, v, tau, r, omega, Ts)
+    res = laws.residual_step(arm, q, v, tau, r, r, K, Ts)
+    ct = laws.computed_torque(arm, q, v, q, v, tau, np.full(n, 100.0), np.full(n, 20.0))
+    s_d, xi = sym("s_d", n - 1), sym("xi", n)
+    hyb = laws.hybrid_torque(arm, q, v, r, s_d, s_d, 2.0, xi, [1.0, 0.5, 1.0, 5.0], Ts)
+    f = ca.Function("laws", [q, v, r, tau, s_d, xi, arm.theta], [*obs, *res, ct, *hyb])
+    x, dx, _ = random_state(panda)
+    out = f(x, dx, RNG.normal(size=n), RNG.normal(size=n), RNG.normal(size=n - 1), RNG.normal(size=n), panda.vector())
+    assert all(np.all(np.isfinite(np.array(o))) for o in out)
+    assert np.array(out[4]).size == n  # computed torque
+
+
+BAD_URDFS = {
+    "not a URDF": (lambda t: "<html></html>", r"urdf is not a URDF"),
+    "prismatic": (lambda t: t.replace('name="panda_joint4" type="revolute"', 'name="panda_joint4" type="prismatic"'),
+                  r"joint panda_joint4\.type must be one of revolute, fixed, got prismatic"),
+    "continuous": (lambda t: t.replace('name="panda_joint2" type="revolute"', 'name="panda_joint2" type="continuous"'),
+                   r"joint panda_joint2\.type must be one of revolute, fixed, got continuous"),
+    "mass": (lambda t: t.replace('<mass value="3.228604"/>', '<mass value="0"/>'),
+             r"link panda_link3\.inertial\.mass must be > 0"),
+    "inertia": (lambda t: t.replace('izz="0.010830"', 'izz="-0.5"').replace('izz="0.01083"', 'izz="-0.5"'),
+                r"link panda_link3\.inertial\.inertia must be positive"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(BAD_URDFS))
+def test_bad_urdf_names_field_and_file(panda, tmp_path, case):
+    from symbolic.parameters import ParameterError
+
+    edit, message = BAD_URDFS[case]
+    text = edit(panda.urdf)
+    assert text != panda.urdf
+    (tmp_path / "bad.urdf").write_text(text)
+    (tmp_path / "bad.toml").write_text('urdf = "bad.urdf"\ntip = "panda_link8"\n')
+    with pytest.raises(ParameterError, match=message) as err:
+        load_robot(tmp_path / "bad.toml")
+    assert "bad.urdf" in str(err.value)
+
+
+def test_missing_tip_link_names_field_and_file(tmp_path):
+    from symbolic.parameters import ParameterError
+
+    (tmp_path / "arm.toml").write_text(f'urdf = "{load_robot("panda").source.replace(".toml", ".urdf")}"\n'
+                                       'tip = "panda_hand"\n')
+    with pytest.raises(ParameterError, match=r"arm\.toml: tip names no link of panda\.urdf"):
+        load_robot(tmp_path / "arm.toml")
+
+
+def test_urdf_alone_uses_its_only_leaf_as_tip(panda, tmp_path):
+    (tmp_path / "solo.urdf").write_text(panda.urdf)
+    solo = load_robot(tmp_path / "solo.urdf")
+    assert (solo.name, solo.tip, solo.n) == ("solo", "panda_link8", 7)
+    assert solo.vector() == panda.vector()
