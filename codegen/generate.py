@@ -83,8 +83,9 @@ def _sizes_header(params: ArmParameters, laws: list[ca.Function], prefix: str) -
 _ROBOT_ALIASES = ("N", "THETA_SIZE", "THETA_POSITIVE_INDEX", "IDENT_SIZE", "SZ_IW", "SZ_W")
 
 
-def _robot_header(prefix: str) -> str:
+def _robot_header(prefix: str, laws: list[ca.Function]) -> str:
     up = prefix.upper()
+    has_internal = int(any(f.name() == f"{prefix}_identify_internal" for f in laws))
     lines = [
         f"/* Binds the robot-independent controller layer (codegen/c) to {prefix}: build it with",
         f' * -DSENSORLESS_ROBOT_HEADER=\'"{prefix}_robot.h"\' (written by codegen.generate; do not edit). */',
@@ -95,6 +96,7 @@ def _robot_header(prefix: str) -> str:
         f'#define SENSORLESS_LAWS_HEADER "{prefix}_laws.h"',
         f"#define SENSORLESS_LAW(fn) {prefix}_##fn",
         *(f"#define SENSORLESS_{k} {up}_{k}" for k in _ROBOT_ALIASES),
+        f"#define SENSORLESS_HAS_IDENTIFY_INTERNAL {has_internal} /* the planar 'internal' contact model */",
         "#endif",
         "",
     ]
@@ -111,7 +113,7 @@ def render_all(params: ArmParameters, prefix: str | None = None, options: dict |
         group_options = {k: v for k, v in options.items() if not (k == "casadi_int" and group in HOST_GROUPS)}
         files.update(_render(functions, f"{prefix}_{group}.c", group_options))
     files[f"{prefix}_sizes.h"] = _sizes_header(params, groups["laws"], prefix)
-    files[f"{prefix}_robot.h"] = _robot_header(prefix)
+    files[f"{prefix}_robot.h"] = _robot_header(prefix, groups["laws"])
     return files
 
 

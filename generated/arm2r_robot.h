@@ -12,4 +12,5 @@
 #define SENSORLESS_IDENT_SIZE ARM2R_IDENT_SIZE
 #define SENSORLESS_SZ_IW ARM2R_SZ_IW
 #define SENSORLESS_SZ_W ARM2R_SZ_W
+#define SENSORLESS_HAS_IDENTIFY_INTERNAL 1 /* the planar 'internal' contact model */
 #endif

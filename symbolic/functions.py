@@ -5,9 +5,16 @@ Three groups, each generated into one C file by :mod:`codegen.generate`:
 * ``dynamics`` - the contract functions of DESIGN.md with the robot's parameters baked in
   (``<name>_mass_matrix(q)->M`` ...), for users who want the model alone;
 * ``model`` - the plant's terms with the parameter vector ``theta`` as an input
-  (forward dynamics, contact with one obstacle, energy), used by the plant FMU;
+  (forward dynamics, contact with one obstacle, energy), used by the planar plant FMU
+  (planar arms only: a spatial arm's plant is a physics engine's, not ours);
 * ``laws`` - one sample of each controller law with ``theta`` as an input, used by the
   controller library (so model mismatch is a run-time choice).
+
+The same laws serve a planar arm (:class:`symbolic.arm.PlanarArm`) and a spatial arm from
+a URDF (:class:`symbolic.spatial.SpatialArm`): they need only the joint-space terms. What
+differs is the Sect. III contact estimate: the planar ``internal`` and ``tip`` models, or on
+a spatial arm the Cartesian force at the tip of the isolated link
+(:mod:`symbolic.spatial_identification`), all with one signature.
 """
 
 from __future__ import annotations
@@ -19,8 +26,11 @@ from .arm import PlanarArm
 from .contact import OBSTACLE_FIELDS, link_contacts
 from .identification import identify_any
 from .parameters import ArmParameters
+from .spatial import SpatialArm
+from .spatial_identification import identify_any_point
+from .spatial_parameters import SpatialParameters
 
-__all__ = ["GROUPS", "build"]
+__all__ = ["GROUPS", "build", "model_of"]
 
 GROUPS = ("dynamics", "model", "laws")
 _OPTS = {"cse": True}
@@ -88,11 +98,32 @@ def _laws(arm: PlanarArm, prefix: str) -> list[ca.Function]:
                        {"q": q, "v": v, "r": r, "s_d": s_d, "ds_d": ds_d, "f_d": f_d, "xi": xi, "gains": gains,
                         "Ts": Ts, "theta": th},
                        dict(zip(("tau", "s", "f", "xi_next"), hyb, strict=True))))
-    for model in ("internal", "tip"):
-        est = arm.bind(ca.vertcat(*identify_any(arm, r, thr, model)), q=q)
+    for model, estimate in _estimates(arm, r, thr).items():
         out.append(_fn(f"{prefix}_identify_{model}", {"q": q, "r": r, "threshold": thr, "theta": th},
-                       {"estimate": est}))
+                       {"estimate": arm.bind(ca.vertcat(*estimate), q=q)}))
     return out
+
+
+def _estimates(arm, r, threshold) -> dict:
+    """The contact estimates of Sect. III the arm supports, by model name (C: ``contact_model``)."""
+    if isinstance(arm, SpatialArm):
+        return {"tip": identify_any_point(arm, r, threshold, _link_tips(arm))}
+    return {model: identify_any(arm, r, threshold, model) for model in ("internal", "tip")}
+
+
+def _link_tips(arm: SpatialArm) -> ca.DM:
+    """3 x n: the tip of each link in its own frame (the next joint's origin; the chain's tip for link n)."""
+    q0 = ca.DM.zeros(arm.n)
+    cols = []
+    for k in range(1, arm.n):
+        H_k, H_next = (ca.Function("H", [arm.q], [arm.frame(j)])(q0) for j in (k, k + 1))
+        cols.append(ca.mtimes(H_k[:3, :3].T, H_next[:3, 3] - H_k[:3, 3]))
+    return ca.horzcat(*cols, arm.tip_offset())
+
+
+def model_of(params: ArmParameters | SpatialParameters):
+    """The symbolic model of the arm ``params`` describes: planar, or spatial from its URDF."""
+    return SpatialArm(params) if isinstance(params, SpatialParameters) else PlanarArm(params.n)
 
 
 def build(params: ArmParameters, prefix: str | None = None) -> dict[str, list[ca.Function]]:
@@ -106,9 +137,9 @@ def build(params: ArmParameters, prefix: str | None = None) -> dict[str, list[ca
         C symbol prefix; defaults to ``params.name`` (``arm2r`` for the paper's arm).
     """
     prefix = prefix or params.name
-    arm = PlanarArm(params.n)
-    return {
-        "dynamics": _dynamics(arm, prefix, params.vector()),
-        "model": _model(arm, prefix),
-        "laws": _laws(arm, prefix),
-    }
+    arm = model_of(params)
+    groups = {"dynamics": _dynamics(arm, prefix, params.vector())}
+    if isinstance(arm, PlanarArm):
+        groups["model"] = _model(arm, prefix)
+    groups["laws"] = _laws(arm, prefix)
+    return groups

@@ -28,7 +28,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from codegen.binding import Controller, ControllerConfig, ControllerError, Mode, load_library, structs
+from codegen.binding import Controller, ControllerConfig, ControllerError, Mode, load_library
 from cosim.scenario import load_scenario
 
 pytestmark = pytest.mark.compiler

@@ -57,7 +57,8 @@ def driver(tmp_path_factory):
     include = ROOT / "build" / ("sanitize/plant" if SANITIZED else "plant") / DEFAULT_ROBOT / "include"
     flags = [*SANITIZE] if SANITIZED else []
     cc = os.environ.get("CC", "cc")
-    subprocess.run([cc, "-std=c99", "-D_POSIX_C_SOURCE=200809L", robot_define(DEFAULT_ROBOT), "-Wall", "-Wextra", "-Werror", "-g", "-O1", *flags,
+    subprocess.run([cc, "-std=c99", "-D_POSIX_C_SOURCE=200809L", robot_define(DEFAULT_ROBOT),
+                    "-Wall", "-Wextra", "-Werror", "-g", "-O1", *flags,
                     f"-I{ROOT / 'codegen' / 'c'}", f"-I{GENERATED}", f"-I{include}", "-isystem", str(FMI_HEADERS),
                     str(DRIVER), "-o", str(exe), "-ldl"], check=True)
     params = tmp / "paper.params"

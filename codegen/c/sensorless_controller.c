@@ -32,6 +32,13 @@
  * differences and momenta they give would overflow or lose all precision. */
 #define Q_MAX R(1e6)
 
+/* A robot without the planar internal contact model (a spatial arm) never selects it (check_params). */
+#if SENSORLESS_HAS_IDENTIFY_INTERNAL
+#define IDENTIFY_INTERNAL SENSORLESS_LAW(identify_internal)
+#else
+#define IDENTIFY_INTERNAL SENSORLESS_LAW(identify_tip)
+#endif
+
 typedef int (*casadi_fn)(const casadi_real **arg, casadi_real **res, casadi_int *iw, casadi_real *w, int mem);
 
 /* Evaluate one generated function with stack work arrays sized by the robot's sizes header. */
@@ -112,7 +119,9 @@ sensorless_status sensorless_check_params(const sensorless_params *p, char *msg,
     if (p->estimator < 0 || p->estimator > 2) return fail(msg, len, "estimator", "must be 0, 1 or 2");
     if (p->estimator != SENSORLESS_VEL_DIFFERENCE && (!(p->observer_omega > R(0)) || !isfinite(p->observer_omega)))
         return fail(msg, len, "observer_omega", "must be > 0");
-    if (p->contact_model < 0 || p->contact_model > 1) return fail(msg, len, "contact_model", "must be 0 or 1");
+    if (p->contact_model < !SENSORLESS_HAS_IDENTIFY_INTERNAL || p->contact_model > 1)
+        return fail(msg, len, "contact_model",
+                    SENSORLESS_HAS_IDENTIFY_INTERNAL ? "must be 0 or 1" : "must be 1 (tip): this robot has no internal model");
     return SENSORLESS_OK;
 }
 
@@ -227,7 +236,7 @@ static int hybrid_torque(sensorless_state *s, double t, const casadi_real *q, ca
 static int identify(const sensorless_state *s, const casadi_real *q, casadi_real *est) {
     const casadi_real *arg[4] = {q, s->r, &s->p.threshold, s->p.theta};
     casadi_real *res[1] = {est};
-    return eval(s->p.contact_model ? SENSORLESS_LAW(identify_tip) : SENSORLESS_LAW(identify_internal), arg, res);
+    return eval(s->p.contact_model ? SENSORLESS_LAW(identify_tip) : IDENTIFY_INTERNAL, arg, res);
 }
 
 /* Torque of the current mode; SENSORLESS_ERR_DEGENERATE when r_hat is undefined. */

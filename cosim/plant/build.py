@@ -11,7 +11,7 @@ A build whose inputs are unchanged is skipped. ``--sanitize`` builds an ASan/UBS
 into ``build/sanitize/fmus``.
 
 Usage: ``python -m cosim.plant.build [--robot NAME] [--sanitize] [--cc CC] [--force]`` (default:
-every bundled robot).
+every bundled planar robot).
 """
 
 from __future__ import annotations
@@ -27,8 +27,8 @@ from pathlib import Path
 import fmpy
 
 from codegen.build import GENERATED, ROOT, SANITIZE, BuildError, compile_shared, sanitized
-
-from codegen.robot_file import DEFAULT_ROBOT, bundled_robots
+from codegen.robot_file import DEFAULT_ROBOT, bundled_robots, load_robot
+from symbolic.parameters import ArmParameters
 
 from .generate import c_header, model_description, model_identifier
 
@@ -44,7 +44,8 @@ _PLATFORMS = {  # (FMI 3 platform tuple, FMI 2 platform folder) by machine
 
 
 def fmu_path(fmi_version: str = "3.0", sanitize: bool | None = None, robot: str = DEFAULT_ROBOT) -> Path:
-    """Where ``robot``'s FMU of ``fmi_version`` (``"3.0"`` or ``"2.0"``) is built (``SENSORLESS_SANITIZE``: sanitized)."""
+    """Where ``robot``'s FMU of ``fmi_version`` (``"3.0"`` or ``"2.0"``) is built (sanitized variant: see
+    :func:`codegen.build.sanitized`)."""
     base = ROOT / "build" / ("sanitize/fmus" if sanitized(sanitize) else "fmus")
     name = f"{model_identifier(robot)}.fmu"
     return base / name if fmi_version == "3.0" else base / "fmi2" / name
@@ -88,6 +89,8 @@ def build_fmu(fmi_version: str = "3.0", sanitize: bool | None = None, cc: str | 
     if fmi_version not in _GLUE:
         raise ValueError(f"fmi_version must be one of {sorted(_GLUE)}, got {fmi_version!r}")
     sanitize = sanitized(sanitize)
+    if not isinstance(load_robot(robot), ArmParameters):
+        raise BuildError(f"robot {robot} is spatial: the native plant models planar arms only")
     model_c = GENERATED / f"{robot}_model.c"
     if not model_c.exists():
         raise BuildError(f"{model_c} is missing: run `make codegen ROBOT={robot}` (python -m codegen.generate) first")
@@ -116,18 +119,23 @@ def build_fmu(fmi_version: str = "3.0", sanitize: bool | None = None, cc: str | 
     return output
 
 
+def planar_robots() -> list[str]:
+    """The bundled robots this native plant models (planar arms; a spatial arm needs a physics engine)."""
+    return [r for r in bundled_robots() if isinstance(load_robot(r), ArmParameters)]
+
+
 def build_all(sanitize: bool | None = None, cc: str | None = None, force: bool = False,
               robots: list[str] | None = None) -> list[Path]:
-    """Build the FMI 3.0 and FMI 2.0 FMUs of ``robots`` (default: every bundled robot)."""
+    """Build the FMI 3.0 and FMI 2.0 FMUs of ``robots`` (default: every bundled planar robot)."""
     return [build_fmu(version, sanitize, cc, force, robot)
-            for robot in robots or bundled_robots() for version in ("3.0", "2.0")]
+            for robot in robots or planar_robots() for version in ("3.0", "2.0")]
 
 
 def main(argv: list[str] | None = None) -> int:
     """Command line entry point."""
     ap = argparse.ArgumentParser(prog="python -m cosim.plant.build", description=__doc__.split("\n\n")[0],
                                  epilog="example: python -m cosim.plant.build --sanitize")
-    ap.add_argument("--robot", action="append", help="robot name; repeatable (default: every bundled robot)")
+    ap.add_argument("--robot", action="append", help="robot name; repeatable (default: every bundled planar robot)")
     ap.add_argument("--sanitize", action="store_true", help="ASan + UBSan build into build/sanitize/fmus")
     ap.add_argument("--cc", default=None, help="C compiler (default $CC or cc)")
     ap.add_argument("--force", action="store_true", help="rebuild even if the inputs are unchanged")

@@ -16,11 +16,10 @@ import re
 import uuid
 import xml.etree.ElementTree as ET
 
+from codegen.robot_file import DEFAULT_ROBOT
 from symbolic.contact import OBSTACLE_FIELDS
 from symbolic.parameters import FIELDS as LINK_FIELDS
 from symbolic.parameters import theta_size
-
-from codegen.robot_file import DEFAULT_ROBOT
 
 from .variables import RULES, Variable, n_joints, n_obstacles, variables
 
@@ -33,7 +32,8 @@ _BASE_UNITS = {  # SI exponents of every unit the table uses
     "N/m": {"kg": 1, "s": -2}, "N.s/m": {"kg": 1, "s": -1}, "N.m": {"kg": 1, "m": 2, "s": -2},
     "J": {"kg": 1, "m": 2, "s": -2},
 }
-_DESCRIPTION = "{n}-joint planar arm {robot} with encoders and compliant circular obstacles (De Luca & Mattone, Sect. V)"
+_DESCRIPTION = ("{n}-joint planar arm {robot} with encoders and compliant circular obstacles "
+                "(De Luca & Mattone, Sect. V)")
 
 
 def model_identifier(robot: str = DEFAULT_ROBOT) -> str:
