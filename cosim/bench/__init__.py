@@ -50,7 +50,7 @@ def run_bench(quick: bool = False, out: Path | None = None) -> int:
     """Run the suite, write the JSON (and the README table for a full run), print the table; exit code."""
     from ..master import simulate
     from ..scenario import load_scenario
-    from .controller import bench_controller
+    from .controller import bench_controller, bench_robot_steps
     from .plant import bench_plant
     from .runs import bench_runs
     from .timing import machine
@@ -65,6 +65,8 @@ def run_bench(quick: bool = False, out: Path | None = None) -> int:
         data, _ = simulate(scenario)
         print("controller step ...", file=sys.stderr, flush=True)
         ctl = bench_controller(scenario, data, work, quick)
+        print("controller step of every robot ...", file=sys.stderr, flush=True)
+        robots = bench_robot_steps(work, quick)
         print("plant step ...", file=sys.stderr, flush=True)
         plant = bench_plant(scenario, data, work, quick)
         print("whole runs ...", file=sys.stderr, flush=True)
@@ -75,7 +77,8 @@ def run_bench(quick: bool = False, out: Path | None = None) -> int:
     results = {
         "generated": _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%d %H:%M UTC"), "quick": quick,
         "machine": machine(), "targets": TARGETS,
-        "controller": ctl, "plant": plant, "runs": runs, "per_step": _overheads(ctl, plant, runs),
+        "controller": ctl, "robots": robots, "plant": plant, "runs": runs,
+        "per_step": _overheads(ctl, plant, runs),
     }
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(results, indent=2) + "\n")
@@ -144,6 +147,11 @@ def render_table(r: dict) -> str:
         f"| same, if the four functions were generated as one (CSE across them) | "
         f"{c['flops_fused_step']['arithmetic']} + {c['flops_fused_step']['transcendental']} | lower bound ≈ "
         + (_t(c["lower_bound_fused_ns"]) if c.get("lower_bound_fused_ns") else "n/a") + " | |",
+    ]
+    lines += [f"| controller step in C, robot `{name}` ({x['joints']} joints, hybrid mode, arm held still) | "
+              f"{_t(x['c_ns_per_step'])} | {x['c_ns_per_step'] / c['c_ns_per_step']:.1f}× `{r['runs']['scenario']}`'s "
+              f"robot | |" for name, x in r.get("robots", {}).items()]
+    lines += [
         f"| plant FMU step from C (set τ + `fmi3DoStep` 1 ms = {round(p['Ts_s'] / p['substep_s'])} RK4 substeps "
         f"+ get {p['outputs_per_get']} outputs) | {_t(p['c_ns_per_step'])} (doStep {_t(p['c_doStep_ns'])}) | 1 | |",
         f"| same, fmpy's `setFloat64` + `doStep` + `getFloat64` | {_t(p['fmpy_ns_per_step'])} | "

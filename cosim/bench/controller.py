@@ -25,12 +25,14 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from codegen.binding import Controller, ControllerConfig
-from codegen.build import ROOT, WARNINGS
+from codegen.binding import Controller, ControllerConfig, Mode
+from codegen.build import GENERATED, ROOT, WARNINGS, robot_define
+from codegen.robot_file import bundled_robots, load_robot
 
 from .timing import cpu_mhz, median, run_tool, time_per_call
 
-__all__ = ["CasadiController", "NumpyController", "bench_controller", "flop_count", "fused_step"]
+__all__ = ["CasadiController", "NumpyController", "bench_controller", "bench_robot_steps", "flop_count",
+           "fused_step"]
 
 HERE = Path(__file__).resolve().parent
 #: Replayed window: 1000 steps from this sample of the paper run (the HYBRID phase starts near 3.1 s).
@@ -193,19 +195,66 @@ def _window(scenario, data):
     return snap, state, q[WINDOW_START:WINDOW_START + WINDOW], WINDOW_START * Ts
 
 
-def _build_harness(out_dir: Path) -> Path:
-    exe = out_dir / "controller_bench"
+def _build_harness(out_dir: Path, robot: str) -> Path:
+    exe = out_dir / f"{robot}_controller_bench"
     src = [HERE / "c" / "controller_bench.c", ROOT / "codegen" / "c" / "sensorless_controller.c",
-           ROOT / "generated" / "arm2r_laws.c"]
-    cmd = ["cc", *WARNINGS, "-Wno-unused-parameter", "-O2", f"-I{ROOT / 'codegen' / 'c'}", f"-I{ROOT / 'generated'}",
-           *map(str, src), "-o", str(exe), "-lm"]
+           GENERATED / f"{robot}_laws.c"]
+    cmd = ["cc", *WARNINGS, "-Wno-unused-parameter", "-O2", robot_define(robot), f"-I{ROOT / 'codegen' / 'c'}",
+           f"-I{GENERATED}", *map(str, src), "-o", str(exe), "-lm"]
     run_tool(cmd)
     return exe
 
 
+def _time_harness(work: Path, robot: str, snap: bytes, qw: np.ndarray, t0: float, quick: bool) -> dict:
+    """The harness's JSON for ``robot`` replaying ``qw`` from the state ``snap`` (ns per step, last torque)."""
+    exe = _build_harness(work, robot)
+    inp = work / f"{robot}_controller_window.bin"
+    inp.write_bytes(struct.pack("<id", len(qw), t0) + snap + np.ascontiguousarray(qw).astype("<f8").tobytes())
+    steps, repeats = (200_000, 3) if quick else (1_000_000, 7)
+    out = json.loads(run_tool([exe, inp, steps, repeats]))
+    return out | {"steps": steps}
+
+
+def _held_window(robot: str):
+    """A HYBRID-mode window of ``robot``'s controller: the arm held still (constant readings) while
+    computed torque pulls it towards a target 0.2 rad away, so the residual reads the holding torque
+    as a contact, detects, and switches once quasi-static. Returns the state snapshot, the readings,
+    the window's start time and the last torque of the window through ctypes (the check)."""
+    params = load_robot(robot)
+    n = params.n
+    limits = getattr(params, "joint_limits", ())
+    q0 = np.array([0.5 * (lo + hi) for lo, hi in limits]) if limits else 0.3 + 0.1 * np.arange(n)
+    cfg = ControllerConfig(theta=params.vector(), Ts=1e-3, K=[50.0] * n, threshold=1e-4, q_d=list(q0 + 0.2),
+                           Kp=[9.0] * n, Kd=[6.0] * n, v_threshold=0.015, dwell=0.05, f_d=0.2, s_amplitude=0.1,
+                           s_frequency=0.1, gains=[2.0, 1.0, 0.1, 0.1], observer_omega=120.0, contact_model="tip",
+                           robot=robot)
+    ctl, k = Controller(cfg), 0
+    while ctl.step(k * cfg.Ts, q0).mode != Mode.HYBRID:
+        k += 1
+        if k > 5000:
+            raise RuntimeError(f"controller benchmark: {robot} never reached HYBRID mode")
+    k += 1
+    snap = C.string_at(C.addressof(ctl.state), C.sizeof(ctl.state))
+    qw = np.tile(q0, (WINDOW, 1))
+    last = [list(ctl.step((k + j) * cfg.Ts, q0).tau) for j in range(WINDOW)][-1]
+    return snap, qw, k * cfg.Ts, last
+
+
+def bench_robot_steps(work: Path, quick: bool) -> dict:
+    """The C step in HYBRID mode for every bundled robot (planar and spatial), by robot name."""
+    out = {}
+    for robot in bundled_robots():
+        snap, qw, t0, last = _held_window(robot)
+        h = _time_harness(work, robot, snap, qw, t0, quick)
+        if h["bad_status"] or not np.allclose(h["tau_after_window"], last, rtol=0, atol=1e-9):
+            raise RuntimeError(f"controller harness of {robot} disagrees with the library: {h}")
+        out[robot] = {"joints": qw.shape[1], "c_ns_per_step": median(h["ns_per_step"]),
+                      "c_repeats_ns": h["ns_per_step"], "c_steps_per_repeat": h["steps"]}
+    return out
+
+
 def bench_controller(scenario, data, work: Path, quick: bool) -> dict:
     """All four timings, the flop count and the check that the four computed the same torques."""
-    from codegen.robot_file import load_robot
     from symbolic.functions import build
 
     snap, state, qw, t0 = _window(scenario, data)
@@ -213,7 +262,8 @@ def bench_controller(scenario, data, work: Path, quick: bool) -> dict:
     Ts = cfg.Ts
     if state["mode"] != 2:
         raise RuntimeError(f"benchmark window is not in HYBRID mode (mode {state['mode']})")
-    laws = {f.name().removeprefix("arm2r_"): f for f in build(load_robot())["laws"]}
+    robot = scenario.robot.name
+    laws = {f.name().removeprefix(f"{robot}_"): f for f in build(load_robot(robot))["laws"]}
     per_step = [laws[n] for n in ("velocity_observer", "residual_step", "hybrid_torque", "identify_internal")]
 
     def ctypes_run(n):
@@ -235,11 +285,8 @@ def bench_controller(scenario, data, work: Path, quick: bool) -> dict:
             raise RuntimeError(f"controller benchmark: implementations disagree ({key} = {check[key]:.3g} N m)")
 
     # C harness
-    exe = _build_harness(work)
-    inp = work / "controller_window.bin"
-    inp.write_bytes(struct.pack("<id", WINDOW, t0) + snap + qw.astype("<f8").tobytes())
-    steps, repeats = (200_000, 3) if quick else (1_000_000, 7)
-    harness = json.loads(run_tool([exe, inp, steps, repeats]))
+    harness = _time_harness(work, robot, snap, qw, t0, quick)
+    steps = harness["steps"]
     if harness["bad_status"] or not np.allclose(harness["tau_after_window"], tau_c[-1], rtol=0, atol=1e-12):
         raise RuntimeError(f"controller harness disagrees with the library: {harness}")
     c_ns = median(harness["ns_per_step"])

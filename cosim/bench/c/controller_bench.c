@@ -68,8 +68,9 @@ int main(int argc, char **argv) {
         stop = now_ns();
         printf("%s%.3f", r ? ", " : "", (stop - start) / (double)steps);
     }
-    printf("], \"bad_status\": %u, \"tau_after_window\": [%.17g, %.17g], \"mode\": %d}\n", bad, first_tau[0],
-           first_tau[1], s.mode);
+    printf("], \"bad_status\": %u, \"tau_after_window\": [", bad);
+    for (k = 0; k < SENSORLESS_N; k++) printf("%s%.17g", k ? ", " : "", first_tau[k]);
+    printf("], \"mode\": %d}\n", s.mode);
     free(q);
     return sink == 12345.678 ? 3 : 0; /* keeps the loop's result alive */
 }
