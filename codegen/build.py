@@ -21,7 +21,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-from .robot_file import DEFAULT_ROBOT, bundled_robots
+from .robot_file import DEFAULT_ROBOT, bundled_robots, load_robot
 
 __all__ = ["ROOT", "SANITIZE", "WARNINGS", "build_controller", "compile_shared", "library_path", "main",
            "robot_define", "sanitized"]
@@ -108,10 +108,13 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     try:
         for robot in args.robot or bundled_robots():
-            print(f"built {build_controller(robot, args.sanitize, args.cc)}")
+            print(f"built {build_controller(load_robot(robot).name, args.sanitize, args.cc)}")
     except BuildError as exc:
         print(f"error: build failed: {exc}", file=sys.stderr)
         return 1
+    except ValueError as exc:  # ParameterError: a robot file that does not load
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     return 0
 
 

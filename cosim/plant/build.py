@@ -47,7 +47,7 @@ def fmu_path(fmi_version: str = "3.0", sanitize: bool | None = None, robot: str 
     """Where ``robot``'s FMU of ``fmi_version`` (``"3.0"`` or ``"2.0"``) is built (sanitized variant: see
     :func:`codegen.build.sanitized`)."""
     base = ROOT / "build" / ("sanitize/fmus" if sanitized(sanitize) else "fmus")
-    name = f"{model_identifier(robot)}.fmu"
+    name = f"{model_identifier(robot)}.fmu"  # robot: a name or a robot file
     return base / name if fmi_version == "3.0" else base / "fmi2" / name
 
 
@@ -89,12 +89,13 @@ def build_fmu(fmi_version: str = "3.0", sanitize: bool | None = None, cc: str | 
     if fmi_version not in _GLUE:
         raise ValueError(f"fmi_version must be one of {sorted(_GLUE)}, got {fmi_version!r}")
     sanitize = sanitized(sanitize)
-    if not isinstance(load_robot(robot), ArmParameters):
-        raise BuildError(f"robot {robot} is spatial: the native plant models planar arms only")
-    model_c = GENERATED / f"{robot}_model.c"
+    params = load_robot(robot)
+    if not isinstance(params, ArmParameters):
+        raise BuildError(f"robot {params.name} is spatial: the native plant models planar arms only")
+    model_c = GENERATED / f"{params.name}_model.c"
     if not model_c.exists():
         raise BuildError(f"{model_c} is missing: run `make codegen ROBOT={robot}` (python -m codegen.generate) first")
-    work = ROOT / "build" / ("sanitize/plant" if sanitize else "plant") / robot
+    work = ROOT / "build" / ("sanitize/plant" if sanitize else "plant") / params.name
     include = work / "include"
     header, xml, ident = c_header(robot), model_description(fmi_version, robot), model_identifier(robot)
     _write_if_changed(include / "plant_variables.h", header)
@@ -146,6 +147,9 @@ def main(argv: list[str] | None = None) -> int:
     except BuildError as exc:
         print(f"error: build failed: {exc}", file=sys.stderr)
         return 1
+    except ValueError as exc:  # ParameterError: a robot file that does not load
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     return 0
 
 

@@ -16,7 +16,7 @@ import re
 import uuid
 import xml.etree.ElementTree as ET
 
-from codegen.robot_file import DEFAULT_ROBOT
+from codegen.robot_file import DEFAULT_ROBOT, load_robot
 from symbolic.contact import OBSTACLE_FIELDS
 from symbolic.parameters import FIELDS as LINK_FIELDS
 from symbolic.parameters import theta_size
@@ -37,8 +37,8 @@ _DESCRIPTION = ("{n}-joint planar arm {robot} with encoders and compliant circul
 
 
 def model_identifier(robot: str = DEFAULT_ROBOT) -> str:
-    """FMI model identifier (and FMU file stem) of ``robot``'s plant: ``<robot>_plant``."""
-    return f"{robot}_plant"
+    """FMI model identifier (and FMU file stem) of ``robot``'s plant (a name or a robot file): ``<name>_plant``."""
+    return f"{load_robot(robot).name}_plant"
 
 
 def instantiation_token(robot: str = DEFAULT_ROBOT) -> str:
@@ -98,7 +98,7 @@ def _xmacro(macro: str, vs: list[Variable]) -> list[str]:
 
 def c_header(robot: str = DEFAULT_ROBOT) -> str:
     """Text of ``plant_variables.h`` for ``robot``'s plant (also binds model.c to its generated model)."""
-    vs, n = variables(robot), n_joints(robot)
+    vs, n, name = variables(robot), n_joints(robot), load_robot(robot).name
     theta = [f"(v)->{f}[{i}]" for f in LINK_FIELDS for i in range(n)] + ["(v)->g0"]
     if len(theta) != theta_size(n):
         raise ValueError(f"theta packing has {len(theta)} entries, symbolic.parameters expects {theta_size(n)}")
@@ -111,10 +111,10 @@ def c_header(robot: str = DEFAULT_ROBOT) -> str:
         "#define PLANT_VARIABLES_H",
         "#include <stdbool.h>",
         "#include <stdint.h>",
-        f'#include "{robot}_model.h"',
+        f'#include "{name}_model.h"',
         f"#define PLANT_MODEL_IDENTIFIER \"{model_identifier(robot)}\"",
         f"#define PLANT_N {n} /* joints */",
-        f"#define PLANT_FN(f) {robot}_##f /* the robot's generated model functions */",
+        f"#define PLANT_FN(f) {name}_##f /* the robot's generated model functions */",
         f"#define PLANT_INSTANTIATION_TOKEN \"{instantiation_token(robot)}\"",
         f"#define PLANT_N_OBSTACLES {n_obstacles()}",
         "typedef struct {",
@@ -153,7 +153,7 @@ def model_description(fmi_version: str, robot: str = DEFAULT_ROBOT) -> str:
     fmi3, vs, ident = fmi_version == "3.0", variables(robot), model_identifier(robot)
     root = ET.Element("fmiModelDescription", {
         "fmiVersion": fmi_version, "modelName": ident,
-        "description": _DESCRIPTION.format(n=n_joints(robot), robot=robot),
+        "description": _DESCRIPTION.format(n=n_joints(robot), robot=load_robot(robot).name),
         ("instantiationToken" if fmi3 else "guid"): instantiation_token(robot),
         "generationTool": "sensorless cosim.plant.build", "variableNamingConvention": "structured",
         **({} if fmi3 else {"numberOfEventIndicators": "0"}),
