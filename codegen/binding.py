@@ -42,7 +42,8 @@ def _sizes() -> dict[str, int]:
 
 _SIZES = _sizes()
 N, THETA_SIZE, IDENT_SIZE = _SIZES["N"], _SIZES["THETA_SIZE"], _SIZES["IDENT_SIZE"]
-STATUS = {0: "OK", 1: "ERR_NULL", 2: "ERR_PARAM", 3: "ERR_INPUT", 4: "ERR_TIME", 5: "ERR_NUMERIC", 6: "ERR_DEGENERATE"}
+STATUS = {0: "OK", 1: "ERR_NULL", 2: "ERR_PARAM", 3: "ERR_INPUT", 4: "ERR_TIME", 5: "ERR_NUMERIC", 6: "ERR_DEGENERATE",
+          7: "ERR_STATE"}
 Real = C.c_double
 
 
@@ -63,15 +64,15 @@ class _Params(C.Structure):
     _fields_ = [
         ("theta", Real * THETA_SIZE), ("Ts", Real), ("K", Real * N), ("threshold", Real), ("q_d", Real * N),
         ("Kp", Real * N), ("Kd", Real * N), ("v_threshold", Real), ("dwell", Real), ("f_d", Real),
-        ("s_amplitude", Real), ("s_frequency", Real), ("gains", Real * 4), ("observer_omega", Real),
-        ("estimator", C.c_int), ("contact_model", C.c_int), ("enable_hybrid", C.c_int),
+        ("s_amplitude", Real), ("s_frequency", Real), ("gains", Real * 4), ("observer_omega", Real), ("v_max", Real),
+        ("estimator", C.c_int), ("contact_model", C.c_int), ("enable_hybrid", C.c_int), ("max_missed", C.c_int),
     ]
 
 
 class _State(C.Structure):
-    _fields_ = [("p", _Params)] + [(k, Real * N) for k in ("q_hat", "v_hat", "integral", "r", "tau", "xi")] + [
+    _fields_ = [("p", _Params)] + [(k, Real * N) for k in ("q_hat", "v_hat", "integral", "r", "tau", "xi", "q_last")] + [
         (k, Real) for k in ("t_prev", "t_detect", "t_switch", "quiet_time")] + [
-        (k, C.c_int) for k in ("mode", "detected_link", "started")]
+        (k, C.c_int) for k in ("mode", "detected_link", "started", "marker")]
 
 
 class Output(C.Structure):
@@ -91,6 +92,11 @@ class ControllerConfig:
     """Parameters of one controller instance (SI units; see the C header for each field).
 
     ``theta`` is the controller's model of the robot (``ArmParameters.vector()``).
+    ``v_max`` (rad/s) bounds the joint speed a reading may imply: one farther than
+    ``v_max * h`` from the estimate after ``h`` seconds is an encoder glitch and rejected.
+    ``max_missed`` is how many missed or rejected samples in a row the controller bridges
+    (integrating over the elapsed time). The defaults here are the only ones: scenarios
+    that do not set them use these.
     """
 
     theta: list[float]
@@ -110,6 +116,8 @@ class ControllerConfig:
     estimator: str = "observer"
     contact_model: str = "internal"
     enable_hybrid: bool = True
+    v_max: float = 50.0
+    max_missed: int = 3
 
     def to_struct(self) -> _Params:
         p = _Params()

@@ -7,6 +7,14 @@ types and out-of-range values raise :class:`ScenarioError` naming the key and th
 :func:`load_scenario` accepts a bundled name (``paper``) or a path; :func:`from_mapping`
 takes an already-parsed mapping (campaigns build variants that way). Computed-torque gains
 come from one bandwidth ``omega``: ``Kp = omega^2``, ``Kd = 2 omega`` (critically damped).
+
+Bad samples: ``controller.v_max`` (rad/s) is the joint speed no reading may imply (a reading
+farther than ``v_max * sample_time`` from the estimate is an encoder glitch the controller
+rejects; it must exceed twice the encoder resolution per sample), ``controller.max_missed``
+how many rejected or missed samples in a row the controller bridges by integrating over the
+elapsed time (``K * (max_missed + 1) * sample_time < 2`` keeps the residual stable). Unset,
+they take :class:`codegen.binding.ControllerConfig`'s defaults, which no reading of the
+bundled scenarios comes near.
 """
 
 from __future__ import annotations
@@ -71,6 +79,8 @@ SCHEMA = _table({
         "threshold": _pos,
         "estimator": {"enum": ["observer", "difference", "filtered"]},
         "observer_omega": _pos,
+        "v_max": _pos,
+        "max_missed": {"type": "integer", "minimum": 0, "maximum": 1000},
         "contact_model": {"enum": ["internal", "tip"]},
         "mass_scale": _pos, "inertia_scale": _pos,
         "free_motion": _table({"q_d": _vec2, "omega": _pos}, ("q_d", "omega")),
@@ -193,16 +203,25 @@ def _controller(robot: ArmParameters, c: dict) -> ControllerConfig:
         gains=[float(hy.get(k, 1.0)) for k in ("K_Ps", "K_Is", "K_Pf", "K_If")],
         observer_omega=float(c.get("observer_omega", 150.0)), estimator=c.get("estimator", "observer"),
         contact_model=c.get("contact_model", "internal"), enable_hybrid=bool(sw["enabled"]) and bool(hy),
+        v_max=float(c.get("v_max", ControllerConfig.v_max)),
+        max_missed=int(c.get("max_missed", ControllerConfig.max_missed)),
     )
 
 
 def _check_consistency(data: dict, source: str | None) -> None:
     c = data["controller"]
     Ts = c["sample_time"]
+    m = c.get("max_missed", ControllerConfig.max_missed)
     for i, k in enumerate(c["K"]):
-        if k * Ts >= 2:
-            raise ScenarioError(f"controller.K[{i}]", f"must satisfy K*sample_time < 2 for a stable discrete "
-                                f"residual, got {k}*{Ts} = {k * Ts:g}", source)
+        if k * (m + 1) * Ts >= 2:
+            raise ScenarioError(f"controller.K[{i}]", f"must satisfy K*(max_missed + 1)*sample_time < 2 for a "
+                                f"stable discrete residual over the longest bridged gap, got {k}*({m} + 1)*{Ts} = "
+                                f"{k * (m + 1) * Ts:g} (lower K or controller.max_missed)", source)
+    v_max = c.get("v_max", ControllerConfig.v_max)
+    quantum = max(data["plant"].get("encoder_resolution", [0.0]))
+    if v_max * Ts <= 2 * quantum:
+        raise ScenarioError("controller.v_max", f"must exceed twice the encoder resolution per sample: "
+                            f"v_max*sample_time = {v_max}*{Ts} = {v_max * Ts:g} rad <= 2*{quantum:g} rad", source)
     step = data["plant"].get("integration_step", 1e-4)
     if step > Ts:
         raise ScenarioError("plant.integration_step", f"must be <= controller.sample_time ({Ts}), got {step}",

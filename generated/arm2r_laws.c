@@ -36,6 +36,7 @@ extern "C" {
 #define casadi_f4 CASADI_PREFIX(f4)
 #define casadi_f5 CASADI_PREFIX(f5)
 #define casadi_f6 CASADI_PREFIX(f6)
+#define casadi_f7 CASADI_PREFIX(f7)
 #define casadi_fabs CASADI_PREFIX(fabs)
 #define casadi_fmax CASADI_PREFIX(fmax)
 #define casadi_s0 CASADI_PREFIX(s0)
@@ -795,8 +796,102 @@ CASADI_SYMBOL_EXPORT int arm2r_residual_step_work_bytes(casadi_int *sz_arg, casa
   return 0;
 }
 
-/* arm2r_momentum_theta:(q[2],v[2],theta[9])->(p[2]) */
+/* arm2r_isolated_link:(r[2],threshold)->(link) */
 static int casadi_f2(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real a0, a1, a2, a3;
+  a0=arg[1]? arg[1][0] : 0;
+  a1=arg[0]? arg[0][1] : 0;
+  a1=casadi_fabs(a1);
+  a1=(a0<a1);
+  a2=2.;
+  a2=(a1?a2:0);
+  a1=(!a1);
+  a3=arg[0]? arg[0][0] : 0;
+  a3=casadi_fabs(a3);
+  a0=(a0<a3);
+  a3=1.;
+  a0=(a0?a3:0);
+  a1=(a1?a0:0);
+  a2=(a2+a1);
+  if (res[0]!=0) res[0][0]=a2;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int arm2r_isolated_link(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f2(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int arm2r_isolated_link_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void arm2r_isolated_link_release(int mem) {
+}
+
+CASADI_SYMBOL_EXPORT void arm2r_isolated_link_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void arm2r_isolated_link_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int arm2r_isolated_link_n_in(void) { return 2;}
+
+CASADI_SYMBOL_EXPORT casadi_int arm2r_isolated_link_n_out(void) { return 1;}
+
+CASADI_SYMBOL_EXPORT casadi_real arm2r_isolated_link_default_in(casadi_int i) {
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* arm2r_isolated_link_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "r";
+    case 1: return "threshold";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* arm2r_isolated_link_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "link";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* arm2r_isolated_link_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s0;
+    case 1: return casadi_s1;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* arm2r_isolated_link_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s1;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int arm2r_isolated_link_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 2;
+  if (sz_res) *sz_res = 1;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int arm2r_isolated_link_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 2*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 1*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* arm2r_momentum_theta:(q[2],v[2],theta[9])->(p[2]) */
+static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13;
   a00=arg[2]? arg[2][5] : 0;
@@ -883,7 +978,7 @@ static int casadi_f2(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int arm2r_momentum_theta(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f2(arg, res, iw, w, mem);
+  return casadi_f3(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int arm2r_momentum_theta_checkout(void) {
@@ -958,7 +1053,7 @@ CASADI_SYMBOL_EXPORT int arm2r_momentum_theta_work_bytes(casadi_int *sz_arg, cas
 }
 
 /* arm2r_computed_torque:(q[2],v[2],q_d[2],dq_d[2],ddq_d[2],Kp[2],Kd[2],theta[9])->(tau[2]) */
-static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
@@ -1253,7 +1348,7 @@ static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int arm2r_computed_torque(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f3(arg, res, iw, w, mem);
+  return casadi_f4(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int arm2r_computed_torque_checkout(void) {
@@ -1338,7 +1433,7 @@ CASADI_SYMBOL_EXPORT int arm2r_computed_torque_work_bytes(casadi_int *sz_arg, ca
 }
 
 /* arm2r_hybrid_torque:(q[2],v[2],r[2],s_d,ds_d,f_d,xi[2],gains[4],Ts,theta[9])->(tau[2],s,f,xi_next[2]) */
-static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
@@ -1663,7 +1758,7 @@ static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int arm2r_hybrid_torque(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f4(arg, res, iw, w, mem);
+  return casadi_f5(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int arm2r_hybrid_torque_checkout(void) {
@@ -1758,7 +1853,7 @@ CASADI_SYMBOL_EXPORT int arm2r_hybrid_torque_work_bytes(casadi_int *sz_arg, casa
 }
 
 /* arm2r_identify_internal:(q[2],r[2],threshold,theta[9])->(estimate[6]) */
-static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f6(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19;
   a00=arg[2]? arg[2][0] : 0;
@@ -1872,7 +1967,7 @@ static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int arm2r_identify_internal(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f5(arg, res, iw, w, mem);
+  return casadi_f6(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int arm2r_identify_internal_checkout(void) {
@@ -1949,7 +2044,7 @@ CASADI_SYMBOL_EXPORT int arm2r_identify_internal_work_bytes(casadi_int *sz_arg, 
 }
 
 /* arm2r_identify_tip:(q[2],r[2],threshold,theta[9])->(estimate[6]) */
-static int casadi_f6(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f7(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24;
@@ -2102,7 +2197,7 @@ static int casadi_f6(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int arm2r_identify_tip(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f6(arg, res, iw, w, mem);
+  return casadi_f7(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int arm2r_identify_tip_checkout(void) {

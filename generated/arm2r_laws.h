@@ -53,6 +53,24 @@ int arm2r_residual_step_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casad
 #define arm2r_residual_step_SZ_RES 2
 #define arm2r_residual_step_SZ_IW 0
 #define arm2r_residual_step_SZ_W 0
+int arm2r_isolated_link(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int arm2r_isolated_link_checkout(void);
+void arm2r_isolated_link_release(int mem);
+void arm2r_isolated_link_incref(void);
+void arm2r_isolated_link_decref(void);
+casadi_int arm2r_isolated_link_n_in(void);
+casadi_int arm2r_isolated_link_n_out(void);
+casadi_real arm2r_isolated_link_default_in(casadi_int i);
+const char* arm2r_isolated_link_name_in(casadi_int i);
+const char* arm2r_isolated_link_name_out(casadi_int i);
+const casadi_int* arm2r_isolated_link_sparsity_in(casadi_int i);
+const casadi_int* arm2r_isolated_link_sparsity_out(casadi_int i);
+int arm2r_isolated_link_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int arm2r_isolated_link_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define arm2r_isolated_link_SZ_ARG 2
+#define arm2r_isolated_link_SZ_RES 1
+#define arm2r_isolated_link_SZ_IW 0
+#define arm2r_isolated_link_SZ_W 0
 int arm2r_momentum_theta(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int arm2r_momentum_theta_checkout(void);
 void arm2r_momentum_theta_release(int mem);

@@ -17,7 +17,7 @@ import casadi as ca
 from . import laws
 from .arm import PlanarArm
 from .contact import OBSTACLE_FIELDS, link_contacts
-from .identification import identify_any
+from .identification import identify_any, isolated_link
 from .parameters import ArmParameters
 
 __all__ = ["GROUPS", "build"]
@@ -76,6 +76,7 @@ def _laws(arm: PlanarArm, prefix: str) -> list[ca.Function]:
         _fn(f"{prefix}_residual_step",
             {"q": q, "v": v, "tau_prev": tau, "r_prev": r, "integral": integ, "K": K, "Ts": Ts, "theta": th},
             {"integral_next": res[0], "r": res[1]}),
+        _fn(f"{prefix}_isolated_link", {"r": r, "threshold": thr}, {"link": isolated_link(r, thr)}),
         _fn(f"{prefix}_momentum_theta", {"q": q, "v": v, "theta": th}, {"p": arm.bind(arm.p, q=q, dq=v)}),
         _fn(f"{prefix}_computed_torque",
             {"q": q, "v": v, "q_d": q_d, "dq_d": dq_d, "ddq_d": ddq_d, "Kp": Kp, "Kd": Kd, "theta": th},

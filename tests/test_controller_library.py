@@ -111,7 +111,7 @@ def test_time_step_must_be_one_sample(paper):
 
 
 @pytest.mark.parametrize("field,value,message", [
-    ("K", [50.0, 2500.0], "K must satisfy K\\*Ts < 2"),
+    ("K", [50.0, 2500.0], "K must satisfy K\\*\\(max_missed \\+ 1\\)\\*Ts < 2"),
     ("Ts", 0.0, "Ts must be > 0"),
     ("threshold", -1.0, "threshold must be > 0"),
 ])

@@ -5,7 +5,9 @@ The contract checked on every call (see ``codegen/c/sensorless_controller.h``):
 - the status is one of OK, ERR_INPUT (NaN/inf or |q| > 1e6 rad), ERR_TIME (t not one sample
   after the previous call), ERR_NUMERIC (a law gave a non-finite value) or ERR_DEGENERATE
   (hybrid law with ||r|| ~ 0: the defined safe output is computed torque holding q_hat);
-- after ERR_INPUT, ERR_TIME or ERR_NUMERIC the state is byte for byte what it was before;
+- after ERR_INPUT, ERR_TIME or ERR_NUMERIC the state is byte for byte what it was before, and
+  it recovers: the last accepted reading two sample times later (the rejected sample missed),
+  then at the next two samples, gives OK (or ERR_DEGENERATE in HYBRID) steps;
 - after OK or ERR_DEGENERATE every output and every real of the state is finite;
 - at the end, a plausible call (the next sample time, the last accepted reading) succeeds:
   the state is still usable.
@@ -55,7 +57,7 @@ def _state_bytes(ctl) -> bytes:
 
 def _state_reals(ctl) -> np.ndarray:
     s = ctl.state
-    return np.concatenate([np.asarray(getattr(s, k)) for k in ("q_hat", "v_hat", "integral", "r", "tau", "xi")]
+    return np.concatenate([np.asarray(getattr(s, k)) for k in ("q_hat", "v_hat", "integral", "r", "tau", "xi", "q_last")]
                           + [np.array([s.t_prev, s.t_detect, s.t_switch, s.quiet_time])])
 
 
@@ -64,14 +66,30 @@ def _output_reals(out: Output) -> np.ndarray:
                           + [np.array([out.f, out.f_d])])
 
 
-def _check_call(ctl, t, q):
-    """One step with every rule of the contract checked; returns the status."""
+def _recovers(ctl, last_q) -> None:
+    """The next good readings after a rejected call give good steps; the state is then put back."""
+    saved = _state_bytes(ctl)
+    t = ctl.state.t_prev if ctl.state.started else 0.0
+    for k in (2, 3, 4):
+        ctl.step(t + k * PAPER.Ts, last_q, strict=False)
+        assert ctl.status in (OK, ERR_DEGENERATE), f"no recovery: status {ctl.status} at {k} samples after the last"
+    ctypes.memmove(ctypes.addressof(ctl.state), saved, len(saved))
+
+
+def _check_call(ctl, t, q, last_q=None):
+    """One step with every rule of the contract checked; returns the status.
+
+    With ``last_q`` (the last accepted reading), a rejected call is followed by a check that
+    the state recovers from it.
+    """
     before = _state_bytes(ctl)
     out = ctl.step(t, q, strict=False)
     status = ctl.status
     assert status in (OK, *ROLLED_BACK, ERR_DEGENERATE), status
     if status in ROLLED_BACK:
         assert _state_bytes(ctl) == before, f"status {status} changed the state"
+        if last_q is not None:
+            _recovers(ctl, last_q)
     else:
         assert np.isfinite(_output_reals(out)).all(), out.as_dict()
         assert np.isfinite(_state_reals(ctl)).all()
@@ -121,7 +139,7 @@ def test_step_never_breaks_its_contract(estimator, actions):
             s.xi[0] = s.xi[1] = 0.0
             continue
         t = _time(ctl, *a)
-        if _check_call(ctl, t, list(b)) in (OK, ERR_DEGENERATE):
+        if _check_call(ctl, t, list(b), last_q) in (OK, ERR_DEGENERATE):
             last_q = list(b)
     # still usable: the next sample with the last accepted reading
     t = _time(ctl, "next", 0.0)

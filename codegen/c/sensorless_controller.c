@@ -31,6 +31,8 @@
 /* Encoder readings beyond this (rad, ~160000 turns) are taken as a broken sensor: the
  * differences and momenta they give would overflow or lose all precision. */
 #define Q_MAX R(1e6)
+/* Written by sensorless_init into every state it sets up ("SENS"). */
+#define STATE_MARKER 0x53454E53
 
 typedef int (*casadi_fn)(const casadi_real **arg, casadi_real **res, casadi_int *iw, casadi_real *w, int mem);
 
@@ -87,10 +89,13 @@ sensorless_status sensorless_check_params(const sensorless_params *p, char *msg,
     if (!all_finite(p->theta, ARM2R_THETA_SIZE)) return fail(msg, len, "theta", "must be finite");
     if (!(p->Ts > R(0)) || !isfinite(p->Ts)) return fail(msg, len, "Ts", "must be > 0 and finite");
     if (!positive_all(p->K, N)) return fail(msg, len, "K", "must be > 0");
+    if (p->max_missed < 0) return fail(msg, len, "max_missed", "must be >= 0");
     {
         int i;
+        casadi_real longest = ((casadi_real)p->max_missed + R(1)) * p->Ts; /* longest bridged step, s */
         for (i = 0; i < N; i++)
-            if (p->K[i] * p->Ts >= R(2)) return fail(msg, len, "K", "must satisfy K*Ts < 2 (stable discrete residual)");
+            if (!(p->K[i] * longest < R(2)))
+                return fail(msg, len, "K", "must satisfy K*(max_missed + 1)*Ts < 2 (stable discrete residual)");
     }
     if (!(p->threshold > R(0)) || !isfinite(p->threshold)) return fail(msg, len, "threshold", "must be > 0");
     if (!positive_all(p->Kp, N) || !positive_all(p->Kd, N)) return fail(msg, len, "Kp, Kd", "must be > 0");
@@ -103,6 +108,7 @@ sensorless_status sensorless_check_params(const sensorless_params *p, char *msg,
     if (p->estimator < 0 || p->estimator > 2) return fail(msg, len, "estimator", "must be 0, 1 or 2");
     if (p->estimator != SENSORLESS_VEL_DIFFERENCE && (!(p->observer_omega > R(0)) || !isfinite(p->observer_omega)))
         return fail(msg, len, "observer_omega", "must be > 0");
+    if (!(p->v_max > R(0)) || !isfinite(p->v_max)) return fail(msg, len, "v_max", "must be > 0 and finite");
     if (p->contact_model < 0 || p->contact_model > 1) return fail(msg, len, "contact_model", "must be 0 or 1");
     return SENSORLESS_OK;
 }
@@ -114,22 +120,25 @@ sensorless_status sensorless_init(sensorless_state *s, const sensorless_params *
     if (st != SENSORLESS_OK) return st;
     memset(s, 0, sizeof *s);
     s->p = *p;
+    s->marker = STATE_MARKER;
     return SENSORLESS_OK;
 }
 
 /* Start the estimator at rest at the first reading; integral = -p(q0, 0) = 0 keeps r(0) = 0. */
 static void start(sensorless_state *s, double t, const casadi_real *q) {
     memcpy(s->q_hat, q, sizeof s->q_hat);
+    memcpy(s->q_last, q, sizeof s->q_last);
     s->t_prev = t;
     s->started = 1;
 }
 
-static int estimate_velocity(sensorless_state *s, const casadi_real *q) {
+/* Advance the estimate over h seconds (one sample time, or more after missed samples). */
+static int estimate_velocity(sensorless_state *s, const casadi_real *q, casadi_real h) {
     const sensorless_params *p = &s->p;
     int i;
     if (p->estimator == SENSORLESS_VEL_OBSERVER) {
         casadi_real qn[N], vn[N];
-        const casadi_real *arg[8] = {q, s->q_hat, s->v_hat, s->tau, s->r, &p->observer_omega, &p->Ts, p->theta};
+        const casadi_real *arg[8] = {q, s->q_hat, s->v_hat, s->tau, s->r, &p->observer_omega, &h, p->theta};
         casadi_real *res[2] = {qn, vn};
         if (eval(arm2r_velocity_observer, arg, res)) return 1;
         memcpy(s->q_hat, qn, sizeof qn);
@@ -137,9 +146,9 @@ static int estimate_velocity(sensorless_state *s, const casadi_real *q) {
         return 0;
     }
     {
-        casadi_real beta = p->estimator == SENSORLESS_VEL_FILTERED ? R(1) - M_EXP(-p->observer_omega * p->Ts) : R(1);
+        casadi_real beta = p->estimator == SENSORLESS_VEL_FILTERED ? R(1) - M_EXP(-p->observer_omega * h) : R(1);
         for (i = 0; i < N; i++) {
-            casadi_real diff = (q[i] - s->q_hat[i]) / p->Ts;
+            casadi_real diff = (q[i] - s->q_hat[i]) / h;
             s->v_hat[i] += beta * (diff - s->v_hat[i]);
             s->q_hat[i] = q[i];
         }
@@ -147,9 +156,10 @@ static int estimate_velocity(sensorless_state *s, const casadi_real *q) {
     return 0;
 }
 
-static int update_residual(sensorless_state *s, const casadi_real *q) {
+/* Eq. (5) over h seconds with the torque held since the last accepted sample. */
+static int update_residual(sensorless_state *s, const casadi_real *q, casadi_real h) {
     casadi_real integ[N], r[N];
-    const casadi_real *arg[8] = {q, s->v_hat, s->tau, s->r, s->integral, s->p.K, &s->p.Ts, s->p.theta};
+    const casadi_real *arg[8] = {q, s->v_hat, s->tau, s->r, s->integral, s->p.K, &h, s->p.theta};
     casadi_real *res[2] = {integ, r};
     if (eval(arm2r_residual_step, arg, res)) return 1;
     memcpy(s->integral, integ, sizeof integ);
@@ -157,33 +167,39 @@ static int update_residual(sensorless_state *s, const casadi_real *q) {
     return 0;
 }
 
-static int isolated_link(const casadi_real *r, casadi_real threshold) {
-    int i, link = 0;
-    for (i = 0; i < N; i++)
-        if (M_FABS(r[i]) > threshold) link = i + 1; /* eq. (8): most distal residual above threshold */
-    return link;
+/* Eq. (8), generated: the most distal link whose |r_i| exceeds the threshold, 0 when none. */
+static int isolated_link(const sensorless_state *s, int *link) {
+    casadi_real k;
+    const casadi_real *arg[2] = {s->r, &s->p.threshold};
+    casadi_real *res[1] = {&k};
+    if (eval(arm2r_isolated_link, arg, res) || !(k >= R(0) && k <= R(N))) return 1;
+    *link = (int)k;
+    return 0;
 }
 
-static void supervise(sensorless_state *s, double t) {
+/* Mode switches of Sect. V after a step of h seconds; nonzero when eq. (8) fails. */
+static int supervise(sensorless_state *s, double t, casadi_real h) {
     const sensorless_params *p = &s->p;
-    int link = isolated_link(s->r, p->threshold);
+    int link = 0;
+    if (isolated_link(s, &link)) return 1;
     if (s->mode == SENSORLESS_FREE) {
         if (link) {
             s->mode = SENSORLESS_COLLISION;
             s->detected_link = link;
             s->t_detect = t;
         }
-        return;
+        return 0;
     }
     /* A distal residual may cross later than the proximal one: keep the most distal seen. */
     if (link > s->detected_link) s->detected_link = link;
-    if (s->mode != SENSORLESS_COLLISION || !p->enable_hybrid) return;
-    s->quiet_time = norm(s->v_hat) < p->v_threshold ? s->quiet_time + p->Ts : R(0);
+    if (s->mode != SENSORLESS_COLLISION || !p->enable_hybrid) return 0;
+    s->quiet_time = norm(s->v_hat) < p->v_threshold ? s->quiet_time + h : R(0);
     if (s->quiet_time >= p->dwell - R(0.5) * p->Ts && norm(s->r) > R_NORM_FLOOR) {
         s->mode = SENSORLESS_HYBRID;
         s->t_switch = t;
         memset(s->xi, 0, sizeof s->xi);
     }
+    return 0;
 }
 
 static int computed_torque(sensorless_state *s, const casadi_real *q, const casadi_real *q_d, casadi_real *tau) {
@@ -193,12 +209,12 @@ static int computed_torque(sensorless_state *s, const casadi_real *q, const casa
     return eval(arm2r_computed_torque, arg, res);
 }
 
-static int hybrid_torque(sensorless_state *s, double t, const casadi_real *q, casadi_real *tau,
+static int hybrid_torque(sensorless_state *s, double t, casadi_real h, const casadi_real *q, casadi_real *tau,
                          sensorless_output *out) {
     const sensorless_params *p = &s->p;
     casadi_real phase = TWO_PI * p->s_frequency * (casadi_real)(t - s->t_switch); /* exact in double */
     casadi_real s_d[N], ds_d[N], xi[N], sv[N];
-    const casadi_real *arg[10] = {q, s->v_hat, s->r, s_d, ds_d, &p->f_d, s->xi, p->gains, &p->Ts, p->theta};
+    const casadi_real *arg[10] = {q, s->v_hat, s->r, s_d, ds_d, &p->f_d, s->xi, p->gains, &h, p->theta};
     casadi_real *res[4] = {tau, sv, &out->f, xi};
     int i;
     for (i = 0; i < N; i++) {
@@ -222,13 +238,14 @@ static int identify(const sensorless_state *s, const casadi_real *q, casadi_real
 }
 
 /* Torque of the current mode; SENSORLESS_ERR_DEGENERATE when r_hat is undefined. */
-static sensorless_status command(sensorless_state *s, double t, const casadi_real *q, sensorless_output *out) {
+static sensorless_status command(sensorless_state *s, double t, casadi_real h, const casadi_real *q,
+                                 sensorless_output *out) {
     if (s->mode == SENSORLESS_HYBRID) {
         if (norm(s->r) <= R_NORM_FLOOR) {
             /* Safe output: computed torque holding the estimated position. */
             return computed_torque(s, q, s->q_hat, out->tau) ? SENSORLESS_ERR_NUMERIC : SENSORLESS_ERR_DEGENERATE;
         }
-        return hybrid_torque(s, t, q, out->tau, out) ? SENSORLESS_ERR_NUMERIC : SENSORLESS_OK;
+        return hybrid_torque(s, t, h, q, out->tau, out) ? SENSORLESS_ERR_NUMERIC : SENSORLESS_OK;
     }
     out->f = norm(s->r);
     return computed_torque(s, q, s->p.q_d, out->tau) ? SENSORLESS_ERR_NUMERIC : SENSORLESS_OK;
@@ -247,22 +264,62 @@ static int finite_step(const sensorless_state *s, const sensorless_output *out) 
  * float t could not resolve 1 ms after ~2000 s), so this holds up to |t| ~ 1e12 s at Ts = 1 ms. */
 static int time_resolves(double t, casadi_real Ts) { return fabs(t) * DBL_EPSILON <= 0.25 * (double)Ts; }
 
+/* A state that sensorless_init wrote and accepted steps kept: marker, flags in range, valid
+ * parameters and finite reals. Anything else (never initialised, overwritten) is refused. */
+static int valid_state(const sensorless_state *s) {
+    const double times[3] = {s->t_prev, s->t_detect, s->t_switch};
+    int i;
+    if (s->marker != STATE_MARKER || s->mode < SENSORLESS_FREE || s->mode > SENSORLESS_HYBRID) return 0;
+    if ((s->started != 0 && s->started != 1) || s->detected_link < 0 || s->detected_link > N) return 0;
+    if (sensorless_check_params(&s->p, NULL, 0) != SENSORLESS_OK) return 0;
+    for (i = 0; i < 3; i++)
+        if (!isfinite(times[i])) return 0;
+    return all_finite(s->q_hat, N) && all_finite(s->v_hat, N) && all_finite(s->integral, N) && all_finite(s->r, N) &&
+           all_finite(s->tau, N) && all_finite(s->xi, N) && all_finite(s->q_last, N) && isfinite(s->quiet_time);
+}
+
+/* Whole sample times m since the last accepted sample: 1 normally, up to max_missed + 1 after
+ * missed or rejected ones; 0 when t - t_prev is below Ts/2 or above (max_missed + 1.5) Ts. */
+static int elapsed_samples(const sensorless_state *s, double t) {
+    double Ts = (double)s->p.Ts, dt = t - s->t_prev;
+    double m = floor(dt / Ts + 0.5);
+    if (!(dt >= 0.5 * Ts) || !(dt <= ((double)s->p.max_missed + 1.5) * Ts)) return 0;
+    return m < 1.0 ? 1 : (m > (double)s->p.max_missed + 1.0 ? s->p.max_missed + 1 : (int)m);
+}
+
+/* No reading moves farther from the last accepted one than v_max h: a larger jump is a glitch.
+ * Measured against the last reading, not the estimate, so that a reading equal to the last
+ * accepted one is always plausible whatever the estimator predicts. */
+static int plausible_move(const sensorless_state *s, const casadi_real *q, casadi_real h) {
+    int i;
+    for (i = 0; i < N; i++)
+        if (!(M_FABS(q[i] - s->q_last[i]) <= s->p.v_max * h)) return 0;
+    return 1;
+}
+
 sensorless_status sensorless_step(sensorless_state *s, double t, const casadi_real *q, sensorless_output *out) {
     sensorless_state saved;
     sensorless_status st;
+    casadi_real h;
     if (!s || !q || !out) return SENSORLESS_ERR_NULL;
+    if (!valid_state(s)) return SENSORLESS_ERR_STATE;
     if (!isfinite(t) || !plausible(q) || !time_resolves(t, s->p.Ts)) return SENSORLESS_ERR_INPUT;
-    if (s->started && !(fabs(t - s->t_prev - (double)s->p.Ts) <= 0.5 * (double)s->p.Ts)) return SENSORLESS_ERR_TIME;
+    h = s->p.Ts;
+    if (s->started) {
+        int m = elapsed_samples(s, t);
+        if (!m) return SENSORLESS_ERR_TIME;
+        h = (casadi_real)m * s->p.Ts; /* exactly Ts when no sample was missed */
+        if (!plausible_move(s, q, h)) return SENSORLESS_ERR_INPUT;
+    }
     saved = *s;
     memset(out, 0, sizeof *out);
     if (!s->started) {
         start(s, t, q);
-    } else if (estimate_velocity(s, q) || update_residual(s, q)) {
+    } else if (estimate_velocity(s, q, h) || update_residual(s, q, h)) {
         *s = saved;
         return SENSORLESS_ERR_NUMERIC;
     }
-    supervise(s, t);
-    st = command(s, t, q, out);
+    st = supervise(s, t, h) ? SENSORLESS_ERR_NUMERIC : command(s, t, h, q, out);
     if (st == SENSORLESS_OK && s->mode != SENSORLESS_FREE && identify(s, q, out->estimate)) st = SENSORLESS_ERR_NUMERIC;
     if (st == SENSORLESS_ERR_NUMERIC || !finite_step(s, out)) {
         *s = saved;
@@ -270,6 +327,7 @@ sensorless_status sensorless_step(sensorless_state *s, double t, const casadi_re
         return SENSORLESS_ERR_NUMERIC;
     }
     memcpy(s->tau, out->tau, sizeof s->tau);
+    memcpy(s->q_last, q, sizeof s->q_last);
     memcpy(out->r, s->r, sizeof out->r);
     memcpy(out->dq_est, s->v_hat, sizeof out->dq_est);
     out->mode = s->mode;
@@ -283,10 +341,13 @@ const char *sensorless_status_text(sensorless_status status) {
     case SENSORLESS_OK: return "ok";
     case SENSORLESS_ERR_NULL: return "a pointer argument is NULL";
     case SENSORLESS_ERR_PARAM: return "a parameter breaks its rule";
-    case SENSORLESS_ERR_INPUT: return "t or q_meas is NaN, infinite or out of range (|q| > 1e6 rad, t too large for Ts)";
-    case SENSORLESS_ERR_TIME: return "t is not one sample time after the previous step";
+    case SENSORLESS_ERR_INPUT:
+        return "t or q_meas is NaN, infinite or out of range (|q| > 1e6 rad, t too large for Ts, "
+               "|q - q_hat| > v_max h)";
+    case SENSORLESS_ERR_TIME: return "t is not 1 to max_missed + 1 sample times after the last accepted step";
     case SENSORLESS_ERR_NUMERIC: return "a law produced a non-finite value; state rolled back";
     case SENSORLESS_ERR_DEGENERATE: return "hybrid law with ||r|| ~ 0; holding position";
+    case SENSORLESS_ERR_STATE: return "the state was not set up by sensorless_init or is corrupted";
     }
     return "unknown status";
 }

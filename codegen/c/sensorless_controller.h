@@ -12,6 +12,13 @@
  *
  * Inputs per sample: time and encoder readings only (no velocity, acceleration or force).
  * All state lives in a caller-owned sensorless_state; several instances may coexist.
+ *
+ * Bad samples: after any error the caller holds the last torque and calls again at the next
+ * sample time. A rejected or missed sample does not end the controller: the next call may come
+ * up to max_missed + 1 sample times after the last accepted one, and the estimator, the residual
+ * of eq. (5) and the hybrid integrals then advance over the whole elapsed time h = m Ts (m the
+ * whole number of samples elapsed), with the torque held over the gap, as the plant saw it.
+ * A longer gap is ERR_TIME: the estimate is then too old to trust; sensorless_init restarts.
  * Units: SI throughout (rad, rad/s, N m, s).
  */
 #ifndef SENSORLESS_CONTROLLER_H
@@ -43,11 +50,17 @@ typedef enum {
     SENSORLESS_OK = 0,
     SENSORLESS_ERR_NULL = 1,           /* a pointer argument is NULL */
     SENSORLESS_ERR_PARAM = 2,          /* a parameter breaks its rule (see sensorless_check_params) */
-    SENSORLESS_ERR_INPUT = 3,          /* q_meas or t is NaN or infinite, some |q_meas| > 1e6 rad, or
-                                          |t| * epsilon > Ts/4 (t too large to resolve one sample) */
-    SENSORLESS_ERR_TIME = 4,           /* t is not one sample time (+-50 %) after the previous call */
+    SENSORLESS_ERR_INPUT = 3,          /* q_meas or t is NaN or infinite, some |q_meas| > 1e6 rad,
+                                          |t| * epsilon > Ts/4 (t too large to resolve one sample), or
+                                          some |q_meas - q_last| > v_max h (a jump from the last
+                                          accepted reading no joint can make in the elapsed time h:
+                                          an encoder glitch) */
+    SENSORLESS_ERR_TIME = 4,           /* t - t_prev is below Ts/2 (a repeated or backward clock) or
+                                          above (max_missed + 1.5) Ts (too many missed samples) */
     SENSORLESS_ERR_NUMERIC = 5,        /* a law produced a non-finite value; state rolled back */
-    SENSORLESS_ERR_DEGENERATE = 6      /* hybrid law with ||r|| ~ 0: safe hold torque returned */
+    SENSORLESS_ERR_DEGENERATE = 6,     /* hybrid law with ||r|| ~ 0: safe hold torque returned */
+    SENSORLESS_ERR_STATE = 7           /* the state was not written by sensorless_init or is corrupted
+                                          (marker, mode, flags, parameters or a non-finite real) */
 } sensorless_status;
 
 typedef enum { SENSORLESS_FREE = 0, SENSORLESS_COLLISION = 1, SENSORLESS_HYBRID = 2 } sensorless_mode;
@@ -73,9 +86,13 @@ typedef struct {
     casadi_real s_frequency;             /* Hz */
     casadi_real gains[4];                /* K_Ps, K_Is, K_Pf, K_If of eq. (17) */
     casadi_real observer_omega;          /* estimator bandwidth, rad/s */
+    casadi_real v_max;                   /* joint speed no reading can imply: |q_meas - q_last| > v_max h
+                                            is a glitch (ERR_INPUT), rad/s */
     int estimator;                       /* sensorless_velocity */
     int contact_model;                   /* 0: internal contact on a smooth obstacle, 1: at the link tip */
     int enable_hybrid;                   /* 0: stay in computed torque after a detection */
+    int max_missed;                      /* missed or rejected samples in a row that are bridged, >= 0;
+                                            K (max_missed + 1) Ts < 2 keeps eq. (5) stable over the gap */
 } sensorless_params;
 
 typedef struct {
@@ -86,9 +103,12 @@ typedef struct {
     casadi_real r[SENSORLESS_N];        /* residual, N m */
     casadi_real tau[SENSORLESS_N];      /* torque commanded at the last sample, N m */
     casadi_real xi[SENSORLESS_N];       /* integrals of s_d - s and f_d - f, eq. (17) */
+    casadi_real q_last[SENSORLESS_N];   /* last accepted encoder reading, rad */
     double t_prev, t_detect, t_switch;  /* s; double in every precision build (see sensorless_step) */
     casadi_real quiet_time;             /* s */
     int mode, detected_link, started;
+    int marker;                         /* a fixed value written by sensorless_init: a state it did not
+                                           write is refused (ERR_STATE) */
 } sensorless_state;
 
 typedef struct {
@@ -106,11 +126,14 @@ typedef struct {
 
 /* Check every parameter; on failure write "field: rule" into msg (may be NULL). */
 SENSORLESS_API sensorless_status sensorless_check_params(const sensorless_params *p, char *msg, int msg_len);
-/* Validate p and reset s; the first sensorless_step then starts the estimator at q_meas. */
+/* Validate p and reset s; the first sensorless_step then starts the estimator at q_meas.
+ * A state not written here (zeroed, random bytes) is refused by sensorless_step (ERR_STATE). */
 SENSORLESS_API sensorless_status sensorless_init(sensorless_state *s, const sensorless_params *p, char *msg, int msg_len);
 /* One sample at time t (s) with encoder readings q_meas (rad). t is a double also in a
  * single-precision build: one 1 ms sample stays resolvable for ~1e12 s of run time. On any
- * error the state is left as it was before the call, except SENSORLESS_ERR_DEGENERATE. */
+ * error the state is left as it was before the call, except SENSORLESS_ERR_DEGENERATE; the
+ * next call at a later sample time (within max_missed + 1 samples) with a plausible reading
+ * then succeeds. */
 SENSORLESS_API sensorless_status sensorless_step(sensorless_state *s, double t, const casadi_real *q_meas,
                                   sensorless_output *out);
 SENSORLESS_API const char *sensorless_status_text(sensorless_status status);
