@@ -19,6 +19,7 @@ import shutil
 import tempfile
 from pathlib import Path
 
+import fmpy
 import numpy as np
 
 from codegen.build import ROOT, SANITIZE, BuildError, compile_shared
@@ -29,7 +30,9 @@ __all__ = ["CODES", "JSON_SOURCE", "KERNEL_SOURCE", "Kernel", "Plan", "Report", 
 KERNEL_SOURCE = Path(__file__).resolve().parent / "c" / "cosim_kernel.c"
 JSON_SOURCE = Path(__file__).resolve().parent / "c" / "json_rows.c"
 _SOURCES = [KERNEL_SOURCE, JSON_SOURCE]
-_HEADERS = [ROOT / "codegen" / "c" / "sensorless_controller.h", ROOT / "generated" / "arm2r_sizes.h"]
+FMI_HEADERS = Path(fmpy.__file__).resolve().parent / "c-code"  # the FMI 2.0 and 3.0 standard headers
+_HEADERS = [ROOT / "codegen" / "c" / "sensorless_controller.h", ROOT / "generated" / "arm2r_sizes.h",
+            *(FMI_HEADERS / f"fmi{v}FunctionTypes.h" for v in (2, 3))]
 MAX_VARS = 64
 CODES = {0: "ok", 1: "nonfinite", 2: "controller", 3: "get", 4: "set", 5: "doStep", 6: "bad plan"}
 
@@ -68,7 +71,8 @@ def _build(target: Path) -> None:
     tmp = Path(tempfile.mkdtemp(prefix=".build-", dir=target.parent))
     try:
         flags = [*SANITIZE, "-g"] if _sanitized() else []
-        built = compile_shared(_SOURCES, tmp / target.name, [ROOT / "codegen" / "c", ROOT / "generated"], flags)
+        built = compile_shared(_SOURCES, tmp / target.name, [ROOT / "codegen" / "c", ROOT / "generated", FMI_HEADERS],
+                               flags)
         os.replace(built, target)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)

@@ -11,25 +11,17 @@
  * failure and says where, and the Python side raises the same errors as its own loop.
  */
 #include <math.h>
-#include <stdbool.h>
 #include <stddef.h>
 #include <stdint.h>
 #include <string.h>
 
+#include "fmi2FunctionTypes.h" /* the standard's headers, shipped with fmpy (fmpy/c-code) */
+#include "fmi3FunctionTypes.h"
 #include "sensorless_controller.h"
 
 #define KERNEL_API __attribute__((visibility("default")))
 
 typedef int (*ctl_step_fn)(sensorless_state *, double, const double *, sensorless_output *);
-typedef int (*fmi3_set_f64_fn)(void *, const uint32_t *, size_t, const double *, size_t);
-typedef int (*fmi3_get_f64_fn)(void *, const uint32_t *, size_t, double *, size_t);
-typedef int (*fmi3_get_i32_fn)(void *, const uint32_t *, size_t, int32_t *, size_t);
-typedef int (*fmi3_get_bool_fn)(void *, const uint32_t *, size_t, bool *, size_t);
-typedef int (*fmi3_do_step_fn)(void *, double, double, bool, bool *, bool *, bool *, double *);
-typedef int (*fmi2_set_real_fn)(void *, const uint32_t *, size_t, const double *);
-typedef int (*fmi2_get_real_fn)(void *, const uint32_t *, size_t, double *);
-typedef int (*fmi2_get_int_fn)(void *, const uint32_t *, size_t, int *); /* fmi2Integer and fmi2Boolean are int */
-typedef int (*fmi2_do_step_fn)(void *, double, double, int);
 
 /* Function pointers travel as one generic type; each is cast back to its FMI signature. */
 typedef void (*any_fn)(void);
@@ -66,24 +58,24 @@ static int get_outputs(const cosim_plan *p, double *row, int *failed) {
     double real[MAX_VARS];
     int i, st;
     if (p->n_real) {
-        st = p->fmi3 ? ((fmi3_get_f64_fn)p->get_real)(p->instance, p->vr_real, (size_t)p->n_real, real, (size_t)p->n_real)
-                     : ((fmi2_get_real_fn)p->get_real)(p->instance, p->vr_real, (size_t)p->n_real, real);
+        st = p->fmi3 ? ((fmi3GetFloat64TYPE *)p->get_real)(p->instance, p->vr_real, (size_t)p->n_real, real, (size_t)p->n_real)
+                     : ((fmi2GetRealTYPE *)p->get_real)(p->instance, p->vr_real, (size_t)p->n_real, real);
         if (FMI_FAILED(st)) { *failed = 0; return 1; }
         for (i = 0; i < p->n_real; i++) row[p->pos_real[i]] = real[i];
     }
     if (p->n_int) {
-        int32_t i3[MAX_VARS];
-        int i2[MAX_VARS];
-        st = p->fmi3 ? ((fmi3_get_i32_fn)p->get_int)(p->instance, p->vr_int, (size_t)p->n_int, i3, (size_t)p->n_int)
-                     : ((fmi2_get_int_fn)p->get_int)(p->instance, p->vr_int, (size_t)p->n_int, i2);
+        fmi3Int32 i3[MAX_VARS];
+        fmi2Integer i2[MAX_VARS];
+        st = p->fmi3 ? ((fmi3GetInt32TYPE *)p->get_int)(p->instance, p->vr_int, (size_t)p->n_int, i3, (size_t)p->n_int)
+                     : ((fmi2GetIntegerTYPE *)p->get_int)(p->instance, p->vr_int, (size_t)p->n_int, i2);
         if (FMI_FAILED(st)) { *failed = 1; return 1; }
         for (i = 0; i < p->n_int; i++) row[p->pos_int[i]] = p->fmi3 ? (double)i3[i] : (double)i2[i];
     }
     if (p->n_bool) {
-        bool b3[MAX_VARS];
-        int b2[MAX_VARS];
-        st = p->fmi3 ? ((fmi3_get_bool_fn)p->get_bool)(p->instance, p->vr_bool, (size_t)p->n_bool, b3, (size_t)p->n_bool)
-                     : ((fmi2_get_int_fn)p->get_bool)(p->instance, p->vr_bool, (size_t)p->n_bool, b2);
+        fmi3Boolean b3[MAX_VARS];
+        fmi2Boolean b2[MAX_VARS];
+        st = p->fmi3 ? ((fmi3GetBooleanTYPE *)p->get_bool)(p->instance, p->vr_bool, (size_t)p->n_bool, b3, (size_t)p->n_bool)
+                     : ((fmi2GetBooleanTYPE *)p->get_bool)(p->instance, p->vr_bool, (size_t)p->n_bool, b2);
         if (FMI_FAILED(st)) { *failed = 2; return 1; }
         for (i = 0; i < p->n_bool; i++) row[p->pos_bool[i]] = p->fmi3 ? (double)b3[i] : (double)b2[i];
     }
@@ -93,15 +85,15 @@ static int get_outputs(const cosim_plan *p, double *row, int *failed) {
 static int set_and_step(const cosim_plan *p, double t, const double *tau, int *which) {
     int st;
     if (p->fmi3) {
-        bool event = false, terminate = false, early = false;
-        double last = t;
-        st = ((fmi3_set_f64_fn)p->set_real)(p->instance, p->vr_in, (size_t)p->n_in, tau, (size_t)p->n_in);
+        fmi3Boolean event = fmi3False, terminate = fmi3False, early = fmi3False;
+        fmi3Float64 last = t;
+        st = ((fmi3SetFloat64TYPE *)p->set_real)(p->instance, p->vr_in, (size_t)p->n_in, tau, (size_t)p->n_in);
         if (FMI_FAILED(st)) { *which = K_SET; return 1; }
-        st = ((fmi3_do_step_fn)p->do_step)(p->instance, t, p->Ts, true, &event, &terminate, &early, &last);
+        st = ((fmi3DoStepTYPE *)p->do_step)(p->instance, t, p->Ts, fmi3True, &event, &terminate, &early, &last);
     } else {
-        st = ((fmi2_set_real_fn)p->set_real)(p->instance, p->vr_in, (size_t)p->n_in, tau);
+        st = ((fmi2SetRealTYPE *)p->set_real)(p->instance, p->vr_in, (size_t)p->n_in, tau);
         if (FMI_FAILED(st)) { *which = K_SET; return 1; }
-        st = ((fmi2_do_step_fn)p->do_step)(p->instance, t, p->Ts, 1);
+        st = ((fmi2DoStepTYPE *)p->do_step)(p->instance, t, p->Ts, fmi2True);
     }
     if (FMI_FAILED(st)) { *which = K_DOSTEP; return 1; }
     return 0;

@@ -8,12 +8,21 @@ arrays allocated once (value references cached, no per-step Python lists). Every
 FMI call raises :class:`PlantError` whose message carries the FMU's own error log (e.g.
 ``Variable m[1] must be > 0, got -1``). Works with any co-simulation FMU whose variables
 are Real/Float64, Integer/Int32 or Boolean scalars; the bundled one is ``Arm2RPlant``.
+
+Several instances may live in one process (FMI 2.0 or 3.0, one shared binary or not): each
+gets its own log. FMI 3.0 takes a logger per instance. FMI 2.0's logger is variadic, so its
+messages are formatted by fmpy's native proxy, which holds a single process-wide target; that
+target here is one module-level dispatcher, kept alive for the life of the process, which
+routes each message by the FMI 2.0 ``componentEnvironment`` (a key per instance) to its
+instance, and drops those of instances already closed.
 """
 
 from __future__ import annotations
 
 import ctypes
+import itertools
 import shutil
+import weakref
 from collections import deque
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -38,6 +47,21 @@ _KIND = {"Real": "real", "Float64": "real", "Integer": "int", "Int32": "int", "B
 
 class PlantError(RuntimeError):
     """An FMI call of the plant failed; the message holds the FMU's error messages."""
+
+
+_FMI2_LOGS: dict[int, weakref.ref] = {}  # componentEnvironment key -> the PlantFMU it belongs to
+_FMI2_KEYS = itertools.count(1)
+
+
+def _fmi2_dispatch(env, instance_name, status, category, message) -> None:
+    """The one FMI 2.0 logger target of fmpy's proxy: hand the message to its instance."""
+    owner = _FMI2_LOGS.get(env or 0)
+    plant = owner() if owner is not None else None
+    if plant is not None:
+        plant._record(status, message)
+
+
+_FMI2_LOGGER = fmi2CallbackLoggerTYPE(_fmi2_dispatch)  # module-level: outlives every instance
 
 
 class PlantFMU:
@@ -102,14 +126,22 @@ class PlantFMU:
                        logMessage=lambda env, status, category, message: self._record(status, message))
         else:
             self._slave = FMU2Slave(**kwargs)
+            self._log_key = next(_FMI2_KEYS)
+            _FMI2_LOGS[self._log_key] = weakref.ref(self)
             callbacks = fmi2CallbackFunctions()
-            callbacks.logger = fmi2CallbackLoggerTYPE(
-                lambda env, name, status, category, message: self._record(status, message))
+            callbacks.logger = _FMI2_LOGGER
+            callbacks.componentEnvironment = self._log_key
             callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
             callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-            addLoggerProxy(ctypes.byref(callbacks))  # formats FMI 2's variadic messages in C
-            self._callbacks = callbacks  # must outlive the instance
-            self._call(self._slave.instantiate, callbacks=callbacks, loggingOn=logging)
+            # Formats FMI 2's variadic messages in C and (re)points fmpy's one proxy target at
+            # the dispatcher, should other code in the process have pointed it elsewhere.
+            addLoggerProxy(ctypes.byref(callbacks))
+            self._callbacks = callbacks  # the FMU keeps a pointer to it: must outlive the instance
+            try:
+                self._call(self._slave.instantiate, callbacks=callbacks, loggingOn=logging)
+            except Exception:
+                del _FMI2_LOGS[self._log_key]
+                raise
 
     # ---- errors and log ---------------------------------------------------------------------
     def _record(self, status: int, message: bytes) -> None:
@@ -290,11 +322,11 @@ class PlantFMU:
         """
         if not self._outputs:
             raise RuntimeError("call select() first")
-        f = self._slave._functions
+        dll = self._slave.dll  # the FMU's loaded binary (fmpy's public handle)
         names = (("fmi3SetFloat64", "fmi3DoStep", "fmi3GetFloat64", "fmi3GetInt32", "fmi3GetBoolean") if self._fmi3
                  else ("fmi2SetReal", "fmi2DoStep", "fmi2GetReal", "fmi2GetInteger", "fmi2GetBoolean"))
         keys = ("set_real", "do_step", "get_real", "get_int", "get_bool")
-        spec = {k: ctypes.cast(f[name], ctypes.c_void_p).value for k, name in zip(keys, names, strict=True)}
+        spec = {k: ctypes.cast(getattr(dll, name), ctypes.c_void_p).value for k, name in zip(keys, names, strict=True)}
         instance = self._component if isinstance(self._component, int) else self._component.value
         spec.update(fmi3=self._fmi3, instance=instance, inputs=list(self._in_vrs), n_out=len(self._outputs),
                     outputs={k: (list(p), list(v)) for k, (p, v) in self._out_groups.items()})
@@ -345,6 +377,8 @@ class PlantFMU:
             except FMICallException:
                 pass  # an instance that failed may refuse to terminate; freeing it is still fine
         self._slave.freeInstance()
+        if not self._fmi3:
+            _FMI2_LOGS.pop(self._log_key, None)
         if self._owned_dir:
             shutil.rmtree(self._dir, ignore_errors=True)
 
