@@ -70,7 +70,8 @@ class _Params(C.Structure):
 
 
 class _State(C.Structure):
-    _fields_ = [("p", _Params)] + [(k, Real * N) for k in ("q_hat", "v_hat", "integral", "r", "tau", "xi", "q_last")] + [
+    _fields_ = [("p", _Params)] + [
+        (k, Real * N) for k in ("q_hat", "v_hat", "integral", "r", "tau", "xi", "q_last")] + [
         (k, Real) for k in ("t_prev", "t_detect", "t_switch", "quiet_time")] + [
         (k, C.c_int) for k in ("mode", "detected_link", "started", "marker")]
 

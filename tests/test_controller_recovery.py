@@ -20,7 +20,7 @@ from codegen.binding import Controller, ControllerConfig, ControllerError, Gener
 from codegen.binding import _State as State
 from cosim.master import REQUIRED_INPUTS, REQUIRED_OUTPUTS, default_plant
 from cosim.plant.fmu import PlantFMU
-from cosim.scenario import load_scenario
+from cosim.scenario import ScenarioError, from_mapping, load_scenario
 from symbolic.identification import isolated_link
 
 pytestmark = pytest.mark.compiler
@@ -87,7 +87,6 @@ def clean():
 
 
 @pytest.mark.cosim
-@pytest.mark.slow
 @pytest.mark.parametrize("estimator", ["observer", "difference", "filtered"])
 @pytest.mark.parametrize("fault", [_nan, _glitch], ids=["nan", "glitch"])
 def test_one_bad_reading_in_the_closed_loop_is_rejected_and_the_loop_recovers(clean, fault, estimator):
@@ -151,6 +150,7 @@ def test_residual_over_a_gap_equals_the_residual_law_over_the_elapsed_time(funct
     integral, r = functions["arm2r_residual_step"](q_new, v, args[2], args[3], args[4], ctl.config.K, 3 * Ts,
                                                    ctl.config.theta)
     np.testing.assert_allclose(out.r[:], np.array(r).ravel(), rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(ctl.state.integral[:], np.array(integral).ravel(), rtol=1e-12, atol=1e-15)
 
 
 @pytest.mark.parametrize("estimator", ["observer", "difference", "filtered"])
@@ -240,3 +240,38 @@ def test_isolation_eq_8_is_the_generated_function(functions):
     rng = np.random.default_rng(5)
     for sample in [*rng.uniform(-0.05, 0.05, (200, 2)), [0.02, 0.02], [0.0201, -0.0201], [0.0, 0.0]]:
         assert compiled(sample, [0.02])[0][0] == float(reference(sample))
+
+
+def _scenario_with(**controller):
+    import copy
+
+    data = copy.deepcopy(PAPER.raw)
+    for key in ("v_max", "max_missed"):
+        data["controller"].pop(key, None)
+    data["controller"].update(controller)
+    return from_mapping(data, "edited.toml")
+
+
+def test_scenario_defaults_are_the_binding_defaults():
+    c = _scenario_with().controller
+    assert (c.v_max, c.max_missed) == (ControllerConfig.v_max, ControllerConfig.max_missed) == (50.0, 3)
+    assert (PAPER.controller.v_max, PAPER.controller.max_missed) == (50.0, 3)
+    c = _scenario_with(v_max=20.0, max_missed=0).controller
+    assert (c.v_max, c.max_missed) == (20.0, 0)
+
+
+@pytest.mark.parametrize(("controller", "key", "rule"), [
+    ({"K": [50.0, 600.0]}, "controller.K[1]", r"K\*\(max_missed \+ 1\)\*sample_time < 2 .* = 2\.4"),
+    ({"K": [50.0, 600.0], "max_missed": 0}, None, None),
+    ({"v_max": 3.0}, "controller.v_max", r"twice the encoder resolution per sample: v_max\*sample_time = 3\.0"),
+    ({"max_missed": -1}, "controller.max_missed", "is invalid"),
+    ({"max_missed": 1.5}, "controller.max_missed", "is invalid"),
+    ({"v_max": 0}, "controller.v_max", "is invalid"),
+])
+def test_scenario_gap_and_glitch_settings_are_checked(controller, key, rule):
+    if key is None:
+        assert _scenario_with(**controller).controller.max_missed == 0
+        return
+    with pytest.raises(ScenarioError, match=rule) as info:
+        _scenario_with(**controller)
+    assert key in str(info.value) and "edited.toml" in str(info.value)

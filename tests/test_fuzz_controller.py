@@ -57,7 +57,8 @@ def _state_bytes(ctl) -> bytes:
 
 def _state_reals(ctl) -> np.ndarray:
     s = ctl.state
-    return np.concatenate([np.asarray(getattr(s, k)) for k in ("q_hat", "v_hat", "integral", "r", "tau", "xi", "q_last")]
+    reals = ("q_hat", "v_hat", "integral", "r", "tau", "xi", "q_last")
+    return np.concatenate([np.asarray(getattr(s, k)) for k in reals]
                           + [np.array([s.t_prev, s.t_detect, s.t_switch, s.quiet_time])])
 
 

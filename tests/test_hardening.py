@@ -55,8 +55,13 @@ def scenario(tmp_path: Path, old: str, new: str, name: str = "edited.toml") -> P
 # ---- 3. numerical faults --------------------------------------------------------------------
 
 def test_diverging_run_stops_with_time_and_a_closed_log(tmp_path):
-    """Contact stiffness 1e9 N/m with the default 0.1 ms step: RK4 blows up at first contact."""
+    """Contact stiffness 1e9 N/m with the default 0.1 ms step: RK4 blows up at first contact.
+
+    The readings of the arm flung off the obstacle would already be refused by the controller
+    as faster than v_max; a v_max no reading reaches lets the plant's own failure show.
+    """
     path = scenario(tmp_path, "stiffness = 50.0 ", "stiffness = 1e9 ")
+    path.write_text(path.read_text().replace("v_max = 50.0 ", "v_max = 1e12 ", 1))
     out = tmp_path / "run"
     proc = cosim("run", path, "--out", out)
     line = one_line_error(proc, 1, "simulation failed at t = 0.8", "not finite")

@@ -264,27 +264,30 @@ static int finite_step(const sensorless_state *s, const sensorless_output *out) 
  * float t could not resolve 1 ms after ~2000 s), so this holds up to |t| ~ 1e12 s at Ts = 1 ms. */
 static int time_resolves(double t, casadi_real Ts) { return fabs(t) * DBL_EPSILON <= 0.25 * (double)Ts; }
 
-/* A state that sensorless_init wrote and accepted steps kept: marker, flags in range, valid
- * parameters and finite reals. Anything else (never initialised, overwritten) is refused. */
+/* A state that sensorless_init wrote and accepted steps kept: marker, flags in range, the
+ * parameters the step branches on valid, and finite reals. Anything else (never initialised,
+ * overwritten) is refused. The other parameters are not re-checked at every sample (too
+ * costly on a small target): a corrupted gain gives at worst a non-finite law, rolled back. */
 static int valid_state(const sensorless_state *s) {
-    const double times[3] = {s->t_prev, s->t_detect, s->t_switch};
-    int i;
+    const sensorless_params *p = &s->p;
     if (s->marker != STATE_MARKER || s->mode < SENSORLESS_FREE || s->mode > SENSORLESS_HYBRID) return 0;
     if ((s->started != 0 && s->started != 1) || s->detected_link < 0 || s->detected_link > N) return 0;
-    if (sensorless_check_params(&s->p, NULL, 0) != SENSORLESS_OK) return 0;
-    for (i = 0; i < 3; i++)
-        if (!isfinite(times[i])) return 0;
+    if (p->estimator < 0 || p->estimator > 2 || p->contact_model < 0 || p->contact_model > 1 || p->max_missed < 0)
+        return 0;
+    if (!(p->Ts > R(0)) || !isfinite(p->Ts) || !(p->v_max > R(0)) || !isfinite(s->t_prev)) return 0;
     return all_finite(s->q_hat, N) && all_finite(s->v_hat, N) && all_finite(s->integral, N) && all_finite(s->r, N) &&
-           all_finite(s->tau, N) && all_finite(s->xi, N) && all_finite(s->q_last, N) && isfinite(s->quiet_time);
+           all_finite(s->tau, N) && all_finite(s->xi, N) && all_finite(s->q_last, N);
 }
 
 /* Whole sample times m since the last accepted sample: 1 normally, up to max_missed + 1 after
- * missed or rejected ones; 0 when t - t_prev is below Ts/2 or above (max_missed + 1.5) Ts. */
+ * missed or rejected ones; 0 when t - t_prev is below Ts/2 or above (max_missed + 1.5) Ts.
+ * Only the difference is taken in double (time is a double in every build); the ratio is a
+ * casadi_real, exact enough for a +-50 % window. */
 static int elapsed_samples(const sensorless_state *s, double t) {
-    double Ts = (double)s->p.Ts, dt = t - s->t_prev;
-    double m = floor(dt / Ts + 0.5);
-    if (!(dt >= 0.5 * Ts) || !(dt <= ((double)s->p.max_missed + 1.5) * Ts)) return 0;
-    return m < 1.0 ? 1 : (m > (double)s->p.max_missed + 1.0 ? s->p.max_missed + 1 : (int)m);
+    casadi_real ratio = (casadi_real)(t - s->t_prev) / s->p.Ts;
+    casadi_real most = (casadi_real)s->p.max_missed + R(1);
+    if (!(ratio >= R(0.5)) || !(ratio <= most + R(0.5))) return 0;
+    return ratio >= most ? s->p.max_missed + 1 : (int)(ratio + R(0.5));
 }
 
 /* No reading moves farther from the last accepted one than v_max h: a larger jump is a glitch.

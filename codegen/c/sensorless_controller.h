@@ -59,8 +59,10 @@ typedef enum {
                                           above (max_missed + 1.5) Ts (too many missed samples) */
     SENSORLESS_ERR_NUMERIC = 5,        /* a law produced a non-finite value; state rolled back */
     SENSORLESS_ERR_DEGENERATE = 6,     /* hybrid law with ||r|| ~ 0: safe hold torque returned */
-    SENSORLESS_ERR_STATE = 7           /* the state was not written by sensorless_init or is corrupted
-                                          (marker, mode, flags, parameters or a non-finite real) */
+    SENSORLESS_ERR_STATE = 7           /* the state was not written by sensorless_init or is corrupted:
+                                          marker, mode, flags, the parameters the step branches on
+                                          (Ts, v_max, estimator, contact_model, max_missed) or a
+                                          non-finite real; nothing is computed */
 } sensorless_status;
 
 typedef enum { SENSORLESS_FREE = 0, SENSORLESS_COLLISION = 1, SENSORLESS_HYBRID = 2 } sensorless_mode;
