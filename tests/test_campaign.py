@@ -93,9 +93,10 @@ def test_a_row_and_a_summary_for_every_run(campaign, finished):
 def test_injected_failing_runs_are_recorded_not_fatal(finished):
     failed = [r for r in finished[1].rows if r["status"] == "failed"]
     assert len(failed) == FAILING and {r["case"] for r in failed} == {"diverge"}
-    for r in failed:  # at contact the plant's state (or the controller's input) stops being finite
+    for r in failed:  # at contact: the controller refuses the flung arm's reading (a jump beyond
+        # v_max * Ts) or the plant's state stops being finite; seen between 0.69 and 0.80 s
         assert r["error"].startswith("SimulationError: t = 0.")
-        assert 0.7 < float(r["error"].split()[3]) < 1.0 and ("not finite" in r["error"] or "ERR_INPUT" in r["error"])
+        assert 0.6 < float(r["error"].split()[3]) < 1.0 and ("not finite" in r["error"] or "ERR_INPUT" in r["error"])
     assert all(r["t_detect"] is None and r["r_peak_free"] is None for r in failed)
 
 
