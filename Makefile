@@ -54,7 +54,8 @@ bench: codegen fmu
 # of casadi) and PYTHONMALLOC=malloc so ctypes buffers are checked too; leaks are checked
 # in the C closed loop, not in the interpreter (whose own would drown them).
 SANITIZE_TESTS := tests/test_controller_library.py tests/test_plant_fmu.py tests/test_fuzz_controller.py \
-                  tests/test_fuzz_fmu.py tests/test_memcheck.py
+                  tests/test_fuzz_fmu.py tests/test_memcheck.py tests/test_controller_recovery.py \
+                  tests/test_plant_fmu_instances.py
 SANITIZE_ENV = SENSORLESS_SANITIZE=1 PYTHONMALLOC=malloc ASAN_OPTIONS=detect_leaks=0 \
                UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1 \
                LD_PRELOAD="$$($(CC) -print-file-name=libasan.so) $$($(CC) -print-file-name=libstdc++.so)"
