@@ -35,7 +35,8 @@ __all__ = [
     "structs",
 ]
 
-STATUS = {0: "OK", 1: "ERR_NULL", 2: "ERR_PARAM", 3: "ERR_INPUT", 4: "ERR_TIME", 5: "ERR_NUMERIC", 6: "ERR_DEGENERATE"}
+STATUS = {0: "OK", 1: "ERR_NULL", 2: "ERR_PARAM", 3: "ERR_INPUT", 4: "ERR_TIME", 5: "ERR_NUMERIC", 6: "ERR_DEGENERATE",
+          7: "ERR_STATE"}
 Real = C.c_double
 
 
@@ -96,21 +97,25 @@ class Structs:
     Output: type
 
 
-@cache
 def structs(robot: str = DEFAULT_ROBOT) -> Structs:
-    """Struct classes sized for ``robot`` (from its generated sizes header)."""
+    """Struct classes sized for ``robot`` (from its generated sizes header); one set per robot."""
+    return _structs(robot)
+
+
+@cache
+def _structs(robot: str) -> Structs:
     sz = RobotSizes.read(robot)
     N = sz.n
     params = type("Params", (C.Structure,), {"_fields_": [
         ("theta", Real * sz.theta_size), ("Ts", Real), ("K", Real * N), ("threshold", Real), ("q_d", Real * N),
         ("Kp", Real * N), ("Kd", Real * N), ("v_threshold", Real), ("dwell", Real), ("f_d", Real),
-        ("s_amplitude", Real), ("s_frequency", Real), ("gains", Real * 4), ("observer_omega", Real),
-        ("estimator", C.c_int), ("contact_model", C.c_int), ("enable_hybrid", C.c_int),
+        ("s_amplitude", Real), ("s_frequency", Real), ("gains", Real * 4), ("observer_omega", Real), ("v_max", Real),
+        ("estimator", C.c_int), ("contact_model", C.c_int), ("enable_hybrid", C.c_int), ("max_missed", C.c_int),
     ]})
     state = type("State", (C.Structure,), {"_fields_": [("p", params)] + [
-        (k, Real * N) for k in ("q_hat", "v_hat", "integral", "r", "tau", "xi")] + [
+        (k, Real * N) for k in ("q_hat", "v_hat", "integral", "r", "tau", "xi", "q_last")] + [
         (k, Real) for k in ("t_prev", "t_detect", "t_switch", "quiet_time")] + [
-        (k, C.c_int) for k in ("mode", "detected_link", "started")]})
+        (k, C.c_int) for k in ("mode", "detected_link", "started", "marker")]})
     output = type("Output", (_OutputBase,), {
         "__doc__": "One sample's outputs (sensorless_output); arrays are ctypes arrays, see ``as_dict``.",
         "_fields_": [(k, Real * N) for k in ("tau", "r", "dq_est", "s", "s_d")] + [
@@ -125,6 +130,11 @@ class ControllerConfig:
 
     ``theta`` is the controller's model of the robot (``ArmParameters.vector()``); ``robot``
     names the generated controller it runs on (``lib<robot>_controller.so``).
+    ``v_max`` (rad/s) bounds the joint speed a reading may imply: one farther than
+    ``v_max * h`` from the estimate after ``h`` seconds is an encoder glitch and rejected.
+    ``max_missed`` is how many missed or rejected samples in a row the controller bridges
+    (integrating over the elapsed time). The defaults here are the only ones: scenarios
+    that do not set them use these.
     """
 
     theta: list[float]
@@ -144,6 +154,8 @@ class ControllerConfig:
     estimator: str = "observer"
     contact_model: str = "internal"
     enable_hybrid: bool = True
+    v_max: float = 50.0
+    max_missed: int = 3
     robot: str = DEFAULT_ROBOT
 
     def to_struct(self):

@@ -36,6 +36,7 @@ extern "C" {
 #define casadi_f4 CASADI_PREFIX(f4)
 #define casadi_f5 CASADI_PREFIX(f5)
 #define casadi_f6 CASADI_PREFIX(f6)
+#define casadi_f7 CASADI_PREFIX(f7)
 #define casadi_fabs CASADI_PREFIX(fabs)
 #define casadi_fmax CASADI_PREFIX(fmax)
 #define casadi_s0 CASADI_PREFIX(s0)
@@ -1493,8 +1494,110 @@ CASADI_SYMBOL_EXPORT int arm3r_residual_step_work_bytes(casadi_int *sz_arg, casa
   return 0;
 }
 
-/* arm3r_momentum_theta:(q[3],v[3],theta[13])->(p[3]) */
+/* arm3r_isolated_link:(r[3],threshold)->(link) */
 static int casadi_f2(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real a0, a1, a2, a3, a4, a5;
+  a0=arg[1]? arg[1][0] : 0;
+  a1=arg[0]? arg[0][2] : 0;
+  a1=casadi_fabs(a1);
+  a1=(a0<a1);
+  a2=3.;
+  a2=(a1?a2:0);
+  a1=(!a1);
+  a3=arg[0]? arg[0][1] : 0;
+  a3=casadi_fabs(a3);
+  a3=(a0<a3);
+  a4=2.;
+  a4=(a3?a4:0);
+  a3=(!a3);
+  a5=arg[0]? arg[0][0] : 0;
+  a5=casadi_fabs(a5);
+  a0=(a0<a5);
+  a5=1.;
+  a0=(a0?a5:0);
+  a3=(a3?a0:0);
+  a4=(a4+a3);
+  a1=(a1?a4:0);
+  a2=(a2+a1);
+  if (res[0]!=0) res[0][0]=a2;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int arm3r_isolated_link(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f2(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int arm3r_isolated_link_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void arm3r_isolated_link_release(int mem) {
+}
+
+CASADI_SYMBOL_EXPORT void arm3r_isolated_link_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void arm3r_isolated_link_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int arm3r_isolated_link_n_in(void) { return 2;}
+
+CASADI_SYMBOL_EXPORT casadi_int arm3r_isolated_link_n_out(void) { return 1;}
+
+CASADI_SYMBOL_EXPORT casadi_real arm3r_isolated_link_default_in(casadi_int i) {
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* arm3r_isolated_link_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "r";
+    case 1: return "threshold";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* arm3r_isolated_link_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "link";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* arm3r_isolated_link_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s0;
+    case 1: return casadi_s1;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* arm3r_isolated_link_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s1;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int arm3r_isolated_link_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 2;
+  if (sz_res) *sz_res = 1;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int arm3r_isolated_link_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 2*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 1*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* arm3r_momentum_theta:(q[3],v[3],theta[13])->(p[3]) */
+static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25;
@@ -1689,7 +1792,7 @@ static int casadi_f2(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int arm3r_momentum_theta(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f2(arg, res, iw, w, mem);
+  return casadi_f3(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int arm3r_momentum_theta_checkout(void) {
@@ -1764,7 +1867,7 @@ CASADI_SYMBOL_EXPORT int arm3r_momentum_theta_work_bytes(casadi_int *sz_arg, cas
 }
 
 /* arm3r_computed_torque:(q[3],v[3],q_d[3],dq_d[3],ddq_d[3],Kp[3],Kd[3],theta[13])->(tau[3]) */
-static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
@@ -2458,7 +2561,7 @@ static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int arm3r_computed_torque(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f3(arg, res, iw, w, mem);
+  return casadi_f4(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int arm3r_computed_torque_checkout(void) {
@@ -2543,7 +2646,7 @@ CASADI_SYMBOL_EXPORT int arm3r_computed_torque_work_bytes(casadi_int *sz_arg, ca
 }
 
 /* arm3r_hybrid_torque:(q[3],v[3],r[3],s_d[2],ds_d[2],f_d,xi[3],gains[4],Ts,theta[13])->(tau[3],s[2],f,xi_next[3]) */
-static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a000, a001, a002, a003, a004, a005, a006, a007, a008, a009, a010, a011;
   casadi_real a012, a013, a014, a015, a016, a017, a018, a019, a020, a021, a022, a023;
   casadi_real a024, a025, a026, a027, a028, a029, a030, a031, a032, a033, a034, a035;
@@ -3368,7 +3471,7 @@ static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int arm3r_hybrid_torque(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f4(arg, res, iw, w, mem);
+  return casadi_f5(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int arm3r_hybrid_torque_checkout(void) {
@@ -3463,7 +3566,7 @@ CASADI_SYMBOL_EXPORT int arm3r_hybrid_torque_work_bytes(casadi_int *sz_arg, casa
 }
 
 /* arm3r_identify_internal:(q[3],r[3],threshold,theta[13])->(estimate[6]) */
-static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f6(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27, a28, a29;
@@ -3688,7 +3791,7 @@ static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int arm3r_identify_internal(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f5(arg, res, iw, w, mem);
+  return casadi_f6(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int arm3r_identify_internal_checkout(void) {
@@ -3765,7 +3868,7 @@ CASADI_SYMBOL_EXPORT int arm3r_identify_internal_work_bytes(casadi_int *sz_arg, 
 }
 
 /* arm3r_identify_tip:(q[3],r[3],threshold,theta[13])->(estimate[6]) */
-static int casadi_f6(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f7(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
@@ -4032,7 +4135,7 @@ static int casadi_f6(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int arm3r_identify_tip(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f6(arg, res, iw, w, mem);
+  return casadi_f7(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int arm3r_identify_tip_checkout(void) {

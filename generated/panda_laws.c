@@ -35,6 +35,7 @@ extern "C" {
 #define casadi_f3 CASADI_PREFIX(f3)
 #define casadi_f4 CASADI_PREFIX(f4)
 #define casadi_f5 CASADI_PREFIX(f5)
+#define casadi_f6 CASADI_PREFIX(f6)
 #define casadi_fabs CASADI_PREFIX(fabs)
 #define casadi_fmax CASADI_PREFIX(fmax)
 #define casadi_fmin CASADI_PREFIX(fmin)
@@ -13625,8 +13626,143 @@ CASADI_SYMBOL_EXPORT int panda_residual_step_work_bytes(casadi_int *sz_arg, casa
   return 0;
 }
 
-/* panda_momentum_theta:(q[7],v[7],theta[71])->(p[7]) */
+/* panda_isolated_link:(r[7],threshold)->(link) */
 static int casadi_f2(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
+  casadi_real a12, a13;
+  a00=arg[1]? arg[1][0] : 0;
+  a01=arg[0]? arg[0][6] : 0;
+  a01=casadi_fabs(a01);
+  a01=(a00<a01);
+  a02=7.;
+  a02=(a01?a02:0);
+  a01=(!a01);
+  a03=arg[0]? arg[0][5] : 0;
+  a03=casadi_fabs(a03);
+  a03=(a00<a03);
+  a04=6.;
+  a04=(a03?a04:0);
+  a03=(!a03);
+  a05=arg[0]? arg[0][4] : 0;
+  a05=casadi_fabs(a05);
+  a05=(a00<a05);
+  a06=5.;
+  a06=(a05?a06:0);
+  a05=(!a05);
+  a07=arg[0]? arg[0][3] : 0;
+  a07=casadi_fabs(a07);
+  a07=(a00<a07);
+  a08=4.;
+  a08=(a07?a08:0);
+  a07=(!a07);
+  a09=arg[0]? arg[0][2] : 0;
+  a09=casadi_fabs(a09);
+  a09=(a00<a09);
+  a10=3.;
+  a10=(a09?a10:0);
+  a09=(!a09);
+  a11=arg[0]? arg[0][1] : 0;
+  a11=casadi_fabs(a11);
+  a11=(a00<a11);
+  a12=2.;
+  a12=(a11?a12:0);
+  a11=(!a11);
+  a13=arg[0]? arg[0][0] : 0;
+  a13=casadi_fabs(a13);
+  a00=(a00<a13);
+  a13=1.;
+  a00=(a00?a13:0);
+  a11=(a11?a00:0);
+  a12=(a12+a11);
+  a09=(a09?a12:0);
+  a10=(a10+a09);
+  a07=(a07?a10:0);
+  a08=(a08+a07);
+  a05=(a05?a08:0);
+  a06=(a06+a05);
+  a03=(a03?a06:0);
+  a04=(a04+a03);
+  a01=(a01?a04:0);
+  a02=(a02+a01);
+  if (res[0]!=0) res[0][0]=a02;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int panda_isolated_link(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f2(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int panda_isolated_link_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void panda_isolated_link_release(int mem) {
+}
+
+CASADI_SYMBOL_EXPORT void panda_isolated_link_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void panda_isolated_link_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int panda_isolated_link_n_in(void) { return 2;}
+
+CASADI_SYMBOL_EXPORT casadi_int panda_isolated_link_n_out(void) { return 1;}
+
+CASADI_SYMBOL_EXPORT casadi_real panda_isolated_link_default_in(casadi_int i) {
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* panda_isolated_link_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "r";
+    case 1: return "threshold";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* panda_isolated_link_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "link";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* panda_isolated_link_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s0;
+    case 1: return casadi_s1;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* panda_isolated_link_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s1;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int panda_isolated_link_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 2;
+  if (sz_res) *sz_res = 1;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int panda_isolated_link_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 2*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 1*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* panda_momentum_theta:(q[7],v[7],theta[71])->(p[7]) */
+static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a000, a001, a002, a003, a004, a005, a006, a007, a008, a009, a010, a011;
   casadi_real a012, a013, a014, a015, a016, a017, a018, a019, a020, a021, a022, a023;
   casadi_real a024, a025, a026, a027, a028, a029, a030, a031, a032, a033, a034, a035;
@@ -16443,7 +16579,7 @@ static int casadi_f2(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int panda_momentum_theta(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f2(arg, res, iw, w, mem);
+  return casadi_f3(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int panda_momentum_theta_checkout(void) {
@@ -16518,7 +16654,7 @@ CASADI_SYMBOL_EXPORT int panda_momentum_theta_work_bytes(casadi_int *sz_arg, cas
 }
 
 /* panda_computed_torque:(q[7],v[7],q_d[7],dq_d[7],ddq_d[7],Kp[7],Kd[7],theta[71])->(tau[7]) */
-static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a000, a001, a002, a003, a004, a005, a006, a007, a008, a009, a010, a011;
   casadi_real a012, a013, a014, a015, a016, a017, a018, a019, a020, a021, a022, a023;
   casadi_real a024, a025, a026, a027, a028, a029, a030, a031, a032, a033, a034, a035;
@@ -20668,7 +20804,7 @@ static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int panda_computed_torque(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f3(arg, res, iw, w, mem);
+  return casadi_f4(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int panda_computed_torque_checkout(void) {
@@ -20753,7 +20889,7 @@ CASADI_SYMBOL_EXPORT int panda_computed_torque_work_bytes(casadi_int *sz_arg, ca
 }
 
 /* panda_hybrid_torque:(q[7],v[7],r[7],s_d[6],ds_d[6],f_d,xi[7],gains[4],Ts,theta[71])->(tau[7],s[6],f,xi_next[7]) */
-static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a000, a001, a002, a003, a004, a005, a006, a007, a008, a009, a010, a011;
   casadi_real a012, a013, a014, a015, a016, a017, a018, a019, a020, a021, a022, a023;
   casadi_real a024, a025, a026, a027, a028, a029, a030, a031, a032, a033, a034, a035;
@@ -27346,7 +27482,7 @@ static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int panda_hybrid_torque(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f4(arg, res, iw, w, mem);
+  return casadi_f5(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int panda_hybrid_torque_checkout(void) {
@@ -27441,7 +27577,7 @@ CASADI_SYMBOL_EXPORT int panda_hybrid_torque_work_bytes(casadi_int *sz_arg, casa
 }
 
 /* panda_identify_tip:(q[7],r[7],threshold,theta[71])->(estimate[10]) */
-static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f6(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a000, a001, a002, a003, a004, a005, a006, a007, a008, a009, a010, a011;
   casadi_real a012, a013, a014, a015, a016, a017, a018, a019, a020, a021, a022, a023;
   casadi_real a024, a025, a026, a027, a028, a029, a030, a031, a032, a033, a034, a035;
@@ -30222,7 +30358,7 @@ static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int panda_identify_tip(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f5(arg, res, iw, w, mem);
+  return casadi_f6(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int panda_identify_tip_checkout(void) {
