@@ -16,8 +16,15 @@ from dataclasses import dataclass
 import numpy as np
 import pytest
 
-from codegen.binding import (Controller, ControllerConfig, ControllerError, GeneratedFunction, Mode, load_library,
-                             structs)
+from codegen.binding import (
+    Controller,
+    ControllerConfig,
+    ControllerError,
+    GeneratedFunction,
+    Mode,
+    load_library,
+    structs,
+)
 from cosim.master import default_plant, required_inputs, required_outputs
 from cosim.plant.fmu import PlantFMU
 from cosim.scenario import ScenarioError, from_mapping, load_scenario
