@@ -10,8 +10,19 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from codegen.binding import ControllerConfig
 from codegen.robot_file import load_robot
 from symbolic.functions import build
+
+
+def generic_config(robot: str, q_d) -> ControllerConfig:
+    """A controller for any robot with its own model: the paper's gains and bandwidths, contact
+    estimate at the link tip (every robot has that model), hybrid switch enabled."""
+    n = len(q_d)
+    return ControllerConfig(theta=load_robot(robot).vector(), Ts=1e-3, K=[50.0] * n, threshold=0.05, q_d=list(q_d),
+                            Kp=[9.0] * n, Kd=[6.0] * n, v_threshold=0.015, dwell=0.2, f_d=0.1, s_amplitude=0.1,
+                            s_frequency=0.1, gains=[2.0, 1.0, 0.1, 0.1], observer_omega=120.0, contact_model="tip",
+                            robot=robot)
 
 
 @pytest.fixture(scope="session")

@@ -27,10 +27,12 @@ import os
 
 import numpy as np
 import pytest
+from conftest import generic_config
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from codegen.binding import Controller, ControllerConfig, ControllerError, Mode, load_library
+from codegen.binding import Controller, ControllerConfig, ControllerError, Mode, RobotSizes, load_library
+from codegen.robot_file import bundled_robots
 from cosim.scenario import load_scenario
 
 pytestmark = pytest.mark.compiler
@@ -49,6 +51,14 @@ ANGLE = st.one_of(st.floats(-4.0, 4.0), EXTREME, st.floats(allow_nan=True, allow
 
 def _config(**overrides) -> ControllerConfig:
     return ControllerConfig(**{**PAPER.__dict__, **overrides})
+
+
+def _robot_config(robot: str, estimator: str) -> ControllerConfig:
+    """The paper's controller for the paper's arm; for another robot the tests' generic one."""
+    if robot == PAPER.robot:
+        return _config(estimator=estimator)
+    n = RobotSizes.read(robot).n
+    return ControllerConfig(**{**generic_config(robot, [0.2] * n).__dict__, "estimator": estimator})
 
 
 def _state_bytes(ctl) -> bytes:
@@ -95,7 +105,7 @@ def _check_call(ctl, t, q, last_q=None):
         assert np.isfinite(_output_reals(out)).all(), out.as_dict()
         assert np.isfinite(_state_reals(ctl)).all()
         assert out.mode in (Mode.FREE, Mode.COLLISION, Mode.HYBRID)
-        assert 0 <= out.detected_link <= 2
+        assert 0 <= out.detected_link <= ctl.n
     if status == ERR_DEGENERATE:
         assert out.mode == Mode.HYBRID
     return status
@@ -107,11 +117,18 @@ TIME = st.one_of(
     st.tuples(st.just("absolute"), st.one_of(EXTREME, st.floats(allow_nan=True, allow_infinity=True))),
     st.tuples(st.just("skip"), st.floats(1.0, 1e12)),
 )
-STEP = st.tuples(st.just("step"), TIME, st.tuples(ANGLE, ANGLE))
-# Put the supervisor in HYBRID with a residual around the 1e-9 N m floor of r_hat = r/||r||:
-# the degenerate case of eq. (11) without waiting for a real contact and dwell.
-HYBRID = st.tuples(st.just("hybrid"), st.tuples(st.floats(-3e-9, 3e-9), st.floats(-3e-9, 3e-9)))
-ACTIONS = st.lists(st.one_of(STEP, STEP, STEP, HYBRID), max_size=40)
+#: (robot, estimator): every estimator on the paper's arm, the default one on every other robot
+#: (a seven-joint spatial arm too: its step is the same C over larger generated laws).
+CASES = [(PAPER.robot, e) for e in ("observer", "difference", "filtered")] + [
+    (r, "observer") for r in bundled_robots() if r != PAPER.robot]
+
+
+def _actions(n: int):
+    step = st.tuples(st.just("step"), TIME, st.lists(ANGLE, min_size=n, max_size=n))
+    # Put the supervisor in HYBRID with a residual around the 1e-9 N m floor of r_hat = r/||r||:
+    # the degenerate case of eq. (11) without waiting for a real contact and dwell.
+    hybrid = st.tuples(st.just("hybrid"), st.lists(st.floats(-3e-9, 3e-9), min_size=n, max_size=n))
+    return st.lists(st.one_of(step, step, step, hybrid), max_size=40)
 
 
 def _time(ctl, how, value) -> float:
@@ -126,18 +143,19 @@ def _time(ctl, how, value) -> float:
     return value
 
 
-@pytest.mark.parametrize("estimator", ["observer", "difference", "filtered"])
+@pytest.mark.parametrize(("robot", "estimator"), CASES)
 @FUZZ
-@given(actions=ACTIONS)
-def test_step_never_breaks_its_contract(estimator, actions):
-    ctl = Controller(_config(estimator=estimator))
-    last_q = [0.0, 0.0]
+@given(data=st.data())
+def test_step_never_breaks_its_contract(robot, estimator, data):
+    ctl = Controller(_robot_config(robot, estimator))
+    actions = data.draw(_actions(ctl.n))
+    last_q = [0.0] * ctl.n
     for kind, a, b in ((x[0], x[1], x[2] if len(x) > 2 else None) for x in actions):
         if kind == "hybrid":
             s = ctl.state
             s.mode, s.t_switch = Mode.HYBRID, s.t_prev
-            s.r[0], s.r[1] = a
-            s.xi[0] = s.xi[1] = 0.0
+            s.r[:] = a
+            s.xi[:] = [0.0] * ctl.n
             continue
         t = _time(ctl, *a)
         if _check_call(ctl, t, list(b), last_q) in (OK, ERR_DEGENERATE):

@@ -14,8 +14,9 @@ from functools import cache
 import casadi as ca
 import numpy as np
 import pytest
+from conftest import generic_config
 
-from codegen.binding import Controller, ControllerConfig, GeneratedFunction, RobotSizes
+from codegen.binding import Controller, GeneratedFunction, RobotSizes
 from codegen.build import GENERATED, library_path
 from codegen.robot_file import bundled_robots, load_robot
 from symbolic.functions import build
@@ -79,13 +80,10 @@ def test_dynamics_file_loads_with_casadi_external(robot, tmp_path):
 @pytest.mark.parametrize("robot", ROBOTS)
 def test_controller_steps_at_rest(robot):
     """At rest at q_d with no contact the residual stays zero and the torque holds gravity."""
-    params, n = load_robot(robot), RobotSizes.read(robot).n
+    n = RobotSizes.read(robot).n
     q = np.linspace(0.1, 0.4, n)
     g = np.array(next(f for f in _groups(robot)["dynamics"] if f.name().endswith("_gravity"))(q)).ravel()
-    cfg = ControllerConfig(theta=params.vector(), Ts=1e-3, K=[50.0] * n, threshold=0.05, q_d=list(q), Kp=[9.0] * n,
-                           Kd=[6.0] * n, v_threshold=0.015, dwell=0.2, f_d=0.1, s_amplitude=0.0, s_frequency=0.0,
-                           gains=[1.0] * 4, observer_omega=120.0, contact_model="tip", robot=robot)
-    ctl = Controller(cfg)
+    ctl = Controller(generic_config(robot, q))
     for k in range(5):
         out = ctl.step(k * 1e-3, q)
     np.testing.assert_allclose(out.tau[:], g, rtol=1e-9, atol=1e-9)
