@@ -185,6 +185,22 @@ def test_zero_residual_in_hybrid_holds_position(estimator, r):
     assert _check_call(ctl, t + PAPER.Ts, [0.1, 0.2]) in (OK, ERR_DEGENERATE)
 
 
+@pytest.mark.parametrize("robot", [r for r in bundled_robots() if RobotSizes.read(r).n > 2])
+@pytest.mark.parametrize("sign", [1.0, -1.0])
+def test_residual_along_the_last_joint_holds_position(robot, sign):
+    """r_hat = +-e_n: the Householder basis T of eq. (12) is singular at e_n (no smooth basis of the
+    tangent space covers the sphere for n > 2). The step holds position (ERR_DEGENERATE) instead of
+    rolling back with ERR_NUMERIC, and the controller goes on."""
+    ctl = Controller(_robot_config(robot, "observer"))
+    q = [0.2] * ctl.n
+    s = ctl.state
+    s.mode = Mode.HYBRID  # the first step starts the estimator and keeps r: r_hat is exactly +-e_n
+    s.r[:] = [0.0] * (ctl.n - 1) + [sign * 1e-6]
+    status = _check_call(ctl, 0.0, q)
+    assert status in ((ERR_DEGENERATE,) if sign > 0 else (OK, ERR_DEGENERATE))
+    assert _check_call(ctl, PAPER.Ts, q) in (OK, ERR_DEGENERATE)
+
+
 def test_first_step_in_hybrid_with_zero_residual_is_degenerate():
     ctl = Controller(_config())
     ctl.state.mode = Mode.HYBRID  # r is 0 after init: r_hat undefined on the very first step

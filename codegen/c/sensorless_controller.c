@@ -239,7 +239,12 @@ static int hybrid_torque(sensorless_state *s, double t, casadi_real h, const cas
         s_d[i] = p->s_amplitude * M_SIN(phase);
         ds_d[i] = p->s_amplitude * TWO_PI * p->s_frequency * M_COS(phase);
     }
-    if (eval(SENSORLESS_LAW(hybrid_torque), arg, res)) return 1;
+    /* A non-finite law here is the tangent basis T of eq. (12) at its one singular direction
+     * (r_hat = e_n for n > 2: no smooth basis covers the whole sphere), reported to the caller,
+     * which holds position; nothing is committed. */
+    if (eval(SENSORLESS_LAW(hybrid_torque), arg, res) || !all_finite(tau, N) || !all_finite(xi, N) ||
+        !all_finite(sv, N) || !isfinite(out->f))
+        return 1;
     memcpy(s->xi, xi, sizeof xi);
     for (i = 0; i < N - 1; i++) {
         out->s[i] = sv[i];
@@ -255,15 +260,15 @@ static int identify(const sensorless_state *s, const casadi_real *q, casadi_real
     return eval(s->p.contact_model ? SENSORLESS_LAW(identify_tip) : IDENTIFY_INTERNAL, arg, res);
 }
 
-/* Torque of the current mode; SENSORLESS_ERR_DEGENERATE when r_hat is undefined. */
+/* Torque of the current mode; SENSORLESS_ERR_DEGENERATE when the hybrid law is undefined. */
 static sensorless_status command(sensorless_state *s, double t, casadi_real h, const casadi_real *q,
                                  sensorless_output *out) {
     if (s->mode == SENSORLESS_HYBRID) {
-        if (norm(s->r) <= R_NORM_FLOOR) {
-            /* Safe output: computed torque holding the estimated position. */
-            return computed_torque(s, q, s->q_hat, out->tau) ? SENSORLESS_ERR_NUMERIC : SENSORLESS_ERR_DEGENERATE;
-        }
-        return hybrid_torque(s, t, h, q, out->tau, out) ? SENSORLESS_ERR_NUMERIC : SENSORLESS_OK;
+        if (norm(s->r) > R_NORM_FLOOR && !hybrid_torque(s, t, h, q, out->tau, out)) return SENSORLESS_OK;
+        /* r_hat of eq. (11) undefined, or T of eq. (12) singular: computed torque holding the
+         * estimated position, the defined safe output. */
+        memset(out, 0, sizeof *out);
+        return computed_torque(s, q, s->q_hat, out->tau) ? SENSORLESS_ERR_NUMERIC : SENSORLESS_ERR_DEGENERATE;
     }
     out->f = norm(s->r);
     return computed_torque(s, q, s->p.q_d, out->tau) ? SENSORLESS_ERR_NUMERIC : SENSORLESS_OK;
@@ -367,7 +372,7 @@ const char *sensorless_status_text(sensorless_status status) {
                "|q - q_hat| > v_max h)";
     case SENSORLESS_ERR_TIME: return "t is not 1 to max_missed + 1 sample times after the last accepted step";
     case SENSORLESS_ERR_NUMERIC: return "a law produced a non-finite value; state rolled back";
-    case SENSORLESS_ERR_DEGENERATE: return "hybrid law with ||r|| ~ 0; holding position";
+    case SENSORLESS_ERR_DEGENERATE: return "hybrid law undefined (||r|| ~ 0 or a singular tangent basis); holding position";
     case SENSORLESS_ERR_STATE: return "the state was not set up by sensorless_init or is corrupted";
     }
     return "unknown status";

@@ -62,7 +62,8 @@ typedef enum {
     SENSORLESS_ERR_TIME = 4,           /* t - t_prev is below Ts/2 (a repeated or backward clock) or
                                           above (max_missed + 1.5) Ts (too many missed samples) */
     SENSORLESS_ERR_NUMERIC = 5,        /* a law produced a non-finite value; state rolled back */
-    SENSORLESS_ERR_DEGENERATE = 6,     /* hybrid law with ||r|| ~ 0: safe hold torque returned */
+    SENSORLESS_ERR_DEGENERATE = 6,     /* hybrid law undefined (||r|| ~ 0, or r_hat on the one direction where
+                                          the tangent basis of eq. (12) is singular, n > 2): safe hold torque */
     SENSORLESS_ERR_STATE = 7           /* the state was not written by sensorless_init or is corrupted:
                                           marker, mode, flags, the parameters the step branches on
                                           (Ts, v_max, estimator, contact_model, max_missed) or a
