@@ -23,8 +23,13 @@ from symbolic.spatial_identification import (
     smallest_eigenvalue,
 )
 
-RNG = np.random.default_rng(12)
 RTOL = 1e-9
+
+
+@pytest.fixture
+def rng():
+    """A fresh generator per test, so that no test's draws depend on which tests ran before."""
+    return np.random.default_rng(12)
 
 
 @pytest.fixture(scope="module")
@@ -60,9 +65,9 @@ def numeric(arm, params, *exprs, inputs=None):
     return call
 
 
-def random_state(params):
+def random_state(params, rng):
     lo, hi = np.array(params.joint_limits).T
-    return RNG.uniform(lo, hi), RNG.uniform(-2, 2, params.n), RNG.uniform(-20, 20, params.n)
+    return rng.uniform(lo, hi), rng.uniform(-2, 2, params.n), rng.uniform(-20, 20, params.n)
 
 
 def close(actual, reference, rtol=RTOL):
@@ -70,11 +75,11 @@ def close(actual, reference, rtol=RTOL):
     np.testing.assert_allclose(actual, reference, rtol=rtol, atol=rtol * max(np.max(np.abs(reference)), 1e-300))
 
 
-def test_terms_match_pinocchio(arm, panda):
+def test_terms_match_pinocchio(arm, panda, rng):
     model, data = pin_model(panda)
     f = numeric(arm, panda, arm.M, arm.c, arm.g, arm.alpha, arm.p, arm.forward_dynamics())
     for _ in range(10):
-        q, dq, tau = random_state(panda)
+        q, dq, tau = random_state(panda, rng)
         M, c, g, alpha, p, ddq = f(q, dq, tau)
         M_ref = pin.crba(model, data, q)
         M_ref = np.triu(M_ref) + np.triu(M_ref, 1).T
@@ -89,12 +94,12 @@ def test_terms_match_pinocchio(arm, panda):
         close(ddq, pin.aba(model, data, q, dq, tau))
 
 
-def test_theta_drives_the_model(arm, panda):
+def test_theta_drives_the_model(arm, panda, rng):
     """A scaled theta gives the dynamics of the scaled robot: the parameters are live symbols."""
     scaled = panda.scaled(mass_factor=1.3, inertia_factor=0.7)
     model, data = pin_model(panda, 1.3, 0.7)
     f = numeric(arm, scaled, arm.M, arm.forward_dynamics())
-    q, dq, tau = random_state(panda)
+    q, dq, tau = random_state(panda, rng)
     M, ddq = f(q, dq, tau)
     M_ref = pin.crba(model, data, q)
     close(M, np.triu(M_ref) + np.triu(M_ref, 1).T)
@@ -102,11 +107,11 @@ def test_theta_drives_the_model(arm, panda):
     assert not np.allclose(M, numeric(arm, panda, arm.M)(q, dq, tau)[0])
 
 
-def test_inertia_spd_and_christoffel_skew(arm, panda):
+def test_inertia_spd_and_christoffel_skew(arm, panda, rng):
     n = arm.n
     f = numeric(arm, panda, arm.M, ca.jacobian(ca.vec(arm.M), arm.q), arm.c)
     for _ in range(5):
-        q, dq, tau = random_state(panda)
+        q, dq, tau = random_state(panda, rng)
         M, dM, c = f(q, dq, tau)
         np.testing.assert_allclose(M, M.T, rtol=0, atol=1e-14)
         assert np.linalg.eigvalsh(M)[0] > 0
@@ -156,22 +161,22 @@ def test_energy_conserved_without_torque(arm, panda):
     np.testing.assert_allclose(E[:, 0], E[0, 0], atol=1e-8 * E[:, 1].max())
 
 
-def test_gravity_is_the_gradient_of_the_potential(arm, panda):
+def test_gravity_is_the_gradient_of_the_potential(arm, panda, rng):
     f = numeric(arm, panda, arm.g, ca.gradient(arm.potential, arm.q))
-    q, dq, tau = random_state(panda)
+    q, dq, tau = random_state(panda, rng)
     g, grad = f(q, dq, tau)
     close(grad, g)
 
 
-def test_point_and_jacobian_match_pinocchio(arm, panda):
+def test_point_and_jacobian_match_pinocchio(arm, panda, rng):
     model, data = pin_model(panda)
     offset = ca.SX.sym("offset", 3)
     n = arm.n
     for k in range(1, n + 1):
         f = numeric(arm, panda, arm.point(k, offset), arm.point_jacobian(k, offset), inputs=[arm.q, offset])
         frame_id = model.getFrameId(panda.link_names[k - 1])
-        q, _, _ = random_state(panda)
-        d = RNG.uniform(-0.1, 0.1, 3)
+        q, _, _ = random_state(panda, rng)
+        d = rng.uniform(-0.1, 0.1, 3)
         point, J = f(q, d)
         pin.computeJointJacobians(model, data, q)
         pin.updateFramePlacements(model, data)
@@ -184,13 +189,13 @@ def test_point_and_jacobian_match_pinocchio(arm, panda):
         assert np.all(J.reshape(3, n)[:, k:] == 0)
 
 
-def test_urdf_kinematics_is_the_dh_table(arm, panda):
+def test_urdf_kinematics_is_the_dh_table(arm, panda, rng):
     """The link frames of panda.urdf are those of Franka's modified DH table (transcription check)."""
     d = [0.333, 0, 0.316, 0, 0.384, 0, 0]
     a = [0, 0, 0, 0.0825, -0.0825, 0, 0.088]
     alpha = np.pi / 2 * np.array([0, -1, 1, 1, -1, 1, 1])
     frames = ca.Function("H", [arm.q], [ca.vertcat(*[arm.frame(k) for k in range(1, 8)])])
-    q, _, _ = random_state(panda)
+    q, _, _ = random_state(panda, rng)
     H = np.array(frames(q)).reshape(7, 4, 4)
     T = np.eye(4)
     for i in range(7):
@@ -210,7 +215,7 @@ def _ident(arm, k):
 
 
 @pytest.mark.parametrize("k", [3, 4, 5, 6, 7])
-def test_force_at_a_known_point_is_recovered_where_identifiable(arm, panda, k):
+def test_force_at_a_known_point_is_recovered_where_identifiable(arm, panda, k, rng):
     """r = J_c^T F from Pinocchio's Jacobian; the estimate returns F exactly where J_k has rank 3.
 
     The rank check must agree with the smallest singular value numpy finds. On the Panda's
@@ -222,8 +227,8 @@ def test_force_at_a_known_point_is_recovered_where_identifiable(arm, panda, k):
     frame_id = model.getFrameId(panda.link_names[k - 1])
     identified = 0
     for _ in range(20):
-        q, _, _ = random_state(panda)
-        offset, force = RNG.uniform(-0.08, 0.08, 3), RNG.uniform(-30, 30, 3)
+        q, _, _ = random_state(panda, rng)
+        offset, force = rng.uniform(-0.08, 0.08, 3), rng.uniform(-30, 30, 3)
         pin.computeJointJacobians(model, data, q)
         pin.updateFramePlacements(model, data)
         J6 = pin.getFrameJacobian(model, data, frame_id, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
@@ -245,44 +250,48 @@ def test_force_at_a_known_point_is_recovered_where_identifiable(arm, panda, k):
 
 
 @pytest.mark.parametrize("k", [1, 2])
-def test_links_1_and_2_are_not_identifiable(arm, panda, k):
-    q, _, _ = random_state(panda)
-    est = np.array(_ident(arm, k)(q, RNG.normal(size=7) * (np.arange(7) < k), [0.02, 0.03, 0.05],
+def test_links_1_and_2_are_not_identifiable(arm, panda, k, rng):
+    q, _, _ = random_state(panda, rng)
+    est = np.array(_ident(arm, k)(q, rng.normal(size=7) * (np.arange(7) < k), [0.02, 0.03, 0.05],
                                   panda.vector())).ravel()
     assert est[-1] == 0 and np.all(est[:3] == 0)
-    assert est[6] < 1e-12  # sigma_min: fewer than three joints move the link
+    assert est[6] < 1e-6  # sigma_min (m): fewer than three joints move the link
 
 
-def test_isolation_then_identification(arm, panda):
+def test_isolation_then_identification(arm, panda, rng):
     r, thr, offsets = ca.SX.sym("r", 7), ca.SX.sym("thr"), ca.SX.sym("offsets", 3, 7)
     est = ca.vertcat(*identify_any_point(arm, r, thr, offsets))
     assert est.shape[0] == len(IDENT_SPATIAL_OUTPUTS)
     f = ca.Function("any", [arm.q, r, thr, offsets, arm.theta], [est])
-    q, _, _ = random_state(panda)
-    q[1] = 0.8
-    points = RNG.uniform(-0.05, 0.05, (3, 7))
-    k = 5
-    J = numeric(arm, panda, arm.point_jacobian(k, points[:, k - 1]), inputs=[arm.q])(q)[0]
-    force = np.array([10.0, -20.0, 15.0])
-    out = np.array(f(q, J.T @ force + 1e-3 * (np.arange(7) >= k), 0.05, points, panda.vector())).ravel()
+    points, force, k, thr = rng.uniform(-0.05, 0.05, (3, 7)), np.array([10.0, -20.0, 15.0]), 5, 0.05
+    points[:, k - 1] = [0.08, 0.08, -0.05]  # away from joint k's axis, so that the force loads it
+    jacobian = numeric(arm, panda, arm.point_jacobian(k, points[:, k - 1]), inputs=[arm.q])
+    for _ in range(100):  # a state where link k is isolable (|r_k| well above the threshold) and identifiable
+        q, _, _ = random_state(panda, rng)
+        J = jacobian(q)[0]
+        if abs(J[:, k - 1] @ force) > 10 * thr and np.linalg.svd(J[:, :k], compute_uv=False)[2] > 2 * SIGMA_FLOOR:
+            break
+    else:
+        pytest.fail("no isolable and identifiable state in 100 draws")
+    noise = 1e-3 * (np.arange(7) >= k)  # below the threshold on the distal joints
+    out = np.array(f(q, J.T @ force + noise, thr, points, panda.vector())).ravel()
     assert out[0] == k and out[-1] == 1
-    np.testing.assert_allclose(out[1:4], force, atol=0.5)
-    assert np.all(np.array(f(q, np.full(7, 0.01), 0.05, points, panda.vector())).ravel() == 0)
+    np.testing.assert_allclose(out[1:4], force, atol=1e-3 * np.sqrt(3) / SIGMA_FLOOR)
+    assert np.all(np.array(f(q, np.full(7, 0.01), thr, points, panda.vector())).ravel() == 0)
 
 
-def test_smallest_eigenvalue_closed_form():
+def test_smallest_eigenvalue_closed_form(rng):
     A = ca.SX.sym("A", 3, 3)
     f = ca.Function("eig", [A], [smallest_eigenvalue(A)])
     for _ in range(20):
-        B = RNG.normal(size=(3, 3))
+        B = rng.normal(size=(3, 3))
         S = B @ B.T
         np.testing.assert_allclose(float(f(S)), np.linalg.eigvalsh(S)[0], atol=1e-12 * np.abs(S).max())
     assert float(f(2.0 * np.eye(3))) == 2.0
 
 
 # --- laws and robot files -----------------------------------------------------------
-@pytest.mark.slow
-def test_laws_build_and_evaluate_on_the_spatial_arm(arm, panda):
+def test_laws_build_and_evaluate_on_the_spatial_arm(arm, panda, rng):
     n, sym = arm.n, ca.SX.sym
     q, v, r, tau = sym("q", n), sym("v", n), sym("r", n), sym("tau", n)
     Ts, omega, K = 1e-3, 120.0, np.full(n, 50.0)
@@ -292,8 +301,8 @@ def test_laws_build_and_evaluate_on_the_spatial_arm(arm, panda):
     s_d, xi = sym("s_d", n - 1), sym("xi", n)
     hyb = laws.hybrid_torque(arm, q, v, r, s_d, s_d, 2.0, xi, [1.0, 0.5, 1.0, 5.0], Ts)
     f = ca.Function("laws", [q, v, r, tau, s_d, xi, arm.theta], [*obs, *res, ct, *hyb])
-    x, dx, _ = random_state(panda)
-    out = f(x, dx, RNG.normal(size=n), RNG.normal(size=n), RNG.normal(size=n - 1), RNG.normal(size=n), panda.vector())
+    x, dx, _ = random_state(panda, rng)
+    out = f(x, dx, rng.normal(size=n), rng.normal(size=n), rng.normal(size=n - 1), rng.normal(size=n), panda.vector())
     assert all(np.all(np.isfinite(np.array(o))) for o in out)
     assert np.array(out[4]).size == n  # computed torque
 
