@@ -348,3 +348,10 @@ def test_urdf_alone_uses_its_only_leaf_as_tip(panda, tmp_path):
     solo = load_robot(tmp_path / "solo.urdf")
     assert (solo.name, solo.tip, solo.n) == ("solo", "panda_link8", 7)
     assert solo.vector() == panda.vector()
+
+
+def test_arm_model_dispatches_on_the_robot_kind(panda):
+    from symbolic.robot_model import arm_model
+
+    assert isinstance(arm_model(panda), SpatialArm)
+    assert arm_model(load_robot("arm2r")).n == 2
