@@ -19,6 +19,8 @@ tests check, but is a larger expression).
 
 from __future__ import annotations
 
+import xml.etree.ElementTree as ET
+
 import casadi as ca
 from adam.casadi.casadi_like import CasadiLike, SpatialMath
 from adam.core import RBDAlgorithms
@@ -29,6 +31,25 @@ from .joint_space import JointSpaceModel
 from .spatial_parameters import LINK_FIELDS, SpatialParameters, spatial_theta_size
 
 __all__ = ["SpatialArm"]
+
+
+def _explicit_urdf(text: str) -> str:
+    """The URDF with its optional elements written out (URDF defaults), as ADAM requires.
+
+    ADAM reads ``origin`` of every joint and inertial and ``axis`` of every joint without
+    defaults; the URDF specification makes them optional (identity pose, axis ``1 0 0``).
+    """
+    robot = ET.fromstring(text)
+    for owner in [*robot.iter("joint"), *robot.iter("inertial")]:
+        origin = owner.find("origin")
+        if origin is None:
+            origin = ET.SubElement(owner, "origin")
+        for key in ("xyz", "rpy"):
+            origin.set(key, origin.get(key, "0 0 0"))
+    for joint in robot.iter("joint"):
+        if joint.get("type") != "fixed" and joint.find("axis") is None:
+            ET.SubElement(joint, "axis", {"xyz": "1 0 0"})
+    return ET.tostring(robot, encoding="unicode")
 
 
 def _symbolic_inertial(t: ca.SX) -> Inertial:
@@ -75,7 +96,7 @@ class SpatialArm(JointSpaceModel):
         self.theta = ca.SX.sym("theta", spatial_theta_size(n))
         self.g0 = self.theta[len(LINK_FIELDS) * n]
         math = SpatialMath()
-        model = Model.build(factory=build_model_factory(description=params.urdf, math=math),
+        model = Model.build(factory=build_model_factory(description=_explicit_urdf(params.urdf), math=math),
                             joints_name_list=list(self.joint_names))
         size = len(LINK_FIELDS)
         for k, name in enumerate(self.link_names):

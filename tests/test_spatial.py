@@ -343,6 +343,18 @@ def test_missing_tip_link_names_field_and_file(tmp_path):
         load_robot(tmp_path / "arm.toml")
 
 
+def test_root_off_the_chain_is_refused(panda, tmp_path):
+    from symbolic.parameters import ParameterError
+
+    (tmp_path / "p.urdf").write_text(panda.urdf)
+    (tmp_path / "p.toml").write_text('urdf = "p.urdf"\nroot = "panda_link3"\ntip = "panda_link2"\n')
+    with pytest.raises(ParameterError, match=r"p\.toml: root 'panda_link3' is not on the path"):
+        load_robot(tmp_path / "p.toml")
+    (tmp_path / "p.toml").write_text('urdf = "p.urdf"\nroot = "panda_link2"\ntip = "panda_link8"\n')
+    with pytest.raises(ParameterError, match=r"p\.urdf: joint panda_joint1\.type must be fixed \(it is above"):
+        load_robot(tmp_path / "p.toml")
+
+
 def test_urdf_alone_uses_its_only_leaf_as_tip(panda, tmp_path):
     (tmp_path / "solo.urdf").write_text(panda.urdf)
     solo = load_robot(tmp_path / "solo.urdf")
@@ -355,3 +367,42 @@ def test_arm_model_dispatches_on_the_robot_kind(panda):
 
     assert isinstance(arm_model(panda), SpatialArm)
     assert arm_model(load_robot("arm2r")).n == 2
+
+
+def test_fixed_links_above_the_root_and_beyond_the_tip(panda, rng, tmp_path):
+    """A tilted mounting (world -> link0, fixed) and a rigid tool on the flange with a branch:
+    the tool keeps its URDF inertia as a constant, gravity stays along -z of the world link."""
+    import dataclasses
+
+    tool = """
+  <joint name="mount" type="fixed"><parent link="world"/><child link="panda_link0"/>
+    <origin xyz="0.1 -0.2 0.5" rpy="0.3 -0.2 0.1"/></joint>
+  <link name="world"/>
+  <joint name="tool_joint" type="fixed"><parent link="panda_link8"/><child link="tool"/>
+    <origin xyz="0 0 0.02" rpy="0 0 -0.785"/></joint>
+  <link name="tool"><inertial><origin xyz="0 0.01 0.05" rpy="0.2 0 0"/><mass value="0.8"/>
+    <inertia ixx="0.003" ixy="0" ixz="0" iyy="0.0025" iyz="0" izz="0.0017"/></inertial></link>
+  <joint name="finger_joint" type="fixed"><parent link="tool"/><child link="finger"/>
+    <origin xyz="0 0.04 0.06"/></joint>
+  <link name="finger"><inertial><mass value="0.02"/>
+    <inertia ixx="2e-6" ixy="0" ixz="0" iyy="2e-6" iyz="0" izz="1e-6"/></inertial></link>
+</robot>"""
+    urdf = panda.urdf.replace("</robot>", tool)
+    params = dataclasses.replace(panda, urdf=urdf)
+    (tmp_path / "mounted.urdf").write_text(urdf)
+    (tmp_path / "mounted.toml").write_text('urdf = "mounted.urdf"\nroot = "panda_link0"\ntip = "finger"\n')
+    loaded = load_robot(tmp_path / "mounted.toml")
+    assert (loaded.n, loaded.tip, loaded.vector()) == (7, "finger", panda.vector())
+    arm = SpatialArm(params)
+    model, data = pin_model(params)
+    f = numeric(arm, params, arm.M, arm.c, arm.g, ca.gradient(arm.potential, arm.q))
+    q, dq, tau = random_state(params, rng)
+    M, c, g, grad = f(q, dq, tau)
+    M_ref = pin.crba(model, data, q)
+    g_ref = pin.computeGeneralizedGravity(model, data, q)
+    close(M, np.triu(M_ref) + np.triu(M_ref, 1).T)
+    close(g, g_ref)
+    close(grad, g_ref)
+    close(c, pin.nonLinearEffects(model, data, q, dq) - g_ref)
+    bare = SpatialArm(panda)
+    assert not np.allclose(g, numeric(bare, panda, bare.g)(q, dq, tau)[0])  # the tool and the tilt act
