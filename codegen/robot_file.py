@@ -130,7 +130,9 @@ def _spatial(data: dict, folder: Path, source: str, stem: str) -> SpatialParamet
     if isinstance(g0, bool) or not isinstance(g0, (int, float)) or not math.isfinite(g0) or g0 < 0:
         raise ParameterError("g0", f"must be a number >= 0, got {g0!r}", source)
     return SpatialParameters(urdf=text, root=root, tip=tip, links=tuple(moving), g0=float(g0),
-                             joint_limits=tuple(j["limit"] for j in revolute), name=str(data.get("name", stem)),
+                             joint_limits=tuple(j["limit"][:2] for j in revolute),
+                             velocity_limits=tuple(j["limit"][2] for j in revolute),
+                             effort_limits=tuple(j["limit"][3] for j in revolute), name=str(data.get("name", stem)),
                              source=source)
 
 
@@ -151,14 +153,15 @@ def _only_leaf(links: dict, joints: dict, where: str, source: str) -> str:
     return leaves[0]
 
 
-def _floats(text: str | None, count: int, field: str, where: str, default: str) -> list[float]:
+def _floats(text: str | None, count: int, field: str, where: str, default: str, finite: bool = True) -> list[float]:
     parts = (text if text is not None else default).split()
     try:
         values = [float(p) for p in parts]
     except ValueError:
         raise ParameterError(field, f"must be {count} numbers, got {text!r}", where) from None
-    if len(values) != count or not all(math.isfinite(v) for v in values):
-        raise ParameterError(field, f"must be {count} finite numbers, got {text!r}", where)
+    ok = math.isfinite if finite else (lambda v: not math.isnan(v))
+    if len(values) != count or not all(ok(v) for v in values):
+        raise ParameterError(field, f"must be {count} {'finite ' if finite else ''}numbers, got {text!r}", where)
     return values
 
 
@@ -194,13 +197,19 @@ def _parse_urdf(text: str, where: str) -> tuple[dict, dict]:
     return links, joints
 
 
-def _limit(limit, field: str, where: str) -> tuple[float, float]:
+def _limit(limit, field: str, where: str) -> tuple[float, float, float, float]:
+    """``(lower, upper, velocity, effort)`` of a revolute joint's ``<limit>``; no speed/torque limit is inf."""
     if limit is None or limit.get("lower") is None or limit.get("upper") is None:
         raise ParameterError(field, "is missing: a revolute joint needs lower and upper limits", where)
     lower, upper = (_floats(limit.get(k), 1, f"{field}.{k}", where, "")[0] for k in ("lower", "upper"))
     if not lower < upper:
         raise ParameterError(field, f"must have lower < upper, got {lower} and {upper}", where)
-    return lower, upper
+    velocity, effort = (_floats(limit.get(k), 1, f"{field}.{k}", where, "inf", finite=False)[0]
+                        for k in ("velocity", "effort"))
+    for key, value in (("velocity", velocity), ("effort", effort)):
+        if not value > 0:
+            raise ParameterError(f"{field}.{key}", f"must be > 0, got {value}", where)
+    return lower, upper, velocity, effort
 
 
 def _inertial(link, field: str, where: str):

@@ -76,6 +76,8 @@ class SpatialParameters:
         Gravity, m/s^2, along -z of the URDF's root link.
     joint_limits : tuple of (float, float)
         Lower and upper position limit of each joint, rad.
+    velocity_limits, effort_limits : tuple of float
+        Speed (rad/s) and torque (N m) limit of each joint; ``inf`` where the URDF gives none.
     name : str
         Robot name (the prefix of generated symbols).
     source : str, optional
@@ -88,6 +90,8 @@ class SpatialParameters:
     links: tuple[SpatialLink, ...]
     g0: float = 9.81
     joint_limits: tuple[tuple[float, float], ...] = ()
+    velocity_limits: tuple[float, ...] = ()
+    effort_limits: tuple[float, ...] = ()
     name: str = field(default="arm", compare=False)
     source: str | None = field(default=None, compare=False)
 

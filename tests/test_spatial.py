@@ -360,6 +360,8 @@ def test_urdf_alone_uses_its_only_leaf_as_tip(panda, tmp_path):
     solo = load_robot(tmp_path / "solo.urdf")
     assert (solo.name, solo.tip, solo.n) == ("solo", "panda_link8", 7)
     assert solo.vector() == panda.vector()
+    assert solo.joint_limits[3] == (-3.0718, -0.0698)  # Franka's limits, as written in the URDF
+    assert solo.velocity_limits == (2.175,) * 4 + (2.61,) * 3 and solo.effort_limits == (87.0,) * 4 + (12.0,) * 3
 
 
 def test_arm_model_dispatches_on_the_robot_kind(panda):
