@@ -12,12 +12,12 @@ import casadi as ca
 import numpy as np
 import pinocchio as pin
 import pytest
+from pinocchio_oracle import assert_terms_match, reference_terms
 
 from codegen.robot_file import ROBOTS_DIR, load_robot
 from symbolic import ArmParameters, PlanarArm
 
 PLANAR = sorted(p.stem for p in ROBOTS_DIR.glob("*.toml") if isinstance(load_robot(p), ArmParameters))
-RTOL = 1e-9
 
 
 def pin_planar(params: ArmParameters):
@@ -30,10 +30,6 @@ def pin_planar(params: ArmParameters):
         placement = pin.SE3(np.eye(3), np.array([0.0, -link.l, 0.0]))
     model.gravity.linear[:] = [0.0, -params.g0, 0.0]
     return model, model.createData()
-
-
-def close(actual, reference):
-    np.testing.assert_allclose(actual, reference, rtol=RTOL, atol=RTOL * max(np.max(np.abs(reference)), 1e-300))
 
 
 def test_every_planar_robot_file_is_checked():
@@ -51,13 +47,5 @@ def test_planar_terms_match_pinocchio(name):
         q, dq, tau = rng.uniform(-np.pi, np.pi, params.n), rng.uniform(-3, 3, params.n), rng.uniform(-1, 1, params.n)
         M, c, g, alpha, p, ddq = (np.array(o).squeeze(axis=-1) if o.shape[1] == 1 else np.array(o)
                                   for o in f(q, dq, tau, params.vector()))
-        M_ref = pin.crba(model, data, q)
-        M_ref = np.triu(M_ref) + np.triu(M_ref, 1).T
-        g_ref = pin.computeGeneralizedGravity(model, data, q)
-        C_ref = pin.computeCoriolisMatrix(model, data, q, dq)  # M_dot = C + C^T
-        close(M, M_ref)
-        close(g, g_ref)
-        close(c, pin.nonLinearEffects(model, data, q, dq) - g_ref)
-        close(alpha, g_ref - C_ref.T @ dq)  # eq. (4)
-        close(p, M_ref @ dq)
-        close(ddq, pin.aba(model, data, q, dq, tau))
+        assert_terms_match({"M": M, "c": c, "g": g, "alpha": alpha, "p": p, "ddq": ddq},
+                           reference_terms(model, data, q, dq, tau))

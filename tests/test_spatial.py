@@ -10,6 +10,7 @@ import casadi as ca
 import numpy as np
 import pinocchio as pin
 import pytest
+from pinocchio_oracle import assert_close, assert_terms_match, reference_terms
 from scipy.integrate import solve_ivp
 
 from codegen.robot_file import load_robot
@@ -23,7 +24,7 @@ from symbolic.spatial_identification import (
     smallest_eigenvalue,
 )
 
-RTOL = 1e-9
+TERMS = ("M", "c", "g", "alpha", "p", "ddq")
 
 
 @pytest.fixture
@@ -70,9 +71,7 @@ def random_state(params, rng):
     return rng.uniform(lo, hi), rng.uniform(-2, 2, params.n), rng.uniform(-20, 20, params.n)
 
 
-def close(actual, reference, rtol=RTOL):
-    """Relative agreement, with the absolute floor scaled by the reference's size."""
-    np.testing.assert_allclose(actual, reference, rtol=rtol, atol=rtol * max(np.max(np.abs(reference)), 1e-300))
+close = assert_close
 
 
 def test_terms_match_pinocchio(arm, panda, rng):
@@ -80,18 +79,9 @@ def test_terms_match_pinocchio(arm, panda, rng):
     f = numeric(arm, panda, arm.M, arm.c, arm.g, arm.alpha, arm.p, arm.forward_dynamics())
     for _ in range(10):
         q, dq, tau = random_state(panda, rng)
-        M, c, g, alpha, p, ddq = f(q, dq, tau)
-        M_ref = pin.crba(model, data, q)
-        M_ref = np.triu(M_ref) + np.triu(M_ref, 1).T
-        g_ref = pin.computeGeneralizedGravity(model, data, q)
-        C_ref = pin.computeCoriolisMatrix(model, data, q, dq)  # M_dot = C + C^T
-        close(M, M_ref)
-        close(g, g_ref)
-        close(c, pin.nonLinearEffects(model, data, q, dq) - g_ref)
-        close(c, C_ref @ dq)
-        close(alpha, g_ref - C_ref.T @ dq)  # eq. (4): g + C dq - M_dot dq
-        close(p, M_ref @ dq)
-        close(ddq, pin.aba(model, data, q, dq, tau))
+        ref = reference_terms(model, data, q, dq, tau)
+        assert_terms_match(dict(zip(TERMS, f(q, dq, tau), strict=True)), ref)
+        close(f(q, dq, tau)[1], pin.computeCoriolisMatrix(model, data, q, dq) @ dq)
 
 
 def test_theta_drives_the_model(arm, panda, rng):
@@ -101,9 +91,7 @@ def test_theta_drives_the_model(arm, panda, rng):
     f = numeric(arm, scaled, arm.M, arm.forward_dynamics())
     q, dq, tau = random_state(panda, rng)
     M, ddq = f(q, dq, tau)
-    M_ref = pin.crba(model, data, q)
-    close(M, np.triu(M_ref) + np.triu(M_ref, 1).T)
-    close(ddq, pin.aba(model, data, q, dq, tau))
+    assert_terms_match({"M": M, "ddq": ddq}, reference_terms(model, data, q, dq, tau))
     assert not np.allclose(M, numeric(arm, panda, arm.M)(q, dq, tau)[0])
 
 
@@ -400,11 +388,8 @@ def test_fixed_links_above_the_root_and_beyond_the_tip(panda, rng, tmp_path):
     f = numeric(arm, params, arm.M, arm.c, arm.g, ca.gradient(arm.potential, arm.q))
     q, dq, tau = random_state(params, rng)
     M, c, g, grad = f(q, dq, tau)
-    M_ref = pin.crba(model, data, q)
-    g_ref = pin.computeGeneralizedGravity(model, data, q)
-    close(M, np.triu(M_ref) + np.triu(M_ref, 1).T)
-    close(g, g_ref)
-    close(grad, g_ref)
-    close(c, pin.nonLinearEffects(model, data, q, dq) - g_ref)
+    ref = reference_terms(model, data, q, dq, tau)
+    assert_terms_match({"M": M, "c": c, "g": g}, ref)
+    close(grad, ref.g)
     bare = SpatialArm(panda)
     assert not np.allclose(g, numeric(bare, panda, bare.g)(q, dq, tau)[0])  # the tool and the tilt act
