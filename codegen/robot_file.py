@@ -155,13 +155,14 @@ def _only_leaf(links: dict, joints: dict, where: str, source: str) -> str:
 
 def _floats(text: str | None, count: int, field: str, where: str, default: str, finite: bool = True) -> list[float]:
     parts = (text if text is not None else default).split()
+    wanted = f"{'a' if count == 1 else count} {'finite ' if finite else ''}number{'' if count == 1 else 's'}"
     try:
         values = [float(p) for p in parts]
     except ValueError:
-        raise ParameterError(field, f"must be {count} numbers, got {text!r}", where) from None
+        raise ParameterError(field, f"must be {wanted}, got {text!r}", where) from None
     ok = math.isfinite if finite else (lambda v: not math.isnan(v))
     if len(values) != count or not all(ok(v) for v in values):
-        raise ParameterError(field, f"must be {count} {'finite ' if finite else ''}numbers, got {text!r}", where)
+        raise ParameterError(field, f"must be {wanted}, got {text!r}", where)
     return values
 
 

@@ -40,13 +40,14 @@ def _explicit_urdf(text: str) -> str:
     defaults; the URDF specification makes them optional (identity pose, axis ``1 0 0``).
     """
     robot = ET.fromstring(text)
-    for owner in [*robot.iter("joint"), *robot.iter("inertial")]:
+    joints = robot.findall("joint")  # direct children: a <transmission> has <joint> elements too
+    for owner in [*joints, *robot.findall("link/inertial")]:
         origin = owner.find("origin")
         if origin is None:
             origin = ET.SubElement(owner, "origin")
         for key in ("xyz", "rpy"):
             origin.set(key, origin.get(key, "0 0 0"))
-    for joint in robot.iter("joint"):
+    for joint in joints:
         if joint.get("type") != "fixed" and joint.find("axis") is None:
             ET.SubElement(joint, "axis", {"xyz": "1 0 0"})
     return ET.tostring(robot, encoding="unicode")

@@ -393,3 +393,32 @@ def test_fixed_links_above_the_root_and_beyond_the_tip(panda, rng, tmp_path):
     close(grad, ref.g)
     bare = SpatialArm(panda)
     assert not np.allclose(g, numeric(bare, panda, bare.g)(q, dq, tau)[0])  # the tool and the tilt act
+
+
+def test_rotated_inertial_frame_is_brought_to_link_axes(panda, tmp_path):
+    """A URDF may give the inertia in a rotated frame (inertial origin rpy); theta holds it in
+    link axes. Pinocchio reads the rotated file independently; both must give the same M."""
+    from scipy.spatial.transform import Rotation
+
+    link = panda.links[2]
+    rpy = np.array([0.3, 0.2, -0.1])
+    R = Rotation.from_euler("xyz", rpy).as_matrix()  # URDF rpy: R = Rz(yaw) Ry(pitch) Rx(roll)
+    ixx, ixy, ixz, iyy, iyz, izz = link.inertia
+    local = R.T @ np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]]) @ R
+    old = f'<origin xyz="{link.com[0]} {link.com[1]} {link.com[2]}" rpy="0 0 0"/>'
+    assert old in panda.urdf
+    attrs = " ".join(f'{k}="{float(local[i, j])!r}"' for k, (i, j) in
+                     zip(("ixx", "ixy", "ixz", "iyy", "iyz", "izz"), ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2)),
+                         strict=True))
+    text = panda.urdf.replace(old, f'<origin xyz="{link.com[0]} {link.com[1]} {link.com[2]}" '
+                                   f'rpy="{rpy[0]} {rpy[1]} {rpy[2]}"/>')
+    text = text.replace('ixx="0.037242" ixy="-0.004761" ixz="-0.011396" iyy="0.036155" iyz="-0.012805" izz="0.01083"',
+                        attrs)
+    assert attrs in text
+    (tmp_path / "rot.urdf").write_text(text)
+    rotated = load_robot(tmp_path / "rot.urdf")
+    np.testing.assert_allclose(rotated.vector(), panda.vector(), rtol=1e-12, atol=1e-15)
+    model, data = pin_model(rotated)
+    arm = SpatialArm(rotated)
+    q = np.array([0.3, -0.5, 1.1, -1.9, 0.4, 1.5, -0.7])
+    close(numeric(arm, rotated, arm.M, inputs=[arm.q])(q)[0], reference_terms(model, data, q, q, q).M)
