@@ -17,6 +17,7 @@ Every error names the field (``tip``, ``joint panda_joint4.type``,
 from __future__ import annotations
 
 import math
+import re
 import tomllib
 import xml.etree.ElementTree as ET
 from pathlib import Path
@@ -26,12 +27,19 @@ import numpy as np
 from symbolic.parameters import ArmParameters, ParameterError
 from symbolic.spatial_parameters import SpatialLink, SpatialParameters
 
-__all__ = ["ROBOTS_DIR", "load_robot", "read_toml", "robot_path"]
+__all__ = ["DEFAULT_ROBOT", "ROBOTS_DIR", "bundled_robots", "load_robot", "read_toml", "robot_path"]
 
 ROBOTS_DIR = Path(__file__).resolve().parent / "robots"
+#: The robot of a scenario or a command that names none: the paper's arm.
+DEFAULT_ROBOT = "arm2r"
 SPATIAL_KEYS = ("name", "urdf", "root", "tip", "g0")
 #: Joint types a chain may contain; anything else (prismatic, continuous, floating...) is refused.
 CHAIN_JOINTS = ("revolute", "fixed")
+
+
+def bundled_robots() -> list[str]:
+    """Names of the robots shipped in :data:`ROBOTS_DIR` (one ``<name>.toml`` each), sorted."""
+    return sorted(p.stem for p in ROBOTS_DIR.glob("*.toml"))
 
 
 def read_toml(path: Path) -> dict:
@@ -55,17 +63,26 @@ def robot_path(name_or_path: str | Path) -> Path:
     return urdf if urdf.exists() and not toml.exists() else toml
 
 
-def load_robot(name_or_path: str | Path = "arm2r") -> ArmParameters | SpatialParameters:
+def load_robot(name_or_path: str | Path = DEFAULT_ROBOT) -> ArmParameters | SpatialParameters:
     """Load and validate a robot file; errors name the field and the file."""
     path = robot_path(name_or_path)
     if path.suffix == ".urdf":
         side = path.with_suffix(".toml")
         data = read_toml(side) if side.exists() else {}
+        _check_name(data.get("name", path.stem), str(side if side.exists() else path))
         return _spatial({**data, "urdf": path.name}, path.parent, str(side if side.exists() else path), path.stem)
     data = read_toml(path)
+    _check_name(data.get("name", path.stem), str(path))
     if "urdf" in data:
         return _spatial(data, path.parent, str(path), path.stem)
     return ArmParameters.from_mapping(data, source=str(path), name=data.get("name", path.stem))
+
+
+def _check_name(name, source: str) -> None:
+    """A robot's name prefixes every generated C symbol and built file: it must be a C identifier."""
+    if not isinstance(name, str) or not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*", name):
+        raise ParameterError("name", f"must be a C identifier (it prefixes every generated symbol), got {name!r}",
+                             source)
 
 
 # --- spatial arms ---------------------------------------------------------------------

@@ -110,6 +110,15 @@ class SpatialParameters:
         """URDF names of the revolute joints, joint 1 first."""
         return tuple(link.joint for link in self.links)
 
+    #: What ``theta`` holds and in which units, for generated headers and messages.
+    theta_layout = "per link [m, c_x, c_y, c_z, I_xx, I_xy, I_xz, I_yy, I_yz, I_zz], then g0"
+    theta_units = "kg, m (COM in the link frame), kg m^2 (about the COM), m/s^2"
+
+    @property
+    def theta_positive(self) -> tuple[int, ...]:
+        """Indices of the entries of ``theta`` that must be > 0: the link masses."""
+        return tuple(len(LINK_FIELDS) * k for k in range(self.n))
+
     def vector(self) -> list[float]:
         """The flat parameter vector ``theta`` (length ``10 n + 1``), values from the URDF."""
         return [v for link in self.links for v in link.vector()] + [float(self.g0)]

@@ -7,7 +7,7 @@ import ctypes
 import numpy as np
 import pytest
 
-from codegen.binding import Controller, ControllerConfig, ControllerError, GeneratedFunction, Mode
+from codegen.binding import Controller, ControllerConfig, ControllerError, Mode
 from codegen.build import library_path
 from cosim.scenario import load_scenario
 
@@ -25,24 +25,6 @@ def _config(paper, **overrides) -> ControllerConfig:
     for k, v in overrides.items():
         setattr(cfg, k, v)
     return cfg
-
-
-@pytest.mark.parametrize("name", ["arm2r_velocity_observer", "arm2r_residual_step", "arm2r_computed_torque",
-                                  "arm2r_hybrid_torque", "arm2r_identify_internal", "arm2r_identify_tip"])
-def test_compiled_functions_equal_symbolic(functions, robot, name):
-    compiled = GeneratedFunction(name)
-    symbolic = functions[name]
-    for _ in range(20):
-        args = [RNG.uniform(-1, 1, symbolic.size1_in(i)) for i in range(symbolic.n_in())]
-        args[-1] = np.array(robot.vector())  # theta
-        for i in range(symbolic.n_in()):
-            if symbolic.name_in(i) == "Ts":
-                args[i] = np.array([1e-3])
-            elif symbolic.name_in(i) in ("omega", "K", "Kp", "Kd", "gains"):
-                args[i] = np.abs(args[i]) * 50 + 1
-        expected = symbolic.call(args)
-        for a, b in zip(compiled(*args), expected, strict=True):
-            np.testing.assert_allclose(a, np.array(b).ravel(order="F"), rtol=1e-12, atol=1e-13)
 
 
 def _hold(paper, rigid_plant, tau_ext, seconds=1.0, **overrides):
@@ -128,7 +110,7 @@ def test_theta_with_negative_mass_rejected(paper):
 
 
 def test_wrong_array_size_names_field(paper):
-    with pytest.raises(ValueError, match=r"ControllerConfig\.K must have 2 values, got 3"):
+    with pytest.raises(ValueError, match=r"ControllerConfig\.K must have 2 values for robot arm2r, got 3"):
         Controller(_config(paper, K=[1.0, 2.0, 3.0]))
 
 

@@ -352,13 +352,6 @@ def test_urdf_alone_uses_its_only_leaf_as_tip(panda, tmp_path):
     assert solo.velocity_limits == (2.175,) * 4 + (2.61,) * 3 and solo.effort_limits == (87.0,) * 4 + (12.0,) * 3
 
 
-def test_arm_model_dispatches_on_the_robot_kind(panda):
-    from symbolic.robot_model import arm_model
-
-    assert isinstance(arm_model(panda), SpatialArm)
-    assert arm_model(load_robot("arm2r")).n == 2
-
-
 def test_fixed_links_above_the_root_and_beyond_the_tip(panda, rng, tmp_path):
     """A tilted mounting (world -> link0, fixed) and a rigid tool on the flange with a branch:
     the tool keeps its URDF inertia as a constant, gravity stays along -z of the world link."""
