@@ -1,8 +1,15 @@
 """Pinocchio as the independent reference for joint-space dynamics (test helper, not a test).
 
 Pinocchio (``pin``) is a rigid-body library of its own; the code under test never imports it.
-:func:`reference_terms` gives the terms the symbolic models and the generated C must match;
-:func:`assert_close` is the relative comparison the tests use (1e-9 of the reference's size).
+:func:`pinocchio_model` builds the model of any robot file's parameters (a spatial arm from its
+URDF text; a planar arm from its numbers alone), :func:`reference_terms` gives the terms the
+symbolic models and the generated C must match, and :func:`assert_close` is the relative
+comparison the tests use (1e-9 of the reference's size).
+
+A planar arm becomes revolute-z joints with link k along -y of its frame (the planar model's
+``q = 0`` hangs straight down), the next joint at ``(0, -l_k, 0)``, the centre of mass at
+``(0, -h_k, 0)``, ``I_k`` about z and gravity along -y; inertia about x and y does not act in
+planar motion and is set to ``I_k`` too.
 """
 
 from __future__ import annotations
@@ -12,7 +19,31 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
+from symbolic.parameters import ArmParameters
+from symbolic.spatial_parameters import SpatialParameters
+
 RTOL = 1e-9
+
+
+def pinocchio_model(params: ArmParameters | SpatialParameters, mass_factor: float = 1.0,
+                    inertia_factor: float = 1.0) -> tuple[pin.Model, pin.Data]:
+    """Pinocchio's model of the robot, its masses and inertias (about the COM) scaled if asked."""
+    if isinstance(params, SpatialParameters):
+        model = pin.buildModelFromXML(params.urdf)
+        model.gravity.linear[:] = [0.0, 0.0, -params.g0]
+    else:
+        model = pin.Model()
+        parent, placement = 0, pin.SE3.Identity()
+        for k, link in enumerate(params.links, start=1):
+            parent = model.addJoint(parent, pin.JointModelRZ(), placement, f"joint{k}")
+            model.appendBodyToJoint(parent, pin.Inertia(link.m, np.array([0.0, -link.h, 0.0]), np.eye(3) * link.I),
+                                    pin.SE3.Identity())
+            placement = pin.SE3(np.eye(3), np.array([0.0, -link.l, 0.0]))
+        model.gravity.linear[:] = [0.0, -params.g0, 0.0]
+    for k in range(1, model.njoints):
+        old = model.inertias[k]
+        model.inertias[k] = pin.Inertia(old.mass * mass_factor, old.lever, old.inertia * inertia_factor)
+    return model, model.createData()
 
 
 @dataclass(frozen=True)

@@ -10,7 +10,7 @@ import casadi as ca
 import numpy as np
 import pinocchio as pin
 import pytest
-from pinocchio_oracle import assert_close, assert_terms_match, reference_terms
+from pinocchio_oracle import assert_close, assert_terms_match, pinocchio_model, reference_terms
 from scipy.integrate import solve_ivp
 
 from codegen.robot_file import load_robot
@@ -43,15 +43,6 @@ def arm(panda):
     return SpatialArm(panda)
 
 
-def pin_model(params, mass_factor=1.0, inertia_factor=1.0):
-    model = pin.buildModelFromXML(params.urdf)
-    model.gravity.linear[:] = [0.0, 0.0, -params.g0]
-    for k in range(1, model.njoints):
-        old = model.inertias[k]
-        model.inertias[k] = pin.Inertia(old.mass * mass_factor, old.lever, old.inertia * inertia_factor)
-    return model, model.createData()
-
-
 def numeric(arm, params, *exprs, inputs=None):
     """(q, dq[, tau]) -> numpy arrays of ``exprs`` at the parameters' theta."""
     inputs = inputs or [arm.q, arm.dq, arm.tau]
@@ -75,7 +66,7 @@ close = assert_close
 
 
 def test_terms_match_pinocchio(arm, panda, rng):
-    model, data = pin_model(panda)
+    model, data = pinocchio_model(panda)
     f = numeric(arm, panda, arm.M, arm.c, arm.g, arm.alpha, arm.p, arm.forward_dynamics())
     for _ in range(10):
         q, dq, tau = random_state(panda, rng)
@@ -87,7 +78,7 @@ def test_terms_match_pinocchio(arm, panda, rng):
 def test_theta_drives_the_model(arm, panda, rng):
     """A scaled theta gives the dynamics of the scaled robot: the parameters are live symbols."""
     scaled = panda.scaled(mass_factor=1.3, inertia_factor=0.7)
-    model, data = pin_model(panda, 1.3, 0.7)
+    model, data = pinocchio_model(panda, 1.3, 0.7)
     f = numeric(arm, scaled, arm.M, arm.forward_dynamics())
     q, dq, tau = random_state(panda, rng)
     M, ddq = f(q, dq, tau)
@@ -157,7 +148,7 @@ def test_gravity_is_the_gradient_of_the_potential(arm, panda, rng):
 
 
 def test_point_and_jacobian_match_pinocchio(arm, panda, rng):
-    model, data = pin_model(panda)
+    model, data = pinocchio_model(panda)
     offset = ca.SX.sym("offset", 3)
     n = arm.n
     for k in range(1, n + 1):
@@ -210,7 +201,7 @@ def test_force_at_a_known_point_is_recovered_where_identifiable(arm, panda, k, r
     link 3 it never passes: axes 1-3 meet at the shoulder centre, so a force through it
     makes no torque and J_3 has rank 2 everywhere.
     """
-    model, data = pin_model(panda)
+    model, data = pinocchio_model(panda)
     ident = _ident(arm, k)
     frame_id = model.getFrameId(panda.link_names[k - 1])
     identified = 0
@@ -377,7 +368,7 @@ def test_fixed_links_above_the_root_and_beyond_the_tip(panda, rng, tmp_path):
     loaded = load_robot(tmp_path / "mounted.toml")
     assert (loaded.n, loaded.tip, loaded.vector()) == (7, "finger", panda.vector())
     arm = SpatialArm(params)
-    model, data = pin_model(params)
+    model, data = pinocchio_model(params)
     f = numeric(arm, params, arm.M, arm.c, arm.g, ca.gradient(arm.potential, arm.q))
     q, dq, tau = random_state(params, rng)
     M, c, g, grad = f(q, dq, tau)
@@ -411,7 +402,7 @@ def test_rotated_inertial_frame_is_brought_to_link_axes(panda, tmp_path):
     (tmp_path / "rot.urdf").write_text(text)
     rotated = load_robot(tmp_path / "rot.urdf")
     np.testing.assert_allclose(rotated.vector(), panda.vector(), rtol=1e-12, atol=1e-15)
-    model, data = pin_model(rotated)
+    model, data = pinocchio_model(rotated)
     arm = SpatialArm(rotated)
     q = np.array([0.3, -0.5, 1.1, -1.9, 0.4, 1.5, -0.7])
     close(numeric(arm, rotated, arm.M, inputs=[arm.q])(q)[0], reference_terms(model, data, q, q, q).M)
