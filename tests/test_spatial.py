@@ -231,18 +231,19 @@ def test_force_at_a_known_point_is_recovered_where_identifiable(arm, panda, k, r
 @pytest.mark.parametrize("k", [1, 2])
 def test_links_1_and_2_are_not_identifiable(arm, panda, k, rng):
     q, _, _ = random_state(panda, rng)
-    est = np.array(_ident(arm, k)(q, rng.normal(size=7) * (np.arange(7) < k), [0.02, 0.03, 0.05],
+    est = np.array(_ident(arm, k)(q, rng.normal(size=arm.n) * (np.arange(arm.n) < k), [0.02, 0.03, 0.05],
                                   panda.vector())).ravel()
     assert est[-1] == 0 and np.all(est[:3] == 0)
     assert est[6] < 1e-6  # sigma_min (m): fewer than three joints move the link
 
 
 def test_isolation_then_identification(arm, panda, rng):
-    r, thr, offsets = ca.SX.sym("r", 7), ca.SX.sym("thr"), ca.SX.sym("offsets", 3, 7)
+    n = arm.n
+    r, thr, offsets = ca.SX.sym("r", n), ca.SX.sym("thr"), ca.SX.sym("offsets", 3, n)
     est = ca.vertcat(*identify_any_point(arm, r, thr, offsets))
     assert est.shape[0] == len(IDENT_SPATIAL_OUTPUTS)
     f = ca.Function("any", [arm.q, r, thr, offsets, arm.theta], [est])
-    points, force, k, thr = rng.uniform(-0.05, 0.05, (3, 7)), np.array([10.0, -20.0, 15.0]), 5, 0.05
+    points, force, k, thr = rng.uniform(-0.05, 0.05, (3, n)), np.array([10.0, -20.0, 15.0]), 5, 0.05
     points[:, k - 1] = [0.08, 0.08, -0.05]  # away from joint k's axis, so that the force loads it
     jacobian = numeric(arm, panda, arm.point_jacobian(k, points[:, k - 1]), inputs=[arm.q])
     for _ in range(100):  # a state where link k is isolable (|r_k| well above the threshold) and identifiable
@@ -252,11 +253,11 @@ def test_isolation_then_identification(arm, panda, rng):
             break
     else:
         pytest.fail("no isolable and identifiable state in 100 draws")
-    noise = 1e-3 * (np.arange(7) >= k)  # below the threshold on the distal joints
+    noise = 1e-3 * (np.arange(n) >= k)  # below the threshold on the distal joints
     out = np.array(f(q, J.T @ force + noise, thr, points, panda.vector())).ravel()
     assert out[0] == k and out[-1] == 1
     np.testing.assert_allclose(out[1:4], force, atol=1e-3 * np.sqrt(3) / SIGMA_FLOOR)
-    assert np.all(np.array(f(q, np.full(7, 0.01), thr, points, panda.vector())).ravel() == 0)
+    assert np.all(np.array(f(q, np.full(n, 0.01), thr, points, panda.vector())).ravel() == 0)
 
 
 def test_smallest_eigenvalue_closed_form(rng):
