@@ -26,8 +26,6 @@ from .arm import PlanarArm
 from .contact import OBSTACLE_FIELDS, link_contacts
 from .identification import identify_any, isolated_link
 from .parameters import ArmParameters
-from .spatial import SpatialArm
-from .spatial_identification import identify_any_point
 from .spatial_parameters import SpatialParameters
 
 __all__ = ["GROUPS", "build", "model_of"]
@@ -107,12 +105,14 @@ def _laws(arm: PlanarArm, prefix: str) -> list[ca.Function]:
 
 def _estimates(arm, r, threshold) -> dict:
     """The contact estimates of Sect. III the arm supports, by model name (C: ``contact_model``)."""
-    if isinstance(arm, SpatialArm):
+    if not isinstance(arm, PlanarArm):
+        from .spatial_identification import identify_any_point
+
         return {"tip": identify_any_point(arm, r, threshold, _link_tips(arm))}
     return {model: identify_any(arm, r, threshold, model) for model in ("internal", "tip")}
 
 
-def _link_tips(arm: SpatialArm) -> ca.DM:
+def _link_tips(arm) -> ca.DM:
     """3 x n: the tip of each link in its own frame (the next joint's origin; the chain's tip for link n)."""
     q0 = ca.DM.zeros(arm.n)
     cols = []
@@ -123,8 +123,15 @@ def _link_tips(arm: SpatialArm) -> ca.DM:
 
 
 def model_of(params: ArmParameters | SpatialParameters):
-    """The symbolic model of the arm ``params`` describes: planar, or spatial from its URDF."""
-    return SpatialArm(params) if isinstance(params, SpatialParameters) else PlanarArm(params.n)
+    """The symbolic model of the arm ``params`` describes: planar, or spatial from its URDF.
+
+    adam-robotics is imported only for a spatial arm (it costs ~1 s of start-up).
+    """
+    if isinstance(params, SpatialParameters):
+        from .spatial import SpatialArm
+
+        return SpatialArm(params)
+    return PlanarArm(params.n)
 
 
 def build(params: ArmParameters, prefix: str | None = None) -> dict[str, list[ca.Function]]:
