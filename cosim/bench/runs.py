@@ -52,9 +52,9 @@ def _run(scenario, stop, loop: str, writer_cls, folder: Path):
     t0 = time.perf_counter()
     writer = None
     if writer_cls is RunLogWriter:
-        writer = RunLogWriter(folder / "run.mcap", {"bench": {"loop": loop}})
+        writer = RunLogWriter(folder / "run.mcap", {"bench": {"loop": loop}}, scenario.robot.n)
     elif writer_cls is not None:
-        writer = writer_cls(folder / "run.mcap")
+        writer = writer_cls(folder / "run.mcap", scenario.robot.n)
     data, info = simulate(scenario, stop_time=stop, sink=writer.write if writer else None, loop=loop)
     if writer is not None:
         writer.close()
