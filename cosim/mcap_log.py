@@ -2,24 +2,30 @@
 
 Messages are JSON with a ``jsonschema`` schema per topic (:mod:`cosim.run_data`), so
 Foxglove's plot panel shows every field as it is. Log time is simulation time in ns. The
-writer appends blocks of rows as the simulation produces them and zstd-compresses them in
-chunks of :data:`CHUNK_SIZE`, so a killed run leaves every completed chunk readable. The
-scenario and the versions of the build go into MCAP metadata records.
+writer appends blocks of rows as the simulation produces them, the messages of all topics
+interleaved in log-time order (streaming readers and ``mcap doctor --strict-message-order``
+expect that), and zstd-compresses them in chunks of :data:`CHUNK_SIZE`, each flushed to the
+file when it closes, so a killed run loses at most the chunk being filled. The scenario and
+the versions of the build go into MCAP metadata records right after the header, so they
+survive a kill too.
 
 :class:`ChunkedWriter` is the part of ``mcap.writer.Writer`` this log uses (chunked, zstd,
 all indexes, statistics, summary offsets, CRCs), built from the same library's record
 classes but taking a whole block of messages per call: the library's ``add_message``
 costs about 4 us per message in Python objects, this about 1 us with compression. Its
-output is byte for byte what ``Writer`` writes for the same calls (a test compares them).
+output is byte for byte what ``Writer`` writes for the same messages in the same order (a
+test compares them).
 """
 
 from __future__ import annotations
 
+import ctypes
 import json
 import struct
 import zlib
 from collections import defaultdict
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 import zstandard
@@ -43,9 +49,10 @@ from mcap.records import (
 from mcap.stream_reader import StreamReader
 from mcap.writer import MCAP0_MAGIC
 
-from .run_data import TOPICS, RunData, json_schema
+from .run_data import TOPICS, RunData, _json_lib, json_schema
 
-__all__ = ["CHUNK_SIZE", "HEADER_SIZE", "ZSTD_LEVEL", "ChunkedWriter", "RunLogWriter", "read_run", "register_topics"]
+__all__ = ["CHUNK_SIZE", "HEADER_SIZE", "ZSTD_LEVEL", "ChunkedWriter", "MessageBlock", "RunLogWriter", "interleave",
+           "read_run", "register_topics"]
 
 #: Bytes per chunk: small enough that a killed run loses little, large enough to compress.
 CHUNK_SIZE = 256 * 1024
@@ -56,6 +63,85 @@ _MESSAGE_HEAD = struct.Struct("<BQHIQQ")  # opcode, record length, channel, sequ
 HEADER_SIZE = _MESSAGE_HEAD.size
 _MESSAGE_DTYPE = np.dtype([("opcode", "u1"), ("length", "<u8"), ("channel", "<u2"), ("sequence", "<u4"),
                            ("log_time", "<u8"), ("publish_time", "<u8")])  # packed: the same 31 bytes
+
+
+class MessageBlock(NamedTuple):
+    """Message records of any channels laid out in one buffer, in the order they are to be written.
+
+    ``records`` holds each record as a :data:`HEADER_SIZE`-byte hole (filled by the writer) then the
+    payload; ``ends`` is the end offset of each record. ``channels``, ``log_times`` (ns, also the
+    publish times) and ``sequences`` have one entry per record.
+    """
+
+    channels: np.ndarray
+    log_times: np.ndarray
+    sequences: np.ndarray
+    records: np.ndarray
+    ends: np.ndarray
+
+    @classmethod
+    def of_channel(cls, channel_id: int, log_times, records: np.ndarray, ends: np.ndarray,
+                   first_sequence: int) -> MessageBlock:
+        """A block of one channel, sequence numbers counting from ``first_sequence``."""
+        n = len(ends)
+        return cls(np.full(n, channel_id, dtype=np.uint16), np.asarray(log_times, dtype=np.int64),
+                   np.arange(first_sequence, first_sequence + n, dtype=np.uint32), records,
+                   np.asarray(ends, dtype=np.int64))
+
+    @classmethod
+    def of_payloads(cls, channel_id: int, log_times, payloads: list[bytes], sequences) -> MessageBlock:
+        """A block of one channel from separate payloads (e.g. serialized protobuf messages)."""
+        blob = b"".join(b"\0" * HEADER_SIZE + p for p in payloads)
+        ends = np.cumsum([HEADER_SIZE + len(p) for p in payloads], dtype=np.int64)
+        return cls(np.full(len(payloads), channel_id, dtype=np.uint16), np.asarray(log_times, dtype=np.int64),
+                   np.asarray(sequences, dtype=np.uint32), np.frombuffer(blob, dtype=np.uint8).copy(), ends)
+
+
+def interleave(blocks: list[MessageBlock]) -> MessageBlock:
+    """One block of all records of ``blocks`` in log-time order; equal times keep the order of ``blocks``.
+
+    MCAP readers that stream a file (and ``mcap doctor --strict-message-order``) expect the messages of
+    all channels in log-time order, so a chunk holds a span of time, not a span of one channel.
+    """
+    blocks = [b for b in blocks if len(b.ends)]
+    if len(blocks) <= 1:
+        return blocks[0] if blocks else MessageBlock.of_payloads(0, [], [], [])
+    base = np.cumsum([0] + [len(b.records) for b in blocks[:-1]])
+    ends = np.concatenate([b.ends + o for b, o in zip(blocks, base, strict=True)])
+    starts = np.concatenate([np.concatenate([[o], b.ends[:-1] + o]) for b, o in zip(blocks, base, strict=True)])
+    log_times = np.concatenate([b.log_times for b in blocks])
+    order = np.argsort(log_times, kind="stable")
+    src = np.concatenate([b.records for b in blocks])
+    lengths = (ends - starts)[order]
+    return MessageBlock(np.concatenate([b.channels for b in blocks])[order], log_times[order],
+                        np.concatenate([b.sequences for b in blocks])[order],
+                        _gather(src, starts.astype(np.int64), ends, order.astype(np.int64), int(lengths.sum())),
+                        np.cumsum(lengths))
+
+
+def _gather(src: np.ndarray, starts: np.ndarray, ends: np.ndarray, order: np.ndarray, size: int) -> np.ndarray:
+    """``src[starts[k]:ends[k]]`` for each ``k`` of ``order``, concatenated: by the kernel library's
+    ``json_gather`` (a memcpy per record), else by slicing."""
+    lib = _gather_lib()
+    out = np.empty(size, dtype=np.uint8)
+    if lib is not None:
+        got = lib.json_gather(src.ctypes.data, len(src), starts.ctypes.data, ends.ctypes.data, order.ctypes.data,
+                              len(order), out.ctypes.data, size)
+        if got == size:
+            return out
+    mv = memoryview(src)
+    out[:] = np.frombuffer(b"".join([mv[a:b] for a, b in zip(starts[order].tolist(), ends[order].tolist(),
+                                                               strict=True)]), dtype=np.uint8)
+    return out
+
+
+def _gather_lib():
+    lib = _json_lib()
+    if lib is not None and lib.json_gather.restype is not ctypes.c_long:
+        lib.json_gather.restype = ctypes.c_long
+        lib.json_gather.argtypes = [ctypes.c_void_p, ctypes.c_long, ctypes.c_void_p, ctypes.c_void_p,
+                                    ctypes.c_void_p, ctypes.c_long, ctypes.c_void_p, ctypes.c_long]
+    return lib
 
 
 class ChunkedWriter:
@@ -150,29 +236,31 @@ class ChunkedWriter:
             if self._size > limit:
                 self._finalize_chunk()
 
-    def add_message_records(self, channel_id: int, log_times: np.ndarray, records: np.ndarray, ends: np.ndarray,
-                            first_sequence: int) -> None:
-        """:meth:`add_messages` for a block whose Message records are laid out in ``records`` already:
-        each a :data:`HEADER_SIZE`-byte hole then the payload, ``ends`` the end offset of each record.
+    def add_block(self, block: MessageBlock) -> None:
+        """Messages laid out in one buffer already (:class:`MessageBlock`), in the order given.
 
         The headers are filled in one numpy pass and the block is cut at chunk boundaries by slicing,
-        so there is no per-message Python work; the bytes are those :meth:`add_messages` writes.
+        so there is no per-message Python work; the bytes are those of one :meth:`add_messages` call
+        per message in the same order.
         """
+        ends = block.ends
         n = len(ends)
         if n == 0:
             return
-        log_times = np.asarray(log_times, dtype=np.uint64)
+        log_times, channels, records = block.log_times, block.channels, block.records
         starts = np.concatenate([[0], ends[:-1]]).astype(np.int64)
         head = np.zeros(n, dtype=_MESSAGE_DTYPE)
-        head["opcode"], head["channel"] = Opcode.MESSAGE, channel_id
+        head["opcode"], head["channel"] = Opcode.MESSAGE, channels
         head["length"] = ends - starts - 9  # record length excludes opcode and the length field
-        head["sequence"] = np.arange(first_sequence, first_sequence + n)
+        head["sequence"] = block.sequences
         head["log_time"] = head["publish_time"] = log_times
         records[(starts[:, None] + np.arange(HEADER_SIZE)).ravel()] = head.view(np.uint8)
         if self._messages == 0:
             self._start = int(log_times[0])
         self._start, self._end = min(self._start, int(log_times.min())), max(self._end, int(log_times.max()))
-        self._counts[channel_id] += n
+        ids, counts = np.unique(channels, return_counts=True)
+        for channel_id, count in zip(ids.tolist(), counts.tolist(), strict=True):
+            self._counts[channel_id] += count
         self._messages += n
         a = 0
         while a < n:
@@ -183,14 +271,23 @@ class ChunkedWriter:
                 self._c_start = self._c_end = int(log_times[a])
             self._c_start = min(self._c_start, int(log_times[a:b].min()))
             self._c_end = max(self._c_end, int(log_times[a:b].max()))
-            offsets = (starts[a:b] - starts[a] + self._size).astype(np.uint64)
-            self._index.setdefault(channel_id, []).extend(np.column_stack([log_times[a:b], offsets]).ravel().tolist())
+            offsets = starts[a:b] - starts[a] + self._size
+            self._index_slice(channels[a:b], log_times[a:b], offsets)
             self._n += b - a
             self._parts.append(records[starts[a]:ends[b - 1]].tobytes())
             self._size += int(ends[b - 1] - starts[a])
             if over.size:
                 self._finalize_chunk()
             a = b
+
+    def _index_slice(self, channels: np.ndarray, log_times: np.ndarray, offsets: np.ndarray) -> None:
+        """Message index entries of records going into the open chunk, channels in order of first appearance
+        (the order of ``mcap.Writer``'s message indexes)."""
+        ids, first = np.unique(channels, return_index=True)
+        for channel_id in ids[np.argsort(first)].tolist():
+            sel = channels == channel_id
+            pairs = np.column_stack([log_times[sel], offsets[sel]]).ravel().tolist()
+            self._index.setdefault(channel_id, []).extend(pairs)
 
     def _finalize_chunk(self) -> None:
         if self._n == 0:
@@ -211,6 +308,7 @@ class ChunkedWriter:
             at += len(part)
         index_bytes = b"".join(parts)
         self._out.write(index_bytes)
+        self._out.flush()  # a complete chunk reaches the file now: a kill loses only the open one
         self._chunk_indexes.append(ChunkIndex(
             message_start_time=chunk.message_start_time, message_end_time=chunk.message_end_time,
             chunk_start_offset=start, chunk_length=len(rec), message_index_offsets=offsets,
@@ -286,9 +384,9 @@ class RunLogWriter:
         if stop <= start:
             return
         times = (data["t"][start:stop] * 1e9).round().astype(np.int64)
-        for channel, topic in zip(self._channels, TOPICS, strict=True):
-            records, ends = data.encode_records(topic, start, stop, HEADER_SIZE)
-            self._w.add_message_records(channel, times, records, ends, start)
+        blocks = [MessageBlock.of_channel(channel, times, *data.encode_records(topic, start, stop, HEADER_SIZE), start)
+                  for channel, topic in zip(self._channels, TOPICS, strict=True)]
+        self._w.add_block(interleave(blocks))
         self.rows_written = stop
 
     def add_metadata(self, name: str, record: dict) -> None:

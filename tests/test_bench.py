@@ -12,7 +12,7 @@ from mcap.writer import CompressionType, Writer
 
 from cosim.bench import render_table, run_bench
 from cosim.master import default_plant, simulate
-from cosim.mcap_log import CHUNK_SIZE, HEADER_SIZE, ChunkedWriter
+from cosim.mcap_log import CHUNK_SIZE, ChunkedWriter, MessageBlock, interleave
 from cosim.run_data import TOPICS, json_schema
 from cosim.scenario import load_scenario
 
@@ -51,6 +51,7 @@ def test_c_loop_gives_the_python_loops_rows(fmi):
 
 
 def test_block_writer_writes_the_libraries_bytes():
+    """The block writer's bytes are mcap.Writer's for the same messages in the same (log-time) order."""
     data, _ = simulate(load_scenario("paper"), stop_time=3.0)
 
     def fill(w, add):
@@ -63,24 +64,31 @@ def test_block_writer_writes_the_libraries_bytes():
         for start in range(0, data.rows, 1000):
             stop = min(start + 1000, data.rows)
             times = (data["t"][start:stop] * 1e9).round().astype("int64").tolist()
-            for channel, topic in zip(channels, TOPICS, strict=True):
-                add(w, channel, times, data.encode(topic, start, stop), start)
+            add(w, [(channel, times, data.encode(topic, start, stop), start)
+                    for channel, topic in zip(channels, TOPICS, strict=True)])
         w.add_metadata("run", {"status": "ok"})
         w.finish()
 
-    def per_message(w, channel, times, payloads, start):
-        for seq, (ns, msg) in enumerate(zip(times, payloads, strict=True), start=start):
+    def in_time_order(blocks):
+        """(channel, log time, payload, sequence) row by row, the channels of a row in order."""
+        rows = [list(zip([c] * len(t), t, p, range(s, s + len(t)), strict=True)) for c, t, p, s in blocks]
+        return [m for row in zip(*rows, strict=True) for m in row]
+
+    def per_message(w, blocks):
+        for channel, ns, msg, seq in in_time_order(blocks):
             w.add_message(channel, ns, msg, ns, seq)
 
-    def as_records(w, channel, times, payloads, start):
-        blob = b"".join(b"\0" * HEADER_SIZE + p for p in payloads)
-        ends = np.cumsum([HEADER_SIZE + len(p) for p in payloads], dtype=np.int64)
-        w.add_message_records(channel, np.array(times), np.frombuffer(blob, dtype=np.uint8).copy(), ends, start)
+    def one_by_one(w, blocks):
+        for channel, ns, msg, seq in in_time_order(blocks):
+            w.add_messages(channel, [ns], [msg], seq)
+
+    def as_block(w, blocks):
+        w.add_block(interleave([MessageBlock.of_payloads(c, t, p, range(s, s + len(t))) for c, t, p, s in blocks]))
 
     ref, lean, records = io.BytesIO(), io.BytesIO(), io.BytesIO()
     fill(Writer(ref, chunk_size=CHUNK_SIZE, compression=CompressionType.ZSTD), per_message)
-    fill(ChunkedWriter(lean, CHUNK_SIZE), lambda w, c, t, p, s: w.add_messages(c, t, p, s))
-    fill(ChunkedWriter(records, CHUNK_SIZE), as_records)
+    fill(ChunkedWriter(lean, CHUNK_SIZE), one_by_one)
+    fill(ChunkedWriter(records, CHUNK_SIZE), as_block)
     assert len(ref.getvalue()) > 2 * CHUNK_SIZE // 10  # several chunks
     assert lean.getvalue() == ref.getvalue()
     assert records.getvalue() == ref.getvalue()

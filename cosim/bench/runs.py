@@ -36,9 +36,10 @@ class MessageWriter:
         if stop <= start:
             return
         times = (data["t"][start:stop] * 1e9).round().astype("int64").tolist()
-        for channel, topic in zip(self._channels, TOPICS, strict=True):
-            add = self._w.add_message
-            for seq, (ns, msg) in enumerate(zip(times, data.encode(topic, start, stop), strict=True), start=start):
+        payloads = [data.encode(topic, start, stop) for topic in TOPICS]
+        add = self._w.add_message
+        for seq, (ns, *row) in enumerate(zip(times, *payloads, strict=True), start=start):
+            for channel, msg in zip(self._channels, row, strict=True):  # in log-time order across channels
                 add(channel, ns, msg, ns, seq)
         self.rows_written = stop
 

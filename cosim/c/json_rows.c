@@ -22,6 +22,9 @@
  * lay a fixed-size record header before every message in the same buffer (the MCAP Message
  * records of the run log); ends[r] is the offset just after row r either way.
  *
+ * json_gather copies records (byte ranges of one buffer) into another in a given order: the run
+ * log interleaves the records of its topics by log time with it, a memcpy per record.
+ *
  * No heap, no mutable state: the caller provides the output buffer; json_rows returns the
  * bytes written, -1 when `cap` is too small (nothing useful written; retry larger), -2 for
  * arguments it does not handle (too many columns, an integer out of range, a name index
@@ -235,6 +238,24 @@ JSON_API long json_rows(const double *values, long rows, int n, const int *kinds
         pos = (long)(p - out);
         if (ends) ends[r] = pos;
         if (sep >= 0) out[pos++] = (char)sep;
+    }
+    return pos;
+}
+
+/* out = src[starts[order[0]]:ends[order[0]]] + src[starts[order[1]]:...] + ...; returns the bytes written,
+ * -2 for a range outside [0, src_len] or an index outside [0, n), -1 when `cap` is too small. */
+JSON_API long json_gather(const char *src, long src_len, const int64_t *starts, const int64_t *ends,
+                          const int64_t *order, long n, char *out, long cap) {
+    long pos = 0;
+    if (n < 0 || src_len < 0 || cap < 0) return -2;
+    for (long i = 0; i < n; i++) {
+        int64_t k = order[i];
+        if (k < 0 || k >= n) return -2;
+        int64_t a = starts[k], b = ends[k];
+        if (a < 0 || b < a || b > src_len) return -2;
+        if (b - a > cap - pos) return -1;
+        memcpy(out + pos, src + a, (size_t)(b - a));
+        pos += (long)(b - a);
     }
     return pos;
 }
