@@ -64,16 +64,21 @@ TOPICS = (
     )),
     Topic("/controller/contact_estimate", "estimate", "Contact identified from the residual, Sect. III", (
         ("link", "integer", 1, "", "link (0 none)"),
-        ("distance", "number", 1, "m", "contact distance from the link's joint (null if unidentifiable)"),
-        ("force_normal", "number", 1, "N", "force along the link normal (null if unidentifiable)"),
-        ("force_tangential", "number", 1, "N", "force along the link (null if unidentifiable)"),
+        ("distance", "number", 1, "m", "contact distance from the link's joint"),
+        ("force_normal", "number", 1, "N", "force along the link normal"),
+        ("force_tangential", "number", 1, "N", "force along the link"),
         ("moment", "number", 1, "N.m", "d * F_normal, always identifiable"),
         ("identifiable", "boolean", 1, "", "distance and forces are observable from r"),
     )),
 )
 
 
+#: Fields of the contact estimate that are unknown when the contact is not identifiable (a
+#: contact on link 1 of a planar arm, or none): they are left out of the message then, so a
+#: schema can declare them plain numbers (Foxglove's JSON-schema parsers reject union types
+#: such as ["number", "null"]) and a plot shows a gap, not a made-up value.
 _NULLABLE = ("distance", "force_normal", "force_tangential")
+_ABSENT_NOTE = "; left out when identifiable is false"
 
 
 #: Numbers are logged with 10 significant digits (relative error < 5e-11, far below any
@@ -86,16 +91,21 @@ def _num_or_null(v: float) -> str:
     return NUMBER_FORMAT % v if np.isfinite(v) else "null"
 
 
+def _optional(topic: Topic, name: str) -> bool:
+    """A field left out of the message when its value is unknown (not finite)."""
+    return topic.short == "estimate" and name in _NULLABLE
+
+
 def json_schema(topic: Topic) -> dict:
-    """JSON Schema (draft 2020-12) of one topic's messages."""
+    """JSON Schema (draft 2020-12) of one topic's messages: one type per field, never a union."""
     props = {}
     for name, jtype, width, unit, desc in topic.fields:
-        item = {"type": [jtype, "null"] if name in _NULLABLE else jtype,
-                "description": f"{desc}" + (f" [{unit}]" if unit else "")}
+        item = {"type": jtype, "description": f"{desc}" + (f" [{unit}]" if unit else "")
+                + (_ABSENT_NOTE if _optional(topic, name) else "")}
         props[name] = item if width == 1 else {"type": "array", "items": item, "minItems": width, "maxItems": width,
                                                "description": item["description"]}
     return {"$schema": "https://json-schema.org/draft/2020-12/schema", "title": topic.title, "type": "object",
-            "properties": props, "required": [f[0] for f in topic.fields]}
+            "properties": props, "required": [f[0] for f in topic.fields if not _optional(topic, f[0])]}
 
 
 _DTYPE = {"number": np.float64, "integer": np.int32, "boolean": np.bool_, "string": object}
@@ -128,7 +138,8 @@ class RunData(dict):
     def encode(self, topic: Topic, start: int, stop: int) -> list[bytes]:
         """JSON messages of ``topic`` for rows ``start:stop``, built in one pass per block.
 
-        Non-finite numbers and the distance/forces of unidentifiable estimates become null.
+        Non-finite numbers become null, except the distance/forces of the contact estimate, which
+        are left out (key and value) when unknown: not finite or not identifiable.
         The C encoder of the kernel library (``cosim/c/json_rows.c``) writes them; without a
         kernel, :meth:`encode_reference` does, byte for byte the same.
         """
@@ -161,31 +172,33 @@ class RunData(dict):
         """:meth:`encode` in pure Python: the reference of the C encoder, used when there is no kernel."""
         parts, cols = [], []
         unknown = ~self["estimate.identifiable"][start:stop] if topic.short == "estimate" else None
-        for name, jtype, width, _, _ in topic.fields:
+        for i, (name, jtype, width, _, _) in enumerate(topic.fields):
+            key = ("," if i else "") + f'"{name}":'
             if name == "mode_name":
-                parts.append(f'"{name}":"%s"')
+                parts.append(key + '"%s"')
                 cols.append([MODE_NAMES[m] for m in self["command.mode"][start:stop].tolist()])
                 continue
             arr = self[f"{topic.short}.{name}"][start:stop]
-            if jtype == "number":
+            if _optional(topic, name):  # key and value, or nothing
+                parts.append("%s")
+                known = np.isfinite(arr) & ~unknown
+                cols.append([key + NUMBER_FORMAT % v if ok else "" for v, ok in zip(arr.tolist(), known.tolist(),
+                                                                                    strict=True)])
+            elif jtype == "number":
                 bad = ~np.isfinite(arr)
-                if unknown is not None and name in _NULLABLE:
-                    bad |= unknown
                 fmt = "%s" if np.any(bad) else NUMBER_FORMAT
-                if fmt == "%s":
-                    arr = np.where(bad, np.nan, arr)
                 conv = arr.T.tolist() if width > 1 else [arr.tolist()]
                 if fmt == "%s":
                     conv = [[_num_or_null(v) for v in c] for c in conv]
-                parts.append(f'"{name}":' + (fmt if width == 1 else "[" + ",".join([fmt] * width) + "]"))
+                parts.append(key + (fmt if width == 1 else "[" + ",".join([fmt] * width) + "]"))
                 cols.extend(conv)
             elif jtype == "integer":
-                parts.append(f'"{name}":%d')
+                parts.append(key + "%d")
                 cols.append(arr.tolist())
             else:
-                parts.append(f'"{name}":%s')
+                parts.append(key + "%s")
                 cols.append(["true" if b else "false" for b in arr.tolist()])
-        template = "{" + ",".join(parts) + "}"
+        template = "{" + "".join(parts) + "}"
         return [(template % row).encode() for row in zip(*cols, strict=True)]
 
     @classmethod
@@ -200,7 +213,7 @@ class RunData(dict):
             for name, jtype, _, _, _ in topic.fields:
                 if jtype == "string":
                     continue
-                col = [m[name] if m[name] is not None else np.nan for m in msgs]
+                col = [np.nan if m.get(name) is None else m[name] for m in msgs]  # absent or null: unknown
                 data[f"{topic.short}.{name}"] = np.asarray(col, dtype=_DTYPE[jtype])
         return data
 
@@ -211,6 +224,7 @@ _SEP = 0x0A  # rows are written newline-separated and split in one call; JSON he
 _SEP_BYTE = b"\n"
 _KINDS = {"number": 0, "integer": 1, "boolean": 2}
 _NAME = 3
+_OPTIONAL = 4
 _VALUE_BOUND = 24  # bytes of the longest number or integer, as json_rows.c's VALUE_BOUND
 _PLANS: dict = {}
 
@@ -229,7 +243,9 @@ class _Plan:
                 kinds.append(_NAME)
                 self.columns.append(("command.mode", False))
                 continue
-            kind = _KINDS[jtype]
+            kind = _OPTIONAL if _optional(topic, name) else _KINDS[jtype]
+            if kind == _OPTIONAL and (width != 1 or text != f',"{name}":'):
+                raise ValueError(f"optional field {name} must be a scalar after a scalar (its literal is left out)")
             if width > 1:
                 text += "["
             for w in range(width):
@@ -238,8 +254,7 @@ class _Plan:
                 kinds.append(kind)
             if width > 1:
                 text += "]"
-            self.columns.append((f"{topic.short}.{name}", jtype == "number" and topic.short == "estimate"
-                                 and name in _NULLABLE))
+            self.columns.append((f"{topic.short}.{name}", kind == _OPTIONAL))
         literals.append(text + "}")
         if any("\n" in t for t in literals) or any("\n" in m for m in MODE_NAMES):
             raise ValueError("a newline in a literal would break the row split")

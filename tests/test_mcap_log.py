@@ -59,3 +59,55 @@ def test_mcap_doctor_strict_order(short_run):
                           text=True, timeout=120)
     assert done.returncode == 0, done.stdout + done.stderr
     assert "less than the latest log time" not in done.stdout + done.stderr
+
+
+def union_types(schema, where: str = "$") -> list[str]:
+    """Places in a JSON schema that declare more than one type (a list of types, anyOf/oneOf): the
+    JSON-schema parsers of Foxglove and Lichtblick reject them and drop the topic."""
+    found = []
+    if isinstance(schema, dict):
+        if isinstance(schema.get("type"), list):
+            found.append(f"{where}.type = {schema['type']}")
+        found += [f"{where}.{k}" for k in ("anyOf", "oneOf") if k in schema]
+        for key, value in schema.items():
+            found += union_types(value, f"{where}.{key}")
+    elif isinstance(schema, list):
+        for i, value in enumerate(schema):
+            found += union_types(value, f"{where}[{i}]")
+    return found
+
+
+def test_union_type_checker_finds_them():
+    assert union_types({"properties": {"d": {"type": ["number", "null"]}}}) == ["$.properties.d.type = "
+                                                                             "['number', 'null']"]
+    assert union_types({"items": [{"oneOf": [{"type": "number"}]}]}) == ["$.items[0].oneOf"]
+    assert union_types({"type": "object", "properties": {"x": {"type": "number"}}}) == []
+
+
+def test_every_json_schema_has_single_types_and_messages_follow_it(short_run):
+    import jsonschema
+
+    with short_run.open("rb") as fh:
+        reader = make_reader(fh)
+        summary = reader.get_summary()
+        schemas = {s.id: s for s in summary.schemas.values()}
+        json_schemas = {c.topic: json.loads(schemas[c.schema_id].data) for c in summary.channels.values()
+                        if schemas[c.schema_id].encoding == "jsonschema"}
+        assert len(json_schemas) >= 5
+        for topic, schema in json_schemas.items():
+            assert union_types(schema) == [], topic
+        fh.seek(0)
+        absent = present = 0
+        for _, channel, message in make_reader(fh).iter_messages(topics=["/controller/contact_estimate"]):
+            msg = json.loads(message.data)
+            jsonschema.validate(msg, json_schemas[channel.topic])
+            assert None not in msg.values()
+            if msg["identifiable"]:
+                present += 1
+                assert np.isfinite(msg["distance"]) and np.isfinite(msg["force_normal"])
+            else:
+                absent += 1
+                assert "distance" not in msg and "force_normal" not in msg and "force_tangential" not in msg
+    assert absent > 100 and present > 50  # free motion before the contact, then the identified contact on link 2
+    description = json_schemas["/controller/contact_estimate"]["properties"]["distance"]["description"]
+    assert "left out when identifiable is false" in description

@@ -8,6 +8,8 @@
  *   JSON_INTEGER  as "%d"
  *   JSON_BOOLEAN  true / false (non-zero / zero)
  *   JSON_NAME     names[value] (the literals around it carry the quotes)
+ *   JSON_OPTIONAL a number as JSON_NUMBER, but left out with the literal before it when not
+ *                 finite (that literal is then exactly ,"key": : an unknown value is absent)
  *
  * Numbers: "%.10g" is correctly rounded, and snprintf is slow (0.3-0.5 us). The fast path
  * scales |x| by a power of ten into s in [1e9, 1e10) with at most two correctly rounded
@@ -37,7 +39,7 @@
 
 #define JSON_API __attribute__((visibility("default")))
 
-enum { JSON_NUMBER = 0, JSON_INTEGER = 1, JSON_BOOLEAN = 2, JSON_NAME = 3 };
+enum { JSON_NUMBER = 0, JSON_INTEGER = 1, JSON_BOOLEAN = 2, JSON_NAME = 3, JSON_OPTIONAL = 4 };
 enum { JSON_MAX_COLUMNS = 256, VALUE_BOUND = 24 }; /* longest number/integer: "-2.225073859e-308", 17 */
 
 #define MARGIN 1e-3
@@ -207,6 +209,15 @@ JSON_API long json_rows(const double *values, long rows, int n, const int *kinds
                 } else {
                     memcpy(p, "null", 4);
                     p += 4;
+                }
+                break;
+            case JSON_OPTIONAL:
+                if (isfinite(x)) {
+                    int len = format_number(x, p);
+                    if (len < 0) return -2;
+                    p += len;
+                } else {
+                    p -= lit_len[j]; /* neither key nor value */
                 }
                 break;
             case JSON_INTEGER:
