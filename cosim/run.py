@@ -160,6 +160,19 @@ def _finish(data, scenario: Scenario, out_dir: Path, wall: float | None, notes: 
     return summary
 
 
+def scenario_metadata(scenario: Scenario, stop_time: float | None) -> dict[str, str]:
+    """The log's ``scenario`` record: the scenario as run, so a ``--stop-time`` override is in it (and
+    the file's own stop time beside it), and a report rebuilt from the log covers the same span."""
+    raw = dict(scenario.raw)
+    record = {"name": scenario.name, "source": scenario.source}
+    if stop_time is not None and stop_time != scenario.stop_time:
+        raw["stop_time"] = stop_time
+        record["stop_time_in_file"] = repr(scenario.stop_time)
+    record["stop_time"] = repr(float(raw["stop_time"]))
+    record["json"] = json.dumps(raw)
+    return record
+
+
 def run_scenario(scenario: Scenario, out_dir: Path, plant: Path | None = None, stop_time: float | None = None,
                  progress=None) -> dict:
     """Simulate ``scenario`` and write all run outputs into ``out_dir``; return the summary.
@@ -182,8 +195,7 @@ def run_scenario(scenario: Scenario, out_dir: Path, plant: Path | None = None, s
     check_plant(plant)
     _check_controller(scenario)
     _prepare(out_dir)
-    meta = {"scenario": {"name": scenario.name, "source": scenario.source, "json": json.dumps(scenario.raw)},
-            "versions": versions(plant)}
+    meta = {"scenario": scenario_metadata(scenario, stop_time), "versions": versions(plant)}
     writer = RunLogWriter(out_dir / "run.mcap", meta)
     status = "failed"
     try:

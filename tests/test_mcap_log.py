@@ -111,3 +111,13 @@ def test_every_json_schema_has_single_types_and_messages_follow_it(short_run):
     assert absent > 100 and present > 50  # free motion before the contact, then the identified contact on link 2
     description = json_schemas["/controller/contact_estimate"]["properties"]["distance"]["description"]
     assert "left out when identifiable is false" in description
+
+
+def test_scenario_metadata_says_the_stop_time_run(short_run, tmp_path):
+    with short_run.open("rb") as fh:
+        meta = {m.name: m.metadata for m in make_reader(fh).iter_metadata()}
+    scenario = meta["scenario"]
+    assert json.loads(scenario["json"])["stop_time"] == STOP
+    assert float(scenario["stop_time"]) == STOP and float(scenario["stop_time_in_file"]) == 40.0
+    assert main(["report", str(short_run), "--out", str(tmp_path)]) == 0  # rebuilt over the same span
+    assert json.loads((tmp_path / "summary.json").read_text())["scenario"] == "paper"
