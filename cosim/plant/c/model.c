@@ -9,6 +9,7 @@
 
 #include <math.h>
 #include <stdarg.h>
+#include <stddef.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -340,53 +341,69 @@ ACCESSORS(boolean, bool, PLANT_BOOLEAN, "Boolean")
 
 /* ---- FMU state ------------------------------------------------------------------------- */
 
-/* Serialized form: magic, size of PlantValues, then its bytes; same build and platform only. */
-static const unsigned char MAGIC[4] = {'A', '2', 'R', 'P'};
+/* An FMU state is everything needed to continue: the values and the mode (FMI 3.0), so a
+ * state restored into an instance right after instantiation can be read and stepped. The
+ * glue code holds it as a PlantValues pointer: the values are the first member. */
+typedef struct {
+    PlantValues v;
+    PlantMode mode;
+} PlantState;
+
+#define STATE_OF(values) ((PlantState *)(void *)(values))
+
+/* Serialized form: magic, size of PlantState, then its bytes; same build and platform only. */
+static const unsigned char MAGIC[4] = {'A', '2', 'R', 'S'};
 #define HEADER (sizeof MAGIC + sizeof(uint32_t))
 
 PlantValues *plant_state_new(Plant *p) {
-    PlantValues *state = malloc(sizeof *state);
+    PlantState *state = malloc(sizeof *state);
     if (!state) plant_error(p, "Out of memory for an FMU state");
-    return state;
+    return state ? &state->v : NULL;
 }
 
-void plant_state_free(PlantValues *state) { free(state); }
+void plant_state_free(PlantValues *state) { free(state ? STATE_OF(state) : NULL); }
 
 PlantStatus plant_state_save(Plant *p, PlantValues *state) {
     if (!state) return plant_error(p, "Getting the FMU state: the state is NULL");
     if (!allowed(p, READABLE, "Getting the FMU state")) return PLANT_ERROR;
-    *state = p->v;
+    STATE_OF(state)->v = p->v;
+    STATE_OF(state)->mode = p->mode;
     return PLANT_OK;
 }
 
 PlantStatus plant_state_restore(Plant *p, const PlantValues *state) {
     if (!state) return plant_error(p, "Setting the FMU state: the state is NULL");
     if (!allowed(p, READABLE | MODE(PLANT_INSTANTIATED), "Setting the FMU state")) return PLANT_ERROR;
-    p->v = *state;
+    p->v = STATE_OF(state)->v;
+    p->mode = STATE_OF(state)->mode;
     return PLANT_OK;
 }
 
-size_t plant_serialized_size(void) { return HEADER + sizeof(PlantValues); }
+size_t plant_serialized_size(void) { return HEADER + sizeof(PlantState); }
 
 PlantStatus plant_serialize(Plant *p, const PlantValues *state, unsigned char out[], size_t size) {
-    uint32_t n = (uint32_t)sizeof *state;
+    uint32_t n = (uint32_t)sizeof(PlantState);
     if (!state || !out) return plant_error(p, "Serializing the FMU state: the state or the buffer is NULL");
     if (size < plant_serialized_size())
         return plant_error(p, "Serializing the FMU state needs %u bytes, got %u", (unsigned)plant_serialized_size(),
                            (unsigned)size);
     memcpy(out, MAGIC, sizeof MAGIC);
     memcpy(out + sizeof MAGIC, &n, sizeof n);
-    memcpy(out + HEADER, state, sizeof *state);
+    memcpy(out + HEADER, STATE_OF(state), sizeof(PlantState));
     return PLANT_OK;
 }
 
 PlantStatus plant_deserialize(Plant *p, const unsigned char in[], size_t size, PlantValues *state) {
     uint32_t n = 0;
+    PlantMode mode;
     if (!in || !state) return plant_error(p, "Deserializing the FMU state: the buffer or the state is NULL");
     if (size >= HEADER) memcpy(&n, in + sizeof MAGIC, sizeof n);
-    if (size != plant_serialized_size() || memcmp(in, MAGIC, sizeof MAGIC) != 0 || n != sizeof *state)
+    if (size != plant_serialized_size() || memcmp(in, MAGIC, sizeof MAGIC) != 0 || n != sizeof(PlantState))
         return plant_error(p, "The serialized FMU state is not one of this FMU (%u bytes)", (unsigned)size);
-    memcpy(state, in + HEADER, sizeof *state);
+    memcpy(&mode, in + HEADER + offsetof(PlantState, mode), sizeof mode);
+    if ((unsigned)mode > PLANT_FAILED || !(READABLE & MODE(mode)))
+        return plant_error(p, "The serialized FMU state holds mode %d, not one a state is saved in", (int)mode);
+    memcpy(STATE_OF(state), in + HEADER, sizeof(PlantState));
     /* A corrupted blob may hold a byte other than 0 or 1 where a bool is: reading that is
      * undefined behaviour, so every bool is rebuilt from its byte. */
 #define FIX_BOOL(vr, name, member, causality, rule, start)                      \
