@@ -143,14 +143,16 @@ class RawPlant:
 
 def machine_for(path, unzip):
     class FMUCalls(RuleBasedStateMachine):
-        """Model of the FMI mode: None when a failed call leaves it unknown (Step or Error)."""
+        """Model of the FMI mode: None when a failed call (Step or Error) or a state restored from an edited
+        blob leaves it unknown."""
 
         @initialize()
         def instantiate(self):
             self.p = RawPlant(path, unzip)
             self.mode = "instantiated"
             self.states = []
-            self.blobs = []
+            self.blobs = []  # (serialized state, its mode)
+            self.state_mode = {}  # address of a state -> the mode it holds (None: unknown)
 
         def teardown(self):
             if not hasattr(self, "p"):
@@ -182,7 +184,9 @@ def machine_for(path, unzip):
         @rule()
         def exit_initialization(self):
             ok = self.p.call("fmi3ExitInitializationMode", "fmi2ExitInitializationMode")
-            if self.mode != "initialization":
+            if self.mode is None:  # unknown (an edited state may hold Initialization Mode)
+                self.mode = "step" if ok else None
+            elif self.mode != "initialization":
                 assert not ok
             else:
                 self.mode = "step" if ok else "failed"
@@ -295,12 +299,14 @@ def machine_for(path, unzip):
                 assert not ok
             if state:
                 self.states.append(state)
+                self.state_mode[state.value] = self.mode
 
         @precondition(lambda self: self.states)
         @rule(data=st.data())
         def set_state(self, data):
             state = data.draw(st.sampled_from(self.states))
-            self.p.call("fmi3SetFMUState", "fmi2SetFMUstate", state)
+            if self.p.call("fmi3SetFMUState", "fmi2SetFMUstate", state):
+                self.mode = self.state_mode.get(state.value)  # a state holds the mode too
 
         @precondition(lambda self: self.states)
         @rule(data=st.data())
@@ -321,12 +327,13 @@ def machine_for(path, unzip):
             ok = self.p.call("fmi3SerializeFMUState", "fmi2SerializeFMUstate", state, self.p.bytes_arg(buf), n)
             assert ok != short
             if ok:
-                self.blobs.append(buf.raw)
+                self.blobs.append((buf.raw, self.state_mode.get(state.value)))
 
         @precondition(lambda self: self.blobs)
         @rule(data=st.data(), edit=st.sampled_from(["none", "truncate", "extend", "flip", "random"]))
         def deserialize(self, data, edit):
-            blob = bytearray(data.draw(st.sampled_from(self.blobs)))
+            blob, mode = data.draw(st.sampled_from(self.blobs))
+            blob = bytearray(blob)
             if edit == "truncate":
                 blob = blob[:data.draw(st.integers(0, len(blob) - 1))]
             elif edit == "extend":
@@ -345,6 +352,8 @@ def machine_for(path, unzip):
                 assert not ok
             if state:
                 self.states.append(state)
+                if ok:  # an edited blob may hold any mode it is allowed to
+                    self.state_mode[state.value] = mode if edit == "none" else None
 
         @invariant()
         def log_is_bounded(self):
