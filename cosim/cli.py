@@ -1,4 +1,4 @@
-"""The ``cosim`` command: run, report, analyze, campaign, bench.
+"""The ``cosim`` command: run, report, recover, analyze, campaign, bench.
 
 Exit codes: 0 success, 1 runtime failure (the simulation diverged, the disk filled up
 mid-run), 2 bad usage or input (a scenario key, a plant FMU that breaks the naming
@@ -22,6 +22,7 @@ EPILOG = """examples:
   cosim run paper --stop-time 10 --out /tmp/p
   cosim run my.toml --plant other/Plant.fmu   any FMI 2.0/3.0 plant with tau[i] in, q_meas[i] out
   cosim report runs/paper-20261213-101500/run.mcap
+  cosim recover runs/paper-20261213-101500/run.mcap   a killed run's log, with index and footer again
   cosim analyze paper --out /tmp/analysis
   cosim campaign cosim/campaigns/example.toml --workers 2
   cosim bench --quick
@@ -90,6 +91,20 @@ def cmd_report(args) -> int:
     return 0
 
 
+def cmd_recover(args) -> int:
+    from .mcap_recover import recover
+
+    if not Path(args.log).is_file():
+        raise UsageError(f"{args.log}: no such file")
+    result = recover(Path(args.log), Path(args.out) if args.out else None)
+    if not result.needed:
+        print(f"{args.log} is complete (it has its summary and footer): nothing to recover")
+    else:
+        print(f"recovered {result.messages} messages (t = {result.first_s:.3f} to {result.last_s:.3f} s) and "
+              f"metadata {', '.join(result.metadata) or 'none'} into {result.path}")
+    return 0
+
+
 def cmd_analyze(args) -> int:
     from .analysis import run_analysis
     from .scenario import load_scenario
@@ -130,6 +145,10 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("log", help="a run.mcap written by cosim run")
     rep.add_argument("--out", help="output folder (default: the log's folder)")
     rep.set_defaults(func=cmd_report)
+    rec = sub.add_parser("recover", help="rewrite the run.mcap of a killed run with its index and footer")
+    rec.add_argument("log", help="a run.mcap whose writer was killed")
+    rec.add_argument("--out", help="write the recovered log here (default: replace the log)")
+    rec.set_defaults(func=cmd_recover)
     ana = sub.add_parser("analyze", help="frequency analysis of a scenario's observer and loops")
     ana.add_argument("scenario")
     ana.add_argument("--out", help="output folder (default runs/<scenario>-analysis)")

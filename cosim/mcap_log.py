@@ -376,6 +376,7 @@ class RunLogWriter:
         self._channels = register_topics(self._w)
         for name, record in metadata.items():
             self._w.add_metadata(name, {k: str(v) for k, v in record.items()})
+        self._fh.flush()  # the metadata reach the file before the run starts: a kill keeps them
         self.rows_written = 0
 
     def write(self, data: RunData, stop: int) -> None:

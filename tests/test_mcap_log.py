@@ -8,17 +8,27 @@ from __future__ import annotations
 
 import json
 import shutil
+import signal
 import subprocess
+import sys
+import time
 from pathlib import Path
 
 import numpy as np
 import pytest
-from mcap.reader import make_reader
+from mcap.exceptions import McapError
+from mcap.reader import NonSeekingReader, make_reader
 
 from cosim.cli import main
+from cosim.master import simulate
+from cosim.mcap_log import CHUNK_SIZE, HEADER_SIZE, RunLogWriter
+from cosim.mcap_recover import has_summary, recover
+from cosim.run_data import TOPICS
+from cosim.scenario import load_scenario
 
 pytestmark = pytest.mark.cosim
 STOP = 3.0  # s: past the collision (0.8 s) and the switch to hybrid control
+COSIM = [sys.executable, "-m", "cosim.cli"]
 
 
 def mcap_cli() -> str | None:
@@ -121,3 +131,75 @@ def test_scenario_metadata_says_the_stop_time_run(short_run, tmp_path):
     assert float(scenario["stop_time"]) == STOP and float(scenario["stop_time_in_file"]) == 40.0
     assert main(["report", str(short_run), "--out", str(tmp_path)]) == 0  # rebuilt over the same span
     assert json.loads((tmp_path / "summary.json").read_text())["scenario"] == "paper"
+
+
+def stream_messages(path: Path) -> list[tuple[str, int, int, bytes]]:
+    """(topic, log time, sequence, payload) read front to back by the mcap library, up to a truncated tail."""
+    out = []
+    with path.open("rb") as fh:
+        try:
+            for _, channel, m in NonSeekingReader(fh, validate_crcs=True).iter_messages(log_time_order=False):
+                out.append((channel.topic, m.log_time, m.sequence, m.data))
+        except (McapError, EOFError, ValueError):
+            pass
+    return out
+
+
+def indexed(path: Path):
+    """Messages (as :func:`stream_messages`), statistics and metadata through the summary and index."""
+    with path.open("rb") as fh:
+        reader = make_reader(fh, validate_crcs=True)
+        summary = reader.get_summary()
+        assert summary is not None and summary.chunk_indexes
+        meta = {m.name: dict(m.metadata) for m in reader.iter_metadata()}
+        msgs = [(c.topic, m.log_time, m.sequence, m.data) for _, c, m in reader.iter_messages(log_time_order=False)]
+    return msgs, summary.statistics, meta
+
+
+def test_a_log_cut_where_a_kill_leaves_it_is_recovered_to_its_last_chunk(tmp_path):
+    data, _ = simulate(load_scenario("paper"), stop_time=5.0)
+    log = tmp_path / "run.mcap"
+    writer = RunLogWriter(log, {"scenario": {"name": "paper"}, "versions": {"mcap": "x"}})
+    for stop in range(1000, data.rows + 1, 1000):
+        writer.write(data, stop)
+        killed = tmp_path / f"killed-{stop}.mcap"
+        shutil.copy(log, killed)  # what is on disk now: a kill leaves exactly this
+    writer.close()
+    complete, _, _ = indexed(log)
+    kept = stream_messages(killed)
+    assert recover(killed).needed
+    msgs, stats, meta = indexed(killed)
+    assert msgs == kept == complete[:len(kept)]  # every message of the complete chunks, nothing else
+    assert stats.message_count == len(kept) and stats.channel_message_counts
+    lost = complete[len(kept):len(complete) - (data.rows - 5000) * len(TOPICS)]
+    assert sum(HEADER_SIZE + len(m[3]) for m in lost) <= CHUNK_SIZE  # at most the chunk being filled
+    assert meta["scenario"] == {"name": "paper"} and meta["versions"] == {"mcap": "x"}
+    assert meta["run"]["status"] == "incomplete"
+    assert not recover(killed).needed  # a second time: complete, left alone
+    early = tmp_path / "killed-1000.mcap"  # cut before the first chunk closed: metadata, no message
+    assert recover(early).needed and indexed(early)[2]["scenario"] == {"name": "paper"}
+
+
+def test_sigkilled_run_recovers_with_cosim_recover(tmp_path):
+    proc = subprocess.Popen([*COSIM, "run", "paper", "--out", str(tmp_path)], stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE)
+    log = tmp_path / "run.mcap"
+    deadline = time.time() + 60
+    while not (log.exists() and log.stat().st_size > 400_000) and time.time() < deadline:
+        time.sleep(0.02)
+    proc.send_signal(signal.SIGKILL)
+    proc.communicate(timeout=30)
+    assert not has_summary(log)
+    kept = stream_messages(log)
+    assert len(kept) > 1000
+    assert main(["recover", str(log)]) == 0
+    msgs, stats, meta = indexed(log)
+    assert stats.message_count == len(kept)
+    assert msgs == kept and meta["scenario"]["name"] == "paper" and "casadi" in meta["versions"]
+    times = np.array([t for _, t, _, _ in msgs], dtype=np.int64)
+    assert np.all(np.diff(times) >= 0)
+    if mcap_cli():
+        done = subprocess.run([mcap_cli(), "doctor", "--strict-message-order", str(log)], capture_output=True,
+                              text=True, timeout=120)
+        assert done.returncode == 0, done.stdout + done.stderr
+    assert main(["report", str(log), "--out", str(tmp_path / "report")]) == 0
