@@ -366,14 +366,20 @@ class RunLogWriter:
         Output file (opened now, so an unwritable place fails before the run starts).
     metadata : dict of str to dict of str
         Metadata records, e.g. ``{"scenario": {...}, "versions": {...}}``.
+    extra : list
+        More topics derived from the rows (e.g. :class:`cosim.foxglove_scene.SceneTopics`): objects with
+        ``register(writer)`` and ``blocks(data, start, stop) -> list[MessageBlock]``.
     """
 
-    def __init__(self, path: Path, metadata: dict[str, dict[str, str]]):
+    def __init__(self, path: Path, metadata: dict[str, dict[str, str]], extra: tuple = ()):
         self.path = Path(path)
         self._fh = self.path.open("wb")
         self._w = ChunkedWriter(self._fh, chunk_size=CHUNK_SIZE, level=ZSTD_LEVEL)
         self._w.start(profile="", library="sensorless")
         self._channels = register_topics(self._w)
+        self._extra = list(extra)
+        for source in self._extra:
+            source.register(self._w)
         for name, record in metadata.items():
             self._w.add_metadata(name, {k: str(v) for k, v in record.items()})
         self._fh.flush()  # the metadata reach the file before the run starts: a kill keeps them
@@ -387,6 +393,8 @@ class RunLogWriter:
         times = (data["t"][start:stop] * 1e9).round().astype(np.int64)
         blocks = [MessageBlock.of_channel(channel, times, *data.encode_records(topic, start, stop, HEADER_SIZE), start)
                   for channel, topic in zip(self._channels, TOPICS, strict=True)]
+        for source in self._extra:
+            blocks += source.blocks(data, start, stop)
         self._w.add_block(interleave(blocks))
         self.rows_written = stop
 

@@ -173,6 +173,13 @@ def scenario_metadata(scenario: Scenario, stop_time: float | None) -> dict[str, 
     return record
 
 
+def scene_topics(scenario: Scenario):
+    """The 3D topics of a run (Foxglove's own schemas): the arm, obstacles and contact forces."""
+    from .foxglove_scene import SceneTopics
+
+    return SceneTopics(scenario.robot, scenario.obstacles, scenario.sample_time)
+
+
 def run_scenario(scenario: Scenario, out_dir: Path, plant: Path | None = None, stop_time: float | None = None,
                  progress=None) -> dict:
     """Simulate ``scenario`` and write all run outputs into ``out_dir``; return the summary.
@@ -196,7 +203,7 @@ def run_scenario(scenario: Scenario, out_dir: Path, plant: Path | None = None, s
     _check_controller(scenario)
     _prepare(out_dir)
     meta = {"scenario": scenario_metadata(scenario, stop_time), "versions": versions(plant)}
-    writer = RunLogWriter(out_dir / "run.mcap", meta)
+    writer = RunLogWriter(out_dir / "run.mcap", meta, extra=[scene_topics(scenario)])
     status = "failed"
     try:
         data, info = simulate(scenario, plant, stop_time, sink=lambda d, rows: writer.write(d, rows),

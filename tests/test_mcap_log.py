@@ -16,18 +16,23 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
+from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
+from google.protobuf.descriptor_pb2 import FileDescriptorSet
 from mcap.exceptions import McapError
 from mcap.reader import NonSeekingReader, make_reader
+from scipy.spatial.transform import Rotation
 
 from cosim.cli import main
+from cosim.foxglove_scene import ARROW_M_PER_N
 from cosim.master import simulate
-from cosim.mcap_log import CHUNK_SIZE, HEADER_SIZE, RunLogWriter
+from cosim.mcap_log import CHUNK_SIZE, HEADER_SIZE, RunLogWriter, read_run
 from cosim.mcap_recover import has_summary, recover
 from cosim.run_data import TOPICS
 from cosim.scenario import load_scenario
 
 pytestmark = pytest.mark.cosim
-STOP = 3.0  # s: past the collision (0.8 s) and the switch to hybrid control
+STOP = 6.0  # s: past the collision (0.8 s) and the switch to hybrid control (~3 s)
 COSIM = [sys.executable, "-m", "cosim.cli"]
 
 
@@ -118,7 +123,7 @@ def test_every_json_schema_has_single_types_and_messages_follow_it(short_run):
             else:
                 absent += 1
                 assert "distance" not in msg and "force_normal" not in msg and "force_tangential" not in msg
-    assert absent > 100 and present > 50  # free motion before the contact, then the identified contact on link 2
+    assert absent > 100 and present > 1000  # free motion before the contact, then the identified contact on link 2
     description = json_schemas["/controller/contact_estimate"]["properties"]["distance"]["description"]
     assert "left out when identifiable is false" in description
 
@@ -129,6 +134,8 @@ def test_scenario_metadata_says_the_stop_time_run(short_run, tmp_path):
     scenario = meta["scenario"]
     assert json.loads(scenario["json"])["stop_time"] == STOP
     assert float(scenario["stop_time"]) == STOP and float(scenario["stop_time_in_file"]) == 40.0
+    data, _ = read_run(short_run)
+    assert data["t"][-1] == pytest.approx(STOP)
     assert main(["report", str(short_run), "--out", str(tmp_path)]) == 0  # rebuilt over the same span
     assert json.loads((tmp_path / "summary.json").read_text())["scenario"] == "paper"
 
@@ -203,3 +210,115 @@ def test_sigkilled_run_recovers_with_cosim_recover(tmp_path):
                               text=True, timeout=120)
         assert done.returncode == 0, done.stdout + done.stderr
     assert main(["report", str(log), "--out", str(tmp_path / "report")]) == 0
+
+
+def scene_messages(path: Path) -> dict[str, list]:
+    """The 3D topics decoded with Foxglove's protobuf classes: topic -> [(log time ns, message)]."""
+    classes = {"foxglove.FrameTransforms": FrameTransforms, "foxglove.SceneUpdate": SceneUpdate}
+    out: dict[str, list] = {}
+    with path.open("rb") as fh:
+        for schema, channel, m in make_reader(fh).iter_messages(log_time_order=False):
+            if schema.encoding == "protobuf":
+                assert channel.message_encoding == "protobuf"
+                files = {f.name for f in FileDescriptorSet.FromString(schema.data).file}
+                assert classes[schema.name].DESCRIPTOR.file.name in files
+                out.setdefault(channel.topic, []).append((m.log_time, classes[schema.name].FromString(m.data)))
+    return out
+
+
+def ns_of(stamp) -> int:
+    return stamp.seconds * 1_000_000_000 + stamp.nanos
+
+
+@pytest.fixture(scope="module")
+def scene(short_run):
+    return scene_messages(short_run), read_run(short_run)[0], load_scenario("paper")
+
+
+def test_3d_topics_present_with_frame_ids_and_monotonic_stamps(scene):
+    msgs, _, scenario = scene
+    n = scenario.robot.n
+    assert set(msgs) == {"/tf/true", "/tf/measured", "/scene/bodies", "/scene/contact"}
+    children = {"/tf/true": {f"link{k}" for k in range(1, n + 1)},
+                "/tf/measured": {f"measured/link{k}" for k in range(1, n + 1)}}
+    for topic, frames in children.items():
+        times = [t for t, _ in msgs[topic]]
+        assert len(times) == round(STOP * 50) + 1  # 50 Hz from t = 0 to the stop time
+        assert np.all(np.diff(times) == 20_000_000)
+        for t, m in msgs[topic]:
+            assert {tf.child_frame_id for tf in m.transforms} == frames
+            assert {tf.parent_frame_id for tf in m.transforms} == {"world"}
+            assert {ns_of(tf.timestamp) for tf in m.transforms} == {t}
+    known = {"world"} | children["/tf/true"] | children["/tf/measured"]
+    for topic in ("/scene/bodies", "/scene/contact"):
+        times = [t for t, _ in msgs[topic]]
+        assert np.all(np.diff(times) > 0)
+        for t, m in msgs[topic]:
+            assert {e.frame_id for e in m.entities} <= known
+            assert {ns_of(e.timestamp) for e in m.entities} == {t}
+    assert len(msgs["/scene/bodies"]) >= STOP  # at least once a second
+    bodies = msgs["/scene/bodies"][0][1].entities
+    boxes = {e.id: e.cubes[0].size.x for e in bodies if e.cubes}
+    assert boxes == {**{f"link{k}": link.l for k, link in enumerate(scenario.robot.links, start=1)},
+                     **{f"measured/link{k}": link.l for k, link in enumerate(scenario.robot.links, start=1)}}
+    (obstacles,) = [e for e in bodies if e.id == "obstacles"]
+    for cyl, ob in zip(obstacles.cylinders, scenario.obstacles, strict=True):
+        assert (cyl.pose.position.x, cyl.pose.position.z) == tuple(ob["center"])
+        assert cyl.size.x == 2 * ob["radius"]
+
+
+def _planar_reference(lengths, q):
+    """Joint positions and link directions of a planar serial arm, angles from hanging down (numpy)."""
+    phi = np.cumsum(q)
+    u = np.stack([np.sin(phi), -np.cos(phi)], axis=1)
+    joints = np.vstack([[0.0, 0.0], np.cumsum(np.asarray(lengths)[:, None] * u, axis=0)[:-1]])
+    return joints, u
+
+
+@pytest.mark.parametrize("topic,column", [("/tf/true", "state.q"), ("/tf/measured", "state.q_meas")])
+def test_transforms_are_the_arms_kinematics(scene, topic, column):
+    msgs, data, scenario = scene
+    lengths = [link.l for link in scenario.robot.links]
+    for t, m in msgs[topic][::7]:
+        row = round(t * 1e-9 / scenario.sample_time)
+        joints, u = _planar_reference(lengths, data[column][row])
+        for k, tf in enumerate(m.transforms):
+            assert (tf.translation.x, tf.translation.y, tf.translation.z) == pytest.approx(
+                (joints[k, 0], 0.0, joints[k, 1]), abs=1e-9)  # the logged q has 10 significant digits
+            r = tf.rotation
+            x_axis = Rotation.from_quat([r.x, r.y, r.z, r.w]).apply([1.0, 0.0, 0.0])
+            np.testing.assert_allclose(x_axis, [u[k, 0], 0.0, u[k, 1]], atol=1e-9)
+
+
+def _arrow(entity):
+    a = entity.arrows[0]
+    tip = Rotation.from_quat([a.pose.orientation.x, a.pose.orientation.y, a.pose.orientation.z,
+                              a.pose.orientation.w]).apply([1.0, 0.0, 0.0]) * (a.shaft_length + a.head_length)
+    start = np.array([a.pose.position.x, a.pose.position.y, a.pose.position.z])
+    return start, tip / ARROW_M_PER_N  # point (m), force (N)
+
+
+def test_contact_arrows_true_and_estimated_agree(scene):
+    msgs, data, scenario = scene
+    point_err, force_err, both = [], [], 0
+    for t, m in msgs["/scene/contact"]:
+        row = round(t * 1e-9 / scenario.sample_time)
+        true, estimate = m.entities
+        assert (true.id, estimate.id) == ("contact/true", "contact/estimate")
+        in_contact = bool(data["contact.active"][row]) and data["contact.force"][row] > 0
+        assert len(true.arrows) == in_contact
+        assert len(estimate.arrows) == bool(data["estimate.identifiable"][row])
+        if in_contact:
+            start, force = _arrow(true)
+            assert start == pytest.approx([data["contact.x"][row], 0.0, data["contact.y"][row]], abs=1e-9)
+            assert np.linalg.norm(force) == pytest.approx(data["contact.force"][row], rel=1e-8)
+            center = np.array([*scenario.obstacles[0]["center"], 0.0])[[0, 2, 1]]  # the plane's y is world z
+            outward = (start - center) / np.linalg.norm(start - center)
+            np.testing.assert_allclose(force / np.linalg.norm(force), outward, atol=1e-6)  # pushes the arm off
+            if estimate.arrows:
+                est_start, est_force = _arrow(estimate)
+                point_err.append(np.linalg.norm(est_start - start))
+                force_err.append(np.linalg.norm(est_force - force) / np.linalg.norm(force))
+                both += 1
+    assert both > 50  # the hybrid phase: the residual identifies the contact
+    assert np.median(point_err) < 0.01 and np.median(force_err) < 0.1  # m; relative
