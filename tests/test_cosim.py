@@ -16,6 +16,7 @@ import pytest
 from mcap.reader import make_reader
 
 from cosim.cli import main
+from cosim.foxglove_scene import SCENE_TOPICS
 from cosim.mcap_log import read_run
 from cosim.run_data import TOPICS, json_schema
 from cosim.scenario import load_scenario
@@ -82,15 +83,16 @@ def test_run_outputs_and_log_contract(paper_run):
     with (out / "run.mcap").open("rb") as fh:
         reader = make_reader(fh)
         summary = reader.get_summary()
-        assert {c.topic for c in summary.channels.values()} == {t.name for t in TOPICS}
-        assert all(c.message_encoding == "json" for c in summary.channels.values())
-        schemas = {c.topic: json.loads(summary.schemas[c.schema_id].data) for c in summary.channels.values()}
+        json_channels = [c for c in summary.channels.values() if c.message_encoding == "json"]
+        assert {c.topic for c in json_channels} == {t.name for t in TOPICS}
+        assert {c.topic for c in summary.channels.values()} - {c.topic for c in json_channels} == set(SCENE_TOPICS)
+        schemas = {c.topic: json.loads(summary.schemas[c.schema_id].data) for c in json_channels}
         counts = summary.statistics.channel_message_counts
-        assert set(counts.values()) == {40001}  # every 1 ms step of 40 s logged
+        assert {counts[c.id] for c in json_channels} == {40001}  # every 1 ms step of 40 s logged
         meta = {m.name: m.metadata for m in reader.iter_metadata()}
         assert meta["scenario"]["name"] == "paper" and meta["versions"]["casadi"] == "3.8.2"
         fh.seek(0)
-        for k, (_, channel, message) in enumerate(make_reader(fh).iter_messages()):
+        for k, (_, channel, message) in enumerate(make_reader(fh).iter_messages(topics=list(schemas))):
             if k % 997 == 0:
                 jsonschema.validate(json.loads(message.data), schemas[channel.topic])
     for topic in TOPICS:

@@ -322,3 +322,29 @@ def test_contact_arrows_true_and_estimated_agree(scene):
                 both += 1
     assert both > 50  # the hybrid phase: the residual identifies the contact
     assert np.median(point_err) < 0.01 and np.median(force_err) < 0.1  # m; relative
+
+
+LAYOUT = Path(__file__).resolve().parent.parent / "foxglove" / "layout.json"
+
+
+def _panels(tree) -> list[str]:
+    return [tree] if isinstance(tree, str) else _panels(tree["first"]) + _panels(tree["second"])
+
+
+def test_foxglove_layout_refers_to_what_the_log_has(short_run):
+    layout = json.loads(LAYOUT.read_text())
+    panels = _panels(layout["layout"])
+    assert sorted(panels) == sorted(layout["configById"])
+    assert {p.split("!")[0] for p in panels} == {"3D", "Plot", "StateTransitions"}
+    with short_run.open("rb") as fh:
+        summary = make_reader(fh).get_summary()
+    schemas = {c.topic: summary.schemas[c.schema_id] for c in summary.channels.values()}
+    paths = [p["value"] for cfg in layout["configById"].values() for p in cfg.get("paths", [])]
+    assert len(paths) >= 7
+    for path in paths:
+        topic = max((t for t in schemas if path.startswith(t + ".")), key=len)
+        field = path[len(topic) + 1:].split("[")[0]
+        assert field in json.loads(schemas[topic].data)["properties"], path
+    assert {"/controller/residual.threshold", "/plant/contact.force", "/controller/command.mode_name"} <= set(paths)
+    topics_3d = layout["configById"]["3D!arm"]["topics"]
+    assert set(topics_3d) == {t for t, s in schemas.items() if s.encoding == "protobuf"}
