@@ -2,7 +2,8 @@
 
 Besides the current code path (C inner loop, block MCAP writer) the same session measures
 the path before issue 7 (the Python per-step loop, one ``mcap.Writer.add_message`` per
-message) so that every speed-up is a ratio measured side by side.
+message) so that every speed-up is a ratio measured side by side. The current run log is the one
+``cosim run`` writes, the 3D topics for Foxglove included (the path before wrote the JSON topics only).
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ from mcap.writer import CompressionType, Writer
 
 from ..master import simulate
 from ..mcap_log import CHUNK_SIZE, RunLogWriter, register_topics
+from ..run import scene_topics
 from ..run_data import TOPICS
 from .timing import median
 
@@ -53,7 +55,7 @@ def _run(scenario, stop, loop: str, writer_cls, folder: Path):
     t0 = time.perf_counter()
     writer = None
     if writer_cls is RunLogWriter:
-        writer = RunLogWriter(folder / "run.mcap", {"bench": {"loop": loop}})
+        writer = RunLogWriter(folder / "run.mcap", {"bench": {"loop": loop}}, extra=[scene_topics(scenario)])
     elif writer_cls is not None:
         writer = writer_cls(folder / "run.mcap")
     data, info = simulate(scenario, stop_time=stop, sink=writer.write if writer else None, loop=loop)
