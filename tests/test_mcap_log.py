@@ -24,7 +24,7 @@ from mcap.reader import NonSeekingReader, make_reader
 from scipy.spatial.transform import Rotation
 
 from cosim.cli import main
-from cosim.foxglove_scene import ARROW_M_PER_N
+from cosim.foxglove_scene import ARROW_M_PER_N, SCENE_TOPICS
 from cosim.master import simulate
 from cosim.mcap_log import CHUNK_SIZE, HEADER_SIZE, RunLogWriter, read_run
 from cosim.mcap_recover import has_summary, recover
@@ -43,6 +43,26 @@ def mcap_cli() -> str | None:
         return found
     go_bin = Path.home() / "go" / "bin" / "mcap"
     return str(go_bin) if go_bin.is_file() else None
+
+
+ROOT = Path(__file__).resolve().parent.parent
+NPM = ROOT / "build" / "npm" / "node_modules"  # .ci/run installs @mcap/core, @mcap/support, protobufjs here
+
+
+def foxglove_reader(path: Path) -> dict | None:
+    """What @mcap/core (the MCAP library of Foxglove's app) reads in ``path``, indexed and streaming
+    (``tests/js/mcap_check.cjs``); None when node or the packages are missing."""
+    node = shutil.which("node")
+    if node is None or not (NPM / "@mcap" / "core").is_dir():
+        return None
+    done = subprocess.run([node, str(ROOT / "tests" / "js" / "mcap_check.cjs"), str(path)], capture_output=True,
+                          text=True, timeout=300, env={"NODE_PATH": str(NPM), "PATH": "/usr/bin:/bin"})
+    assert done.returncode == 0, done.stderr
+    return json.loads(done.stdout)
+
+
+needs_foxglove_reader = pytest.mark.skipif(shutil.which("node") is None or not (NPM / "@mcap" / "core").is_dir(),
+                                           reason="node or @mcap/core not installed (.ci/run installs them)")
 
 
 @pytest.fixture(scope="module")
@@ -74,6 +94,21 @@ def test_mcap_doctor_strict_order(short_run):
                           text=True, timeout=120)
     assert done.returncode == 0, done.stdout + done.stderr
     assert "less than the latest log time" not in done.stdout + done.stderr
+
+
+@needs_foxglove_reader
+def test_foxglove_mcap_library_reads_the_log_in_order(short_run):
+    got = foxglove_reader(short_run)
+    indexed, streamed = got["indexed"], got["streamed"]
+    assert indexed["ok"] and streamed["ok"] and streamed["footer"], got
+    assert streamed["backwards"] == 0  # file order is log-time order across channels
+    assert indexed["messages"] == streamed["messages"] == len(file_order(short_run))
+    assert indexed["metadata"] == ["scenario", "versions", "run"]
+    topics = indexed["topics"]
+    assert topics["/tf/true"]["frames"] == [f"link{k}" for k in (1, 2)]
+    assert topics["/tf/measured"]["frames"] == [f"measured/link{k}" for k in (1, 2)]
+    assert topics["/scene/contact"]["frames"] == ["world", "world"]
+    assert {t: v["schema"] for t, v in topics.items() if v["encoding"] == "protobuf"} == SCENE_TOPICS
 
 
 def union_types(schema, where: str = "$") -> list[str]:
@@ -197,6 +232,8 @@ def test_sigkilled_run_recovers_with_cosim_recover(tmp_path):
     proc.send_signal(signal.SIGKILL)
     proc.communicate(timeout=30)
     assert not has_summary(log)
+    got = foxglove_reader(log)
+    assert got is None or not got["indexed"]["ok"]  # Foxglove cannot open it as it is
     kept = stream_messages(log)
     assert len(kept) > 1000
     assert main(["recover", str(log)]) == 0
@@ -205,6 +242,10 @@ def test_sigkilled_run_recovers_with_cosim_recover(tmp_path):
     assert msgs == kept and meta["scenario"]["name"] == "paper" and "casadi" in meta["versions"]
     times = np.array([t for _, t, _, _ in msgs], dtype=np.int64)
     assert np.all(np.diff(times) >= 0)
+    got = foxglove_reader(log)
+    if got is not None:  # the library of Foxglove's app opens the recovered file, indexed and streaming
+        assert got["indexed"]["ok"] and got["streamed"]["ok"] and got["streamed"]["footer"], got
+        assert got["indexed"]["messages"] == len(kept) and "scenario" in got["indexed"]["metadata"]
     if mcap_cli():
         done = subprocess.run([mcap_cli(), "doctor", "--strict-message-order", str(log)], capture_output=True,
                               text=True, timeout=120)
