@@ -20,6 +20,7 @@ __all__ = ["build_parser", "main"]
 EPILOG = """examples:
   cosim run paper                         the paper's Sect. V experiment into runs/paper-<time>/
   cosim run paper --stop-time 10 --out /tmp/p
+  cosim run paper --live                  watch it in Foxglove (ws://localhost:8765) while it runs
   cosim run my.toml --plant other/Plant.fmu   any FMI 2.0/3.0 plant with tau[i] in, q_meas[i] out
   cosim report runs/paper-20261213-101500/run.mcap
   cosim recover runs/paper-20261213-101500/run.mcap   a killed run's log, with index and footer again
@@ -57,13 +58,31 @@ def cmd_run(args) -> int:
     out = Path(args.out) if args.out else Path("runs") / f"{scenario.name}-{time.strftime('%Y%m%d-%H%M%S')}"
     if args.plant and not Path(args.plant).is_file():
         raise UsageError(f"--plant {args.plant}: no such file")
+    live = _live_view(args.live)
     update, close = _progress(args.stop_time or scenario.stop_time, scenario.name)
     try:
-        summary = run_scenario(scenario, out, args.plant, args.stop_time, progress=update)
+        summary = run_scenario(scenario, out, args.plant, args.stop_time, progress=update, live=live)
     finally:
         close()
+        if live is not None:
+            live.close()
     _print_summary(summary, out)
     return 0
+
+
+def _live_view(port: int | None):
+    """The WebSocket server of ``--live [PORT]`` (None without it)."""
+    if port is None:
+        return None
+    from .live import LiveView
+
+    try:
+        live = LiveView(port)
+    except Exception as exc:  # the SDK raises its own error for a port in use
+        raise UsageError(f"--live {port}: cannot serve on 127.0.0.1:{port}: {exc}") from None
+    print(f"serving the run live on ws://127.0.0.1:{live.port} (Foxglove: Open connection, Foxglove WebSocket), "
+          "paced to real time", file=sys.stderr, flush=True)
+    return live
 
 
 def _print_summary(summary: dict, out: Path) -> None:
@@ -140,6 +159,8 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--out", help="output folder (default runs/<scenario>-<timestamp>)")
     run.add_argument("--plant", help="plant FMU (FMI 2.0 or 3.0; default build/fmus/Arm2RPlant.fmu)")
     run.add_argument("--stop-time", type=float, help="override the scenario's stop time, s")
+    run.add_argument("--live", nargs="?", const=8765, type=int, metavar="PORT",
+                     help="serve the run to Foxglove over WebSocket while it runs, in real time (default port 8765)")
     run.set_defaults(func=cmd_run)
     rep = sub.add_parser("report", help="rebuild summary, figures and report from run.mcap")
     rep.add_argument("log", help="a run.mcap written by cosim run")

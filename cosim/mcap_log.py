@@ -174,6 +174,16 @@ class ChunkedWriter:
         record.write(rb)
         return rb.end()
 
+    @property
+    def schemas(self) -> list[Schema]:
+        """The schemas registered so far, in id order."""
+        return list(self._schemas)
+
+    @property
+    def channels(self) -> list[Channel]:
+        """The channels registered so far, in id order."""
+        return list(self._channels)
+
     def start(self, profile: str = "", library: str = "") -> None:
         self._out.write(MCAP0_MAGIC + self._record(Header(profile, library)))
 
@@ -369,9 +379,11 @@ class RunLogWriter:
     extra : list
         More topics derived from the rows (e.g. :class:`cosim.foxglove_scene.SceneTopics`): objects with
         ``register(writer)`` and ``blocks(data, start, stop) -> list[MessageBlock]``.
+    live : cosim.live.LiveView, optional
+        Also publishes every message as it is written (``register(schemas, channels)``, ``send(block)``).
     """
 
-    def __init__(self, path: Path, metadata: dict[str, dict[str, str]], extra: tuple = ()):
+    def __init__(self, path: Path, metadata: dict[str, dict[str, str]], extra: tuple = (), live=None):
         self.path = Path(path)
         self._fh = self.path.open("wb")
         self._w = ChunkedWriter(self._fh, chunk_size=CHUNK_SIZE, level=ZSTD_LEVEL)
@@ -380,6 +392,9 @@ class RunLogWriter:
         self._extra = list(extra)
         for source in self._extra:
             source.register(self._w)
+        self._live = live
+        if live is not None:
+            live.register(self._w.schemas, self._w.channels)
         for name, record in metadata.items():
             self._w.add_metadata(name, {k: str(v) for k, v in record.items()})
         self._fh.flush()  # the metadata reach the file before the run starts: a kill keeps them
@@ -395,7 +410,10 @@ class RunLogWriter:
                   for channel, topic in zip(self._channels, TOPICS, strict=True)]
         for source in self._extra:
             blocks += source.blocks(data, start, stop)
-        self._w.add_block(interleave(blocks))
+        block = interleave(blocks)
+        self._w.add_block(block)
+        if self._live is not None:
+            self._live.send(block)
         self.rows_written = stop
 
     def add_metadata(self, name: str, record: dict) -> None:

@@ -181,8 +181,11 @@ def scene_topics(scenario: Scenario):
 
 
 def run_scenario(scenario: Scenario, out_dir: Path, plant: Path | None = None, stop_time: float | None = None,
-                 progress=None) -> dict:
+                 progress=None, live=None) -> dict:
     """Simulate ``scenario`` and write all run outputs into ``out_dir``; return the summary.
+
+    ``live`` (a :class:`cosim.live.LiveView`) also serves the messages over Foxglove's WebSocket
+    protocol, paced to the wall clock.
 
     Raises
     ------
@@ -203,7 +206,7 @@ def run_scenario(scenario: Scenario, out_dir: Path, plant: Path | None = None, s
     _check_controller(scenario)
     _prepare(out_dir)
     meta = {"scenario": scenario_metadata(scenario, stop_time), "versions": versions(plant)}
-    writer = RunLogWriter(out_dir / "run.mcap", meta, extra=[scene_topics(scenario)])
+    writer = RunLogWriter(out_dir / "run.mcap", meta, extra=[scene_topics(scenario)], live=live)
     status = "failed"
     try:
         data, info = simulate(scenario, plant, stop_time, sink=lambda d, rows: writer.write(d, rows),
