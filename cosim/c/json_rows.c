@@ -201,6 +201,12 @@ JSON_API long json_rows(const double *values, long rows, int n, const int *kinds
             p += lit_len[j];
             double x = v[j];
             switch (kinds[j]) {
+            case JSON_OPTIONAL:
+                if (!isfinite(x)) {
+                    p -= lit_len[j]; /* neither key nor value */
+                    break;
+                }
+                /* fall through */
             case JSON_NUMBER:
                 if (isfinite(x)) {
                     int len = format_number(x, p);
@@ -209,15 +215,6 @@ JSON_API long json_rows(const double *values, long rows, int n, const int *kinds
                 } else {
                     memcpy(p, "null", 4);
                     p += 4;
-                }
-                break;
-            case JSON_OPTIONAL:
-                if (isfinite(x)) {
-                    int len = format_number(x, p);
-                    if (len < 0) return -2;
-                    p += len;
-                } else {
-                    p -= lit_len[j]; /* neither key nor value */
                 }
                 break;
             case JSON_INTEGER:
