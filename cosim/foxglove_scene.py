@@ -204,17 +204,18 @@ class SceneTopics:
             if row % self.bodies_stride == 0:
                 payloads["/scene/bodies"].append(self._scene(self._bodies, sec, nanos))
                 bodies.append(i)
-        return [MessageBlock.of_payloads(self.channels[topic], times[bodies] if topic == "/scene/bodies" else times,
-                                         p, seq[:len(p)] if topic == "/scene/bodies" else seq)
+        picks = {topic: bodies if topic == "/scene/bodies" else slice(None) for topic in SCENE_TOPICS}
+        # sequence number: the sample's, counted at the rate of the transforms since the start
+        return [MessageBlock.of_payloads(self.channels[topic], times[picks[topic]], p, seq[picks[topic]])
                 for topic, p in payloads.items() if p]
 
     def _true_arrows(self, data, rows: np.ndarray) -> list:
         """The plant's contact force on the arm: normal to the obstacle touched (the nearest centre)."""
+        if not self.obstacles:
+            return [None] * rows.size
         points = np.column_stack([data["contact.x"][rows], data["contact.y"][rows]])
         force = data["contact.force"][rows]
         present = data["contact.active"][rows] & (force > 0)
-        if not self.obstacles:
-            return [None] * rows.size
         gaps = points[:, None, :] - self._centers[None, :, :]
         outward = gaps[np.arange(rows.size), np.argmin(np.linalg.norm(gaps, axis=2), axis=1)]
         norm = np.linalg.norm(outward, axis=1)
