@@ -145,7 +145,9 @@ def test_same_run_twice_gives_identical_payloads(tmp_path):
     for name in ("a", "b"):
         assert main(["run", "paper", "--stop-time", "5", "--out", str(tmp_path / name)]) == 0
     a, b = _payloads(tmp_path / "a" / "run.mcap"), _payloads(tmp_path / "b" / "run.mcap")
-    assert len(a) == 5 * 5001 and a == b
+    assert sum(topic in {t.name for t in TOPICS} for topic, _, _ in a) == 5 * 5001
+    assert len(a) == 5 * 5001 + 3 * 251 + 6  # the 3D topics: 50 Hz, bodies at 1 Hz
+    assert a == b
 
 
 def _start(out: Path) -> subprocess.Popen:
