@@ -88,3 +88,15 @@ def test_live_run_is_served_over_foxglove_websocket(tmp_path):
     wall = residual[-1][1] - residual[0][1]
     assert 0.7 * wall < sim < 1.3 * wall + 0.05
     assert (tmp_path / "run.mcap").is_file() and (tmp_path / "summary.json").is_file()
+
+
+def test_live_on_a_port_in_use_is_exit_2_and_writes_nothing(tmp_path, capsys):
+    from cosim.cli import main
+
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        port = taken.getsockname()[1]
+        assert main(["run", "paper", "--stop-time", "0.01", "--live", str(port), "--out", str(tmp_path / "o")]) == 2
+    assert f"--live {port}: cannot serve on 127.0.0.1:{port}" in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()

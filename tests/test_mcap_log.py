@@ -389,3 +389,16 @@ def test_foxglove_layout_refers_to_what_the_log_has(short_run):
     assert {"/controller/residual.threshold", "/plant/contact.force", "/controller/command.mode_name"} <= set(paths)
     topics_3d = layout["configById"]["3D!arm"]["topics"]
     assert set(topics_3d) == {t for t, s in schemas.items() if s.encoding == "protobuf"}
+
+
+def test_recover_cli_on_a_complete_log_and_on_a_non_log(short_run, tmp_path, capsys):
+    before = short_run.read_bytes()
+    assert main(["recover", str(short_run)]) == 0
+    assert "nothing to recover" in capsys.readouterr().out
+    assert short_run.read_bytes() == before  # left alone
+    bad = tmp_path / "notes.mcap"
+    bad.write_text("not a log\n")
+    assert main(["recover", str(bad)]) == 2
+    assert "not an MCAP file" in capsys.readouterr().err
+    assert bad.read_text() == "not a log\n" and not list(tmp_path.glob(".*recover"))
+    assert main(["recover", str(tmp_path / "missing.mcap")]) == 2
