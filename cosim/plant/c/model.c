@@ -350,6 +350,7 @@ typedef struct {
 } PlantState;
 
 #define STATE_OF(values) ((PlantState *)(void *)(values))
+#define CONST_STATE_OF(values) ((const PlantState *)(const void *)(values))
 
 /* Serialized form: magic, size of PlantState, then its bytes; same build and platform only. */
 static const unsigned char MAGIC[4] = {'A', '2', 'R', 'S'};
@@ -374,8 +375,8 @@ PlantStatus plant_state_save(Plant *p, PlantValues *state) {
 PlantStatus plant_state_restore(Plant *p, const PlantValues *state) {
     if (!state) return plant_error(p, "Setting the FMU state: the state is NULL");
     if (!allowed(p, READABLE | MODE(PLANT_INSTANTIATED), "Setting the FMU state")) return PLANT_ERROR;
-    p->v = STATE_OF(state)->v;
-    p->mode = STATE_OF(state)->mode;
+    p->v = CONST_STATE_OF(state)->v;
+    p->mode = CONST_STATE_OF(state)->mode;
     return PLANT_OK;
 }
 
@@ -389,7 +390,7 @@ PlantStatus plant_serialize(Plant *p, const PlantValues *state, unsigned char ou
                            (unsigned)size);
     memcpy(out, MAGIC, sizeof MAGIC);
     memcpy(out + sizeof MAGIC, &n, sizeof n);
-    memcpy(out + HEADER, STATE_OF(state), sizeof(PlantState));
+    memcpy(out + HEADER, CONST_STATE_OF(state), sizeof(PlantState));
     return PLANT_OK;
 }
 
