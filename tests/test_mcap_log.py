@@ -222,6 +222,27 @@ def test_a_log_cut_where_a_kill_leaves_it_is_recovered_to_its_last_chunk(tmp_pat
     assert recover(early).needed and indexed(early)[2]["scenario"] == {"name": "paper"}
 
 
+def test_a_damaged_chunk_ends_what_recovery_keeps(tmp_path):
+    data, _ = simulate(load_scenario("paper"), stop_time=3.0)
+    log = tmp_path / "run.mcap"
+    writer = RunLogWriter(log, {"scenario": {"name": "paper"}})
+    for stop in range(1000, data.rows + 1, 1000):
+        writer.write(data, stop)
+    writer.close()
+    complete, _, _ = indexed(log)
+    with log.open("rb") as fh:
+        chunks = make_reader(fh).get_summary().chunk_indexes
+    blob = bytearray(log.read_bytes()[:chunks[-1].chunk_start_offset])  # killed: no summary
+    blob[chunks[2].chunk_start_offset + chunks[2].chunk_length - 50] ^= 0xFF  # in the third chunk's data
+    damaged = tmp_path / "damaged.mcap"
+    damaged.write_bytes(bytes(blob))
+    assert recover(damaged).needed
+    msgs, stats, _ = indexed(damaged)
+    assert msgs == complete[:len(msgs)] and stats.message_count == len(msgs)
+    first_two = sum(1 for _, t, _, _ in complete if t <= chunks[1].message_end_time)
+    assert first_two - len(TOPICS) - len(SCENE_TOPICS) <= len(msgs) <= first_two  # chunks 1 and 2, not 3
+
+
 def test_sigkilled_run_recovers_with_cosim_recover(tmp_path):
     proc = subprocess.Popen([*COSIM, "run", "paper", "--out", str(tmp_path)], stdout=subprocess.DEVNULL,
                             stderr=subprocess.PIPE)
