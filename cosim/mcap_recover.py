@@ -1,6 +1,6 @@
 """Recovering the run log of a killed run: the same file as if the writer had closed it.
 
-A writer killed by SIGKILL (or a power cut) leaves no summary, data end or footer: tools
+A writer killed by SIGKILL (or any crash of its process) leaves no summary, data end or footer: tools
 that seek to the footer first (``mcap info``, Foxglove, Lichtblick) refuse the file. The
 records before the cut are intact, though: the header, the metadata (written first), and
 every chunk that was closed (each is flushed whole). :func:`recover` reads them front to
