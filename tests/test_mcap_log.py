@@ -104,9 +104,9 @@ def test_foxglove_mcap_library_reads_the_log_in_order(short_run):
     assert streamed["backwards"] == 0  # file order is log-time order across channels
     assert indexed["messages"] == streamed["messages"] == len(file_order(short_run))
     assert indexed["metadata"] == ["scenario", "versions", "run"]
-    topics = indexed["topics"]
-    assert topics["/tf/true"]["frames"] == [f"link{k}" for k in (1, 2)]
-    assert topics["/tf/measured"]["frames"] == [f"measured/link{k}" for k in (1, 2)]
+    topics, links = indexed["topics"], range(1, load_scenario("paper").robot.n + 1)
+    assert topics["/tf/true"]["frames"] == [f"link{k}" for k in links]
+    assert topics["/tf/measured"]["frames"] == [f"measured/link{k}" for k in links]
     assert topics["/scene/contact"]["frames"] == ["world", "world"]
     assert {t: v["schema"] for t, v in topics.items() if v["encoding"] == "protobuf"} == SCENE_TOPICS
 
