@@ -160,9 +160,32 @@ def _finish(data, scenario: Scenario, out_dir: Path, wall: float | None, notes: 
     return summary
 
 
+def scenario_metadata(scenario: Scenario, stop_time: float | None) -> dict[str, str]:
+    """The log's ``scenario`` record: the scenario as run, so a ``--stop-time`` override is in it (and
+    the file's own stop time beside it), and a report rebuilt from the log covers the same span."""
+    raw = dict(scenario.raw)
+    record = {"name": scenario.name, "source": scenario.source}
+    if stop_time is not None and stop_time != scenario.stop_time:
+        raw["stop_time"] = stop_time
+        record["stop_time_in_file"] = repr(scenario.stop_time)
+    record["stop_time"] = repr(float(raw["stop_time"]))
+    record["json"] = json.dumps(raw)
+    return record
+
+
+def scene_topics(scenario: Scenario):
+    """The 3D topics of a run (Foxglove's own schemas): the arm, obstacles and contact forces."""
+    from .foxglove_scene import SceneTopics
+
+    return SceneTopics(scenario.robot, scenario.obstacles, scenario.sample_time)
+
+
 def run_scenario(scenario: Scenario, out_dir: Path, plant: Path | None = None, stop_time: float | None = None,
-                 progress=None) -> dict:
+                 progress=None, live=None) -> dict:
     """Simulate ``scenario`` and write all run outputs into ``out_dir``; return the summary.
+
+    ``live`` (a :class:`cosim.live.LiveView`) also serves the messages over Foxglove's WebSocket
+    protocol, paced to the wall clock.
 
     Raises
     ------
@@ -182,9 +205,9 @@ def run_scenario(scenario: Scenario, out_dir: Path, plant: Path | None = None, s
     check_plant(plant)
     _check_controller(scenario)
     _prepare(out_dir)
-    meta = {"scenario": {"name": scenario.name, "source": scenario.source, "json": json.dumps(scenario.raw)},
-            "versions": versions(plant)}
-    writer = RunLogWriter(out_dir / "run.mcap", meta, scenario.robot.n)
+    meta = {"scenario": scenario_metadata(scenario, stop_time), "versions": versions(plant)}
+    writer = RunLogWriter(out_dir / "run.mcap", meta, scenario.robot.n, extra=[scene_topics(scenario)],
+                          live=live)
     status = "failed"
     try:
         data, info = simulate(scenario, plant, stop_time, sink=lambda d, rows: writer.write(d, rows),

@@ -2,7 +2,8 @@
 
 Besides the current code path (C inner loop, block MCAP writer) the same session measures
 the path before issue 7 (the Python per-step loop, one ``mcap.Writer.add_message`` per
-message) so that every speed-up is a ratio measured side by side.
+message) so that every speed-up is a ratio measured side by side. The current run log is the one
+``cosim run`` writes, the 3D topics for Foxglove included (the path before wrote the JSON topics only).
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ from mcap.writer import CompressionType, Writer
 
 from ..master import simulate
 from ..mcap_log import CHUNK_SIZE, RunLogWriter, register_topics
+from ..run import scene_topics
 from ..run_data import TOPICS
 from .timing import median
 
@@ -36,9 +38,10 @@ class MessageWriter:
         if stop <= start:
             return
         times = (data["t"][start:stop] * 1e9).round().astype("int64").tolist()
-        for channel, topic in zip(self._channels, TOPICS, strict=True):
-            add = self._w.add_message
-            for seq, (ns, msg) in enumerate(zip(times, data.encode(topic, start, stop), strict=True), start=start):
+        payloads = [data.encode(topic, start, stop) for topic in TOPICS]
+        add = self._w.add_message
+        for seq, (ns, *row) in enumerate(zip(times, *payloads, strict=True), start=start):
+            for channel, msg in zip(self._channels, row, strict=True):  # in log-time order across channels
                 add(channel, ns, msg, ns, seq)
         self.rows_written = stop
 
@@ -52,7 +55,8 @@ def _run(scenario, stop, loop: str, writer_cls, folder: Path):
     t0 = time.perf_counter()
     writer = None
     if writer_cls is RunLogWriter:
-        writer = RunLogWriter(folder / "run.mcap", {"bench": {"loop": loop}}, scenario.robot.n)
+        writer = RunLogWriter(folder / "run.mcap", {"bench": {"loop": loop}}, scenario.robot.n,
+                              extra=[scene_topics(scenario)])
     elif writer_cls is not None:
         writer = writer_cls(folder / "run.mcap", scenario.robot.n)
     data, info = simulate(scenario, stop_time=stop, sink=writer.write if writer else None, loop=loop)

@@ -8,6 +8,8 @@
  *   JSON_INTEGER  as "%d"
  *   JSON_BOOLEAN  true / false (non-zero / zero)
  *   JSON_NAME     names[value] (the literals around it carry the quotes)
+ *   JSON_OPTIONAL a number as JSON_NUMBER, but left out with the literal before it when not
+ *                 finite (that literal is then exactly ,"key": : an unknown value is absent)
  *
  * Numbers: "%.10g" is correctly rounded, and snprintf is slow (0.3-0.5 us). The fast path
  * scales |x| by a power of ten into s in [1e9, 1e10) with at most two correctly rounded
@@ -22,6 +24,9 @@
  * lay a fixed-size record header before every message in the same buffer (the MCAP Message
  * records of the run log); ends[r] is the offset just after row r either way.
  *
+ * json_gather copies records (byte ranges of one buffer) into another in a given order: the run
+ * log interleaves the records of its topics by log time with it, a memcpy per record.
+ *
  * No heap, no mutable state: the caller provides the output buffer; json_rows returns the
  * bytes written, -1 when `cap` is too small (nothing useful written; retry larger), -2 for
  * arguments it does not handle (too many columns, an integer out of range, a name index
@@ -34,7 +39,7 @@
 
 #define JSON_API __attribute__((visibility("default")))
 
-enum { JSON_NUMBER = 0, JSON_INTEGER = 1, JSON_BOOLEAN = 2, JSON_NAME = 3 };
+enum { JSON_NUMBER = 0, JSON_INTEGER = 1, JSON_BOOLEAN = 2, JSON_NAME = 3, JSON_OPTIONAL = 4 };
 enum { JSON_MAX_COLUMNS = 256, VALUE_BOUND = 24 }; /* longest number/integer: "-2.225073859e-308", 17 */
 
 #define MARGIN 1e-3
@@ -196,6 +201,12 @@ JSON_API long json_rows(const double *values, long rows, int n, const int *kinds
             p += lit_len[j];
             double x = v[j];
             switch (kinds[j]) {
+            case JSON_OPTIONAL:
+                if (!isfinite(x)) {
+                    p -= lit_len[j]; /* neither key nor value */
+                    break;
+                }
+                /* fall through */
             case JSON_NUMBER:
                 if (isfinite(x)) {
                     int len = format_number(x, p);
@@ -235,6 +246,24 @@ JSON_API long json_rows(const double *values, long rows, int n, const int *kinds
         pos = (long)(p - out);
         if (ends) ends[r] = pos;
         if (sep >= 0) out[pos++] = (char)sep;
+    }
+    return pos;
+}
+
+/* out = src[starts[order[0]]:ends[order[0]]] + src[starts[order[1]]:...] + ...; returns the bytes written,
+ * -2 for a range outside [0, src_len] or an index outside [0, n), -1 when `cap` is too small. */
+JSON_API long json_gather(const char *src, long src_len, const int64_t *starts, const int64_t *ends,
+                          const int64_t *order, long n, char *out, long cap) {
+    long pos = 0;
+    if (n < 0 || src_len < 0 || cap < 0) return -2;
+    for (long i = 0; i < n; i++) {
+        int64_t k = order[i];
+        if (k < 0 || k >= n) return -2;
+        int64_t a = starts[k], b = ends[k];
+        if (a < 0 || b < a || b > src_len) return -2;
+        if (b - a > cap - pos) return -1;
+        memcpy(out + pos, src + a, (size_t)(b - a));
+        pos += (long)(b - a);
     }
     return pos;
 }
