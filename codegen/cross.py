@@ -1,17 +1,19 @@
 """Cross-compile the controller into a static library for a microcontroller and report its footprint.
 
-For ``--target cortex-m4f`` the hand-written layer and the generated laws are compiled with
-``arm-none-eabi-gcc`` (hard-float ABI, FPv4-SP) under the host build's strict warnings into
-``build/cortex-m4f-<precision>/libarm2r_controller.a``. ``--precision single`` renders a
-``float`` variant of the laws into ``build/cortex-m4f-single/generated/`` (``generated/`` is
-never touched): CasADi's constants become ``f`` literals and its math calls ``sinf``-style,
-and ``-Wdouble-promotion -Werror`` proves no double arithmetic is left. The size report
-(``size_report.json``, also printed) holds ``text``/``data``/``bss`` from ``arm-none-eabi-size``
-and the worst-case stack of ``sensorless_step``: the largest sum of ``-fstack-usage`` frames
-along any path of the ``-fcallgraph-info`` call graph, indirect calls resolved to every
-generated law; library routines outside the archive (libm, soft-float) are listed, not counted.
+For each target of :data:`codegen.targets.TARGETS` (Cortex-M4F, Cortex-M7, RV32IMAFC) the
+hand-written layer and one robot's generated laws are compiled with the target's cross gcc
+under the host build's strict warnings into ``build/<target>-<precision>/<robot>/lib<robot>_controller.a``.
+``--precision single`` renders a ``float`` variant of the laws into
+``build/<target>-single/<robot>/generated/`` (``generated/`` is never touched): CasADi's constants become
+``f`` literals and its math calls ``sinf``-style, and ``-Wdouble-promotion -Werror`` proves no
+double arithmetic is left. The size report (``size_report.json``, also printed) holds
+``text``/``data``/``bss`` from the target's ``size`` and the worst-case stack of
+``sensorless_step``: the largest sum of ``-fstack-usage`` frames along any path of the
+``-fcallgraph-info`` call graph, indirect calls resolved to every generated law; library
+routines outside the archive (libm, soft-float) are listed, not counted.
 
-Usage: ``python -m codegen.cross --target cortex-m4f [--precision single|double]``.
+Usage: ``python -m codegen.cross --target cortex-m4f|cortex-m7|rv32imafc [--precision single|double]
+[--robot NAME ...]`` (default: every bundled robot).
 """
 
 from __future__ import annotations
@@ -19,29 +21,26 @@ from __future__ import annotations
 import argparse
 import json
 import re
-import shutil
 import subprocess
 import sys
 from dataclasses import dataclass
 from pathlib import Path
 
-from .build import GENERATED, GENERATED_RELAX, ROOT, WARNINGS, BuildError, _run
-from .generate import render_all
-from .robot_file import load_robot
+from symbolic.parameters import ParameterError
 
-__all__ = ["LIBRARY", "PRECISIONS", "TARGETS", "TOOL_PREFIX", "StackReport", "build_dir", "build_library",
-           "compile_objects", "float_source", "law_dir", "law_names", "main", "render_float_laws", "size_report",
-           "stack_report", "target_flags", "tool"]
+from .build import GENERATED, GENERATED_RELAX, ROOT, WARNINGS, BuildError, _run, robot_define
+from .generate import render_all
+from .robot_file import DEFAULT_ROBOT, bundled_robots, load_robot
+from .targets import TARGETS, Target
+
+__all__ = ["PRECISIONS", "TARGETS", "StackReport", "build_dir", "build_library", "compile_objects", "float_source",
+           "law_dir", "law_files", "law_names", "library_name", "main", "render_float_laws", "size_report",
+           "stack_report", "target", "target_flags", "tool"]
 
 CSRC = Path(__file__).resolve().parent / "c"
-TOOL_PREFIX = "arm-none-eabi-"
-#: Code-generation flags by target.
-TARGETS = {"cortex-m4f": ["-mcpu=cortex-m4", "-mthumb", "-mfloat-abi=hard", "-mfpu=fpv4-sp-d16"]}
 OPTIMIZE = ["-O2", "-ffunction-sections", "-fdata-sections"]
 #: Extra flags by precision; single must compile without one implicit double.
 PRECISIONS = {"double": [], "single": ["-DSENSORLESS_SINGLE", "-Dcasadi_real=float", "-Wdouble-promotion"]}
-LIBRARY = "libarm2r_controller.a"
-LAW_FILES = ("arm2r_laws.c", "arm2r_laws.h", "arm2r_sizes.h")
 STEP = "sensorless_step"
 
 # A C floating literal as CasADi writes it (5.0000000000000000e-01, 2.), not part of 3.8.2 or a name.
@@ -76,36 +75,54 @@ def float_source(text: str) -> str:
     return _MATH_CALL.sub(lambda m: m.group(1) + "f(", _LITERAL.sub(_float_literal, text))
 
 
-def build_dir(target: str, precision: str) -> Path:
-    """``build/<target>-<precision>``, where every cross-build product of that pair goes."""
-    return ROOT / "build" / f"{target}-{precision}"
+def library_name(robot: str = DEFAULT_ROBOT) -> str:
+    """File name of the static library, ``lib<robot>_controller.a``."""
+    return f"lib{robot}_controller.a"
 
 
-def law_dir(target: str, precision: str) -> Path:
+def law_files(robot: str = DEFAULT_ROBOT) -> tuple[str, str, str, str]:
+    """The generated files a controller build needs: laws source and header, sizes and robot headers."""
+    return f"{robot}_laws.c", f"{robot}_laws.h", f"{robot}_sizes.h", f"{robot}_robot.h"
+
+
+def build_dir(target: str, precision: str, robot: str = DEFAULT_ROBOT) -> Path:
+    """``build/<target>-<precision>/<robot>``, where every cross-build product of that triple goes."""
+    return ROOT / "build" / f"{target}-{precision}" / robot
+
+
+def law_dir(target: str, precision: str, robot: str = DEFAULT_ROBOT) -> Path:
     """Folder of the laws a build compiles: ``generated/`` for double, its float rendering for single."""
-    return GENERATED if precision == "double" else build_dir(target, precision) / "generated"
+    return GENERATED if precision == "double" else build_dir(target, precision, robot) / "generated"
 
 
-def render_float_laws(out: Path) -> None:
-    """Write the float rendering of the laws into ``out`` (files rewritten only when their text changes)."""
+def render_float_laws(out: Path, robot: str = DEFAULT_ROBOT) -> None:
+    """Write the float rendering of the robot's laws into ``out`` (files rewritten only when their text changes)."""
     out.mkdir(parents=True, exist_ok=True)
-    files = render_all(load_robot(), options={"casadi_real": "float"})
-    for name in LAW_FILES:
+    files = render_all(load_robot(robot), options={"casadi_real": "float"})
+    for name in law_files(robot):
         text = float_source(files[name])
         path = out / name
         if not path.exists() or path.read_text() != text:
             path.write_text(text)
 
 
-def tool(name: str) -> str:
-    """Path of ``arm-none-eabi-<name>``; :class:`BuildError` naming the package when missing."""
-    path = shutil.which(TOOL_PREFIX + name)
+def target(name: str) -> Target:
+    """The description of target ``name``; :class:`BuildError` listing the known ones otherwise."""
+    if name not in TARGETS:
+        raise BuildError(f"target {name!r} unknown (known: {', '.join(TARGETS)})")
+    return TARGETS[name]
+
+
+def tool(name: str, target_name: str) -> str:
+    """Path of the target's ``<prefix><name>``; :class:`BuildError` naming the packages when missing."""
+    tgt = target(target_name)
+    path = tgt.tool(name)
     if path is None:
-        raise BuildError(f"{TOOL_PREFIX}{name} not found: install gcc-arm-none-eabi (and libnewlib-arm-none-eabi)")
+        raise BuildError(f"{tgt.tool_prefix}{name} not found: install {' '.join(tgt.packages[:2])}")
     return path
 
 
-def compile_objects(sources: list[Path], objdir: Path, includes: list[Path], flags: list[str],
+def compile_objects(sources: list[Path], objdir: Path, includes: list[Path], target_name: str, flags: list[str],
                     relaxed: Path | None = None) -> list[Path]:
     """Compile each source to ``objdir/<stem>.o`` (with its ``.su`` and ``.ci``); return the objects.
 
@@ -113,8 +130,10 @@ def compile_objects(sources: list[Path], objdir: Path, includes: list[Path], fla
     ----------
     sources : list of Path
         C files; those in ``relaxed`` (generated code) get the host build's relaxed warnings.
+    target_name : str
+        Key of :data:`TARGETS` (selects the compiler).
     flags : list of str
-        Target, optimisation and precision flags.
+        Target, optimisation and precision flags (:func:`target_flags`).
     """
     objdir.mkdir(parents=True, exist_ok=True)
     inc = [f"-I{p}" for p in includes]
@@ -122,34 +141,35 @@ def compile_objects(sources: list[Path], objdir: Path, includes: list[Path], fla
     for src in sources:
         obj = objdir / f"{Path(src).stem}.o"
         relax = GENERATED_RELAX if relaxed is not None and Path(src).resolve().parent == relaxed.resolve() else []
-        _run([tool("gcc"), *WARNINGS, *relax, *flags, "-fstack-usage", "-fcallgraph-info=su", *inc,
+        _run([tool("gcc", target_name), *WARNINGS, *relax, *flags, "-fstack-usage", "-fcallgraph-info=su", *inc,
               "-c", str(src), "-o", str(obj)])
         objects.append(obj)
     return objects
 
 
-def target_flags(target: str, precision: str) -> list[str]:
-    """Every compiler flag of a (target, precision) build."""
-    if target not in TARGETS:
-        raise BuildError(f"target {target!r} unknown (known: {', '.join(TARGETS)})")
+def target_flags(target_name: str, precision: str, robot: str = DEFAULT_ROBOT) -> list[str]:
+    """Every compiler flag of a (target, precision, robot) build."""
+    tgt = target(target_name)
     if precision not in PRECISIONS:
         raise BuildError(f"precision {precision!r} must be one of {', '.join(PRECISIONS)}")
-    return [*TARGETS[target], *OPTIMIZE, *PRECISIONS[precision]]
+    return [*tgt.cflags, *OPTIMIZE, *PRECISIONS[precision], robot_define(robot)]
 
 
-def build_library(target: str = "cortex-m4f", precision: str = "double") -> Path:
-    """Build ``build/<target>-<precision>/libarm2r_controller.a``; return its path."""
-    flags = target_flags(target, precision)
-    laws = law_dir(target, precision)
+def build_library(target_name: str = "cortex-m4f", precision: str = "double", robot: str = DEFAULT_ROBOT) -> Path:
+    """Build ``build/<target>-<precision>/<robot>/lib<robot>_controller.a``; return its path."""
+    flags = target_flags(target_name, precision, robot)
+    laws = law_dir(target_name, precision, robot)
     if precision == "single":
-        render_float_laws(laws)
-    out = build_dir(target, precision)
-    objects = compile_objects([CSRC / "sensorless_controller.c", laws / "arm2r_laws.c"], out / "obj",
-                              [laws, CSRC], flags, relaxed=laws)
-    lib = out / LIBRARY
+        render_float_laws(laws, robot)
+    elif not (laws / law_files(robot)[0]).exists():
+        raise BuildError(f"{laws / law_files(robot)[0]} is missing: run `make codegen ROBOT={robot}`")
+    out = build_dir(target_name, precision, robot)
+    objects = compile_objects([CSRC / "sensorless_controller.c", laws / law_files(robot)[0]], out / "obj",
+                              [laws, CSRC], target_name, flags, relaxed=laws)
+    lib = out / library_name(robot)
     tmp = lib.with_suffix(".a.tmp")
     tmp.unlink(missing_ok=True)
-    _run([tool("ar"), "rcs", str(tmp), *map(str, objects)])
+    _run([tool("ar", target_name), "rcs", str(tmp), *map(str, objects)])
     tmp.replace(lib)
     return lib
 
@@ -230,25 +250,28 @@ def stack_report(ci_files: list[Path], root: str = STEP, indirect: list[str] | N
     return StackReport(total, path, sorted(external))
 
 
-def law_names(laws: Path) -> list[str]:
+def law_names(laws: Path, robot: str = DEFAULT_ROBOT) -> list[str]:
     """Entry points of the generated laws (the possible targets of the layer's indirect calls)."""
-    return sorted(set(re.findall(r"^int (arm2r_\w+)\(const casadi_real\*\* arg", (laws / "arm2r_laws.h").read_text(),
+    header = (laws / law_files(robot)[1]).read_text()
+    return sorted(set(re.findall(rf"^int ({re.escape(robot)}_\w+)\(const casadi_real\*\* arg", header,
                                  re.MULTILINE)))
 
 
-def size_report(target: str = "cortex-m4f", precision: str = "double") -> dict:
+def size_report(target_name: str = "cortex-m4f", precision: str = "double", robot: str = DEFAULT_ROBOT) -> dict:
     """Sizes (bytes) of the built library and the worst-case stack of :data:`STEP`; written to JSON."""
-    out = build_dir(target, precision)
-    lib = out / LIBRARY
-    proc = subprocess.run([tool("size"), "-B", str(lib)], capture_output=True, text=True, check=True)
+    out = build_dir(target_name, precision, robot)
+    lib = out / library_name(robot)
+    proc = subprocess.run([tool("size", target_name), "-B", str(lib)], capture_output=True, text=True, check=True)
     keys = ("text", "data", "bss")
     objects = {}
     for line in proc.stdout.splitlines()[1:]:
         fields = line.split()  # text data bss dec hex name (ex archive)
         objects[fields[5]] = dict(zip(keys, map(int, fields[:3]), strict=True))
     sizes = {key: sum(obj[key] for obj in objects.values()) for key in keys}
-    stack = stack_report(sorted((out / "obj").glob("*.ci")), indirect=law_names(law_dir(target, precision)))
-    report = {"target": target, "precision": precision, "library": str(lib.relative_to(ROOT)), **sizes,
+    stack = stack_report(sorted((out / "obj").glob("*.ci")),
+                         indirect=law_names(law_dir(target_name, precision, robot), robot))
+    report = {"target": target_name, "robot": robot, "precision": precision,
+              "library": str(lib.relative_to(ROOT)), **sizes,
               "objects": objects, "stack_step_bytes": stack.bytes, "stack_path": stack.path,
               "stack_external_not_counted": stack.external}
     (out / "size_report.json").write_text(json.dumps(report, indent=2) + "\n")
@@ -261,24 +284,28 @@ def main(argv: list[str] | None = None) -> int:
                                  epilog="example: python -m codegen.cross --target cortex-m4f --precision single")
     ap.add_argument("--target", default="cortex-m4f", help=f"one of {', '.join(TARGETS)}")
     ap.add_argument("--precision", default="double", help="double (default) or single")
+    ap.add_argument("--robot", action="append", help="robot name; repeatable (default: every bundled robot)")
     args = ap.parse_args(argv)
+    robots = args.robot or bundled_robots()
     try:
         target_flags(args.target, args.precision)
-    except BuildError as exc:
+        for robot in robots:
+            load_robot(robot)
+    except (BuildError, ParameterError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    try:
-        lib = build_library(args.target, args.precision)
-        report = size_report(args.target, args.precision)
-    except BuildError as exc:
-        print(f"error: cross build failed: {exc}", file=sys.stderr)
-        return 1
-    print(f"built {lib}")
-    print(f"text {report['text']} B, data {report['data']} B, bss {report['bss']} B; "
-          f"worst-case stack of {STEP} {report['stack_step_bytes']} B via {' -> '.join(report['stack_path'])}")
-    print(f"wrote {build_dir(args.target, args.precision) / 'size_report.json'}")
+    for robot in robots:
+        try:
+            lib = build_library(args.target, args.precision, robot)
+            report = size_report(args.target, args.precision, robot)
+        except BuildError as exc:
+            print(f"error: cross build failed: {exc}", file=sys.stderr)
+            return 1
+        print(f"built {lib}")
+        print(f"text {report['text']} B, data {report['data']} B, bss {report['bss']} B; "
+              f"worst-case stack of {STEP} {report['stack_step_bytes']} B via {' -> '.join(report['stack_path'])}")
+        print(f"wrote {build_dir(args.target, args.precision, robot) / 'size_report.json'}")
     return 0
-
 
 if __name__ == "__main__":
     sys.exit(main())

@@ -1,10 +1,11 @@
-"""The controller cross-compiled for Cortex-M4F: footprint, no heap or stdio, and QEMU matching the host.
+"""The controller cross-compiled for every embedded target: footprint, no heap or stdio, and QEMU matching the host.
 
-Tests marked ``embedded`` need ``gcc-arm-none-eabi``, ``libnewlib-arm-none-eabi`` and
-``qemu-system-arm``; without them they skip naming the missing package, except under
-``CI=true`` where they fail. The target replays a recorded 6 s closed-loop run (free motion,
-collision at 0.813 s, hybrid switch at 3.103 s) and its outputs are compared with the host
-library's at every one of the 6000 samples.
+Each target of :data:`codegen.targets.TARGETS` (Cortex-M4F, Cortex-M7, RV32IMAFC) is checked in
+single and double precision by the same tests. Tests marked ``embedded`` need the target's
+cross compiler, C library and QEMU (the Debian packages of its description); without them
+they skip naming the missing packages, except under ``CI=true`` where they fail. The target
+replays a recorded 6 s closed-loop run (free motion, collision at 0.814 s, hybrid switch at
+3.116 s) and its outputs are compared with the host library's at every one of the 6000 samples.
 """
 
 from __future__ import annotations
@@ -12,8 +13,9 @@ from __future__ import annotations
 import ctypes
 import functools
 import os
-import shutil
+import re
 import subprocess
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -21,44 +23,60 @@ import pytest
 
 from codegen import binding, cross
 from codegen.build import GENERATED, build_controller, library_path
-from codegen.embedded import recording, target
+from codegen.embedded import target
 from codegen.generate import generate, render_all
 from codegen.robot_file import load_robot
+from codegen.targets import TARGETS
+from cosim import recording
 
-#: Stated worst-case stack of sensorless_step, bytes (static analysis and measured on target).
-STACK_BOUND = {"single": 1024, "double": 2048}
-#: Stated flash of the whole library (the linker keeps less: -ffunction-sections), bytes.
-TEXT_BOUND = {"single": 20 * 1024, "double": 32 * 1024}
-#: Stated instructions per sensorless_step, worst sample (double is soft-float on the FPv4-SP).
-INSTRUCTION_BOUND = {"single": 4000, "double": 100_000}
-#: Target vs host, N m: double relative to the signal's peak; single absolute (measured 2.6e-5).
+
+@dataclass(frozen=True)
+class Budget:
+    """What we state for one (target, precision): flash of the whole library (the linker keeps
+    less, -ffunction-sections), worst-case stack of sensorless_step (static and measured), and
+    instructions of the worst step, in bytes and instructions."""
+
+    text: int
+    stack: int
+    instructions: int
+
+
+#: Stated budgets; double on a single-precision FPU is soft-float.
+BUDGETS = {
+    ("cortex-m4f", "single"): Budget(20 * 1024, 1024, 4_000),
+    ("cortex-m4f", "double"): Budget(32 * 1024, 2048, 100_000),
+    ("cortex-m7", "single"): Budget(20 * 1024, 1024, 3_000),
+    ("cortex-m7", "double"): Budget(20 * 1024, 2048, 4_000),
+    ("rv32imafc", "single"): Budget(20 * 1024, 1024, 7_000),
+    ("rv32imafc", "double"): Budget(48 * 1024, 2048, 250_000),
+}
+#: Target vs host, N m: double relative to the signal's peak; single absolute (measured 4.7e-5).
 DOUBLE_RELATIVE = 1e-9
 SINGLE_ABSOLUTE = 1e-4
-PACKAGES = {"arm-none-eabi-gcc": "gcc-arm-none-eabi", "qemu-system-arm": "qemu-system-arm"}
 FORBIDDEN = {"malloc", "free", "calloc", "realloc", "printf", "sprintf", "snprintf", "puts", "fopen",
              "fwrite", "fputs", "putchar", "_impure_ptr", "__sF", "stdout", "stderr", "_write", "_sbrk"}
+#: libgcc's soft-float double helpers, by architecture (ARM run-time ABI names, generic GCC names).
+SOFT_DOUBLE = {"arm": re.compile(r"__aeabi_(d\w+|f2d|u?i2d|u?l2d)"), "riscv": re.compile(r"__\w+df\d?")}
+#: The double multiply, which any double law needs: present exactly when double is soft.
+SOFT_DMUL = {"arm": "__aeabi_dmul", "riscv": "__muldf3"}
+#: Soft-float helpers the single build may use on a single-precision FPU: sensorless_step keeps
+#: the time t in double (a float t could not resolve 1 ms after ~2000 s): compare, subtract,
+#: scale, convert.
+TIME_HELPERS = {
+    "arm": {"__aeabi_d2f", "__aeabi_f2d", "__aeabi_dcmple", "__aeabi_dcmpgt", "__aeabi_dcmplt",
+            "__aeabi_dcmpge", "__aeabi_dcmpun", "__aeabi_dsub", "__aeabi_dmul", "__aeabi_dadd"},
+    "riscv": {"__truncdfsf2", "__extendsfdf2", "__ledf2", "__gtdf2", "__ltdf2", "__gedf2", "__unorddf2",
+              "__subdf3", "__muldf3", "__adddf3"},
+}
+CASES = [pytest.param(t, p, id=f"{t}-{p}") for t in TARGETS for p in cross.PRECISIONS]
 embedded = pytest.mark.embedded
 
 
-def _missing_packages() -> list[str]:
-    """Debian packages to install; newlib (librdimon for semihosting) counts as missing without gcc."""
-    missing = [pkg for exe, pkg in PACKAGES.items() if shutil.which(exe) is None]
-    if "gcc-arm-none-eabi" in missing or not _has_rdimon():
-        missing.append("libnewlib-arm-none-eabi")
-    return missing
-
-
-def _has_rdimon() -> bool:
-    """gcc prints the bare name when it finds no such library."""
-    proc = subprocess.run(["arm-none-eabi-gcc", "-print-file-name=librdimon.a"], capture_output=True, text=True)
-    return Path(proc.stdout.strip()).is_absolute()
-
-
-@pytest.fixture(scope="session")
-def toolchain() -> None:
-    missing = _missing_packages()
+def _toolchain(target_name: str) -> None:
+    """Skip (fail under CI) unless the target's packages are installed."""
+    missing = TARGETS[target_name].missing_packages()
     if missing:
-        message = f"embedded toolchain missing: apt-get install {' '.join(missing)}"
+        message = f"{target_name} toolchain missing: apt-get install {' '.join(missing)}"
         if os.environ.get("CI") == "true":
             pytest.fail(message)
         pytest.skip(message)
@@ -72,19 +90,22 @@ def _recording() -> recording.Recording:
 
 
 @functools.cache
-def _library(precision: str) -> tuple[Path, dict]:
-    lib = cross.build_library("cortex-m4f", precision)
-    return lib, cross.size_report("cortex-m4f", precision)
+def _library(target_name: str, precision: str) -> tuple[Path, dict]:
+    _toolchain(target_name)
+    lib = cross.build_library(target_name, precision)
+    return lib, cross.size_report(target_name, precision)
 
 
 @functools.cache
-def _run(precision: str) -> target.TargetRun:
-    return target.run(target.build_program(_recording(), precision))
+def _run(target_name: str, precision: str) -> target.TargetRun:
+    _toolchain(target_name)
+    return target.run(target.build_program(_recording(), target_name, precision), target_name)
 
 
-def _external_symbols(lib: Path) -> set[str]:
+def _external_symbols(target_name: str, lib: Path) -> set[str]:
     """Symbols the archive needs from elsewhere: undefined minus those it defines itself."""
-    proc = subprocess.run(["arm-none-eabi-nm", "-g", str(lib)], capture_output=True, text=True, check=True)
+    proc = subprocess.run([cross.tool("nm", target_name), "-g", str(lib)], capture_output=True, text=True,
+                          check=True)
     undefined, defined = set(), set()
     for fields in (line.split() for line in proc.stdout.splitlines()):
         if len(fields) == 2 and fields[0] == "U":
@@ -130,77 +151,98 @@ def test_recording_has_free_collision_and_hybrid_phases():
     assert first[binding.Mode.HYBRID] == pytest.approx(3.116, abs=0.1)
 
 
-def test_cross_cli_rejects_unknown_target():
+def test_cross_cli_rejects_unknown_target_precision_and_robot(capsys):
     assert cross.main(["--target", "avr"]) == 2
+    assert "target 'avr' unknown (known: cortex-m4f, cortex-m7, rv32imafc)" in capsys.readouterr().err
     assert cross.main(["--precision", "half"]) == 2
+    assert cross.main(["--robot", "no_such_robot"]) == 2
+    assert "no_such_robot.toml" in capsys.readouterr().err
+
+
+def test_every_target_is_complete():
+    """Each description names existing files and a known architecture; every pair has a budget."""
+    for tgt in TARGETS.values():
+        assert tgt.arch in SOFT_DOUBLE and tgt.fpu in cross.PRECISIONS
+        for name in (tgt.linker_script, *tgt.startup, f"port_{tgt.arch}.c"):
+            assert (target.EMBEDDED / name).is_file(), name
+    assert set(BUDGETS) == {(t, p) for t in TARGETS for p in cross.PRECISIONS}
 
 
 @embedded
-def test_single_build_leaves_generated_untouched(toolchain, capsys):
+@pytest.mark.parametrize("target_name", TARGETS)
+def test_single_build_leaves_generated_untouched(target_name, capsys):
+    _toolchain(target_name)
     before = {p.name: (p.read_bytes(), p.stat().st_mtime_ns) for p in GENERATED.iterdir()}
-    assert cross.main(["--target", "cortex-m4f", "--precision", "single"]) == 0
+    assert cross.main(["--target", target_name, "--precision", "single"]) == 0
     assert {p.name: (p.read_bytes(), p.stat().st_mtime_ns) for p in GENERATED.iterdir()} == before
     assert "worst-case stack of sensorless_step" in capsys.readouterr().out
-    laws = (cross.build_dir("cortex-m4f", "single") / "generated" / "arm2r_laws.c").read_text()
+    laws = (cross.law_dir(target_name, "single") / cross.law_files()[0]).read_text()
     assert "sinf(" in laws and " sin(" not in laws and "=2.;" not in laws
 
 
-#: Soft-float helpers the single build may use: sensorless_step keeps the time t in double
-#: (a float t could not resolve 1 ms after ~2000 s): compare, subtract, scale, convert.
-TIME_HELPERS = {"__aeabi_d2f", "__aeabi_f2d", "__aeabi_dcmple", "__aeabi_dcmpgt", "__aeabi_dcmplt",
-                "__aeabi_dcmpge", "__aeabi_dcmpun", "__aeabi_dsub", "__aeabi_dmul", "__aeabi_dadd"}
-
-
 @embedded
-@pytest.mark.parametrize("precision", ["single", "double"])
-def test_library_has_no_heap_stdio_or_globals(toolchain, precision):
-    lib, report = _library(precision)
-    external = _external_symbols(lib)
+@pytest.mark.parametrize(("target_name", "precision"), CASES)
+def test_library_has_no_heap_stdio_or_globals(target_name, precision):
+    lib, report = _library(target_name, precision)
+    external = _external_symbols(target_name, lib)
     assert not external & FORBIDDEN
     assert not any("printf" in s or "alloc" in s for s in external)
     assert report["data"] == 0 and report["bss"] == 0  # all state in the caller's structs
-    assert 0 < report["text"] <= TEXT_BOUND[precision]
-    if precision == "single":  # really single: no double libm call; soft double only for the time t
-        assert not [s for s in external if s in {"sin", "cos", "sqrt", "exp", "fmax", "fabs"}]
-        assert {s for s in external if s.startswith("__aeabi_d")} <= TIME_HELPERS
-        assert {"sinf", "cosf", "sqrtf"} <= external
+    assert 0 < report["text"] <= BUDGETS[target_name, precision].text
+    if precision == "single":  # really single: no double libm call
+        assert not external & {"sin", "cos", "sqrt", "exp", "fmax", "fabs"}
+        assert {"sinf", "cosf"} <= external
 
 
 @embedded
-@pytest.mark.parametrize("precision", ["single", "double"])
-def test_stack_of_step_is_bounded(toolchain, precision):
-    _, report = _library(precision)
+@pytest.mark.parametrize(("target_name", "precision"), CASES)
+def test_double_is_soft_only_without_a_double_fpu(target_name, precision):
+    """A double FPU does every double in hardware; a single one leaves double to libgcc."""
+    tgt = TARGETS[target_name]
+    lib, _ = _library(target_name, precision)
+    soft = {s for s in _external_symbols(target_name, lib) if SOFT_DOUBLE[tgt.arch].fullmatch(s)}
+    if tgt.fpu == "double":
+        assert soft == set()
+    elif precision == "double":
+        assert SOFT_DMUL[tgt.arch] in soft
+    else:  # soft double only for the time t
+        assert soft and soft <= TIME_HELPERS[tgt.arch]
+
+
+@embedded
+@pytest.mark.slow
+@pytest.mark.parametrize(("target_name", "precision"), CASES)
+def test_stack_of_step_is_bounded(target_name, precision):
+    _, report = _library(target_name, precision)
     static = report["stack_step_bytes"]
-    measured = _run(precision).stack_bytes
+    measured = _run(target_name, precision).stack_bytes
     assert report["stack_path"][0] == "sensorless_step" and len(report["stack_path"]) >= 2
     # Measured covers libm and soft-float too (not in the static sum), on the same worst path.
-    assert static <= measured <= STACK_BOUND[precision]
+    assert static <= measured <= BUDGETS[target_name, precision].stack
 
 
 @embedded
-def test_target_double_matches_host(toolchain):
-    rec, run = _recording(), _run("double")
+@pytest.mark.slow
+@pytest.mark.parametrize(("target_name", "precision"), CASES)
+def test_target_matches_host(target_name, precision):
+    rec, run = _recording(), _run(target_name, precision)
     for host, tgt in ((rec.tau, run.tau), (rec.r, run.r), (rec.f, run.f)):
-        assert np.abs(tgt - host).max() <= DOUBLE_RELATIVE * np.abs(host).max()
-    assert (run.mode == rec.mode).all() and (run.status == 0).all()
-    st = binding.structs()
-    params, state, output = (ctypes.sizeof(s) for s in (st.Params, st.State, st.Output))
-    assert run.struct_sizes == (params, state, output)  # ARM EABI layout equals the host binding's
-
-
-@embedded
-def test_target_single_matches_host(toolchain):
-    rec, run = _recording(), _run("single")
-    assert np.abs(run.tau - rec.tau).max() <= SINGLE_ABSOLUTE
-    assert np.abs(run.r - rec.r).max() <= SINGLE_ABSOLUTE
+        if precision == "double":
+            assert np.abs(tgt - host).max() <= DOUBLE_RELATIVE * np.abs(host).max()
+        else:
+            assert np.abs(tgt - host).max() <= SINGLE_ABSOLUTE
     # Same mode at every sample: detection and switch on the very same samples as the host.
     assert (run.mode == rec.mode).all() and (run.status == 0).all()
+    if precision == "double":  # the 32-bit ABIs lay the structs out as the host binding does
+        structs = binding.structs(rec.config.robot)
+        assert run.struct_sizes == tuple(ctypes.sizeof(s) for s in (structs.Params, structs.State, structs.Output))
 
 
 @embedded
-@pytest.mark.parametrize("precision", ["single", "double"])
-def test_instructions_per_step(toolchain, precision):
-    run = _run(precision)
-    # SysTick at the board's 25 MHz, one instruction per virtual ns (-icount shift=0).
-    assert run.instructions_per_tick == pytest.approx(40.0, rel=1e-3)
-    assert 0 < run.instructions.mean() <= run.instructions.max() <= INSTRUCTION_BOUND[precision]
+@pytest.mark.slow
+@pytest.mark.parametrize(("target_name", "precision"), CASES)
+def test_instructions_per_step(target_name, precision):
+    run = _run(target_name, precision)
+    # The calibration loop confirms the counter counts instructions (-icount shift=0).
+    assert run.instructions_per_tick == pytest.approx(TARGETS[target_name].instructions_per_tick, rel=1e-3)
+    assert 0 < run.instructions.mean() <= run.instructions.max() <= BUDGETS[target_name, precision].instructions

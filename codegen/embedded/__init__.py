@@ -1,1 +1,1 @@
-"""Bare-metal replay of the controller on a Cortex-M4F under QEMU: recording, program, runner."""
+"""Bare-metal replay of the controller on each embedded target under QEMU: program, its data, runner."""

@@ -1,6 +1,6 @@
 /*
  * recording.h - the closed-loop run the target program replays, written as recording.c by
- * codegen.embedded.recording: controller parameters, encoder quanta and one row of encoder
+ * codegen.embedded.recording_c: controller parameters, encoder quanta and one row of encoder
  * counts per sample (q_meas[i] = rec_counts[k][i] * rec_quantum[i], rad).
  */
 #ifndef RECORDING_H

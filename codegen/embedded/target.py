@@ -1,12 +1,13 @@
-"""Build the bare-metal replay program for the MPS2 AN386 board and run it under QEMU.
+"""Build the bare-metal replay program for a target's board and run it under QEMU.
 
-:func:`build_program` links ``startup.c``, ``main.c`` and a ``recording.c`` written from a
-:class:`~codegen.embedded.recording.Recording` against the cross-built controller library
-(newlib with ``--specs=rdimon.specs`` for semihosting, the program's own startup and linker
-script). :func:`run` boots it on ``qemu-system-arm -M mps2-an386`` with ``-icount shift=0``,
-so one instruction advances virtual time by exactly 1 ns and SysTick ticks measure
-instructions; the program's calibration loop of known length gives instructions per tick.
-The result holds every sample's outputs decoded bit-exactly from their hex patterns.
+:func:`build_program` links the target's startup and port (``port_<arch>.c``), ``main.c`` and
+a ``recording.c`` written from a recorded run against the cross-built controller library,
+with the C library, semihosting and linker script of the target's description
+(:data:`codegen.targets.TARGETS`). :func:`run` boots it on the target's QEMU machine with
+``-icount shift=0``, so one instruction advances virtual time by exactly 1 ns and the
+program's counter measures instructions; its calibration loop of known length gives
+instructions per tick. The result holds every sample's outputs decoded bit-exactly from
+their hex patterns.
 """
 
 from __future__ import annotations
@@ -20,36 +21,51 @@ from pathlib import Path
 import numpy as np
 
 from ..build import BuildError, _run
-from ..cross import CSRC, build_dir, build_library, compile_objects, law_dir, target_flags, tool
-from .recording import Recording, write_c
+from ..cross import CSRC, build_dir, build_library, compile_objects, law_dir, target, target_flags, tool
+from ..targets import EMBEDDED
+from .recording_c import write_c
 
-__all__ = ["HERE", "QEMU", "TARGET", "TargetRun", "build_program", "parse", "qemu_command", "run"]
+__all__ = ["TargetRun", "build_program", "parse", "qemu_command", "run"]
 
-TARGET = "cortex-m4f"
-QEMU = "qemu-system-arm"
-HERE = Path(__file__).resolve().parent
-LINKER_SCRIPT = HERE / "mps2_an386.ld"
+#: QEMU options common to every target: no display, monitor or serial port; semihosting with its
+#: console on stdout (newlib's ``:tt`` writes and picolibc's per-character writes alike); one
+#: instruction per virtual ns.
+QEMU_COMMON = ("-display", "none", "-monitor", "none", "-serial", "none", "-chardev", "stdio,id=console",
+               "-semihosting-config", "enable=on,target=native,chardev=console", "-icount", "shift=0")
 
 
-def build_program(recording: Recording, precision: str) -> Path:
-    """Build ``build/cortex-m4f-<precision>/qemu/prog.elf`` replaying ``recording``; return its path."""
-    lib = build_library(TARGET, precision)
-    out = build_dir(TARGET, precision) / "qemu"
-    flags = target_flags(TARGET, precision)
-    sources = [HERE / "startup.c", HERE / "main.c", write_c(recording, out / "recording.c")]
-    objects = compile_objects(sources, out / "obj", [HERE, law_dir(TARGET, precision), CSRC], flags)
+def build_program(recording, target_name: str, precision: str) -> Path:
+    """Build ``build/<target>-<precision>/<robot>/qemu/prog.elf`` replaying ``recording``; return its path.
+
+    Parameters
+    ----------
+    recording
+        Any object with ``config`` (:class:`~codegen.binding.ControllerConfig`, which names the
+        robot), ``quantum`` (rad per count, per joint) and ``counts`` (steps × joints), e.g. a
+        ``cosim.recording.Recording``.
+    target_name, precision : str
+        Keys of :data:`codegen.targets.TARGETS` and :data:`codegen.cross.PRECISIONS`.
+    """
+    tgt, robot = target(target_name), recording.config.robot
+    lib = build_library(target_name, precision, robot)
+    out = build_dir(target_name, precision, robot) / "qemu"
+    flags = target_flags(target_name, precision, robot)
+    sources = [*(EMBEDDED / s for s in (*tgt.startup, f"port_{tgt.arch}.c", "main.c")),
+               write_c(recording.config, recording.quantum, recording.counts, out / "recording.c")]
+    objects = compile_objects(sources, out / "obj", [EMBEDDED, law_dir(target_name, precision, robot), CSRC],
+                              target_name, flags)
     elf = out / "prog.elf"
-    _run([tool("gcc"), *flags, "--specs=rdimon.specs", "-nostartfiles", f"-T{LINKER_SCRIPT}", "-Wl,--gc-sections",
+    _run([tool("gcc", target_name), *flags, *tgt.link, f"-T{EMBEDDED / tgt.linker_script}", "-Wl,--gc-sections",
           "-o", str(elf), *map(str, objects), str(lib), "-lm"])
     return elf
 
 
-def qemu_command(elf: Path) -> list[str]:
-    """QEMU invocation: the AN386 board, semihosting on stdio, one instruction per virtual ns."""
-    if shutil.which(QEMU) is None:
-        raise BuildError(f"{QEMU} not found: install qemu-system-arm")
-    return [QEMU, "-M", "mps2-an386", "-nographic", "-semihosting-config", "enable=on,target=native",
-            "-icount", "shift=0", "-kernel", str(elf)]
+def qemu_command(elf: Path, target_name: str) -> list[str]:
+    """QEMU invocation of the target's machine for ``elf``."""
+    tgt = target(target_name)
+    if shutil.which(tgt.qemu[0]) is None:
+        raise BuildError(f"{tgt.qemu[0]} not found: install {tgt.packages[2]}")
+    return [*tgt.qemu, *QEMU_COMMON, "-kernel", str(elf)]
 
 
 @dataclass
@@ -58,16 +74,16 @@ class TargetRun:
 
     Attributes
     ----------
-    tau, r : ndarray, (steps, 2)
+    tau, r : ndarray, (steps, n)
         Torque and residual, N m.
     f : ndarray, (steps,)
         Force norm of the output struct, N m.
     mode, status, link : ndarray of int, (steps,)
         Supervisor mode, step status, detected link.
     ticks : ndarray of int, (steps,)
-        SysTick ticks inside each ``sensorless_step``.
+        Counter ticks inside each ``sensorless_step``.
     instructions_per_tick : float
-        From the calibration loop (40 at the board's 25 MHz with ``-icount shift=0``).
+        From the calibration loop (the target's ``instructions_per_tick`` when QEMU counts right).
     stack_bytes : int
         Measured stack high-water mark of ``sensorless_step``, bytes.
     struct_sizes : tuple of int
@@ -111,17 +127,19 @@ def parse(stdout: str) -> TargetRun:
         elif head == "done":
             done = int(fields[0])
     in_order = [int(row[0]) for row in rows] == list(range(len(rows)))
-    if done != len(rows) or not in_order or None in (calib, stack, sizes):
+    widths = {len(row) for row in rows}
+    if done != len(rows) or not in_order or len(widths) > 1 or None in (calib, stack, sizes):
         raise BuildError(f"target output incomplete ({len(rows)} rows, done={done}):\n{stdout[-2000:]}")
-    ints = np.array([[int(v) for v in row[1:4]] + [int(row[9])] for row in rows])
-    reals = np.array([[_real(v) for v in row[4:9]] for row in rows])
-    return TargetRun(reals[:, 0:2], reals[:, 2:4], reals[:, 4], ints[:, 1], ints[:, 0], ints[:, 2], ints[:, 3],
-                     calib, stack, sizes)
+    n = (widths.pop() - 6) // 2 if rows else 0  # k status mode link tau[n] r[n] f ticks
+    ints = np.array([[int(v) for v in row[1:4]] + [int(row[-1])] for row in rows])
+    reals = np.array([[_real(v) for v in row[4:-1]] for row in rows])
+    return TargetRun(reals[:, :n], reals[:, n:2 * n], reals[:, 2 * n], ints[:, 1], ints[:, 0], ints[:, 2],
+                     ints[:, 3], calib, stack, sizes)
 
 
-def run(elf: Path, timeout: float = 300.0) -> TargetRun:
-    """Run ``elf`` under QEMU and decode its output; :class:`BuildError` if it fails or times out."""
-    cmd = qemu_command(elf)
+def run(elf: Path, target_name: str, timeout: float = 300.0) -> TargetRun:
+    """Run ``elf`` under the target's QEMU and decode its output; :class:`BuildError` if it fails or times out."""
+    cmd = qemu_command(elf, target_name)
     try:
         proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout)
     except subprocess.TimeoutExpired:

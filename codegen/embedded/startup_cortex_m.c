@@ -1,9 +1,10 @@
 /*
- * startup.c - reset and fault handlers of the bare-metal test program (Cortex-M4F on the
- * MPS2 AN386 board as QEMU emulates it). The reset handler grants the FPU (CPACR) before
- * any floating-point instruction can run, copies .data from its load address, clears .bss,
- * opens the semihosting handles of newlib's librdimon and exits with main's status, which
- * ends QEMU. A fault exits with status 3 instead of hanging the emulator.
+ * startup_cortex_m.c - reset and fault handlers of the bare-metal replay program on a
+ * Cortex-M with FPU (the M4F of the MPS2 AN386 board, the M7 of the AN500, as QEMU emulates
+ * them). The reset handler grants the FPU (CPACR) before any floating-point instruction
+ * can run, copies .data from its load address, clears .bss, opens the semihosting handles
+ * of newlib's librdimon and exits with main's status, which ends QEMU. A fault exits with
+ * status 3 instead of hanging the emulator.
  */
 #include <stdint.h>
 #include <stdlib.h>

@@ -1,4 +1,5 @@
-/* Memory of QEMU's mps2-an386 (Cortex-M4F): code at 0x0, RAM at 0x20000000. The stack takes
+/* Memory of QEMU's MPS2 boards mps2-an386 (Cortex-M4F) and mps2-an500 (Cortex-M7), which share
+ * their ZBT SSRAM map: code at 0x0, RAM at 0x20000000. The stack takes
  * the top STACK_SIZE bytes of RAM; newlib's heap (used by stdio of the test program only,
  * never by the controller) grows from `end` up to it. */
 MEMORY
