@@ -16,7 +16,7 @@ import subprocess
 from dataclasses import dataclass
 from pathlib import Path
 
-__all__ = ["EMBEDDED", "TARGETS", "Target"]
+__all__ = ["EMBEDDED", "TARGETS", "Target", "debian_packages"]
 
 #: Folder of the replay program's C sources and linker scripts.
 EMBEDDED = Path(__file__).resolve().parent / "embedded"
@@ -121,3 +121,8 @@ TARGETS: dict[str, Target] = {t.name: t for t in (
            counter="minstret (instructions retired)", instructions_per_tick=1.0),
 )}
 
+
+
+def debian_packages() -> list[str]:
+    """Every Debian package the targets need, each once, in table order (read by ``.ci/run``)."""
+    return list(dict.fromkeys(p for t in TARGETS.values() for p in t.packages))
