@@ -15,6 +15,7 @@ import functools
 import os
 import re
 import subprocess
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -246,3 +247,94 @@ def test_instructions_per_step(target_name, precision):
     # The calibration loop confirms the counter counts instructions (-icount shift=0).
     assert run.instructions_per_tick == pytest.approx(TARGETS[target_name].instructions_per_tick, rel=1e-3)
     assert 0 < run.instructions.mean() <= run.instructions.max() <= BUDGETS[target_name, precision].instructions
+
+
+def test_target_table_is_readable_without_the_venv():
+    """``.ci/run`` reads the packages with the system python3 before any dependency is installed."""
+    proc = subprocess.run([sys.executable, "-S", "-c", "from codegen.targets import debian_packages; "
+                           "print(*debian_packages())"], cwd=README.parent.parent, capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.split() == list(dict.fromkeys(p for t in TARGETS.values() for p in t.packages))
+
+
+README = GENERATED / "README.md"
+#: How far (relative) a figure of the README's table may be from the measurement before it is stale.
+README_TOLERANCE = 0.05
+_NUMBER = re.compile(r"\d{1,3}(?: \d{3})*(?:\.\d+)?(?:e-?\d+)?")
+
+
+@dataclass(frozen=True)
+class Figures:
+    """One (target, precision) row of the README's table: bytes, instructions, N m."""
+
+    text: int
+    data: int
+    bss: int
+    stack_static: int
+    stack_measured: int
+    instructions_mean: float
+    instructions_worst: float
+    mean_by_mode: tuple[float, float, float]
+    difference: float
+
+
+def _figures(target_name: str, precision: str) -> Figures:
+    (_, report), rec, run = _library(target_name, precision), _recording(), _run(target_name, precision)
+    by_mode = tuple(float(run.instructions[rec.mode == m].mean())
+                    for m in (binding.Mode.FREE, binding.Mode.COLLISION, binding.Mode.HYBRID))
+    difference = max(np.abs(run.tau - rec.tau).max(), np.abs(run.r - rec.r).max())
+    return Figures(report["text"], report["data"], report["bss"], report["stack_step_bytes"], run.stack_bytes,
+                   float(run.instructions.mean()), float(run.instructions.max()), by_mode, float(difference))
+
+
+def _double_arithmetic(target_name: str, precision: str) -> str:
+    if TARGETS[target_name].fpu == "double":
+        return "hardware"
+    return "soft, time `t` only" if precision == "single" else "soft"
+
+
+def _row(target_name: str, precision: str, fig: Figures) -> str:
+    """The README's table row for ``fig`` (numbers with a space every three digits)."""
+    def n(value: float) -> str:
+        return f"{round(value):,}".replace(",", " ")
+
+    budget = BUDGETS[target_name, precision]
+    mantissa, exponent = f"{fig.difference:.1e}".split("e")
+    return " | ".join([
+        f"| `{target_name}`", precision, _double_arithmetic(target_name, precision),
+        f"{n(fig.text)} / {fig.data} / {fig.bss} B",
+        f"{n(fig.stack_static)} / {n(fig.stack_measured)} B (≤ {n(budget.stack)})",
+        f"{n(fig.instructions_mean)} / {n(fig.instructions_worst)} (≤ {n(budget.instructions)})",
+        " / ".join(n(v) for v in fig.mean_by_mode), f"{mantissa}e{int(exponent)} N m |"])
+
+
+def _readme_cells(target_name: str, precision: str) -> list[str] | None:
+    for line in README.read_text().splitlines():
+        cells = [c.strip() for c in line.strip().strip("|").split("|")]
+        if cells[:2] == [f"`{target_name}`", precision]:
+            return cells
+    return None
+
+
+def _numbers(cell: str) -> list[float]:
+    return [float(m.replace(" ", "")) for m in _NUMBER.findall(cell)]
+
+
+@embedded
+@pytest.mark.slow
+@pytest.mark.parametrize(("target_name", "precision"), CASES)
+def test_readme_table_matches_measurement(target_name, precision):
+    fig, budget = _figures(target_name, precision), BUDGETS[target_name, precision]
+    expected = _row(target_name, precision, fig)
+    cells = _readme_cells(target_name, precision)
+    assert cells is not None, f"{README} lacks the row\n{expected}"
+    shape = [len(_numbers(c)) for c in cells[3:8]]
+    assert shape == [3, 3, 3, 3, 1], f"{README}: row of {target_name} {precision} malformed; it reads\n{expected}"
+    sizes, stack, instructions, modes, difference = (_numbers(c) for c in cells[3:8])
+    pairs = [(sizes[0], fig.text), (stack[0], fig.stack_static), (stack[1], fig.stack_measured),
+             (instructions[0], fig.instructions_mean), (instructions[1], fig.instructions_worst),
+             *zip(modes, fig.mean_by_mode, strict=True), (difference[0], fig.difference)]
+    stale = [(s, m) for s, m in pairs if s != pytest.approx(m, rel=README_TOLERANCE)]
+    exact = [cells[2], sizes[1:], stack[2], instructions[2]]
+    assert not stale and exact == [_double_arithmetic(target_name, precision), [fig.data, fig.bss], budget.stack,
+                                   budget.instructions], f"{README} is stale ({stale}); the row now reads\n{expected}"

@@ -30,6 +30,7 @@ extern uint32_t __stack_limit[];
 
 static sensorless_state state;
 static sensorless_output out;
+static uintptr_t step_sp;
 
 static uint32_t elapsed(uint32_t start) {
     return (port_counter() - start) & port_counter_mask;
@@ -41,26 +42,34 @@ static void calibrate(void) {
     printf("calib %" PRIu32 " %" PRIu32 "\n", UINT32_C(2) * CALIB_LOOPS, elapsed(start));
 }
 
-static sensorless_status step(int k, uint32_t *ticks) {
-    casadi_real q[SENSORLESS_N];
+/* Only sensorless_step between the two counter reads: its arguments are computed by the
+ * caller (noinline), so the compiler cannot move the time's arithmetic (soft-float on some
+ * targets) into the timed window. step_sp is the stack pointer sensorless_step starts from. */
+static __attribute__((noinline)) sensorless_status timed_step(double t, const casadi_real *q, uint32_t *ticks) {
     uint32_t start;
-    sensorless_status st;
-    int i;
-    for (i = 0; i < SENSORLESS_N; i++) q[i] = (casadi_real)rec_counts[k][i] * rec_quantum[i];
+    step_sp = port_stack_pointer();
     start = port_counter();
-    st = sensorless_step(&state, (double)k * (double)rec_Ts, q, &out);
+    sensorless_status st = sensorless_step(&state, t, q, &out);
     *ticks = elapsed(start);
     return st;
 }
 
-/* Deepest stack use below this function's frame over the whole sequence, bytes. */
+static sensorless_status step(int k, uint32_t *ticks) {
+    casadi_real q[SENSORLESS_N];
+    int i;
+    for (i = 0; i < SENSORLESS_N; i++) q[i] = (casadi_real)rec_counts[k][i] * rec_quantum[i];
+    return timed_step((double)k * (double)rec_Ts, q, ticks);
+}
+
+/* Deepest stack use of sensorless_step (libm and soft-float included) over the whole
+ * sequence, bytes: from the stack pointer it is called with down to the lowest word written. */
 static __attribute__((noinline)) uint32_t measure_stack(void) {
     uint32_t *sp = (uint32_t *)port_stack_pointer(), *w, ticks;
     int k;
     for (w = __stack_limit; w < sp - PAINT_MARGIN / 4; w++) *(volatile uint32_t *)w = PAINT;
     for (k = 0; k < rec_steps; k++) step(k, &ticks);
     for (w = __stack_limit; *(volatile uint32_t *)w == PAINT; w++) continue;
-    return (uint32_t)((char *)sp - (char *)w);
+    return (uint32_t)(step_sp - (uintptr_t)w);
 }
 
 static void put_real(casadi_real x) {
