@@ -11,6 +11,7 @@ replays a recorded 6 s closed-loop run (free motion, collision at 0.814 s, hybri
 from __future__ import annotations
 
 import ctypes
+import dataclasses
 import functools
 import os
 import re
@@ -18,12 +19,13 @@ import subprocess
 import sys
 from dataclasses import dataclass
 from pathlib import Path
+from unittest import mock
 
 import numpy as np
 import pytest
 
 from codegen import binding, cross
-from codegen.build import GENERATED, build_controller, library_path
+from codegen.build import GENERATED, BuildError, build_controller, library_path
 from codegen.embedded import target
 from codegen.generate import generate, render_all
 from codegen.robot_file import load_robot
@@ -167,6 +169,15 @@ def test_every_target_is_complete():
         for name in (tgt.linker_script, *tgt.startup, f"port_{tgt.arch}.c"):
             assert (target.EMBEDDED / name).is_file(), name
     assert set(BUDGETS) == {(t, p) for t in TARGETS for p in cross.PRECISIONS}
+
+
+def test_missing_toolchain_names_its_packages():
+    absent = dataclasses.replace(TARGETS["rv32imafc"], tool_prefix="no-such-prefix-", qemu=("no-such-qemu",))
+    assert absent.missing_packages() == list(absent.packages)
+    with pytest.raises(BuildError, match="no-such-prefix-gcc not found: install gcc-riscv64-unknown-elf "
+                                         "picolibc-riscv64-unknown-elf"):
+        with mock.patch.dict(TARGETS, {"rv32imafc": absent}):
+            cross.tool("gcc", "rv32imafc")
 
 
 @embedded
