@@ -26,16 +26,14 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
-from symbolic.parameters import ParameterError
-
 from .build import GENERATED, GENERATED_RELAX, ROOT, WARNINGS, BuildError, _run, robot_define
 from .generate import render_all
 from .robot_file import DEFAULT_ROBOT, bundled_robots, load_robot
 from .targets import TARGETS, Target
 
 __all__ = ["PRECISIONS", "TARGETS", "StackReport", "build_dir", "build_library", "compile_objects", "float_source",
-           "law_dir", "law_files", "law_names", "library_name", "main", "render_float_laws", "size_report",
-           "stack_report", "target", "target_flags", "tool"]
+           "law_dir", "law_files", "law_names", "library_name", "main", "render_float_laws", "robot_name",
+           "size_report", "stack_report", "target", "target_flags", "tool"]
 
 CSRC = Path(__file__).resolve().parent / "c"
 OPTIMIZE = ["-O2", "-ffunction-sections", "-fdata-sections"]
@@ -75,27 +73,33 @@ def float_source(text: str) -> str:
     return _MATH_CALL.sub(lambda m: m.group(1) + "f(", _LITERAL.sub(_float_literal, text))
 
 
-def library_name(robot: str = DEFAULT_ROBOT) -> str:
+def robot_name(robot: str | Path = DEFAULT_ROBOT) -> str:
+    """The name a robot's artefacts carry, for a bundled name or a robot file path (``robot`` below)."""
+    return load_robot(robot).name
+
+
+def library_name(robot: str | Path = DEFAULT_ROBOT) -> str:
     """File name of the static library, ``lib<robot>_controller.a``."""
-    return f"lib{robot}_controller.a"
+    return f"lib{robot_name(robot)}_controller.a"
 
 
-def law_files(robot: str = DEFAULT_ROBOT) -> tuple[str, str, str, str]:
+def law_files(robot: str | Path = DEFAULT_ROBOT) -> tuple[str, str, str, str]:
     """The generated files a controller build needs: laws source and header, sizes and robot headers."""
-    return f"{robot}_laws.c", f"{robot}_laws.h", f"{robot}_sizes.h", f"{robot}_robot.h"
+    name = robot_name(robot)
+    return f"{name}_laws.c", f"{name}_laws.h", f"{name}_sizes.h", f"{name}_robot.h"
 
 
-def build_dir(target: str, precision: str, robot: str = DEFAULT_ROBOT) -> Path:
+def build_dir(target: str, precision: str, robot: str | Path = DEFAULT_ROBOT) -> Path:
     """``build/<target>-<precision>/<robot>``, where every cross-build product of that triple goes."""
-    return ROOT / "build" / f"{target}-{precision}" / robot
+    return ROOT / "build" / f"{target}-{precision}" / robot_name(robot)
 
 
-def law_dir(target: str, precision: str, robot: str = DEFAULT_ROBOT) -> Path:
+def law_dir(target: str, precision: str, robot: str | Path = DEFAULT_ROBOT) -> Path:
     """Folder of the laws a build compiles: ``generated/`` for double, its float rendering for single."""
     return GENERATED if precision == "double" else build_dir(target, precision, robot) / "generated"
 
 
-def render_float_laws(out: Path, robot: str = DEFAULT_ROBOT) -> None:
+def render_float_laws(out: Path, robot: str | Path = DEFAULT_ROBOT) -> None:
     """Write the float rendering of the robot's laws into ``out`` (files rewritten only when their text changes)."""
     out.mkdir(parents=True, exist_ok=True)
     files = render_all(load_robot(robot), options={"casadi_real": "float"})
@@ -147,22 +151,23 @@ def compile_objects(sources: list[Path], objdir: Path, includes: list[Path], tar
     return objects
 
 
-def target_flags(target_name: str, precision: str, robot: str = DEFAULT_ROBOT) -> list[str]:
+def target_flags(target_name: str, precision: str, robot: str | Path = DEFAULT_ROBOT) -> list[str]:
     """Every compiler flag of a (target, precision, robot) build."""
     tgt = target(target_name)
     if precision not in PRECISIONS:
         raise BuildError(f"precision {precision!r} must be one of {', '.join(PRECISIONS)}")
-    return [*tgt.cflags, *OPTIMIZE, *PRECISIONS[precision], robot_define(robot)]
+    return [*tgt.cflags, *OPTIMIZE, *PRECISIONS[precision], robot_define(robot_name(robot))]
 
 
-def build_library(target_name: str = "cortex-m4f", precision: str = "double", robot: str = DEFAULT_ROBOT) -> Path:
+def build_library(target_name: str = "cortex-m4f", precision: str = "double",
+                  robot: str | Path = DEFAULT_ROBOT) -> Path:
     """Build ``build/<target>-<precision>/<robot>/lib<robot>_controller.a``; return its path."""
     flags = target_flags(target_name, precision, robot)
     laws = law_dir(target_name, precision, robot)
     if precision == "single":
         render_float_laws(laws, robot)
     elif not (laws / law_files(robot)[0]).exists():
-        raise BuildError(f"{laws / law_files(robot)[0]} is missing: run `make codegen ROBOT={robot}`")
+        raise BuildError(f"{laws / law_files(robot)[0]} is missing: run `make generate ROBOT={robot}`")
     out = build_dir(target_name, precision, robot)
     objects = compile_objects([CSRC / "sensorless_controller.c", laws / law_files(robot)[0]], out / "obj",
                               [laws, CSRC], target_name, flags, relaxed=laws)
@@ -250,14 +255,15 @@ def stack_report(ci_files: list[Path], root: str = STEP, indirect: list[str] | N
     return StackReport(total, path, sorted(external))
 
 
-def law_names(laws: Path, robot: str = DEFAULT_ROBOT) -> list[str]:
+def law_names(laws: Path, robot: str | Path = DEFAULT_ROBOT) -> list[str]:
     """Entry points of the generated laws (the possible targets of the layer's indirect calls)."""
     header = (laws / law_files(robot)[1]).read_text()
-    return sorted(set(re.findall(rf"^int ({re.escape(robot)}_\w+)\(const casadi_real\*\* arg", header,
+    return sorted(set(re.findall(rf"^int ({re.escape(robot_name(robot))}_\w+)\(const casadi_real\*\* arg", header,
                                  re.MULTILINE)))
 
 
-def size_report(target_name: str = "cortex-m4f", precision: str = "double", robot: str = DEFAULT_ROBOT) -> dict:
+def size_report(target_name: str = "cortex-m4f", precision: str = "double",
+                robot: str | Path = DEFAULT_ROBOT) -> dict:
     """Sizes (bytes) of the built library and the worst-case stack of :data:`STEP`; written to JSON."""
     out = build_dir(target_name, precision, robot)
     lib = out / library_name(robot)
@@ -270,7 +276,7 @@ def size_report(target_name: str = "cortex-m4f", precision: str = "double", robo
     sizes = {key: sum(obj[key] for obj in objects.values()) for key in keys}
     stack = stack_report(sorted((out / "obj").glob("*.ci")),
                          indirect=law_names(law_dir(target_name, precision, robot), robot))
-    report = {"target": target_name, "robot": robot, "precision": precision,
+    report = {"target": target_name, "robot": robot_name(robot), "precision": precision,
               "library": str(lib.relative_to(ROOT)), **sizes,
               "objects": objects, "stack_step_bytes": stack.bytes, "stack_path": stack.path,
               "stack_external_not_counted": stack.external}
@@ -284,14 +290,15 @@ def main(argv: list[str] | None = None) -> int:
                                  epilog="example: python -m codegen.cross --target cortex-m4f --precision single")
     ap.add_argument("--target", default="cortex-m4f", help=f"one of {', '.join(TARGETS)}")
     ap.add_argument("--precision", default="double", help="double (default) or single")
-    ap.add_argument("--robot", action="append", help="robot name; repeatable (default: every bundled robot)")
+    ap.add_argument("--robot", action="append",
+                    help="bundled robot name or robot file path; repeatable (default: every bundled robot)")
     args = ap.parse_args(argv)
     robots = args.robot or bundled_robots()
     try:
         target_flags(args.target, args.precision)
         for robot in robots:
             load_robot(robot)
-    except (BuildError, ParameterError) as exc:
+    except (BuildError, ValueError) as exc:  # ParameterError: a robot file that does not load
         print(f"error: {exc}", file=sys.stderr)
         return 2
     for robot in robots:

@@ -28,9 +28,10 @@ from codegen import binding, cross
 from codegen.build import GENERATED, BuildError, build_controller, library_path
 from codegen.embedded import target
 from codegen.generate import generate, render_all
-from codegen.robot_file import load_robot
+from codegen.robot_file import ROBOTS_DIR, load_robot
 from codegen.targets import TARGETS
 from cosim import recording
+from cosim.scenario import load_scenario
 
 
 @dataclass(frozen=True)
@@ -86,10 +87,11 @@ def _toolchain(target_name: str) -> None:
 
 
 @functools.cache
-def _recording() -> recording.Recording:
-    if not library_path().exists():  # `make test-embedded` only generates
-        build_controller()
-    return recording.record(6.0)
+def _recording(scenario: str = "paper") -> recording.Recording:
+    robot = load_scenario(scenario).controller.robot
+    if not library_path(robot).exists():  # `make test-embedded` only generates
+        build_controller(robot)
+    return recording.record(6.0, scenario)
 
 
 @functools.cache
@@ -100,9 +102,9 @@ def _library(target_name: str, precision: str) -> tuple[Path, dict]:
 
 
 @functools.cache
-def _run(target_name: str, precision: str) -> target.TargetRun:
+def _run(target_name: str, precision: str, scenario: str = "paper") -> target.TargetRun:
     _toolchain(target_name)
-    return target.run(target.build_program(_recording(), target_name, precision), target_name)
+    return target.run(target.build_program(_recording(scenario), target_name, precision), target_name)
 
 
 def _external_symbols(target_name: str, lib: Path) -> set[str]:
@@ -138,7 +140,6 @@ def test_generate_writes_only_its_own_files(tmp_path):
 
 def _recording_q_meas():
     from cosim.master import simulate
-    from cosim.scenario import load_scenario
 
     data, _ = simulate(load_scenario("paper"), stop_time=5.999)
     return data["state.q_meas"]
@@ -190,6 +191,15 @@ def test_single_build_leaves_generated_untouched(target_name, capsys):
     assert "worst-case stack of sensorless_step" in capsys.readouterr().out
     laws = (cross.law_dir(target_name, "single") / cross.law_files()[0]).read_text()
     assert "sinf(" in laws and " sin(" not in laws and "=2.;" not in laws
+
+
+@embedded
+def test_cross_builds_a_robot_file_under_its_robot_name():
+    _toolchain("cortex-m4f")
+    lib = cross.build_dir("cortex-m4f", "double", "arm3r") / "libarm3r_controller.a"
+    lib.unlink(missing_ok=True)
+    assert cross.main(["--target", "cortex-m4f", "--robot", str(ROBOTS_DIR / "arm3r.toml")]) == 0
+    assert lib.is_file()
 
 
 @embedded
@@ -248,6 +258,26 @@ def test_target_matches_host(target_name, precision):
     if precision == "double":  # the 32-bit ABIs lay the structs out as the host binding does
         structs = binding.structs(rec.config.robot)
         assert run.struct_sizes == tuple(ctypes.sizeof(s) for s in (structs.Params, structs.State, structs.Output))
+
+
+#: The three-joint replay (arm3r_contact: collision of link 2 at 1.17 s, hybrid switch at 3.03 s),
+#: each target in the precision of its FPU, relative to each signal's peak (single measured 7.5e-5).
+THREE_JOINT_RELATIVE = {"double": 1e-9, "single": 1e-3}
+
+
+@embedded
+@pytest.mark.slow
+@pytest.mark.parametrize("target_name", TARGETS)
+def test_three_joint_robot_matches_host(target_name):
+    """The replay program, the recording and the cross build carry any joint count: n = 3 here."""
+    precision = TARGETS[target_name].fpu
+    rec, run = _recording("arm3r_contact"), _run(target_name, precision, "arm3r_contact")
+    assert rec.counts.shape == (6000, 3) and set(rec.mode) == {binding.Mode.FREE, binding.Mode.COLLISION,
+                                                                 binding.Mode.HYBRID}
+    for host, tgt in ((rec.tau, run.tau), (rec.r, run.r), (rec.f, run.f)):
+        assert tgt.shape == host.shape
+        assert np.abs(tgt - host).max() <= THREE_JOINT_RELATIVE[precision] * np.abs(host).max()
+    assert (run.mode == rec.mode).all() and (run.status == 0).all()
 
 
 @embedded
