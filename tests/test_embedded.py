@@ -28,7 +28,7 @@ from codegen import binding, cross
 from codegen.build import GENERATED, BuildError, build_controller, library_path
 from codegen.embedded import target
 from codegen.generate import generate, render_all
-from codegen.robot_file import ROBOTS_DIR, load_robot
+from codegen.robot_file import DEFAULT_ROBOT, ROBOTS_DIR, load_robot
 from codegen.targets import TARGETS
 from cosim import recording
 from cosim.scenario import load_scenario
@@ -186,7 +186,7 @@ def test_missing_toolchain_names_its_packages():
 def test_single_build_leaves_generated_untouched(target_name, capsys):
     _toolchain(target_name)
     before = {p.name: (p.read_bytes(), p.stat().st_mtime_ns) for p in GENERATED.iterdir()}
-    assert cross.main(["--target", target_name, "--precision", "single"]) == 0
+    assert cross.main(["--target", target_name, "--precision", "single", "--robot", DEFAULT_ROBOT]) == 0
     assert {p.name: (p.read_bytes(), p.stat().st_mtime_ns) for p in GENERATED.iterdir()} == before
     assert "worst-case stack of sensorless_step" in capsys.readouterr().out
     laws = (cross.law_dir(target_name, "single") / cross.law_files()[0]).read_text()
