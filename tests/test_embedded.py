@@ -255,7 +255,9 @@ def test_target_matches_host(target_name, precision):
             assert np.abs(tgt - host).max() <= SINGLE_ABSOLUTE
     # Same mode at every sample: detection and switch on the very same samples as the host.
     assert (run.mode == rec.mode).all() and (run.status == 0).all()
-    if precision == "double":  # the 32-bit ABIs lay the structs out as the host binding does
+    # Every 32-bit ABI lays the structs out alike, in double as the host binding does.
+    assert run.struct_sizes == _run(next(iter(TARGETS)), precision).struct_sizes
+    if precision == "double":
         structs = binding.structs(rec.config.robot)
         assert run.struct_sizes == tuple(ctypes.sizeof(s) for s in (structs.Params, structs.State, structs.Output))
 
