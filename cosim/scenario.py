@@ -12,18 +12,20 @@ come from one bandwidth ``omega``: ``Kp = omega^2``, ``Kd = 2 omega`` (criticall
 from __future__ import annotations
 
 import copy
-import math
 from dataclasses import dataclass, field
 from pathlib import Path
-
-import jsonschema
 
 from codegen.binding import ControllerConfig
 from codegen.robot_file import load_robot, read_toml
 from symbolic.parameters import ArmParameters, ParameterError
 
+from .defaults import default
+from .obstacles import obstacle_fault
+from .validation import ScenarioError, check_schema
+
 __all__ = [
     "MAX_OBSTACLES",
+    "NAME_PATTERN",
     "SCENARIOS_DIR",
     "SCHEMA",
     "Scenario",
@@ -36,10 +38,10 @@ __all__ = [
 SCENARIOS_DIR = Path(__file__).resolve().parent / "scenarios"
 MAX_OBSTACLES = 4
 
-_num = {"type": "number"}
-_pos = {"type": "number", "exclusiveMinimum": 0}
-_nonneg = {"type": "number", "minimum": 0}
-_vec2 = {"type": "array", "items": _num, "minItems": 2, "maxItems": 2}
+
+def _range(lo: float, hi: float, exclusive_lo: bool = False) -> dict:
+    low = {"exclusiveMinimum": lo} if exclusive_lo else {"minimum": lo}
+    return {"type": "number", **low, "maximum": hi}
 
 
 def _vec2_of(item):
@@ -50,84 +52,55 @@ def _table(props: dict, required: tuple = ()) -> dict:
     return {"type": "object", "properties": props, "additionalProperties": False, "required": list(required)}
 
 
+#: A name becomes part of a folder name (``runs/<name>-<time>``): letters, digits, ``_``, ``-``
+#: and ``.``, not starting with a dot, so that it can never climb out of ``runs/``.
+NAME_PATTERN = r"^[A-Za-z0-9_][A-Za-z0-9_.-]{0,99}$"
+
+# Bounds of physical values. They are wide (a plausible bench arm sits well inside each) and
+# exist to refuse what no experiment means: a typo of many orders of magnitude that would
+# otherwise fail mid-run or give a run reported "ok" that models nothing.
+_angle = _range(-100.0, 100.0)           # rad: 16 turns; the controller refuses |q| > 1e6 rad
+_speed = _range(-100.0, 100.0)           # rad/s: ~1000 rpm, beyond any arm joint
+_position = _range(-100.0, 100.0)        # m: obstacle centres, far beyond any arm's reach
+_gain = _range(0.0, 1e6, exclusive_lo=True)   # dimensionless or 1/s gains of the hybrid law
 SCHEMA = _table({
-    "name": {"type": "string"},
+    "name": {"type": "string", "pattern": NAME_PATTERN},
     "description": {"type": "string"},
     "robot": {"type": "string"},
-    "stop_time": _pos,
+    "stop_time": _range(0.0, 1e7, exclusive_lo=True),  # s: 116 days; memory is checked before a run
     "seed": {"type": "integer", "minimum": 0},
     "plant": _table({
-        "q_start": _vec2, "dq_start": _vec2,
-        "encoder_resolution": _vec2_of(_nonneg),
-        "integration_step": {"type": "number", "exclusiveMinimum": 0, "maximum": 0.01},
-        "torque_noise": _nonneg,
+        "q_start": _vec2_of(_angle), "dq_start": _vec2_of(_speed),
+        # rad: pi/2 is a 4-count encoder; anything coarser is no position sensor
+        "encoder_resolution": _vec2_of(_range(0.0, 1.6)),
+        # s: RK4 substep; 1 us is 1e5 substeps of the slowest sample time, inside the FMU's limit
+        # of 1e6 substeps per step, and 100 times finer than the default
+        "integration_step": _range(1e-6, 0.01),
+        "torque_noise": _range(0.0, 100.0),  # N m, standard deviation
         "obstacles": {"type": "array", "maxItems": MAX_OBSTACLES, "items": _table({
-            "center": _vec2, "radius": _pos, "stiffness": _pos, "damping": _nonneg,
+            "center": _vec2_of(_position),
+            "radius": _range(0.0, 100.0, exclusive_lo=True),      # m
+            "stiffness": _range(0.0, 1e12, exclusive_lo=True),    # N/m: steel on steel is ~1e9
+            "damping": _range(0.0, 1e9),                          # N s/m
         }, ("center", "radius", "stiffness"))},
     }),
     "controller": _table({
-        "sample_time": {"type": "number", "exclusiveMinimum": 0, "maximum": 0.1},
-        "K": _vec2_of(_pos),
-        "threshold": _pos,
+        "sample_time": _range(0.0, 0.1, exclusive_lo=True),    # s: 10 Hz is the slowest useful loop
+        "K": _vec2_of(_range(0.0, 1e6, exclusive_lo=True)),    # 1/s, and K*sample_time < 2 (checked)
+        "threshold": _range(0.0, 1e4, exclusive_lo=True),      # N m
         "estimator": {"enum": ["observer", "difference", "filtered"]},
-        "observer_omega": _pos,
+        "observer_omega": _range(0.0, 1e6, exclusive_lo=True),  # rad/s
         "contact_model": {"enum": ["internal", "tip"]},
-        "mass_scale": _pos, "inertia_scale": _pos,
-        "free_motion": _table({"q_d": _vec2, "omega": _pos}, ("q_d", "omega")),
-        "switch": _table({"enabled": {"type": "boolean"}, "v_threshold": _pos, "dwell": _nonneg}),
-        "hybrid": _table({k: _pos for k in ("K_Ps", "K_Is", "K_Pf", "K_If")} | {
-            "f_d": _num, "s_amplitude": _num, "s_frequency": _nonneg}),
+        # the controller's model masses/inertias: 1/100 to 100 times the plant's
+        "mass_scale": _range(0.01, 100.0), "inertia_scale": _range(0.01, 100.0),
+        "free_motion": _table({"q_d": _vec2_of(_angle), "omega": _range(0.0, 1e4, exclusive_lo=True)},
+                              ("q_d", "omega")),
+        "switch": _table({"enabled": {"type": "boolean"}, "v_threshold": _range(0.0, 100.0, exclusive_lo=True),
+                          "dwell": _range(0.0, 1e4)}),
+        "hybrid": _table({k: _gain for k in ("K_Ps", "K_Is", "K_Pf", "K_If")} | {
+            "f_d": _range(-1e4, 1e4), "s_amplitude": _speed, "s_frequency": _range(0.0, 1e3)}),
     }, ("sample_time", "K", "threshold", "free_motion")),
 }, ("name", "stop_time", "plant", "controller"))
-
-_DEFAULTS = {
-    "switch": {"enabled": True, "v_threshold": 0.015, "dwell": 0.175},
-}
-
-
-class ScenarioError(ParameterError):
-    """A scenario file or mapping is invalid; ``str()`` names the file and the key."""
-
-
-def _key_path(error: jsonschema.ValidationError) -> str:
-    parts = ""
-    for p in error.absolute_path:
-        parts += f"[{p}]" if isinstance(p, int) else (f".{p}" if parts else str(p))
-    return parts or "scenario"
-
-
-def _non_finite(value, path: str = "") -> tuple[str, float] | None:
-    """The first (key, value) holding nan or inf: TOML allows them and JSON Schema's bounds let them pass."""
-    if isinstance(value, float) and not math.isfinite(value):
-        return path or "scenario", value
-    items = value.items() if isinstance(value, dict) else enumerate(value) if isinstance(value, list) else ()
-    for key, item in items:
-        found = _non_finite(item, f"{path}[{key}]" if isinstance(key, int) else (f"{path}.{key}" if path else key))
-        if found:
-            return found
-    return None
-
-
-def _validate(data: dict, source: str | None) -> None:
-    bad = _non_finite(data)
-    if bad:
-        raise ScenarioError(bad[0], f"must be finite, got {bad[1]}", source)
-    validator = jsonschema.Draft202012Validator(SCHEMA)
-    errors = sorted(validator.iter_errors(data), key=lambda e: (list(map(str, e.absolute_path)), e.message))
-    if not errors:
-        return
-    err = errors[0]
-    if err.validator == "additionalProperties":
-        known = ", ".join(sorted(err.schema.get("properties", {})))
-        extra = sorted(set(err.instance) - set(err.schema.get("properties", {})))
-        path = _key_path(err)
-        key = f"{path}.{extra[0]}" if path != "scenario" else extra[0]
-        raise ScenarioError(key, f"is not a known key (known: {known})", source)
-    if err.validator == "required":
-        missing = err.message.split("'")[1]
-        path = _key_path(err)
-        raise ScenarioError(f"{path}.{missing}" if path != "scenario" else missing, "is missing", source)
-    raise ScenarioError(_key_path(err), f"is invalid: {err.message}", source)
 
 
 @dataclass
@@ -179,20 +152,24 @@ def _plant_parameters(robot: ArmParameters, plant: dict, obstacles: list[dict]) 
     return out
 
 
-def _controller(robot: ArmParameters, c: dict) -> ControllerConfig:
-    model = robot.scaled(c.get("mass_scale", 1.0), c.get("inertia_scale", 1.0))
-    fm, sw = c["free_motion"], {**_DEFAULTS["switch"], **c.get("switch", {})}
-    hy = c.get("hybrid", {})
+def _controller(robot: ArmParameters, data: dict) -> ControllerConfig:
+    c = data["controller"]
+
+    def get(key: str):
+        return default(data, f"controller.{key}")
+
+    model = robot.scaled(float(get("mass_scale")), float(get("inertia_scale")))
+    fm = c["free_motion"]
     w = float(fm["omega"])
     return ControllerConfig(
         theta=model.vector(), Ts=float(c["sample_time"]), K=[float(k) for k in c["K"]],
         threshold=float(c["threshold"]), q_d=[float(v) for v in fm["q_d"]], Kp=[w * w] * robot.n,
-        Kd=[2 * w] * robot.n, v_threshold=float(sw["v_threshold"]), dwell=float(sw["dwell"]),
-        f_d=float(hy.get("f_d", 0.0)), s_amplitude=float(hy.get("s_amplitude", 0.0)),
-        s_frequency=float(hy.get("s_frequency", 0.0)),
-        gains=[float(hy.get(k, 1.0)) for k in ("K_Ps", "K_Is", "K_Pf", "K_If")],
-        observer_omega=float(c.get("observer_omega", 150.0)), estimator=c.get("estimator", "observer"),
-        contact_model=c.get("contact_model", "internal"), enable_hybrid=bool(sw["enabled"]) and bool(hy),
+        Kd=[2 * w] * robot.n, v_threshold=float(get("switch.v_threshold")), dwell=float(get("switch.dwell")),
+        f_d=float(get("hybrid.f_d")), s_amplitude=float(get("hybrid.s_amplitude")),
+        s_frequency=float(get("hybrid.s_frequency")),
+        gains=[float(get(f"hybrid.{k}")) for k in ("K_Ps", "K_Is", "K_Pf", "K_If")],
+        observer_omega=float(get("observer_omega")), estimator=get("estimator"),
+        contact_model=get("contact_model"), enable_hybrid=bool(get("switch.enabled")) and bool(c.get("hybrid")),
     )
 
 
@@ -203,29 +180,44 @@ def _check_consistency(data: dict, source: str | None) -> None:
         if k * Ts >= 2:
             raise ScenarioError(f"controller.K[{i}]", f"must satisfy K*sample_time < 2 for a stable discrete "
                                 f"residual, got {k}*{Ts} = {k * Ts:g}", source)
-    step = data["plant"].get("integration_step", 1e-4)
+    step = default(data, "plant.integration_step")
     if step > Ts:
         raise ScenarioError("plant.integration_step", f"must be <= controller.sample_time ({Ts}), got {step}",
                             source)
-    if not math.isfinite(data["stop_time"]) or data["stop_time"] < Ts:
+    if data["stop_time"] < Ts:
         raise ScenarioError("stop_time", f"must be >= controller.sample_time ({Ts})", source)
+
+
+def _check_obstacles(robot: ArmParameters, plant: dict, source: str | None) -> None:
+    q_start = plant.get("q_start", [0.0] * robot.n)
+    for i, ob in enumerate(plant.get("obstacles", [])):
+        fault = obstacle_fault(robot, q_start, ob)
+        if fault:
+            raise ScenarioError(f"plant.obstacles[{i}]", fault, source)
 
 
 def from_mapping(data: dict, source: str | None = None) -> Scenario:
     """Validate a parsed scenario mapping and build the :class:`Scenario`."""
     data = copy.deepcopy(data)
-    _validate(data, source)
+    check_schema(data, SCHEMA, source, "scenario")
     _check_consistency(data, source)
     try:
-        base = load_robot(data.get("robot", "arm2r"))
+        robot = load_robot(data.get("robot", "arm2r"))
     except ParameterError as exc:
         raise ScenarioError("robot", f"cannot be loaded: {exc}", source) from None
-    plant, robot = data["plant"], base
+    plant = data["plant"]
+    _check_obstacles(robot, plant, source)
     obstacles = plant.get("obstacles", [])
+    try:
+        controller = _controller(robot, data)
+        controller.to_struct()  # sizes of the library's parameter struct
+    except ValueError as exc:  # the robot file does not fit the controller library that was built
+        raise ScenarioError("robot", f"'{data.get('robot', 'arm2r')}' does not fit the built controller "
+                            f"library: {exc}", source) from None
     return Scenario(
         name=data["name"], source=source or "<mapping>", stop_time=float(data["stop_time"]), robot=robot,
-        plant_parameters=_plant_parameters(robot, plant, obstacles), controller=_controller(base, data["controller"]),
-        obstacles=obstacles, torque_noise=float(plant.get("torque_noise", 0.0)), seed=int(data.get("seed", 0)),
+        plant_parameters=_plant_parameters(robot, plant, obstacles), controller=controller,
+        obstacles=obstacles, torque_noise=float(default(data, "plant.torque_noise")), seed=int(default(data, "seed")),
         raw=data,
     )
 
@@ -241,6 +233,8 @@ def scenario_path(name_or_path: str | Path) -> Path:
 def load_scenario(name_or_path: str | Path) -> Scenario:
     """Read and validate a scenario; errors name the key and the file."""
     path = scenario_path(name_or_path)
+    if path.is_dir():
+        raise ScenarioError("scenario", f"'{name_or_path}' is a folder, not a scenario file")
     if not path.exists():
         bundled = ", ".join(sorted(p.stem for p in SCENARIOS_DIR.glob("*.toml")))
         raise ScenarioError("scenario", f"'{name_or_path}' is neither a file nor a bundled scenario ({bundled})")

@@ -24,8 +24,9 @@ import jsonschema
 from codegen.robot_file import read_toml
 from symbolic.parameters import ParameterError
 
+from ..scenario import NAME_PATTERN, scenario_path
 from ..scenario import SCHEMA as SCENARIO_SCHEMA
-from ..scenario import ScenarioError, scenario_path
+from ..validation import ScenarioError, check_schema
 
 __all__ = [
     "DEFAULT_THRESHOLDS",
@@ -61,14 +62,15 @@ def _table(props: dict, required: tuple = ()) -> dict:
 _obstacle = _table({k: {} for k in ("center", "radius", "stiffness", "damping")}, ("center", "radius", "stiffness"))
 
 SCHEMA = _table({
-    "name": {"type": "string", "pattern": r"^[A-Za-z0-9_.-]+$"},
+    "name": {"type": "string", "pattern": NAME_PATTERN},
     "description": {"type": "string"},
     "base": {"type": "string"},
     "stop_time": {"type": "number", "exclusiveMinimum": 0},
     "seed": {"type": "integer", "minimum": 0},
     "repeats": {"type": "integer", "minimum": 1},
     "set": _params, "grid": _params, "random": _params,
-    "cases": {"type": "object", "additionalProperties": _table({"obstacles": {"type": "array", "items": _obstacle}})},
+    "cases": {"type": "object", "propertyNames": {"pattern": NAME_PATTERN},
+              "additionalProperties": _table({"obstacles": {"type": "array", "items": _obstacle}})},
     "analysis": _table({
         "thresholds": _table({"min": {"type": "number", "exclusiveMinimum": 0},
                               "max": {"type": "number", "exclusiveMinimum": 0},
@@ -187,19 +189,6 @@ def set_key(mapping: dict, key: str, value) -> None:
     mapping[last] = value
 
 
-def _schema_error(err: jsonschema.ValidationError, source: str) -> ScenarioError:
-    path = ".".join(str(p) for p in err.absolute_path) or "campaign"
-    if err.validator == "additionalProperties":
-        extra = sorted(set(err.instance) - set(err.schema.get("properties", {})))
-        known = ", ".join(sorted(err.schema.get("properties", {})))
-        key = f"{path}.{extra[0]}" if path != "campaign" else extra[0]
-        return ScenarioError(key, f"is not a known key (known: {known})", source)
-    if err.validator == "required":
-        missing = err.message.split("'")[1]
-        return ScenarioError(f"{path}.{missing}" if path != "campaign" else missing, "is missing", source)
-    return ScenarioError(path, f"is invalid: {err.message}", source)
-
-
 def _base(data: dict, path: Path | None, source: str) -> dict:
     name = data["base"]
     candidate = scenario_path(name)
@@ -219,10 +208,7 @@ def _base(data: dict, path: Path | None, source: str) -> dict:
 
 def parse_campaign(data: dict, source: str = "<campaign>", path: Path | None = None) -> Campaign:
     """Validate a parsed campaign mapping; ``path`` (the file) resolves a relative ``base``."""
-    errors = sorted(jsonschema.Draft202012Validator(SCHEMA).iter_errors(data),
-                    key=lambda e: (list(map(str, e.absolute_path)), e.message))
-    if errors:
-        raise _schema_error(errors[0], source)
+    check_schema(data, SCHEMA, source, "campaign")
     grid, random = _flatten(data.get("grid", {})), _flatten(data.get("random", {}))
     for key, values in grid.items():
         _check_key(key, "grid", source)

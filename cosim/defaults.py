@@ -1,0 +1,43 @@
+"""The value every optional scenario key takes when a scenario file leaves it out.
+
+One table, read by the scenario loader, the frequency analysis and the README, so that a
+default cannot differ between the run and its analysis. Keys are the scenario's dotted keys.
+"""
+
+from __future__ import annotations
+
+__all__ = ["DEFAULTS", "default"]
+
+#: Dotted scenario key -> default value (SI units: s, rad/s, N m, N m/s).
+DEFAULTS: dict[str, object] = {
+    "seed": 0,
+    # the plant FMU's own start value of integration_step: RK4 substeps of 0.1 ms inside a 1 ms step
+    "plant.integration_step": 1e-4,
+    "plant.torque_noise": 0.0,
+    "controller.estimator": "observer",
+    # rad/s: 150 false-alarms at rest with the paper's encoders (README, velocity estimation)
+    "controller.observer_omega": 120.0,
+    "controller.contact_model": "internal",
+    "controller.mass_scale": 1.0,
+    "controller.inertia_scale": 1.0,
+    "controller.switch.enabled": True,
+    "controller.switch.v_threshold": 0.015,
+    "controller.switch.dwell": 0.175,
+    "controller.hybrid.f_d": 0.0,
+    "controller.hybrid.s_amplitude": 0.0,
+    "controller.hybrid.s_frequency": 0.0,
+    "controller.hybrid.K_Ps": 1.0,
+    "controller.hybrid.K_Is": 1.0,
+    "controller.hybrid.K_Pf": 1.0,
+    "controller.hybrid.K_If": 1.0,
+}
+
+
+def default(mapping: dict, key: str):
+    """The value of dotted ``key`` in a scenario ``mapping``, or its :data:`DEFAULTS` entry."""
+    node = mapping
+    for part in key.split("."):
+        if not isinstance(node, dict) or part not in node:
+            return DEFAULTS[key]
+        node = node[part]
+    return node
