@@ -17,13 +17,20 @@ ROBOTS_DIR = Path(__file__).resolve().parent / "robots"
 
 
 def read_toml(path: Path) -> dict:
-    """Parse a TOML file; a missing or malformed file raises :class:`ParameterError`."""
+    """Parse a TOML file; a missing, unreadable or malformed file raises :class:`ParameterError`."""
     path = Path(path)
     try:
         with path.open("rb") as fh:
             return tomllib.load(fh)
     except FileNotFoundError:
         raise ParameterError("file", "does not exist", str(path)) from None
+    except IsADirectoryError:
+        raise ParameterError("file", "is a folder, not a TOML file", str(path)) from None
+    except OSError as exc:
+        raise ParameterError("file", f"cannot be read ({exc.strerror or exc})", str(path)) from None
+    except UnicodeDecodeError as exc:  # TOML is UTF-8; a Latin-1 file fails here
+        raise ParameterError("file", f"is not UTF-8 text (TOML must be): byte {exc.start} is "
+                             f"0x{exc.object[exc.start]:02x}", str(path)) from None
     except tomllib.TOMLDecodeError as exc:
         raise ParameterError("file", f"is not valid TOML ({exc})", str(path)) from None
 

@@ -2,7 +2,8 @@
 
 Exit codes: 0 success, 1 runtime failure (the simulation diverged, the disk filled up
 mid-run), 2 bad usage or input (a scenario key, a plant FMU that breaks the naming
-contract, an output folder that cannot be written, a library or FMU not built yet: the
+contract, an output folder that cannot be written, is in use by another cosim process or
+holds files of another run, a run too long for memory or disk, a library or FMU not built yet: the
 message says which `make` target builds it), 130 interrupted. Errors are one line on stderr;
 ``--debug`` adds the traceback.
 """
@@ -26,6 +27,10 @@ EPILOG = """examples:
   cosim campaign cosim/campaigns/example.toml --workers 2
   cosim bench --quick
 """
+
+
+#: Characters of an error line; what input repeats in a message (a huge array, a whole file) is cut.
+MAX_MESSAGE = 600
 
 
 class UsageError(ValueError):
@@ -58,19 +63,22 @@ def cmd_run(args) -> int:
         raise UsageError(f"--plant {args.plant}: no such file")
     update, close = _progress(args.stop_time or scenario.stop_time, scenario.name)
     try:
-        summary = run_scenario(scenario, out, args.plant, args.stop_time, progress=update)
+        summary = run_scenario(scenario, out, args.plant, args.stop_time, progress=update, overwrite=args.overwrite)
     finally:
         close()
-    _print_summary(summary, out)
+    _print_summary(summary, f"wrote {out}/run.mcap, summary.json, report.md, figures/")
     return 0
 
 
-def _print_summary(summary: dict, out: Path) -> None:
+def _print_summary(summary: dict, wrote: str) -> None:
     def f(v, unit="s"):
         return "—" if v is None else f"{v:.3f} {unit}"
 
     h = summary.get("hybrid") or {}
-    print(f"wrote {out}/run.mcap, summary.json, report.md, figures/")
+    print(wrote)
+    if summary.get("status", "ok") != "ok":
+        print(f"the run did not finish ({summary['status']}: {summary.get('error', 'no error recorded')}); "
+              f"these values cover the {summary.get('simulated_time_s', 0):.3f} s its log holds")
     print(f"first contact {f(summary['t_first_contact'])}, detected {f(summary['t_detect'])} "
           f"(link {summary['isolated_link']}), switch {f(summary['t_switch'])}, false alarms {summary['false_alarms']}")
     if h:
@@ -85,8 +93,9 @@ def cmd_report(args) -> int:
 
     if not Path(args.log).is_file():
         raise UsageError(f"{args.log}: no such file")
+    out = Path(args.out) if args.out else Path(args.log).parent
     summary = report_from_log(Path(args.log), Path(args.out) if args.out else None)
-    _print_summary(summary, Path(args.out) if args.out else Path(args.log).parent)
+    _print_summary(summary, f"wrote {out}/summary.json, report.md, figures/ from {args.log}")
     return 0
 
 
@@ -125,10 +134,12 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--out", help="output folder (default runs/<scenario>-<timestamp>)")
     run.add_argument("--plant", help="plant FMU (FMI 2.0 or 3.0; default build/fmus/Arm2RPlant.fmu)")
     run.add_argument("--stop-time", type=float, help="override the scenario's stop time, s")
+    run.add_argument("--overwrite", action="store_true",
+                     help="replace the files of an earlier run in --out (otherwise a non-empty --out is refused)")
     run.set_defaults(func=cmd_run)
     rep = sub.add_parser("report", help="rebuild summary, figures and report from run.mcap")
     rep.add_argument("log", help="a run.mcap written by cosim run")
-    rep.add_argument("--out", help="output folder (default: the log's folder)")
+    rep.add_argument("--out", help="output folder: the log's folder (default) or an empty one")
     rep.set_defaults(func=cmd_report)
     ana = sub.add_parser("analyze", help="frequency analysis of a scenario's observer and loops")
     ana.add_argument("scenario")
@@ -138,6 +149,8 @@ def build_parser() -> argparse.ArgumentParser:
     cam.add_argument("campaign", help="campaign TOML")
     cam.add_argument("--workers", type=int, default=2, help="local cluster workers (default 2)")
     cam.add_argument("--scheduler", help="address of a running Dask scheduler (instead of a local cluster)")
+    cam.add_argument("--connect-timeout", type=float, default=30.0,
+                     help="seconds to wait for --scheduler to answer as a Dask scheduler (default 30)")
     cam.add_argument("--out", help="output folder (default runs/<campaign>-campaign)")
     cam.add_argument("--resume", action="store_true", help="skip runs already in the output table")
     cam.set_defaults(func=cmd_campaign)
@@ -154,6 +167,8 @@ def main(argv: list[str] | None = None) -> int:
 
     from .master import SimulationError
     from .run import OutputDirError, RunWriteError
+    from .run_folder import FolderBusyError, FolderNotEmptyError
+    from .validation import short
 
     args = build_parser().parse_args(argv)
     try:
@@ -166,7 +181,8 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("cosim: interrupted; the log was closed", file=sys.stderr)
         return 130
-    except (ParameterError, UsageError, OutputDirError, FileNotFoundError) as exc:
+    except (ParameterError, UsageError, OutputDirError, FileNotFoundError, FolderBusyError,
+            FolderNotEmptyError) as exc:
         code, msg = 2, str(exc)
     except ValueError as exc:  # e.g. a plant that breaks the naming contract
         code, msg = 2, str(exc)
@@ -176,7 +192,7 @@ def main(argv: list[str] | None = None) -> int:
         code, msg = 1, str(exc)
     except Exception as exc:
         code, msg = 1, f"{type(exc).__name__}: {exc}"
-    print(f"cosim: error: {msg}", file=sys.stderr)
+    print(f"cosim: error: {short(' '.join(msg.split()), MAX_MESSAGE)}", file=sys.stderr)
     return code
 
 

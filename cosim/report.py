@@ -65,8 +65,13 @@ def rows(summary: dict) -> list[tuple[str, str, str, str]]:
 def render(summary: dict, scenario_name: str, figures: list[str], notes: list[str] | None = None) -> str:
     """The Markdown report of a run."""
     lines = [f"# Run report: `{scenario_name}`", "",
-             "Each quantitative statement of Sect. V of De Luca & Mattone beside this run's value.", "",
-             "| statement | paper | this run | note |", "|---|---|---|---|"]
+             "Each quantitative statement of Sect. V of De Luca & Mattone beside this run's value.", ""]
+    status = summary.get("status", "ok")
+    if status != "ok":
+        at = f" at t = {summary['time']:.4f} s" if isinstance(summary.get("time"), float) else ""
+        lines += [f"**This run did not finish: {status}{at} ({summary.get('error', 'no error recorded')}). "
+                  f"The values and figures cover the {summary.get('simulated_time_s', 0):.3f} s its log holds.**", ""]
+    lines += ["| statement | paper | this run | note |", "|---|---|---|---|"]
     lines += [f"| {a} | {b} | {c} | {d} |" for a, b, c, d in rows(summary)]
     ce = summary.get("contact_estimate") or {}
     lines += ["", "## Detection and identification", "",

@@ -28,15 +28,17 @@ from pathlib import Path
 from codegen.binding import Controller, ControllerError
 from codegen.build import library_path
 
+from . import resources
 from .figures import write_figures
 from .master import SimulationError, default_plant, simulate
 from .mcap_log import RunLogWriter, read_run
 from .report import render
+from .run_folder import FolderBusyError, FolderNotEmptyError, clear, contents, locked
 from .scenario import Scenario, ScenarioError, from_mapping
 from .summary import summarize
 
-__all__ = ["OutputDirError", "PlantFileError", "RunWriteError", "check_plant", "report_from_log", "run_scenario",
-           "versions", "write_atomic"]
+__all__ = ["OutputDirError", "PlantFileError", "RunWriteError", "check_plant", "check_resources", "report_from_log",
+           "run_scenario", "versions", "write_atomic"]
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -92,6 +94,24 @@ def _check_controller(scenario: Scenario) -> None:
         message = str(exc).split(": ", 2)[-1]
         raise ScenarioError("controller", f"is rejected by the controller library: {message}",
                             scenario.source) from None
+
+
+def check_resources(scenario: Scenario, stop_time: float, out_dir: Path | None) -> resources.Needs:
+    """Raise :class:`ScenarioError` (on ``stop_time``) if the run cannot fit in memory or on ``out_dir``'s disk."""
+    need = resources.needs(stop_time, scenario.sample_time)
+    memory = resources.available_memory()
+    disk = resources.free_disk(out_dir) if out_dir is not None else None
+    problems = []
+    if need.memory > resources.MEMORY_SHARE * memory:
+        problems.append(f"{resources.size(need.memory)} of memory ({resources.size(memory)} available)")
+    if disk is not None and need.disk > disk:
+        problems.append(f"{resources.size(need.disk)} of disk for run.mcap ({resources.size(disk)} free on "
+                        f"{out_dir})")
+    if problems:
+        raise ScenarioError("stop_time", f"{stop_time:g} s at a sample time of {scenario.sample_time:g} s is "
+                            f"{need.rows:.3g} rows, which need {' and '.join(problems)}: shorten the run",
+                            scenario.source)
+    return need
 
 
 def _write_failed_summary(out_dir: Path, summary: dict) -> None:
@@ -151,8 +171,9 @@ def _prepare(out_dir: Path) -> None:
         raise OutputDirError(f"output folder {out_dir} is not writable: {exc.strerror or exc}") from None
 
 
-def _finish(data, scenario: Scenario, out_dir: Path, wall: float | None, notes: list[str]) -> dict:
-    summary = {"status": "ok", "scenario": scenario.name,
+def _finish(data, scenario: Scenario, out_dir: Path, wall: float | None, notes: list[str],
+            status: dict | None = None) -> dict:
+    summary = {"status": "ok", **(status or {}), "scenario": scenario.name,
                **summarize(data, scenario.robot, scenario.controller.v_threshold, wall, min(scenario.controller.K))}
     figures = write_figures(data, summary, scenario.robot, scenario.obstacles, out_dir / "figures")
     write_atomic(out_dir / "report.md", render(summary, scenario.name, [p.name for p in figures], notes))
@@ -161,13 +182,18 @@ def _finish(data, scenario: Scenario, out_dir: Path, wall: float | None, notes: 
 
 
 def run_scenario(scenario: Scenario, out_dir: Path, plant: Path | None = None, stop_time: float | None = None,
-                 progress=None) -> dict:
+                 progress=None, overwrite: bool = False) -> dict:
     """Simulate ``scenario`` and write all run outputs into ``out_dir``; return the summary.
+
+    ``out_dir`` is locked for the run and must be empty (or not exist): a folder holding
+    files is refused, unless ``overwrite``, which first removes them, so that a folder never
+    holds parts of two runs.
 
     Raises
     ------
-    PlantFileError, ScenarioError, OutputDirError
-        Before anything is written: the plant file, the controller parameters or ``out_dir``.
+    PlantFileError, ScenarioError, OutputDirError, FolderBusyError, FolderNotEmptyError
+        Before anything is written: the plant file, the controller parameters, the memory or
+        disk the run needs, or ``out_dir`` (unwritable, in use by another process, not empty).
     SimulationError
         When the run fails; ``run.mcap`` is closed and ``summary.json`` has ``status: failed``.
     RunWriteError
@@ -181,35 +207,64 @@ def run_scenario(scenario: Scenario, out_dir: Path, plant: Path | None = None, s
     plant = Path(plant) if plant else default_plant()
     check_plant(plant)
     _check_controller(scenario)
+    check_resources(scenario, scenario.stop_time if stop_time is None else stop_time, out_dir)
+    with _locked_output(out_dir):
+        used = contents(out_dir)
+        if used and not overwrite:
+            raise FolderNotEmptyError(f"output folder {out_dir} holds files of an earlier run "
+                                      f"({', '.join(used[:4])}{', ...' if len(used) > 4 else ''}): choose a new "
+                                      "--out, or pass --overwrite to replace them")
+        try:
+            clear(out_dir)
+        except OSError as exc:
+            raise OutputDirError(f"output folder {out_dir}: its old files cannot be removed: "
+                                 f"{exc.strerror or exc}") from None
+        return _run(scenario, out_dir, plant, stop_time, progress)
+
+
+@contextlib.contextmanager
+def _locked_output(out_dir: Path):
+    """:func:`~cosim.run_folder.locked`, with a folder that cannot be created as :class:`OutputDirError`."""
+    with contextlib.ExitStack() as stack:
+        try:
+            stack.enter_context(locked(out_dir))
+        except FolderBusyError:
+            raise
+        except OSError as exc:
+            raise OutputDirError(f"output folder {out_dir} is not writable: {exc.strerror or exc}") from None
+        yield out_dir
+
+
+def _run(scenario: Scenario, out_dir: Path, plant: Path, stop_time: float | None, progress) -> dict:
     _prepare(out_dir)
     meta = {"scenario": {"name": scenario.name, "source": scenario.source, "json": json.dumps(scenario.raw)},
             "versions": versions(plant)}
     writer = RunLogWriter(out_dir / "run.mcap", meta)
-    status = "failed"
+    status = {"status": "failed"}
     try:
         data, info = simulate(scenario, plant, stop_time, sink=lambda d, rows: writer.write(d, rows),
                               progress=progress)
-        status = "ok"
+        status = {"status": "ok"}
     except SimulationError as exc:
-        _write_failed_summary(out_dir, {"status": "failed", "error": str(exc), "time": exc.time,
-                                        "rows_logged": writer.rows_written})
+        status = {"status": "failed", "error": str(exc), "time": exc.time}
+        _write_failed_summary(out_dir, {**status, "rows_logged": writer.rows_written})
         raise
     except KeyboardInterrupt:
-        status = "interrupted"
-        _write_failed_summary(out_dir, {"status": "interrupted", "rows_logged": writer.rows_written})
+        status = {"status": "interrupted"}
+        _write_failed_summary(out_dir, {**status, "rows_logged": writer.rows_written})
         raise
     except OSError as exc:  # the log's disk filled up, or its folder went away
         t = writer.rows_written * scenario.sample_time
         message = f"writing {out_dir / 'run.mcap'} failed at t = {t:.3f} s: {exc.strerror or exc}"
-        _write_failed_summary(out_dir, {"status": "failed", "error": message, "time": t,
-                                        "rows_logged": writer.rows_written})
+        status = {"status": "failed", "error": message, "time": t}
+        _write_failed_summary(out_dir, {**status, "rows_logged": writer.rows_written})
         raise RunWriteError(message) from None
     finally:
         try:
-            writer.add_metadata("run", {"status": status})
+            writer.add_metadata("run", status)  # how the run ended travels with the log
             writer.close()
         except OSError as exc:
-            if status == "ok":  # the run itself worked: its log did not
+            if status["status"] == "ok":  # the run itself worked: its log did not
                 raise RunWriteError(f"closing {out_dir / 'run.mcap'} failed: {exc.strerror or exc}") from None
     notes = []
     if info.missing_outputs:
@@ -224,8 +279,45 @@ def run_scenario(scenario: Scenario, out_dir: Path, plant: Path | None = None, s
         raise RunWriteError(message) from None
 
 
+def _log_status(meta: dict, log: Path) -> dict:
+    """How the logged run ended: ``ok``, ``failed`` / ``interrupted`` (with the error), or ``truncated``.
+
+    A log without the final ``run`` record was cut (its writer was killed); a log written
+    before the record carried the error gets it from the ``summary.json`` beside it.
+    """
+    run = meta.get("run")
+    if run is None:
+        return {"status": "truncated", "error": "the log has no end record: its writer was killed or the "
+                "file was cut; figures cover the rows it holds"}
+    status = {"status": run.get("status", "unknown")}
+    if "error" in run:
+        status["error"] = run["error"]
+    if "time" in run:
+        with contextlib.suppress(ValueError):
+            status["time"] = float(run["time"])
+    if status["status"] != "ok" and "error" not in status:
+        with contextlib.suppress(OSError, ValueError, AttributeError):
+            old = json.loads((log.parent / "summary.json").read_text())
+            status.update({k: old[k] for k in ("error", "time") if k in old})
+    return status
+
+
+def _report_folder(log: Path, out_dir: Path | None) -> tuple[Path, bool]:
+    """The folder a report goes into, and whether it is the log's own folder."""
+    if out_dir is None:
+        return log.parent, True
+    out_dir = Path(out_dir)
+    return out_dir, out_dir.exists() and out_dir.resolve() == log.parent.resolve()
+
+
 def report_from_log(log: Path, out_dir: Path | None = None) -> dict:
-    """Rebuild ``summary.json``, figures and ``report.md`` from ``run.mcap`` alone."""
+    """Rebuild ``summary.json``, figures and ``report.md`` from ``run.mcap`` alone.
+
+    The summary keeps the run's end: a log of a failed, interrupted or killed run gives a
+    summary whose ``status`` says so (with the error), never ``ok``. ``out_dir`` is the
+    log's folder (default) or an empty folder: a folder holding another run's files is
+    refused, so that no folder holds parts of two runs.
+    """
     log = Path(log)
     try:
         data, meta = read_run(log)
@@ -235,10 +327,25 @@ def report_from_log(log: Path, out_dir: Path | None = None) -> dict:
         raise ValueError(f"{log}: no scenario metadata (not written by cosim run?)")
     if data.rows == 0:
         raise ValueError(f"{log}: the log holds no complete block of rows (the run stopped before the first flush)")
-    scenario = from_mapping(json.loads(meta["scenario"]["json"]), meta["scenario"].get("source"))
-    out_dir = Path(out_dir) if out_dir else log.parent
-    _prepare(out_dir)
-    notes = [f"rebuilt from {log.name} alone; wall time unknown"]
-    if meta.get("run", {}).get("status") != "ok":
-        notes.append("the log is incomplete (the run did not finish); figures cover what it holds")
-    return _finish(data, scenario, out_dir, None, notes)
+    origin = meta["scenario"].get("source", "?")
+    try:
+        mapping = json.loads(meta["scenario"]["json"])
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"{log}: the scenario in its metadata is not valid JSON ({exc})") from None
+    if not isinstance(mapping, dict):
+        raise ValueError(f"{log}: the scenario in its metadata is not a table")
+    scenario = from_mapping(mapping, f"{log} (scenario from {origin})")
+    out_dir, own = _report_folder(log, out_dir)
+    status = _log_status(meta, log)
+    with _locked_output(out_dir):
+        used = contents(out_dir)
+        if used and not own:
+            raise FolderNotEmptyError(f"output folder {out_dir} holds files of another run "
+                                      f"({', '.join(used[:4])}{', ...' if len(used) > 4 else ''}): a report goes "
+                                      "into the log's own folder or an empty one")
+        _prepare(out_dir)
+        notes = [f"rebuilt from {log.name} alone; wall time unknown"]
+        if status["status"] != "ok":
+            notes.append(f"the run did not finish ({status['status']}: {status.get('error', 'no error recorded')}); "
+                         "figures and values cover what the log holds")
+        return _finish(data, scenario, out_dir, None, notes, status)

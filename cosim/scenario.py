@@ -67,7 +67,8 @@ SCHEMA = _table({
     "name": {"type": "string", "pattern": NAME_PATTERN},
     "description": {"type": "string"},
     "robot": {"type": "string"},
-    "stop_time": _range(0.0, 1e7, exclusive_lo=True),  # s: 116 days; memory is checked before a run
+    # s: bounded by the memory and disk a run needs, checked before it starts (cosim.resources)
+    "stop_time": {"type": "number", "exclusiveMinimum": 0},
     "seed": {"type": "integer", "minimum": 0},
     "plant": _table({
         "q_start": _vec2_of(_angle), "dq_start": _vec2_of(_speed),
@@ -234,7 +235,7 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
     """Read and validate a scenario; errors name the key and the file."""
     path = scenario_path(name_or_path)
     if path.is_dir():
-        raise ScenarioError("scenario", f"'{name_or_path}' is a folder, not a scenario file")
+        raise ScenarioError("scenario", "is a folder, not a scenario file", str(path))
     if not path.exists():
         bundled = ", ".join(sorted(p.stem for p in SCENARIOS_DIR.glob("*.toml")))
         raise ScenarioError("scenario", f"'{name_or_path}' is neither a file nor a bundled scenario ({bundled})")
