@@ -1,6 +1,6 @@
 """The columns of a run and the MCAP topics they are logged on: one table for writing and reading.
 
-:data:`TOPICS` is the logging contract of DESIGN.md: for each topic, its fields with a
+:data:`TOPICS` is the logging contract (what Foxglove and every reader of a log rely on): for each topic, its fields with a
 JSON type and a width (1 = scalar, 2 = one value per joint). A run's data in memory is a
 :class:`RunData`, a mapping ``"<short>.<field>" -> numpy array`` (``"contact.force"``,
 ``"command.tau"`` ...) with one row per control step plus ``"t"`` (s). The JSON schemas that

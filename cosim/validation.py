@@ -75,6 +75,9 @@ def _error(err: jsonschema.ValidationError, source: str | None, root: str) -> Sc
     return ScenarioError(path or root, f"is invalid: {_message(err)}", source)
 
 
+_validators: dict[int, jsonschema.Draft202012Validator] = {}  # one per schema: building one costs
+
+
 def check_schema(data: dict, schema: dict, source: str | None, root: str) -> None:
     """Raise :class:`ScenarioError` for the first nan/inf or schema violation in ``data``.
 
@@ -90,7 +93,12 @@ def check_schema(data: dict, schema: dict, source: str | None, root: str) -> Non
     bad = non_finite(data)
     if bad:
         raise ScenarioError(bad[0] or root, f"must be finite, got {bad[1]}", source)
-    errors = sorted(jsonschema.Draft202012Validator(schema).iter_errors(data),
+    validator = _validators.get(id(schema))
+    if validator is None or validator.schema is not schema:
+        validator = _validators[id(schema)] = jsonschema.Draft202012Validator(schema)
+    if validator.is_valid(data):
+        return
+    errors = sorted(validator.iter_errors(data),
                     key=lambda e: (list(map(str, e.absolute_path)), e.message[:MAX_VALUE_CHARS]))
     if errors:
         raise _error(errors[0], source, root)

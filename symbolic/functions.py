@@ -2,7 +2,7 @@
 
 Three groups, each generated into one C file by :mod:`codegen.generate`:
 
-* ``dynamics`` - the contract functions of DESIGN.md with the robot's parameters baked in
+* ``dynamics`` - the contract functions (what the generated C and the plant FMU export) with the robot's parameters baked in
   (``<name>_mass_matrix(q)->M`` ...), for users who want the model alone;
 * ``model`` - the plant's terms with the parameter vector ``theta`` as an input
   (forward dynamics, contact with one obstacle, energy), used by the plant FMU;

@@ -1,4 +1,4 @@
-"""Frequency analysis (issue 5): filters, the compiled library's residual, noise prediction, bad input."""
+"""Frequency analysis: filters, the compiled library's residual, noise prediction, bad input."""
 
 from __future__ import annotations
 

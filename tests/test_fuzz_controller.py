@@ -1,4 +1,4 @@
-"""Fuzzing the controller library's ``sensorless_step`` with random and extreme inputs (issue 9).
+"""Fuzzing the controller library's ``sensorless_step`` with random and extreme inputs.
 
 The contract checked on every call (see ``codegen/c/sensorless_controller.h``):
 

@@ -1,4 +1,4 @@
-"""Fuzzing the plant FMU with random sequences of FMI calls and values (issue 9).
+"""Fuzzing the plant FMU with random sequences of FMI calls and values.
 
 A hypothesis state machine drives one instance of ``Arm2RPlant`` (FMI 3.0 and 2.0) through
 fmpy's raw function bindings: initialisation, parameters and inputs of any value (NaN, inf,

@@ -1,4 +1,4 @@
-"""Inputs at the edges and numerical faults through the command line (issue 9).
+"""Inputs at the edges and numerical faults through the command line.
 
 Each bad input gets exit code 2 (usage or input) or 1 (runtime), exactly one line on
 stderr, no traceback (unless ``--debug``), and never leaves a file that looks complete:

@@ -1,4 +1,4 @@
-"""The paper scenario in plain C (``tests/c/closed_loop.c``) under memory checkers (issue 9).
+"""The paper scenario in plain C (``tests/c/closed_loop.c``) under memory checkers.
 
 The driver loads the controller library and the plant FMU's binary with ``dlopen``, runs
 the paper's 40 s closed loop and the FMU's error and state paths, and frees everything, so a

@@ -1,6 +1,6 @@
 """All numbers of the frequency-analysis report for one scenario, checked against simulations.
 
-:func:`analyze` runs the five parts of issue 5 in order and returns plain data: (1) the
+:func:`analyze` runs the five parts of the analysis in order and returns plain data: (1) the
 residual filter of eq. (7), continuous, Euler-discretised, as implemented with the
 scenario's velocity estimator, as linearised from the generated CasADi functions, and as
 identified from the compiled library; (2) the reference content (``s_d`` of Sect. V,

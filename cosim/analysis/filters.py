@@ -25,6 +25,10 @@ import control as ct
 import numpy as np
 import scipy.optimize
 
+from symbolic import laws
+
+from ..defaults import DEFAULTS
+
 __all__ = [
     "ESTIMATORS",
     "HALF_POWER_DB",
@@ -97,12 +101,17 @@ def residual_discrete(K: float, Ts: float) -> ct.TransferFunction:
 
 
 def observer_gains(omega: float, Ts: float) -> tuple[float, float]:
-    """Correction gains (l1 dimensionless, l2 in 1/s) of ``symbolic.laws.observer_gains``."""
-    z0 = math.exp(-omega * Ts)
-    return 1.0 - z0**2, (1.0 - z0) ** 2 / Ts
+    """Correction gains (l1 dimensionless, l2 in 1/s) of the velocity observer, as floats.
+
+    Evaluates :func:`symbolic.laws.observer_gains`, the formula the generated C uses, so the
+    analysis cannot drift from the library.
+    """
+    l1, l2 = laws.observer_gains(float(omega), float(Ts))
+    return float(l1), float(l2)
 
 
-def implemented_residual(K: float, Ts: float, estimator: str = "observer", omega: float = 150.0) -> ct.StateSpace:
+def implemented_residual(K: float, Ts: float, estimator: str = "observer",
+                         omega: float = DEFAULTS["controller.observer_omega"]) -> ct.StateSpace:
     """The residual loop the library runs, one joint, M-scaled, as a discrete state space.
 
     States ``[e_q, e_v, Pi]``: position and velocity estimation errors (rad, rad/s) and

@@ -6,9 +6,9 @@ the absolute times (the machines are shared and noisy; ratios drift less). Resul
 that file by :func:`render_table`. ``quick=True`` is the smoke run of CI: fewer steps and
 repeats, a 5 s run, written under ``build/bench/`` so the committed results stay.
 
-Targets (issue 7), stated beside what is reached: a controller step <= 200 ns in C and
->= 100x faster than CasADi's evaluation from Python; the ``paper`` run with full logging
->= 100x real time.
+Targets, stated beside what is reached, so that a campaign of a thousand runs takes
+minutes rather than hours: a controller step <= 200 ns in C and >= 100x faster than
+CasADi's evaluation from Python; the ``paper`` run with full logging >= 100x real time.
 """
 
 from __future__ import annotations
@@ -162,7 +162,7 @@ def render_table(r: dict) -> str:
     for key, label in (("before_no_log", "no logging"), ("before_full_log", "full logging")):
         x = w[key]
         now = w[key.removeprefix("before_")]
-        lines.append(f"| same, before issue 7 (Python loop, `add_message` per message), {label} | "
+        lines.append(f"| same, the former path (Python loop, `add_message` per message), {label} | "
                      f"{x['wall_s']:.2f} s | "
                      f"{x['realtime_factor']:.0f}× real time; now {x['wall_s'] / now['wall_s']:.1f}× faster | |")
     b = w["batch"]

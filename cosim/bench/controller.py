@@ -27,6 +27,7 @@ import numpy as np
 
 from codegen.binding import Controller, ControllerConfig
 from codegen.build import ROOT, WARNINGS
+from symbolic.laws import observer_gains
 
 from .timing import cpu_mhz, median, run_tool, time_per_call
 
@@ -109,8 +110,7 @@ class NumpyController:
         self.c = cfg
         m1, m2, l1, l2, I1, I2, h1, h2, g0 = cfg.theta
         self.th = (m1, m2, l1, l2, I1, I2, h1, h2, g0)
-        z0 = math.exp(-cfg.observer_omega * cfg.Ts)
-        self.l1g, self.l2g = 1 - z0**2, (1 - z0) ** 2 / cfg.Ts
+        self.l1g, self.l2g = observer_gains(cfg.observer_omega, cfg.Ts)
         self.s = {k: (np.array(v, dtype=float) if isinstance(v, list) else v) for k, v in state.items()}
         self.K = np.asarray(cfg.K)
 

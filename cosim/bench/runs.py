@@ -1,7 +1,7 @@
 """Benchmark of whole co-simulation runs: real-time factor with and without the MCAP log, batches.
 
 Besides the current code path (C inner loop, block MCAP writer) the same session measures
-the path before issue 7 (the Python per-step loop, one ``mcap.Writer.add_message`` per
+the former path (the Python per-step loop, one ``mcap.Writer.add_message`` per
 message) so that every speed-up is a ratio measured side by side.
 """
 
@@ -22,7 +22,7 @@ __all__ = ["MessageWriter", "bench_runs"]
 
 
 class MessageWriter:
-    """The run log writer as it was before issue 7: one ``Writer.add_message`` per message (same bytes)."""
+    """The former run log writer, kept as the benchmark's reference: one ``Writer.add_message`` per message (same bytes)."""
 
     def __init__(self, path: Path):
         self._fh = Path(path).open("wb")

@@ -30,6 +30,7 @@ from ..validation import ScenarioError, check_schema
 
 __all__ = [
     "DEFAULT_THRESHOLDS",
+    "MAX_RUNS",
     "MISMATCH",
     "NO_CONTACT",
     "SCHEMA",
@@ -43,6 +44,9 @@ __all__ = [
 MISMATCH = "mismatch"
 #: The case without obstacles that every campaign has.
 NO_CONTACT = "none"
+#: Most runs a campaign may have: expanding and validating one takes about 2 ms, so this many
+#: take a few minutes before the first run starts (with a progress line); larger is split.
+MAX_RUNS = 100_000
 #: Thresholds of the offline ROC sweep (N m), geometric from 2 mN m to 0.5 N m.
 DEFAULT_THRESHOLDS = {"min": 0.002, "max": 0.5, "count": 60}
 
@@ -236,9 +240,14 @@ def parse_campaign(data: dict, source: str = "<campaign>", path: Path | None = N
     group = data.get("analysis", {}).get("group", MISMATCH if MISMATCH in grid or MISMATCH in random else None)
     if group is not None and group not in grid and group not in random:
         raise ScenarioError("analysis.group", f"'{group}' is not a [grid] or [random] key", source)
-    return Campaign(name=data["name"], description=data.get("description", ""), source=source, base=base,
-                    seed=int(data.get("seed", 0)), repeats=int(data["repeats"]), grid=grid, random=random,
-                    cases=cases, thresholds=th, group=group)
+    campaign = Campaign(name=data["name"], description=data.get("description", ""), source=source, base=base,
+                        seed=int(data.get("seed", 0)), repeats=int(data["repeats"]), grid=grid, random=random,
+                        cases=cases, thresholds=th, group=group)
+    if campaign.size > MAX_RUNS:
+        raise ScenarioError("repeats", f"gives {campaign.size:,} runs ({len(cases)} cases x "
+                            f"{campaign.size // (len(cases) * campaign.repeats):,} grid points x {campaign.repeats:,} "
+                            f"repeats), more than the {MAX_RUNS:,} a campaign may have: split it", source)
+    return campaign
 
 
 def load_campaign(path: str | Path) -> Campaign:

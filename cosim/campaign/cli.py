@@ -4,26 +4,42 @@ The output folder (default ``runs/<name>-campaign/``) gets ``runs.csv`` and
 ``summaries.jsonl`` as runs finish, then ``campaign.json`` (statistics and speed), the
 PNGs and ``campaign.md``. A malformed campaign file raises
 :class:`~cosim.scenario.ScenarioError` (exit 2, one line naming the key and the file).
+The folder is locked for the campaign (a second one on it is refused) and keeps the
+campaign's key (:mod:`.keys`): ``--resume`` of a campaign whose base scenario, robot file,
+distributions or builds changed is refused, naming the key. More local workers than cores
+are capped to the cores (each run is single-threaded: more only compete), and Dask's own
+log lines, tracebacks included, show only with ``--debug``.
 """
 
 from __future__ import annotations
 
 import json
+import logging
+import os
+import sys
 from pathlib import Path
 
 from codegen.binding import load_library
 
+from .. import resources
 from ..master import default_plant
 from ..run import write_atomic
+from ..run_folder import locked
+from ..scenario import ScenarioError
 from .analysis import analyze, thresholds
 from .campaign_file import MISMATCH, Campaign, load_campaign
 from .driver import CampaignRun, dask_client, run_campaign
+from .keys import KEY_FILE, campaign_key, changed_keys
 from .plots import write_plots
 from .report import campaign_markdown
 from .sampling import expand
+from .table import TABLE, TableError
 from .worker import CONTACT_WINDOW
 
-__all__ = ["reference_values", "run_campaign_command", "write_report"]
+#: A campaign of at least this many runs says so on stderr while it is expanded.
+ANNOUNCE_RUNS = 1000
+
+__all__ = ["check_key", "reference_values", "run_campaign_command", "write_report"]
 
 
 def reference_values(campaign: Campaign) -> dict:
@@ -50,18 +66,88 @@ def write_report(campaign: Campaign, run: CampaignRun, out: Path) -> dict:
     return stats
 
 
+def _expand(campaign: Campaign) -> list:
+    """:func:`expand` with a line and, on a terminal, a progress bar for a large campaign."""
+    from tqdm import tqdm
+
+    if campaign.size >= ANNOUNCE_RUNS:
+        print(f"cosim: expanding and checking the {campaign.size:,} runs of {campaign.name} ...", file=sys.stderr)
+    with tqdm(total=campaign.size, unit="run", desc="expanding", disable=None, leave=False) as bar:
+        return expand(campaign, progress=bar.update)
+
+
+def _workers(asked: int) -> int:
+    """Local workers: at most one per core this process may use, with a warning when capped."""
+    cores = len(os.sched_getaffinity(0))
+    if asked > cores:
+        print(f"cosim: warning: --workers {asked} is more than the {cores} cores: using {cores} (each run is "
+              "single-threaded; more workers only compete for the cores)", file=sys.stderr)
+        return cores
+    return asked
+
+
+def _check_memory(campaign: Campaign, workers: int) -> None:
+    """Refuse a campaign whose concurrent runs would not fit in memory."""
+    base = campaign.base
+    need = resources.needs(float(base["stop_time"]), float(base["controller"]["sample_time"]))
+    memory = resources.available_memory()
+    if workers * need.memory > resources.MEMORY_SHARE * memory:
+        raise ScenarioError("stop_time", f"{base['stop_time']:g} s is {need.rows:.3g} rows per run, so {workers} "
+                            f"concurrent runs need {resources.size(workers * need.memory)} of memory "
+                            f"({resources.size(memory)} available): shorten the runs or use fewer workers",
+                            campaign.source)
+
+
+def check_key(out: Path, key: dict, resume: bool) -> None:
+    """Refuse to start in ``out`` unless it is new, or ``resume`` and its campaign key matches ``key``.
+
+    Raises
+    ------
+    TableError
+        A table exists without ``resume``, or the stored key differs (the message names the
+        changed keys, with their old and new values).
+    """
+    table = out / TABLE
+    if table.exists() and not resume:
+        raise TableError(f"{table} exists: pass --resume to continue that campaign, or another --out")
+    stored = out / KEY_FILE
+    if not resume or not stored.exists():
+        return
+    try:
+        old = json.loads(stored.read_text())
+    except (OSError, ValueError) as exc:
+        raise TableError(f"{stored}: cannot be read ({exc}): start the campaign in another --out") from None
+    changed = changed_keys(old, json.loads(json.dumps(key)))
+    if changed:
+        first = "; ".join(f"{k}: {a} -> {b}" for k, a, b in changed[:3])
+        more = f" and {len(changed) - 3} more" if len(changed) > 3 else ""
+        raise TableError(f"--resume refused: the campaign in {out} was run with other settings: {first}{more}; "
+                         "its results cannot be mixed with these: start it in another --out")
+
+
 def run_campaign_command(args) -> int:
     """Run ``args.campaign`` (with ``workers``, ``scheduler``, ``out``, ``resume``); exit code."""
     campaign = load_campaign(args.campaign)
-    specs = expand(campaign)
+    specs = _expand(campaign)
     out = Path(args.out) if args.out else Path("runs") / f"{campaign.name}-campaign"
+    workers = args.workers
     if not args.scheduler:  # a remote cluster's workers use their own builds
         load_library()
         if not default_plant().is_file():
             raise FileNotFoundError(f"plant FMU {default_plant()} not built: run `make fmu`")
-    with dask_client(args.workers, args.scheduler) as client:
-        run = run_campaign(specs, out, client, args.resume, label=campaign.name)
-    stats = write_report(campaign, run, out)
+        if workers < 1:
+            raise ValueError(f"--workers must be >= 1, got {workers}")
+        workers = _workers(workers)
+        _check_memory(campaign, min(workers, len(specs)))
+    if not getattr(args, "debug", False):
+        _quiet_dask()
+    key = campaign_key(campaign)
+    with locked(out, "campaign folder"):
+        check_key(out, key, args.resume)
+        write_atomic(out / KEY_FILE, json.dumps(key, indent=1, sort_keys=True) + "\n")
+        with dask_client(workers, args.scheduler, getattr(args, "connect_timeout", 30.0)) as client:
+            run = run_campaign(specs, out, client, args.resume, label=campaign.name)
+        stats = write_report(campaign, run, out)
     op = stats["operating_point"]
     rate = "" if run.throughput is None else f" ({run.throughput:.1f} runs/s on {run.workers} workers)"
     acc = stats["isolation_accuracy"]
@@ -71,3 +157,14 @@ def run_campaign_command(args) -> int:
           f"false alarms {op['false_alarms']}/{op['free_runs']}, isolation accuracy "
           f"{'—' if acc is None else f'{100 * acc:.1f} %'}")
     return 0
+
+
+def _quiet_dask() -> None:
+    """Dask's log lines (worker restarts, failed tasks with tracebacks) off here and in its worker processes.
+
+    Each failed run is recorded in the table with its error; the log would repeat it with a
+    traceback. Worker processes read the setting from the environment when they start.
+    """
+    os.environ["DASK_LOGGING__DISTRIBUTED"] = "critical"
+    for name in ("distributed", "tornado"):
+        logging.getLogger(name).setLevel(logging.CRITICAL)

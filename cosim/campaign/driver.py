@@ -11,6 +11,7 @@ completes: ``ok`` with its figures or ``failed`` with the error, never losing th
 
 from __future__ import annotations
 
+import asyncio
 import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
@@ -22,10 +23,52 @@ from distributed import Client, LocalCluster, as_completed
 from tqdm import tqdm
 
 from .sampling import RunSpec
-from .table import ResultsTable
+from .table import ResultsTable, TableError
 from .worker import RESULT_FIELDS, run_one
 
-__all__ = ["CampaignRun", "dask_client", "run_campaign"]
+__all__ = ["CampaignRun", "SchedulerError", "check_scheduler", "dask_client", "run_campaign"]
+
+#: Seconds to wait for a ``--scheduler`` address to answer as a Dask scheduler.
+CONNECT_TIMEOUT = 30.0
+
+
+class SchedulerError(ValueError):
+    """The ``--scheduler`` address is not a Dask scheduler that answers."""
+
+
+def check_scheduler(address: str, timeout: float = CONNECT_TIMEOUT) -> None:
+    """Raise :class:`SchedulerError` unless a Dask scheduler answers at ``address`` within ``timeout`` s.
+
+    ``distributed.Client`` waits without end for a handshake from a port that accepts the
+    connection but speaks another protocol (any HTTP server); this asks the address for its
+    identity with a deadline first.
+    """
+    from distributed.comm import connect
+
+    if not timeout > 0:
+        raise SchedulerError(f"--connect-timeout must be > 0 s, got {timeout}")
+
+    async def identity():
+        comm = await connect(address, timeout=timeout)
+        try:
+            await comm.write({"op": "identity", "reply": True})
+            return await comm.read()
+        finally:
+            comm.abort()
+
+    async def bounded():
+        return await asyncio.wait_for(identity(), timeout)
+
+    try:
+        reply = asyncio.run(bounded())
+    except OSError as exc:  # TimeoutError included
+        detail = str(exc) or type(exc).__name__
+        raise SchedulerError(f"no Dask scheduler answered at {address} within {timeout:g} s ({detail}): nothing "
+                             "listens there, another service does, or the scheduler is not up yet") from None
+    except Exception as exc:  # a service that answers with bytes that are no Dask message
+        raise SchedulerError(f"{address} is not a Dask scheduler: {type(exc).__name__}: {exc}") from None
+    if not isinstance(reply, dict) or reply.get("type") != "Scheduler":
+        raise SchedulerError(f"{address} answers but is not a Dask scheduler (identity {str(reply)[:80]})")
 
 
 @dataclass
@@ -56,14 +99,17 @@ class CampaignRun:
 
 
 @contextmanager
-def dask_client(workers: int = 2, scheduler: str | None = None) -> Iterator[Client]:
+def dask_client(workers: int = 2, scheduler: str | None = None,
+                timeout: float = CONNECT_TIMEOUT) -> Iterator[Client]:
     """A client of the scheduler at ``scheduler``, or of a local cluster of ``workers`` processes.
 
     The local cluster allows one worker death per task: a run that crashes its worker
-    process is rescheduled once, then recorded as failed.
+    process is rescheduled once, then recorded as failed. A ``scheduler`` that does not
+    answer within ``timeout`` s raises :class:`SchedulerError`.
     """
     if scheduler:
-        with Client(scheduler) as client:
+        check_scheduler(scheduler, timeout)
+        with Client(scheduler, timeout=timeout) as client:
             yield client
         return
     if workers < 1:
@@ -108,6 +154,10 @@ def run_campaign(specs: list[RunSpec], out: Path, client: Client, resume: bool =
     """
     with ResultsTable(out, list(specs[0].params)) as table:
         done = table.open(resume)
+        stale = set(done) - {s.run_id for s in specs}
+        if stale:
+            raise TableError(f"{table.path} holds {len(stale)} runs that are not runs of this campaign (its "
+                             "scenario, robot file or builds changed since): start it in another --out")
         todo = [s for s in specs if s.run_id not in done]
         by_key = {f"cosim-run-{s.run_id}": s for s in todo}
         rows = dict(done)

@@ -4,8 +4,10 @@ Runs are the product cases x grid points x ``repeats``. Each run draws its ``[ra
 parameters, its obstacles' distributed fields and its scenario ``seed`` (torque noise) from
 a generator seeded by the campaign seed and a hash of (case, grid point, repeat index), so
 adding a grid value or a case leaves every other run's draws, and therefore its id,
-unchanged. A run's id is a hash of its complete scenario mapping: the results table is keyed
-by it, which is what lets ``--resume`` skip finished runs.
+unchanged. A run's id is a hash of its complete scenario mapping and of the builds it runs
+with (:mod:`.keys`: the robot file's content, the plant FMU, the controller library): the
+results table is keyed by it, which is what lets ``--resume`` skip finished runs and never
+reuse a result of another robot or build.
 """
 
 from __future__ import annotations
@@ -20,6 +22,7 @@ import numpy as np
 
 from ..scenario import ScenarioError, from_mapping
 from .campaign_file import Campaign, set_key
+from .keys import build_key
 
 __all__ = ["RunSpec", "expand", "run_id"]
 
@@ -34,7 +37,7 @@ class RunSpec:
     Attributes
     ----------
     run_id : str
-        16 hex digits, a hash of ``scenario``.
+        16 hex digits, a hash of ``scenario`` and its :func:`~cosim.campaign.keys.build_key`.
     case : str
         The campaign case (obstacle placement) it belongs to.
     params : dict
@@ -53,9 +56,10 @@ def _canonical(value) -> str:
     return json.dumps(value, sort_keys=True, separators=(",", ":"))
 
 
-def run_id(scenario: dict) -> str:
-    """Stable id of a scenario mapping: the first 16 hex digits of its canonical JSON's SHA-256."""
-    return hashlib.sha256(_canonical(scenario).encode()).hexdigest()[:16]
+def run_id(scenario: dict, builds: dict | None = None) -> str:
+    """Stable id of a run: the first 16 hex digits of the SHA-256 of its scenario and builds (canonical JSON)."""
+    key = scenario if builds is None else [scenario, builds]
+    return hashlib.sha256(_canonical(key).encode()).hexdigest()[:16]
 
 
 def _draw(rng: np.random.Generator, value):
@@ -74,7 +78,7 @@ def _rng(campaign: Campaign, case: str, point: dict, repeat: int) -> np.random.G
     return np.random.default_rng([campaign.seed, int.from_bytes(key[:8], "little")])
 
 
-def _spec(campaign: Campaign, case: str, point: dict, repeat: int) -> RunSpec:
+def _spec(campaign: Campaign, case: str, point: dict, repeat: int, builds: dict) -> RunSpec:
     rng = _rng(campaign, case, point, repeat)
     params = dict(point)
     params.update({key: _draw(rng, campaign.random[key]) for key in sorted(campaign.random)})
@@ -85,11 +89,16 @@ def _spec(campaign: Campaign, case: str, point: dict, repeat: int) -> RunSpec:
     scenario.setdefault("plant", {})["obstacles"] = obstacles
     for key, value in params.items():
         set_key(scenario, key, value)
-    return RunSpec(run_id(scenario), case, params, scenario)
+    robot = scenario.get("robot", "arm2r")
+    if robot not in builds:  # one digest of each file per expansion
+        builds[robot] = build_key(scenario)
+    return RunSpec(run_id(scenario, builds[robot]), case, params, scenario)
 
 
-def expand(campaign: Campaign, validate: bool = True) -> list[RunSpec]:
+def expand(campaign: Campaign, validate: bool = True, progress=None) -> list[RunSpec]:
     """All runs of ``campaign`` in a fixed order (case, grid point, repeat).
+
+    ``progress``, if given, is called with no argument after each run is expanded.
 
     Raises
     ------
@@ -98,12 +107,12 @@ def expand(campaign: Campaign, validate: bool = True) -> list[RunSpec]:
         scenario key and the run's case and parameters.
     """
     keys = list(campaign.grid)
-    specs = []
+    specs, builds = [], {}
     for case in campaign.cases:
         for values in itertools.product(*(campaign.grid[k] for k in keys)):
             point = dict(zip(keys, values, strict=True))
             for repeat in range(campaign.repeats):
-                spec = _spec(campaign, case, point, repeat)
+                spec = _spec(campaign, case, point, repeat, builds)
                 if validate:
                     try:
                         from_mapping(spec.scenario, campaign.source)
@@ -111,6 +120,8 @@ def expand(campaign: Campaign, validate: bool = True) -> list[RunSpec]:
                         raise ScenarioError(exc.field, f"{exc.rule} (case '{case}', parameters "
                                             f"{_canonical(spec.params)})", campaign.source) from None
                 specs.append(spec)
+                if progress is not None:
+                    progress()
     if len({s.run_id for s in specs}) < len(specs):
         raise ScenarioError("repeats", "gives identical runs: let a [random] parameter or the seed vary",
                             campaign.source)

@@ -15,6 +15,7 @@ import json
 import os
 from pathlib import Path
 
+from ..validation import short
 from .worker import RESULT_FIELDS
 
 __all__ = ["SUMMARIES", "TABLE", "ResultsTable", "TableError", "columns_for", "read_rows"]
@@ -51,13 +52,34 @@ def _decode(row: dict, params: list[str]) -> dict:
 
 
 def read_rows(path: Path) -> list[dict]:
-    """The complete rows of a ``runs.csv``, typed (parameters decoded, numbers as numbers, ``None`` for empty)."""
-    lines = _complete_lines(Path(path))
+    """The complete rows of a ``runs.csv``, typed (parameters decoded, numbers as numbers, ``None`` for empty).
+
+    A torn last line (the campaign was killed while writing it) is dropped; any other line
+    that is not a row of the table raises :class:`TableError` naming the file and the line.
+    """
+    path = Path(path)
+    try:
+        lines = _complete_lines(path)
+    except UnicodeDecodeError as exc:
+        raise TableError(f"{path}: not UTF-8 text (byte {exc.start}): not a table written by cosim campaign") from None
     if not lines:
         return []
     reader = csv.DictReader(lines)
+    missing = [c for c in (*_HEAD, *RESULT_FIELDS) if c not in (reader.fieldnames or [])]
+    if missing:
+        raise TableError(f"{path}: the header lacks {', '.join(missing)}: not a table written by cosim campaign")
     params = [c for c in reader.fieldnames if c not in _HEAD and c not in RESULT_FIELDS]
-    return [_decode(r, params) for r in reader if None not in r.values() and None not in r]
+    rows = []
+    for r in reader:
+        try:
+            if None in r.values() or None in r:
+                raise ValueError(f"{len(next(csv.reader([lines[reader.line_num - 1]])))} fields, "
+                                 f"the header has {len(reader.fieldnames)}")
+            rows.append(_decode(r, params))
+        except ValueError as exc:  # json.JSONDecodeError and bad numbers too
+            raise TableError(f"{path}: line {reader.line_num} is not a row of this table ({short(str(exc))}): "
+                             "repair or delete it, or start the campaign in another --out") from None
+    return rows
 
 
 def _rewrite(path: Path, lines: list[str]) -> None:
