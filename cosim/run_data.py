@@ -1,11 +1,11 @@
 """The columns of a run and the MCAP topics they are logged on: one table for writing and reading.
 
-:data:`TOPICS` is the logging contract (what Foxglove and every reader of a log rely on): for each topic, its fields with a
-JSON type and a width (1 = scalar, 2 = one value per joint). A run's data in memory is a
-:class:`RunData`, a mapping ``"<short>.<field>" -> numpy array`` (``"contact.force"``,
-``"command.tau"`` ...) with one row per control step plus ``"t"`` (s). The JSON schemas that
-Foxglove reads and the message encoding/decoding are derived from the same table, so the
-log and the code cannot drift apart.
+:data:`TOPICS` is the logging contract (what Foxglove and every reader of a log rely on):
+for each topic, its fields with a JSON type and a width (1 = scalar, 2 = one value per
+joint). A run's data in memory is a :class:`RunData`, a mapping ``"<short>.<field>" ->
+numpy array`` (``"contact.force"``, ``"command.tau"`` ...) with one row per control step
+plus ``"t"`` (s). The JSON schemas that Foxglove reads and the message encoding/decoding
+are derived from the same table, so the log and the code cannot drift apart.
 """
 
 from __future__ import annotations

@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from codegen.binding import ControllerConfig
-from codegen.robot_file import load_robot, read_toml
+from codegen.robot_file import load_robot, read_toml, robot_path
 from symbolic.parameters import ArmParameters, ParameterError
 
 from .defaults import default
@@ -189,6 +189,21 @@ def _check_consistency(data: dict, source: str | None) -> None:
         raise ScenarioError("stop_time", f"must be >= controller.sample_time ({Ts})", source)
 
 
+#: Scenario keys that hold one value per joint.
+PER_JOINT = ("plant.q_start", "plant.dq_start", "plant.encoder_resolution", "controller.K",
+             "controller.free_motion.q_d")
+
+
+def _check_joint_counts(robot: ArmParameters, data: dict, robot_file: str, source: str | None) -> None:
+    for key in PER_JOINT:
+        node = data
+        for part in key.split("."):
+            node = node.get(part) if isinstance(node, dict) else None
+        if node is not None and len(node) != robot.n:
+            raise ScenarioError(key, f"has {len(node)} values but the robot {robot_file} has {robot.n} joints",
+                                source)
+
+
 def _check_obstacles(robot: ArmParameters, plant: dict, source: str | None) -> None:
     q_start = plant.get("q_start", [0.0] * robot.n)
     for i, ob in enumerate(plant.get("obstacles", [])):
@@ -207,6 +222,7 @@ def from_mapping(data: dict, source: str | None = None) -> Scenario:
     except ParameterError as exc:
         raise ScenarioError("robot", f"cannot be loaded: {exc}", source) from None
     plant = data["plant"]
+    _check_joint_counts(robot, data, str(robot_path(data.get("robot", "arm2r"))), source)
     _check_obstacles(robot, plant, source)
     obstacles = plant.get("obstacles", [])
     try:

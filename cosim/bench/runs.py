@@ -22,7 +22,7 @@ __all__ = ["MessageWriter", "bench_runs"]
 
 
 class MessageWriter:
-    """The former run log writer, kept as the benchmark's reference: one ``Writer.add_message`` per message (same bytes)."""
+    """The former run log writer, the benchmark's reference: one ``Writer.add_message`` per message (same bytes)."""
 
     def __init__(self, path: Path):
         self._fh = Path(path).open("wb")

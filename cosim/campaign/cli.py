@@ -33,7 +33,7 @@ from .keys import KEY_FILE, campaign_key, changed_keys
 from .plots import write_plots
 from .report import campaign_markdown
 from .sampling import expand
-from .table import TABLE, TableError
+from .table import TABLE, TableError, read_rows
 from .worker import CONTACT_WINDOW
 
 #: A campaign of at least this many runs says so on stderr while it is expanded.
@@ -110,6 +110,8 @@ def check_key(out: Path, key: dict, resume: bool) -> None:
     table = out / TABLE
     if table.exists() and not resume:
         raise TableError(f"{table} exists: pass --resume to continue that campaign, or another --out")
+    if resume and table.exists():
+        read_rows(table)  # a corrupt row is named now, before a cluster starts
     stored = out / KEY_FILE
     if not resume or not stored.exists():
         return
