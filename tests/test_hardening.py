@@ -157,7 +157,7 @@ def test_debug_shows_the_traceback(tmp_path):
     ("stiffness = 50.0 ", "stiffness = 0.0 ", "stiffness is invalid"),
     ("v_threshold = 0.015 ", "v_threshold = 0 ", "controller.switch.v_threshold is invalid"),
     ("dwell = 0.175 ", "dwell = -0.1 ", "controller.switch.dwell is invalid"),
-    ("q_d = [1.5707963267948966, 0.0]", "q_d = [1e7, 0.0]", "rejected by the controller library: q_d"),
+    ("q_d = [1.5707963267948966, 0.0]", "q_d = [1e7, 0.0]", "controller.free_motion.q_d[0] is invalid"),
     ("[controller]\n", "[controller]\nsample_time_ms = 1\n", "controller.sample_time_ms is not a known key"),
     ("name = ", "name = = ", "not valid TOML"),
 ])

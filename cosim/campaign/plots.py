@@ -80,7 +80,8 @@ def plot_delays(stats: dict, path: Path) -> Path:
     ax.set_ylabel("runs")
     ax.set_title(f"Detection delay at the runs' threshold ({stats['operating_threshold']:g} N·m)", fontsize=10)
     ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=8)
+    if all_ms:  # a campaign without detected contacts has nothing to label (matplotlib would warn)
+        ax.legend(fontsize=8)
     return _save(fig, path)
 
 
