@@ -97,7 +97,10 @@ def _check_controller(scenario: Scenario) -> None:
 
 
 def check_resources(scenario: Scenario, stop_time: float, out_dir: Path | None) -> resources.Needs:
-    """Raise :class:`ScenarioError` (on ``stop_time``) if the run cannot fit in memory or on ``out_dir``'s disk."""
+    """Raise :class:`ScenarioError` (on ``stop_time``) if the run cannot fit in memory or on ``out_dir``'s disk.
+
+    ``out_dir`` None checks the memory only.
+    """
     need = resources.needs(stop_time, scenario.sample_time)
     memory = resources.available_memory()
     disk = resources.free_disk(out_dir) if out_dir is not None else None
@@ -207,13 +210,15 @@ def run_scenario(scenario: Scenario, out_dir: Path, plant: Path | None = None, s
     plant = Path(plant) if plant else default_plant()
     check_plant(plant)
     _check_controller(scenario)
-    check_resources(scenario, scenario.stop_time if stop_time is None else stop_time, out_dir)
+    stop = scenario.stop_time if stop_time is None else stop_time
+    check_resources(scenario, stop, None)  # memory: before the folder is touched
     with _locked_output(out_dir):
         used = contents(out_dir)
         if used and not overwrite:
             raise FolderNotEmptyError(f"output folder {out_dir} holds files of an earlier run "
                                       f"({', '.join(used[:4])}{', ...' if len(used) > 4 else ''}): choose a new "
                                       "--out, or pass --overwrite to replace them")
+        check_resources(scenario, stop, out_dir)  # disk: once the folder is known to be writable
         try:
             clear(out_dir)
         except OSError as exc:

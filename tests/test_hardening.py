@@ -13,8 +13,10 @@ from __future__ import annotations
 
 import contextlib
 import json
+import shutil
 import subprocess
 import sys
+import time
 import zipfile
 from pathlib import Path
 
@@ -23,6 +25,7 @@ import pytest
 
 from cosim.master import default_plant
 from cosim.mcap_log import read_run
+from cosim.run_folder import LOCK_NAME
 from cosim.scenario import SCENARIOS_DIR
 
 pytestmark = pytest.mark.cosim
@@ -216,16 +219,28 @@ def tmpfs(path: Path, size: str):
 
 
 def test_full_disk_fails_before_simulating(tmp_path):
+    """The log of the 40 s paper run needs ~10 MB: refused with the numbers before anything is written."""
     with tmpfs(tmp_path / "disk", "128k") as disk:
         (disk / "filler").write_bytes(b"\0" * 100_000)
-        one_line_error(cosim("run", "paper", "--out", disk / "run"), 2, "is not writable", "No space left")
-        assert sorted(p.name for p in (disk / "run").iterdir()) == ["figures"]  # no probe, no log left behind
+        one_line_error(cosim("run", "paper", "--out", disk / "run"), 2, "need 9.9 MiB of disk for run.mcap",
+                       f"KiB free on {disk / 'run'}")
+        assert sorted(p.name for p in (disk / "run").iterdir()) == [LOCK_NAME]  # no probe, no log left behind
 
 
 def test_disk_filling_up_during_the_run(tmp_path):
-    with tmpfs(tmp_path / "disk", "600k") as disk:
+    """Another process fills the disk once the run has started (its log needs ~10 MB of the 16 MB)."""
+    with tmpfs(tmp_path / "disk", "16m") as disk:
         out = disk / "run"
-        line = one_line_error(cosim("run", "paper", "--stop-time", "10", "--out", out), 1, "No space left")
+        proc = subprocess.Popen([*COSIM, "run", "paper", "--out", str(out)], stdout=subprocess.PIPE,
+                                stderr=subprocess.PIPE, text=True)
+        deadline = time.monotonic() + 120
+        while not (out / "run.mcap").exists() and proc.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.002)
+        with contextlib.suppress(OSError):  # fill what is left but 300 kB
+            (disk / "filler").write_bytes(b"\0" * (shutil.disk_usage(disk).free - 300_000))
+        stdout, stderr = proc.communicate(timeout=300)
+        line = one_line_error(subprocess.CompletedProcess(proc.args, proc.returncode, stdout, stderr), 1,
+                              "No space left")
         assert "run.mcap failed at t = " in line or "writing the figures" in line
         assert not (out / "report.md").exists()
         if (out / "summary.json").exists():
