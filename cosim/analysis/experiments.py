@@ -22,6 +22,7 @@ import numpy as np
 
 from codegen.binding import Controller
 
+from ..defaults import DEFAULTS
 from ..scenario import from_mapping
 from .linearize import plant_step_function
 
@@ -29,7 +30,8 @@ __all__ = ["free_motion_run", "free_motion_scenario", "library_sinusoid_response
 
 
 def _substeps(scenario) -> int:
-    return max(1, round(scenario.controller.Ts / scenario.plant_parameters.get("integration_step", 1e-4)))
+    step = scenario.plant_parameters.get("integration_step", DEFAULTS["plant.integration_step"])
+    return max(1, round(scenario.controller.Ts / step))
 
 
 def python_loop(scenario, steps: int, q0, disturbance=None, resolution=None, config=None, dq0=None) -> dict:

@@ -23,6 +23,8 @@ import numpy as np
 
 from symbolic.functions import build
 
+from ..defaults import DEFAULTS
+
 __all__ = ["linearize_free_motion", "plant_step_function", "rest_state", "sample_map"]
 
 N_STATE_BLOCKS = ("q", "v", "q_hat", "v_hat", "integral", "r", "tau")
@@ -72,7 +74,7 @@ def sample_map(scenario, substeps: int | None = None) -> ca.Function:
     n = robot.n
     Ts = c.Ts
     if substeps is None:
-        step = scenario.plant_parameters.get("integration_step", 1e-4)
+        step = scenario.plant_parameters.get("integration_step", DEFAULTS["plant.integration_step"])
         substeps = max(1, round(Ts / step))
     X = ca.SX.sym("X", 7 * n)
     w = ca.SX.sym("w", 2 * n)
