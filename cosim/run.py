@@ -33,7 +33,7 @@ from .figures import write_figures
 from .master import SimulationError, default_plant, simulate
 from .mcap_log import RunLogWriter, read_run
 from .report import render
-from .run_folder import FolderBusyError, FolderNotEmptyError, clear, contents, locked
+from .run_folder import FolderBusyError, clear, locked, require_empty
 from .scenario import Scenario, ScenarioError, from_mapping
 from .summary import summarize
 
@@ -213,11 +213,8 @@ def run_scenario(scenario: Scenario, out_dir: Path, plant: Path | None = None, s
     stop = scenario.stop_time if stop_time is None else stop_time
     check_resources(scenario, stop, None)  # memory: before the folder is touched
     with _locked_output(out_dir):
-        used = contents(out_dir)
-        if used and not overwrite:
-            raise FolderNotEmptyError(f"output folder {out_dir} holds files of an earlier run "
-                                      f"({', '.join(used[:4])}{', ...' if len(used) > 4 else ''}): choose a new "
-                                      "--out, or pass --overwrite to replace them")
+        if not overwrite:
+            require_empty(out_dir, "files of an earlier run", "choose a new --out, or pass --overwrite to replace them")
         check_resources(scenario, stop, out_dir)  # disk: once the folder is known to be writable
         try:
             clear(out_dir)
@@ -343,11 +340,8 @@ def report_from_log(log: Path, out_dir: Path | None = None) -> dict:
     out_dir, own = _report_folder(log, out_dir)
     status = _log_status(meta, log)
     with _locked_output(out_dir):
-        used = contents(out_dir)
-        if used and not own:
-            raise FolderNotEmptyError(f"output folder {out_dir} holds files of another run "
-                                      f"({', '.join(used[:4])}{', ...' if len(used) > 4 else ''}): a report goes "
-                                      "into the log's own folder or an empty one")
+        if not own:
+            require_empty(out_dir, "files of another run", "a report goes into the log's own folder or an empty one")
         _prepare(out_dir)
         notes = [f"rebuilt from {log.name} alone; wall time unknown"]
         if status["status"] != "ok":

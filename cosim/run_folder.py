@@ -5,8 +5,8 @@ it (``fcntl.flock`` on :data:`LOCK_NAME` inside it, released by the kernel when 
 ends, even by SIGKILL), so a second command on the same folder is refused instead of
 interleaving its files with the first one's. And a command that starts a new run refuses
 a folder that already holds files, unless asked to replace them: the folder's old
-content is then moved aside in one rename and deleted, so the folder never shows old
-figures beside a new summary.
+content is then moved aside (summary and report first) and deleted, so the folder never
+shows old figures beside a new summary.
 """
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ import shutil
 from collections.abc import Iterator
 from pathlib import Path
 
-__all__ = ["LOCK_NAME", "FolderBusyError", "FolderNotEmptyError", "clear", "contents", "locked"]
+__all__ = ["LOCK_NAME", "FolderBusyError", "FolderNotEmptyError", "clear", "contents", "locked", "require_empty"]
 
 #: The lock file inside a locked folder; it is not a result and does not make a folder "used".
 LOCK_NAME = ".cosim.lock"
@@ -38,6 +38,14 @@ def contents(folder: Path) -> list[str]:
     if not folder.is_dir():
         return []
     return sorted(p.name for p in folder.iterdir() if p.name != LOCK_NAME)
+
+
+def require_empty(folder: Path, holds: str, advice: str) -> None:
+    """Raise :class:`FolderNotEmptyError` (``folder holds <holds> (names): <advice>``) unless it is empty."""
+    used = contents(folder)
+    if used:
+        names = ", ".join(used[:4]) + (", ..." if len(used) > 4 else "")
+        raise FolderNotEmptyError(f"output folder {folder} holds {holds} ({names}): {advice}")
 
 
 @contextlib.contextmanager
@@ -69,13 +77,19 @@ def locked(folder: Path, what: str = "output folder") -> Iterator[Path]:
 
 
 def clear(folder: Path) -> None:
-    """Remove everything in ``folder`` but the lock: moved aside in one rename, then deleted."""
+    """Remove everything in ``folder`` but the lock.
+
+    Each entry is renamed into a hidden folder (nothing is copied), the summary and report
+    first, and that folder is then deleted: a clear that is interrupted leaves no summary
+    or report beside files of the old run.
+    """
     folder = Path(folder)
     names = contents(folder)
     if not names:
         return
     aside = folder / f".replaced-{os.getpid()}"
     aside.mkdir()
-    for name in names:
+    first = [n for n in ("summary.json", "report.md", "campaign.md", "campaign.json") if n in names]
+    for name in first + [n for n in names if n not in first]:
         os.replace(folder / name, aside / name)  # renames within one folder: nothing is copied
     shutil.rmtree(aside, ignore_errors=True)
