@@ -3,7 +3,11 @@
 A scenario names a robot (``codegen/robots``), the plant's start state, encoders and
 obstacles, and the controller's gains, estimator and supervisor settings. The file is
 checked against :data:`SCHEMA` (JSON Schema, via ``jsonschema``): unknown keys, wrong
-types and out-of-range values raise :class:`ScenarioError` naming the key and the file.
+types and out-of-range values raise :class:`ScenarioError` naming the key and the file;
+the schema bounds every physical value to a plausible range (a typo of orders of magnitude
+is refused, not simulated), a ``name`` is an identifier (it becomes a folder name), and an
+obstacle around the base or on the start pose is refused (:mod:`cosim.obstacles`). Keys a
+file leaves out take their value from :data:`cosim.defaults.DEFAULTS`.
 :func:`load_scenario` accepts a bundled name (``paper``) or a path; :func:`from_mapping`
 takes an already-parsed mapping (campaigns build variants that way). Computed-torque gains
 come from one bandwidth ``omega``: ``Kp = omega^2``, ``Kd = 2 omega`` (critically damped).
