@@ -407,3 +407,28 @@ def test_an_obstacle_near_but_off_the_start_pose_is_accepted():
     data["plant"]["obstacles"][0]["center"] = [0.099, -0.3]
     with pytest.raises(ValueError, match="contains link 2 at the start pose"):
         from_mapping(data)
+
+
+# ---- one source for defaults and for schema errors ---------------------------------------------
+
+def test_a_left_out_key_takes_the_default_of_the_one_table():
+    """The README's default observer bandwidth (120 rad/s) is what a run and the analysis use."""
+    import inspect
+    import tomllib
+
+    from cosim.analysis.filters import implemented_residual
+    from cosim.defaults import DEFAULTS
+
+    data = tomllib.loads(PAPER)
+    del data["controller"]["observer_omega"]
+    assert from_mapping(data).controller.observer_omega == DEFAULTS["controller.observer_omega"] == 120.0
+    assert inspect.signature(implemented_residual).parameters["omega"].default == 120.0
+
+
+def test_campaign_and_scenario_errors_name_keys_alike(tmp_path):
+    from cosim.campaign import parse_campaign
+
+    with pytest.raises(ValueError) as err:
+        parse_campaign({"name": "c", "base": "paper", "repeats": 1, "cases": {"x": {"obstacles": [
+            {"center": [0.4, 0.0], "radius": 0.2, "stiffness": 50.0, "bogus": 1}]}}})
+    assert "cases.x.obstacles[0].bogus is not a known key" in str(err.value)
