@@ -271,6 +271,13 @@ def test_a_run_too_long_for_memory_is_refused_with_the_numbers(tmp_path, overrid
     assert not out.exists()
 
 
+def test_a_campaign_too_long_for_memory_is_refused(tiny, tmp_path):
+    tiny.write_text(CAMPAIGN.replace("stop_time = 0.3", "stop_time = 1e8"))
+    one_line_error(cosim("campaign", tiny, "--out", tmp_path / "out", timeout=120), 2, str(tiny),
+                   "1e+11 rows per run", "of memory")
+    assert not (tmp_path / "out").exists()
+
+
 def test_a_huge_campaign_is_refused_at_once(tmp_path):
     path = tmp_path / "huge.toml"
     path.write_text(CAMPAIGN.replace("base.toml", "paper").replace("repeats = 2", "repeats = 1000000000"))

@@ -86,14 +86,14 @@ def _workers(asked: int) -> int:
     return asked
 
 
-def _check_memory(campaign: Campaign, workers: int) -> None:
-    """Refuse a campaign whose concurrent runs would not fit in memory."""
-    base = campaign.base
-    need = resources.needs(float(base["stop_time"]), float(base["controller"]["sample_time"]))
-    memory = resources.available_memory()
+def _check_memory(campaign: Campaign, specs: list, workers: int) -> None:
+    """Refuse a campaign whose longest runs, ``workers`` at a time, would not fit in memory."""
+    longest = max(specs, key=lambda s: s.scenario["stop_time"] / s.scenario["controller"]["sample_time"])
+    stop, Ts = float(longest.scenario["stop_time"]), float(longest.scenario["controller"]["sample_time"])
+    need, memory = resources.needs(stop, Ts), resources.available_memory()
     if workers * need.memory > resources.MEMORY_SHARE * memory:
-        raise ScenarioError("stop_time", f"{base['stop_time']:g} s is {need.rows:.3g} rows per run, so {workers} "
-                            f"concurrent runs need {resources.size(workers * need.memory)} of memory "
+        raise ScenarioError("stop_time", f"{stop:g} s at a sample time of {Ts:g} s is {need.rows:.3g} rows per run, "
+                            f"so {workers} concurrent runs need {resources.size(workers * need.memory)} of memory "
                             f"({resources.size(memory)} available): shorten the runs or use fewer workers",
                             campaign.source)
 
@@ -140,7 +140,7 @@ def run_campaign_command(args) -> int:
         if workers < 1:
             raise ValueError(f"--workers must be >= 1, got {workers}")
         workers = _workers(workers)
-        _check_memory(campaign, min(workers, len(specs)))
+        _check_memory(campaign, specs, min(workers, len(specs)))
     if not getattr(args, "debug", False):
         _quiet_dask()
     key = campaign_key(campaign)
