@@ -16,6 +16,8 @@ import time
 import traceback
 from pathlib import Path
 
+from .defaults import CONNECT_TIMEOUT
+
 __all__ = ["build_parser", "main"]
 
 EPILOG = """examples:
@@ -149,8 +151,9 @@ def build_parser() -> argparse.ArgumentParser:
     cam.add_argument("campaign", help="campaign TOML")
     cam.add_argument("--workers", type=int, default=2, help="local cluster workers (default 2)")
     cam.add_argument("--scheduler", help="address of a running Dask scheduler (instead of a local cluster)")
-    cam.add_argument("--connect-timeout", type=float, default=30.0,
-                     help="seconds to wait for --scheduler to answer as a Dask scheduler (default 30)")
+    cam.add_argument("--connect-timeout", type=float, default=CONNECT_TIMEOUT,
+                     help=f"seconds --scheduler has to answer as a Dask scheduler (default {CONNECT_TIMEOUT:g})",
+                     metavar="S")
     cam.add_argument("--out", help="output folder (default runs/<campaign>-campaign)")
     cam.add_argument("--resume", action="store_true", help="skip runs already in the output table")
     cam.set_defaults(func=cmd_campaign)

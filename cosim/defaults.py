@@ -1,4 +1,4 @@
-"""The value every optional scenario key takes when a scenario file leaves it out.
+"""The value every optional scenario key (and command option) takes when it is left out.
 
 One table, read by the scenario loader, the frequency analysis and the README, so that a
 default cannot differ between the run and its analysis. Keys are the scenario's dotted keys.
@@ -6,7 +6,10 @@ default cannot differ between the run and its analysis. Keys are the scenario's 
 
 from __future__ import annotations
 
-__all__ = ["DEFAULTS", "default"]
+__all__ = ["CONNECT_TIMEOUT", "DEFAULTS", "default"]
+
+#: Seconds ``cosim campaign --scheduler`` waits for the address to answer as a Dask scheduler.
+CONNECT_TIMEOUT = 30.0
 
 #: Dotted scenario key -> default value (SI units: s, rad/s, N m, N m/s).
 DEFAULTS: dict[str, object] = {

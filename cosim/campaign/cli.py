@@ -22,6 +22,7 @@ from pathlib import Path
 from codegen.binding import load_library
 
 from .. import resources
+from ..defaults import CONNECT_TIMEOUT
 from ..master import default_plant
 from ..run import write_atomic
 from ..run_folder import locked
@@ -147,7 +148,7 @@ def run_campaign_command(args) -> int:
     with locked(out, "campaign folder"):
         check_key(out, key, args.resume)
         write_atomic(out / KEY_FILE, json.dumps(key, indent=1, sort_keys=True) + "\n")
-        with dask_client(workers, args.scheduler, getattr(args, "connect_timeout", 30.0)) as client:
+        with dask_client(workers, args.scheduler, getattr(args, "connect_timeout", CONNECT_TIMEOUT)) as client:
             run = run_campaign(specs, out, client, args.resume, label=campaign.name)
         stats = write_report(campaign, run, out)
     op = stats["operating_point"]

@@ -22,14 +22,13 @@ import dask
 from distributed import Client, LocalCluster, as_completed
 from tqdm import tqdm
 
+from ..defaults import CONNECT_TIMEOUT
 from .sampling import RunSpec
 from .table import ResultsTable, TableError
 from .worker import RESULT_FIELDS, run_one
 
 __all__ = ["CampaignRun", "SchedulerError", "check_scheduler", "dask_client", "run_campaign"]
 
-#: Seconds to wait for a ``--scheduler`` address to answer as a Dask scheduler.
-CONNECT_TIMEOUT = 30.0
 
 
 class SchedulerError(ValueError):
