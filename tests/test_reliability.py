@@ -258,6 +258,17 @@ def test_a_corrupt_row_of_runs_csv_is_named(tiny, tmp_path):
     one_line_error(cosim("campaign", tiny, "--resume", "--out", out, timeout=120), 2, str(out / TABLE), "line 3")
 
 
+def test_a_table_of_other_runs_is_not_resumed(tiny, tmp_path):
+    """A table without its key file (deleted, or from an older version) is checked by run id."""
+    out = tmp_path / "out"
+    out.mkdir()
+    header = columns_for(["seed"])
+    row = ",".join(["0123456789abcdef", "none", "ok", "", "1"] + [""] * (len(header) - 5))
+    (out / TABLE).write_text("\n".join([",".join(header), row]) + "\n")
+    one_line_error(cosim("campaign", tiny, "--resume", "--out", out, timeout=120), 2, str(out / TABLE),
+                   "holds 1 runs that are not runs of this campaign")
+
+
 # ---- inputs refused up front ---------------------------------------------------------------------
 
 @pytest.mark.parametrize("override", [True, False])

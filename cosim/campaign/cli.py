@@ -34,7 +34,7 @@ from .keys import KEY_FILE, campaign_key, changed_keys
 from .plots import write_plots
 from .report import campaign_markdown
 from .sampling import expand
-from .table import TABLE, TableError, read_rows
+from .table import TABLE, TableError, foreign_rows, read_rows
 from .worker import CONTACT_WINDOW
 
 #: A campaign of at least this many runs says so on stderr while it is expanded.
@@ -99,23 +99,34 @@ def _check_memory(campaign: Campaign, specs: list, workers: int) -> None:
                             campaign.source)
 
 
-def check_key(out: Path, key: dict, resume: bool) -> None:
-    """Refuse to start in ``out`` unless it is new, or ``resume`` and its campaign key matches ``key``.
+def check_key(out: Path, key: dict, resume: bool, run_ids: set[str]) -> None:
+    """Refuse to start in ``out`` unless it is new, or ``resume`` and its campaign matches.
+
+    Parameters
+    ----------
+    key : dict
+        :func:`~cosim.campaign.keys.campaign_key` of the campaign.
+    run_ids : set of str
+        Ids of the campaign's runs.
 
     Raises
     ------
     TableError
-        A table exists without ``resume``, or the stored key differs (the message names the
-        changed keys, with their old and new values).
+        A table exists without ``resume``; a row of it is corrupt; the stored key differs
+        (the message names the changed keys, with their old and new values); or the table
+        holds runs that are not runs of this campaign.
     """
     table = out / TABLE
     if table.exists() and not resume:
         raise TableError(f"{table} exists: pass --resume to continue that campaign, or another --out")
-    if resume and table.exists():
-        read_rows(table)  # a corrupt row is named now, before a cluster starts
+    rows = read_rows(table) if resume and table.exists() else []  # checked before a cluster starts
     stored = out / KEY_FILE
-    if not resume or not stored.exists():
-        return
+    if resume and stored.exists():
+        _compare_key(out, stored, key)
+    foreign_rows(table, rows, run_ids)
+
+
+def _compare_key(out: Path, stored: Path, key: dict) -> None:
     try:
         old = json.loads(stored.read_text())
     except (OSError, ValueError) as exc:
@@ -146,7 +157,7 @@ def run_campaign_command(args) -> int:
         _quiet_dask()
     key = campaign_key(campaign)
     with locked(out, "campaign folder"):
-        check_key(out, key, args.resume)
+        check_key(out, key, args.resume, {s.run_id for s in specs})
         write_atomic(out / KEY_FILE, json.dumps(key, indent=1, sort_keys=True) + "\n")
         with dask_client(workers, args.scheduler, getattr(args, "connect_timeout", CONNECT_TIMEOUT)) as client:
             run = run_campaign(specs, out, client, args.resume, label=campaign.name)

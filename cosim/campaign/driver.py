@@ -24,7 +24,7 @@ from tqdm import tqdm
 
 from ..defaults import CONNECT_TIMEOUT
 from .sampling import RunSpec
-from .table import ResultsTable, TableError
+from .table import ResultsTable, foreign_rows
 from .worker import RESULT_FIELDS, run_one
 
 __all__ = ["CampaignRun", "SchedulerError", "check_scheduler", "dask_client", "run_campaign"]
@@ -153,10 +153,7 @@ def run_campaign(specs: list[RunSpec], out: Path, client: Client, resume: bool =
     """
     with ResultsTable(out, list(specs[0].params)) as table:
         done = table.open(resume)
-        stale = set(done) - {s.run_id for s in specs}
-        if stale:
-            raise TableError(f"{table.path} holds {len(stale)} runs that are not runs of this campaign (its "
-                             "scenario, robot file or builds changed since): start it in another --out")
+        foreign_rows(table.path, done, {s.run_id for s in specs})
         todo = [s for s in specs if s.run_id not in done]
         by_key = {f"cosim-run-{s.run_id}": s for s in todo}
         rows = dict(done)

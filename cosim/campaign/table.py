@@ -18,7 +18,7 @@ from pathlib import Path
 from ..validation import short
 from .worker import RESULT_FIELDS
 
-__all__ = ["SUMMARIES", "TABLE", "ResultsTable", "TableError", "columns_for", "read_rows"]
+__all__ = ["SUMMARIES", "TABLE", "ResultsTable", "TableError", "columns_for", "foreign_rows", "read_rows"]
 
 TABLE = "runs.csv"
 SUMMARIES = "summaries.jsonl"
@@ -28,6 +28,14 @@ _INTS = ("true_link", "isolated_link", "false_alarms")
 
 class TableError(ValueError):
     """The output folder holds a table this campaign cannot continue."""
+
+
+def foreign_rows(path: Path, rows: dict | list, run_ids: set[str]) -> None:
+    """Raise :class:`TableError` if the table at ``path`` holds rows whose run id is not in ``run_ids``."""
+    stale = {r["run_id"] for r in (rows.values() if isinstance(rows, dict) else rows)} - set(run_ids)
+    if stale:
+        raise TableError(f"{path} holds {len(stale)} runs that are not runs of this campaign (its scenario, robot "
+                         "file or builds changed since): start it in another --out")
 
 
 def columns_for(param_keys) -> list[str]:
