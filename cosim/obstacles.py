@@ -37,11 +37,11 @@ def obstacle_fault(robot: ArmParameters, q_start, obstacle: dict) -> str | None:
     joints = joint_positions(robot, np.asarray(q_start, dtype=float))[0]  # (n + 1, 2), base first
     base = float(np.linalg.norm(center - joints[0]))
     if base <= radius:
-        return (f"contains the robot's base (its centre is {base:.4g} m from the base, its radius {radius:g} m): "
+        return (f"contains the robot's base (its centre is {base:.4f} m from the base, its radius {radius:g} m): "
                 "a force through the joint axis has no torque to detect")
     for k in range(robot.n):
         d = _segment_distance(center, joints[k], joints[k + 1])
         if d < radius:
-            return (f"contains link {k + 1} at the start pose plant.q_start (link at {d:.4g} m from its centre, "
+            return (f"contains link {k + 1} at the start pose plant.q_start (the link passes {d:.4f} m from its centre, "
                     f"radius {radius:g} m): the run would start in contact")
     return None
