@@ -345,6 +345,20 @@ def test_more_workers_than_cores_are_capped_without_tracebacks(tiny, tmp_path):
     assert f"on {cores} workers" in proc.stdout
 
 
+@pytest.mark.slow
+def test_a_failing_campaign_run_is_recorded_without_tracebacks(tiny, tmp_path):
+    """A run that diverges is a row with its error; Dask's log of it (with a traceback) only with --debug."""
+    tiny.write_text(CAMPAIGN + "\n[cases.diverge]\nobstacles = [{ center = [0.4, 0.0], radius = 0.2, "
+                    "stiffness = 1e9 }]\n")
+    tiny.write_text(tiny.read_text().replace("stop_time = 0.3", "stop_time = 1.0"))
+    quiet = cosim("campaign", tiny, "--workers", 2, "--out", tmp_path / "quiet", timeout=240)
+    assert quiet.returncode == 0, quiet.stderr[-3000:]
+    assert "2 failed" in quiet.stdout
+    assert "Traceback" not in quiet.stderr and "ERROR" not in quiet.stderr, quiet.stderr[-3000:]
+    loud = cosim("--debug", "campaign", tiny, "--workers", 2, "--out", tmp_path / "loud", timeout=240)
+    assert loud.returncode == 0 and "Compute Failed" in loud.stderr
+
+
 @pytest.mark.parametrize("name", ["../../x", "/tmp/abs", ".hidden", "a/b", ""])
 def test_a_scenario_name_is_an_identifier(tmp_path, name):
     path = edited(tmp_path, ('name = "paper"', f'name = "{name}"'))
