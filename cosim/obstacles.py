@@ -42,6 +42,6 @@ def obstacle_fault(robot: ArmParameters, q_start, obstacle: dict) -> str | None:
     for k in range(robot.n):
         d = _segment_distance(center, joints[k], joints[k + 1])
         if d < radius:
-            return (f"contains link {k + 1} at the start pose plant.q_start (the link passes {d:.4f} m from its centre, "
-                    f"radius {radius:g} m): the run would start in contact")
+            return (f"contains link {k + 1} at the start pose plant.q_start (the link passes {d:.4f} m from "
+                    f"its centre, radius {radius:g} m): the run would start in contact")
     return None

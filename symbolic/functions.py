@@ -2,8 +2,9 @@
 
 Three groups, each generated into one C file by :mod:`codegen.generate`:
 
-* ``dynamics`` - the contract functions (what the generated C and the plant FMU export) with the robot's parameters baked in
-  (``<name>_mass_matrix(q)->M`` ...), for users who want the model alone;
+* ``dynamics`` - the contract functions with the robot's parameters baked in
+  (``<name>_mass_matrix(q)->M`` ...): the model's public interface in the generated C,
+  for users who want the model alone;
 * ``model`` - the plant's terms with the parameter vector ``theta`` as an input
   (forward dynamics, contact with one obstacle, energy), used by the plant FMU;
 * ``laws`` - one sample of each controller law with ``theta`` as an input, used by the
