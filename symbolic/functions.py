@@ -2,8 +2,9 @@
 
 Three groups, each generated into one C file by :mod:`codegen.generate`:
 
-* ``dynamics`` - the contract functions of DESIGN.md with the robot's parameters baked in
-  (``<name>_mass_matrix(q)->M`` ...), for users who want the model alone;
+* ``dynamics`` - the contract functions with the robot's parameters baked in
+  (``<name>_mass_matrix(q)->M`` ...): the model's public interface in the generated C,
+  for users who want the model alone;
 * ``model`` - the plant's terms with the parameter vector ``theta`` as an input
   (forward dynamics, contact with one obstacle, energy), used by the planar plant FMU
   (planar arms only: a spatial arm's plant is a physics engine's, not ours);

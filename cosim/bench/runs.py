@@ -1,9 +1,9 @@
 """Benchmark of whole co-simulation runs: real-time factor with and without the MCAP log, batches.
 
 Besides the current code path (C inner loop, block MCAP writer) the same session measures
-the path before issue 7 (the Python per-step loop, one ``mcap.Writer.add_message`` per
+the former path (the Python per-step loop, one ``mcap.Writer.add_message`` per
 message) so that every speed-up is a ratio measured side by side. The current run log is the one
-``cosim run`` writes, the 3D topics for Foxglove included (the path before wrote the JSON topics only).
+``cosim run`` writes, the 3D topics for Foxglove included (the former path wrote the JSON topics only).
 """
 
 from __future__ import annotations
@@ -24,7 +24,7 @@ __all__ = ["MessageWriter", "bench_runs"]
 
 
 class MessageWriter:
-    """The run log writer as it was before issue 7: one ``Writer.add_message`` per message (same bytes)."""
+    """The former run log writer, the benchmark's reference: one ``Writer.add_message`` per message (same bytes)."""
 
     def __init__(self, path: Path, n: int):
         self._fh = Path(path).open("wb")

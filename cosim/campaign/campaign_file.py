@@ -24,11 +24,13 @@ import jsonschema
 from codegen.robot_file import read_toml
 from symbolic.parameters import ParameterError
 
+from ..scenario import NAME_PATTERN, scenario_path
 from ..scenario import SCHEMA as SCENARIO_SCHEMA
-from ..scenario import ScenarioError, scenario_path
+from ..validation import ScenarioError, check_schema
 
 __all__ = [
     "DEFAULT_THRESHOLDS",
+    "MAX_RUNS",
     "MISMATCH",
     "NO_CONTACT",
     "SCHEMA",
@@ -42,6 +44,9 @@ __all__ = [
 MISMATCH = "mismatch"
 #: The case without obstacles that every campaign has.
 NO_CONTACT = "none"
+#: Most runs a campaign may have: expanding and validating one takes about 2 ms, so this many
+#: take a few minutes before the first run starts (with a progress line); larger is split.
+MAX_RUNS = 100_000
 #: Thresholds of the offline ROC sweep (N m), geometric from 2 mN m to 0.5 N m.
 DEFAULT_THRESHOLDS = {"min": 0.002, "max": 0.5, "count": 60}
 
@@ -61,14 +66,15 @@ def _table(props: dict, required: tuple = ()) -> dict:
 _obstacle = _table({k: {} for k in ("center", "radius", "stiffness", "damping")}, ("center", "radius", "stiffness"))
 
 SCHEMA = _table({
-    "name": {"type": "string", "pattern": r"^[A-Za-z0-9_.-]+$"},
+    "name": {"type": "string", "pattern": NAME_PATTERN},
     "description": {"type": "string"},
     "base": {"type": "string"},
     "stop_time": {"type": "number", "exclusiveMinimum": 0},
     "seed": {"type": "integer", "minimum": 0},
     "repeats": {"type": "integer", "minimum": 1},
     "set": _params, "grid": _params, "random": _params,
-    "cases": {"type": "object", "additionalProperties": _table({"obstacles": {"type": "array", "items": _obstacle}})},
+    "cases": {"type": "object", "propertyNames": {"pattern": NAME_PATTERN},
+              "additionalProperties": _table({"obstacles": {"type": "array", "items": _obstacle}})},
     "analysis": _table({
         "thresholds": _table({"min": {"type": "number", "exclusiveMinimum": 0},
                               "max": {"type": "number", "exclusiveMinimum": 0},
@@ -187,19 +193,6 @@ def set_key(mapping: dict, key: str, value) -> None:
     mapping[last] = value
 
 
-def _schema_error(err: jsonschema.ValidationError, source: str) -> ScenarioError:
-    path = ".".join(str(p) for p in err.absolute_path) or "campaign"
-    if err.validator == "additionalProperties":
-        extra = sorted(set(err.instance) - set(err.schema.get("properties", {})))
-        known = ", ".join(sorted(err.schema.get("properties", {})))
-        key = f"{path}.{extra[0]}" if path != "campaign" else extra[0]
-        return ScenarioError(key, f"is not a known key (known: {known})", source)
-    if err.validator == "required":
-        missing = err.message.split("'")[1]
-        return ScenarioError(f"{path}.{missing}" if path != "campaign" else missing, "is missing", source)
-    return ScenarioError(path, f"is invalid: {err.message}", source)
-
-
 def _base(data: dict, path: Path | None, source: str) -> dict:
     name = data["base"]
     candidate = scenario_path(name)
@@ -219,10 +212,7 @@ def _base(data: dict, path: Path | None, source: str) -> dict:
 
 def parse_campaign(data: dict, source: str = "<campaign>", path: Path | None = None) -> Campaign:
     """Validate a parsed campaign mapping; ``path`` (the file) resolves a relative ``base``."""
-    errors = sorted(jsonschema.Draft202012Validator(SCHEMA).iter_errors(data),
-                    key=lambda e: (list(map(str, e.absolute_path)), e.message))
-    if errors:
-        raise _schema_error(errors[0], source)
+    check_schema(data, SCHEMA, source, "campaign")
     grid, random = _flatten(data.get("grid", {})), _flatten(data.get("random", {}))
     for key, values in grid.items():
         _check_key(key, "grid", source)
@@ -250,9 +240,14 @@ def parse_campaign(data: dict, source: str = "<campaign>", path: Path | None = N
     group = data.get("analysis", {}).get("group", MISMATCH if MISMATCH in grid or MISMATCH in random else None)
     if group is not None and group not in grid and group not in random:
         raise ScenarioError("analysis.group", f"'{group}' is not a [grid] or [random] key", source)
-    return Campaign(name=data["name"], description=data.get("description", ""), source=source, base=base,
-                    seed=int(data.get("seed", 0)), repeats=int(data["repeats"]), grid=grid, random=random,
-                    cases=cases, thresholds=th, group=group)
+    campaign = Campaign(name=data["name"], description=data.get("description", ""), source=source, base=base,
+                        seed=int(data.get("seed", 0)), repeats=int(data["repeats"]), grid=grid, random=random,
+                        cases=cases, thresholds=th, group=group)
+    if campaign.size > MAX_RUNS:
+        raise ScenarioError("repeats", f"gives {campaign.size:,} runs ({len(cases)} cases x "
+                            f"{campaign.size // (len(cases) * campaign.repeats):,} grid points x {campaign.repeats:,} "
+                            f"repeats), more than the {MAX_RUNS:,} a campaign may have: split it", source)
+    return campaign
 
 
 def load_campaign(path: str | Path) -> Campaign:
