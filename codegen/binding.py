@@ -247,8 +247,12 @@ class Controller:
             self._q[i] = q_meas[i]
         self.status = self.lib.sensorless_step(C.byref(self._state), t, self._q, C.byref(self._out))
         if self.status and strict:
-            raise ControllerError(self.status, self.lib.sensorless_status_text(self.status).decode())
+            raise self.error(self.status)
         return self._out
+
+    def error(self, status: int) -> ControllerError:
+        """The :class:`ControllerError` of ``status``, with the library's own text for it."""
+        return ControllerError(status, self.lib.sensorless_status_text(status).decode())
 
     @property
     def output(self):

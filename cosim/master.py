@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from codegen.binding import Controller, ControllerError
+from codegen.binding import Controller
 from codegen.build import ROOT
 from codegen.robot_file import DEFAULT_ROBOT
 
@@ -175,7 +175,7 @@ def simulate(scenario: Scenario, plant_path: Path | None = None, stop_time: floa
                 rows = k1 if code == 0 else k + (code >= 4)  # a failed set/doStep leaves row k valid
                 if code:
                     controller.status = report.status
-                    _kernel_failure(code, report, plant, mark, k * Ts, rows)
+                    _kernel_failure(code, report, plant, controller, mark, k * Ts, rows)
                 if rows % BLOCK == 0 and rows <= steps:  # as the Python loop: not after the final row
                     flush()
                     if progress is not None:
@@ -190,7 +190,7 @@ def simulate(scenario: Scenario, plant_path: Path | None = None, stop_time: floa
                 raw_plant[k] = y
                 out = controller.step(t, y, strict=False)
                 if controller.status not in (0, 6):  # 6: degenerate hybrid step, safe hold torque
-                    raise SimulationError(f"controller: {ControllerError(controller.status, '').args[0]}", t, k)
+                    raise SimulationError(str(controller.error(controller.status)), t, k)
                 degenerate += controller.status == 6
                 raw_ctl[k] = out_view[0]
                 rows = k + 1
@@ -213,12 +213,13 @@ def simulate(scenario: Scenario, plant_path: Path | None = None, stop_time: floa
     return data, info
 
 
-def _kernel_failure(code: int, report: Report, plant: PlantFMU, mark: int, t: float, rows: int) -> None:
+def _kernel_failure(code: int, report: Report, plant: PlantFMU, controller: Controller, mark: int, t: float,
+                    rows: int) -> None:
     """Raise what the Python loop raises for the same failure."""
     if code == 1:
         raise SimulationError("plant outputs are not finite (the simulation diverged)", t, rows)
     if code == 2:
-        raise SimulationError(f"controller: {ControllerError(report.status, '').args[0]}", t, rows)
+        raise SimulationError(str(controller.error(report.status)), t, rows)
     names = ("fmi3GetFloat64", "fmi3GetInt32", "fmi3GetBoolean") if plant.fmi_version.startswith("3") else (
         "fmi2GetReal", "fmi2GetInteger", "fmi2GetBoolean")
     if code == 3:

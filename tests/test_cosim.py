@@ -253,3 +253,19 @@ def test_contact_estimate_over_the_hybrid_phase(paper_run):
     assert ch["samples"] > 20000 and ch["force_true"] > 0.3
     assert ch["distance_rel_error_averaged"] < 0.05 and ch["force_rel_error_averaged"] < 0.05
     assert ch["distance_rel_error"] < 0.1 and ch["force_rel_error"] < 0.1  # per sample: noise of r only
+
+
+def test_a_controller_error_mid_run_names_the_status_and_the_library_text():
+    """A reading the controller refuses (here: exact encoders and v_max = 1 mrad/s, which the arm's
+    first motion exceeds) stops the run with one message: the status once, and the library's text."""
+    from codegen.robot_file import read_toml
+    from cosim.master import SimulationError, simulate
+    from cosim.scenario import from_mapping, scenario_path
+
+    data = read_toml(scenario_path("paper"))
+    data["plant"]["encoder_resolution"] = [0.0, 0.0]
+    data["controller"]["v_max"] = 1e-3
+    with pytest.raises(SimulationError) as err:
+        simulate(from_mapping(data), stop_time=1.0)
+    message = str(err.value)
+    assert message.count("controller:") == 1 and "ERR_INPUT: t or q_meas is" in message, message
