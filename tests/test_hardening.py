@@ -64,7 +64,7 @@ def test_diverging_run_stops_with_time_and_a_closed_log(tmp_path):
     as faster than v_max; a v_max no reading reaches lets the plant's own failure show.
     """
     path = scenario(tmp_path, "stiffness = 50.0 ", "stiffness = 1e9 ")
-    path.write_text(path.read_text().replace("v_max = 50.0 ", "v_max = 1e12 ", 1))
+    path.write_text(path.read_text().replace("v_max = 50.0 ", "v_max = 1e6 ", 1))
     out = tmp_path / "run"
     proc = cosim("run", path, "--out", out)
     line = one_line_error(proc, 1, "simulation failed at t = 0.8", "not finite")
