@@ -5,8 +5,12 @@ For each robot and version the build writes ``plant_variables.h`` (from
 ``build/plant/<robot>/include``, compiles ``c/model.c``, the version's glue (``c/fmi3.c`` or
 ``c/fmi2.c``) and ``generated/<robot>_model.c`` with :func:`codegen.build.compile_shared`
 (strict warnings, hidden visibility: only the FMI functions are exported; FMI headers from
-fmpy as system headers) and zips modelDescription.xml and the binary reproducibly into
-``build/fmus/<robot>_plant.fmu`` (FMI 3.0) and ``build/fmus/fmi2/<robot>_plant.fmu`` (FMI 2.0).
+fmpy as system headers) and zips modelDescription.xml, the binary and the sources reproducibly
+into ``build/fmus/<robot>_plant.fmu`` (FMI 3.0) and ``build/fmus/fmi2/<robot>_plant.fmu`` (FMI 2.0).
+Each FMU is a source FMU too: ``sources/`` holds exactly the files compiled into the binary
+(:func:`cosim.plant.generate.source_set`) and, for FMI 3.0, ``buildDescription.xml``, so another
+platform rebuilds it (e.g. with fmpy's ``build_platform_binary``); the binary here is compiled
+with the same preprocessor definitions the build description lists.
 A build whose inputs are unchanged is skipped. ``--sanitize`` builds an ASan/UBSan variant
 into ``build/sanitize/fmus``.
 
@@ -30,13 +34,12 @@ from codegen.build import GENERATED, ROOT, SANITIZE, BuildError, compile_shared,
 from codegen.robot_file import DEFAULT_ROBOT, bundled_robots, load_robot
 from symbolic.parameters import ArmParameters
 
-from .generate import c_header, model_description, model_identifier
+from .generate import DEFINITIONS, build_description, c_header, model_description, model_identifier, source_set
 
 __all__ = ["CSRC", "build_all", "build_fmu", "fmu_path", "main"]
 
 CSRC = Path(__file__).resolve().parent / "c"
 FMI_HEADERS = Path(fmpy.__file__).resolve().parent / "c-code"
-_GLUE = {"3.0": "fmi3.c", "2.0": "fmi2.c"}
 _PLATFORMS = {  # (FMI 3 platform tuple, FMI 2 platform folder) by machine
     "x86_64": ("x86_64-linux", "linux64"),
     "aarch64": ("aarch64-linux", "linux64"),
@@ -86,8 +89,7 @@ def build_fmu(fmi_version: str = "3.0", sanitize: bool | None = None, cc: str | 
     BuildError
         If the generated C is missing or the compiler fails.
     """
-    if fmi_version not in _GLUE:
-        raise ValueError(f"fmi_version must be one of {sorted(_GLUE)}, got {fmi_version!r}")
+    files = source_set(fmi_version, robot)  # checks fmi_version
     sanitize = sanitized(sanitize)
     if not isinstance(load_robot(robot), ArmParameters):
         raise BuildError(f"robot {robot} is spatial: the native plant models planar arms only")
@@ -98,23 +100,28 @@ def build_fmu(fmi_version: str = "3.0", sanitize: bool | None = None, cc: str | 
     include = work / "include"
     header, xml, ident = c_header(robot), model_description(fmi_version, robot), model_identifier(robot)
     _write_if_changed(include / "plant_variables.h", header)
-    sources = [CSRC / "model.c", CSRC / _GLUE[fmi_version], model_c]
-    flags = ["-isystem", str(FMI_HEADERS), *([*SANITIZE, "-g"] if sanitize else [])]
+    where = {"c": CSRC, "generated": GENERATED, "build": include}
+    paths = {f.name: where[f.origin] / f.name for f in files}
+    members = {f"sources/{name}": path.read_bytes() for name, path in paths.items()}
+    if fmi_version == "3.0":
+        members["sources/buildDescription.xml"] = build_description(robot).encode()
+    members["modelDescription.xml"] = xml.encode()
+    flags = ["-isystem", str(FMI_HEADERS), *(f"-D{name}={value}" for name, value in DEFINITIONS.items()),
+             *([*SANITIZE, "-g"] if sanitize else [])]
     cc = cc or os.environ.get("CC", "cc")
     digest = hashlib.sha256()
-    for part in [header, xml, cc, *flags, *(p.read_text() for p in sources),
-                 *(p.read_text() for p in sorted(CSRC.glob("*.h"))), model_c.with_suffix(".h").read_text()]:
+    for part in [cc, *flags]:
         digest.update(part.encode() + b"\0")
+    for name, data in sorted(members.items()):
+        digest.update(name.encode() + b"\0" + data + b"\0")
     output, objects = fmu_path(fmi_version, sanitize, robot), work / f"fmi{fmi_version[0]}"
     stamp = objects / "inputs.sha256"
     if not force and output.exists() and stamp.exists() and stamp.read_text() == digest.hexdigest():
         return output
-    library = compile_shared(sources, objects / f"{ident}.so", [CSRC, include, GENERATED], flags, cc)
+    library = compile_shared([paths[f.name] for f in files if f.compiled], objects / f"{ident}.so",
+                             [CSRC, include, GENERATED], flags, cc)
     output.parent.mkdir(parents=True, exist_ok=True)
-    _zip(output, {
-        "modelDescription.xml": xml.encode(),
-        f"binaries/{_platform_dir(fmi_version)}/{ident}.so": library.read_bytes(),
-    })
+    _zip(output, members | {f"binaries/{_platform_dir(fmi_version)}/{ident}.so": library.read_bytes()})
     stamp.write_text(digest.hexdigest())
     return output
 

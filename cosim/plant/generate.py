@@ -7,6 +7,12 @@ switch-based get/set, and the packing of ``theta`` and of an obstacle in the ord
 generated CasADi functions expect. :func:`model_description` renders the FMI 3.0 or 2.0
 XML. Both are pure functions of :func:`cosim.plant.variables.variables`; the build writes
 them into ``build/`` (never committed), so the list exists once.
+
+Every FMU is also a source FMU, so a user on another platform (macOS, Windows, aarch64) can
+compile its binary: :func:`source_set` names the files of its ``sources/`` folder (flat, so
+``sources/`` is the one include directory), :func:`build_description` renders the FMI 3.0
+``sources/buildDescription.xml`` and the FMI 2.0 model description lists the C files in
+``<SourceFiles>``. The FMI headers are not shipped: the standard has the importer supply them.
 """
 
 from __future__ import annotations
@@ -15,6 +21,7 @@ import hashlib
 import re
 import uuid
 import xml.etree.ElementTree as ET
+from dataclasses import dataclass
 
 from codegen.robot_file import DEFAULT_ROBOT
 from symbolic.contact import OBSTACLE_FIELDS
@@ -23,7 +30,15 @@ from symbolic.parameters import theta_size
 
 from .variables import RULES, Variable, n_joints, n_obstacles, variables
 
-__all__ = ["c_header", "instantiation_token", "model_description", "model_identifier"]
+__all__ = ["DEFINITIONS", "GLUE", "LIBRARIES", "SourceFile", "build_description", "c_header", "instantiation_token",
+           "model_description", "model_identifier", "source_set"]
+
+GLUE = {"3.0": "fmi3.c", "2.0": "fmi2.c"}  # the FMI glue of each version, in cosim/plant/c
+# Preprocessor definitions of every build: CasADi's switch that keeps the generated model's functions
+# out of a Windows DLL's exports (the FMI functions are the FMU's only interface; no effect elsewhere).
+DEFINITIONS = {"STATIC_LINKED": "1"}
+# Libraries to link, with why (ld's -l name).
+LIBRARIES = {"m": "the C math library (libm; part of the C runtime on macOS and Windows)"}
 _C_TYPE = {"Real": "double", "Integer": "int32_t", "Boolean": "bool"}
 _FMI3_TYPE = {"Real": "Float64", "Integer": "Int32", "Boolean": "Boolean"}
 _BASE_UNITS = {  # SI exponents of every unit the table uses
@@ -45,6 +60,53 @@ def instantiation_token(robot: str = DEFAULT_ROBOT) -> str:
     """FMI 3 instantiationToken / FMI 2 guid: changes whenever the variable table does."""
     digest = hashlib.sha256(repr(variables(robot)).encode()).hexdigest()
     return "{" + str(uuid.uuid5(uuid.NAMESPACE_URL, f"sensorless:{model_identifier(robot)}:{digest}")) + "}"
+
+
+@dataclass(frozen=True)
+class SourceFile:
+    """One file of an FMU's ``sources/`` folder.
+
+    Attributes
+    ----------
+    name : str
+        File name inside ``sources/`` (no directory).
+    origin : str
+        Where the build takes it from: ``"c"`` (hand-written, ``cosim/plant/c``), ``"generated"``
+        (CasADi's C in ``generated/``) or ``"build"`` (written by the build from the variable table).
+    compiled : bool
+        Whether it is a translation unit (else a header).
+    """
+
+    name: str
+    origin: str
+    compiled: bool
+
+
+def source_set(fmi_version: str, robot: str = DEFAULT_ROBOT) -> tuple[SourceFile, ...]:
+    """The files that compile into ``robot``'s FMU of ``fmi_version``: exactly what ``sources/`` holds."""
+    if fmi_version not in GLUE:
+        raise ValueError(f"fmi_version must be one of {sorted(GLUE)}, got {fmi_version!r}")
+    return (SourceFile("model.c", "c", True), SourceFile(GLUE[fmi_version], "c", True),
+            SourceFile(f"{robot}_model.c", "generated", True), SourceFile("model.h", "c", False),
+            SourceFile("plant_variables.h", "build", False), SourceFile(f"{robot}_model.h", "generated", False))
+
+
+def build_description(robot: str = DEFAULT_ROBOT) -> str:
+    """Text of the FMI 3.0 ``sources/buildDescription.xml`` of ``robot``'s plant: C99 sources, the
+    definitions of :data:`DEFINITIONS`, ``sources/`` itself as include directory, :data:`LIBRARIES`."""
+    root = ET.Element("fmiBuildDescription", {"fmiVersion": "3.0"})
+    config = ET.SubElement(root, "BuildConfiguration", {"modelIdentifier": model_identifier(robot)})
+    files = ET.SubElement(config, "SourceFileSet", {"language": "C99"})
+    for f in source_set("3.0", robot):
+        if f.compiled:
+            ET.SubElement(files, "SourceFile", {"name": f.name})
+    for name, value in DEFINITIONS.items():
+        ET.SubElement(files, "PreprocessorDefinition", {"name": name, "value": value})
+    ET.SubElement(files, "IncludeDirectory", {"name": "."})
+    for name, why in LIBRARIES.items():
+        ET.SubElement(config, "Library", {"name": name, "external": "true", "description": why})
+    ET.indent(root)
+    return '<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="unicode") + "\n"
 
 
 def _c_value(v: Variable) -> str:
@@ -163,7 +225,12 @@ def model_description(fmi_version: str, robot: str = DEFAULT_ROBOT) -> str:
         cs |= {"canGetAndSetFMUState": "true", "canSerializeFMUState": "true", "hasEventMode": "false"}
     else:
         cs |= {"canGetAndSetFMUstate": "true", "canSerializeFMUstate": "true"}
-    ET.SubElement(root, "CoSimulation", cs)
+    cs_el = ET.SubElement(root, "CoSimulation", cs)
+    if not fmi3:  # FMI 2.0 lists the sources here (FMI 3.0 in sources/buildDescription.xml)
+        files = ET.SubElement(cs_el, "SourceFiles")
+        for f in source_set(fmi_version, robot):
+            if f.compiled:
+                ET.SubElement(files, "File", {"name": f.name})
     units = ET.SubElement(root, "UnitDefinitions")
     for unit in sorted({v.unit for v in vs if v.unit}):
         ET.SubElement(ET.SubElement(units, "Unit", {"name": unit}), "BaseUnit",
