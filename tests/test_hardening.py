@@ -95,7 +95,8 @@ def _model_exchange_only(path: Path) -> Path:
     def edit(name, data):
         if name == "modelDescription.xml":
             start = data.index(b"<CoSimulation")
-            end = data.index(b"/>", start) + 2
+            close = data.find(b"</CoSimulation>", start)  # the element has children (its SourceFiles)
+            end = close + len(b"</CoSimulation>") if close >= 0 else data.index(b"/>", start) + 2
             data = data[:start] + b'<ModelExchange modelIdentifier="Arm2RPlant" />' + data[end:]
         return data
     return _rewrite_fmu(default_plant("2.0"), path, edit)
