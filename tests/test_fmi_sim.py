@@ -1,8 +1,8 @@
 """The plant FMUs under an independent FMI master: fmi-sim (Rust, from crates.io) against fmpy and our master.
 
 fmi-sim shares no code with fmpy or with :mod:`cosim.master`: its own zip and XML reading,
-its own FMI calls, CSV in and out (outputs written with round-trip precision). Per planar robot,
-on the FMI 2.0 FMU:
+its own FMI calls, CSV in and out (outputs written with round-trip precision). Per planar robot
+and FMI version:
 
 - a torque trajectory recorded from a real closed-loop run (:func:`cosim.master.simulate`, what
   ``cosim run`` does; the arm hits its obstacle) is replayed open loop under fmi-sim and under
@@ -15,9 +15,10 @@ differences of its communication points, ``(k+1) h - k h``, which for ``h = 1e-3
 ``h`` in the last bits and, amplified by the contact, move states by ~1e-10 and an encoder
 reading by a count; with a binary fraction every master passes the same ``h``.
 
-The FMI 3.0 FMUs are not run: fmi-sim 0.7.0 refuses their model description (``unknown field
-"unit" in element "FmiFloat64"``), though ``unit`` is a standard Float64 attribute and fmpy's
-schema validation of the same file is clean.
+fmi-sim 0.7.0 refuses the FMI 3.0 model description (``unknown field "unit" in element
+"FmiFloat64"``), though ``unit`` is a standard Float64 attribute and fmpy's schema validation
+of the file is clean. So fmi-sim gets a copy of the FMI 3.0 FMU whose variables lack that one
+attribute (same binary, same everything else); fmpy runs the FMU as built.
 """
 
 from __future__ import annotations
@@ -26,6 +27,8 @@ import csv
 import os
 import shutil
 import subprocess
+import xml.etree.ElementTree as ET
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -46,6 +49,7 @@ pytestmark = [
 ]
 
 ROBOTS = planar_robots()
+CASES = [(robot, version) for robot in ROBOTS for version in ("2.0", "3.0")]
 REPLAY_TIME = 4.0  # s: free motion, the collision and the contact (paper: ~3 s)
 STEP = 2.0 ** -10  # s: communication step (~1 ms) whose multiples are exact binary fractions
 
@@ -66,6 +70,23 @@ def _text(value) -> str:
     return ("true" if value else "false") if isinstance(value, bool) else repr(value)
 
 
+def for_fmi_sim(fmu: Path, workdir: Path) -> Path:
+    """``fmu`` itself (FMI 2.0), or a copy without the Float64 ``unit`` attributes fmi-sim 0.7.0 cannot read."""
+    with zipfile.ZipFile(fmu) as zf:
+        members = {name: zf.read(name) for name in zf.namelist()}
+    root = ET.fromstring(members["modelDescription.xml"])
+    if root.get("fmiVersion") == "2.0":
+        return fmu
+    for variable in root.iter("Float64"):
+        variable.attrib.pop("unit", None)
+    members["modelDescription.xml"] = ET.tostring(root, encoding="utf-8", xml_declaration=True)
+    copy = workdir / fmu.name
+    with zipfile.ZipFile(copy, "w") as zf:
+        for name, data in members.items():
+            zf.writestr(name, data)
+    return copy
+
+
 def run_fmi_sim(fmu: Path, t: np.ndarray, tau: np.ndarray, parameters: dict, h: float,
                 workdir: Path) -> dict[str, np.ndarray]:
     """fmi-sim co-simulation of ``fmu`` from 0 to ``t[-1]`` in steps ``h`` with inputs ``tau[i]`` at times ``t``."""
@@ -74,7 +95,7 @@ def run_fmi_sim(fmu: Path, t: np.ndarray, tau: np.ndarray, parameters: dict, h: 
         writer = csv.writer(f)
         writer.writerow(["time", *(f"tau[{i + 1}]" for i in range(tau.shape[1]))])
         writer.writerows([_text(float(tk)), *map(_text, map(float, row))] for tk, row in zip(t, tau, strict=True))
-    cmd = [FMI_SIM, "--model", str(fmu), "-i", str(inputs), "-o", str(outputs), "co-simulation",
+    cmd = [FMI_SIM, "--model", str(for_fmi_sim(fmu, workdir)), "-i", str(inputs), "-o", str(outputs), "co-simulation",
            "-s", "0", "-f", _text(float(t[-1])), "--step", _text(h), "--output-interval", _text(h), "-n", "0", "-q"]
     for name, value in parameters.items():
         cmd += ["--init-values", f"{name}={_text(value)}"]
@@ -99,13 +120,13 @@ def run_fmpy(fmu: Path, t: np.ndarray, tau: np.ndarray, parameters: dict, h: flo
     return {"time": result["time"], **{name: result[name].astype(float) for name in outputs}}
 
 
-@pytest.mark.parametrize("robot", ROBOTS)
-def test_replay_of_a_recorded_closed_loop(robot, tmp_path):
+@pytest.mark.parametrize(("robot", "version"), CASES)
+def test_replay_of_a_recorded_closed_loop(robot, version, tmp_path):
     scenario = scenario_of(robot)
     n, h = scenario.robot.n, scenario.sample_time
     data, _ = simulate(scenario, stop_time=REPLAY_TIME, loop="python")
     assert np.any(data["contact.active"]), "the recorded run never touches the obstacle"
-    fmu = build_fmu("2.0", robot=robot)
+    fmu = build_fmu(version, robot=robot)
     ours = run_fmi_sim(fmu, data["t"], data["command.tau"], scenario.plant_parameters, h, tmp_path)
     theirs = run_fmpy(fmu, data["t"], data["command.tau"], scenario.plant_parameters, h, list(ours)[1:])
     assert np.array_equal(ours["time"], data["t"])
@@ -118,13 +139,13 @@ def test_replay_of_a_recorded_closed_loop(robot, tmp_path):
         assert np.array_equal(ours[name], theirs[name]), f"{name}: fmi-sim differs from fmpy"
 
 
-@pytest.mark.parametrize("robot", ROBOTS)
-def test_constant_torque_is_identical_to_fmpy(robot, tmp_path):
+@pytest.mark.parametrize(("robot", "version"), CASES)
+def test_constant_torque_is_identical_to_fmpy(robot, version, tmp_path):
     scenario = scenario_of(robot)
     n, h = scenario.robot.n, scenario.sample_time
     t = np.arange(round(2.0 / h) + 1) * h  # 2 s
     tau = np.tile(np.linspace(0.3, -0.1, n), (len(t), 1))  # N m
-    fmu = build_fmu("2.0", robot=robot)
+    fmu = build_fmu(version, robot=robot)
     ours = run_fmi_sim(fmu, t, tau, scenario.plant_parameters, h, tmp_path)
     theirs = run_fmpy(fmu, t, tau, scenario.plant_parameters, h, list(ours)[1:])
     assert np.ptp(ours["q[1]"]) > 0.1  # it moves
