@@ -1,8 +1,9 @@
-"""The ``cosim`` command: run, report, analyze, campaign, bench.
+"""The ``cosim`` command: run, report, recover, analyze, campaign, bench.
 
 Exit codes: 0 success, 1 runtime failure (the simulation diverged, the disk filled up
 mid-run), 2 bad usage or input (a scenario key, a plant FMU that breaks the naming
-contract, an output folder that cannot be written, a library or FMU not built yet: the
+contract, an output folder that cannot be written, is in use by another cosim process or
+holds files of another run, a run too long for memory or disk, a library or FMU not built yet: the
 message says which `make` target builds it), 130 interrupted. Errors are one line on stderr;
 ``--debug`` adds the traceback.
 """
@@ -15,17 +16,25 @@ import time
 import traceback
 from pathlib import Path
 
+from .defaults import CONNECT_TIMEOUT
+
 __all__ = ["build_parser", "main"]
 
 EPILOG = """examples:
   cosim run paper                         the paper's Sect. V experiment into runs/paper-<time>/
   cosim run paper --stop-time 10 --out /tmp/p
+  cosim run paper --live                  watch it in Foxglove (ws://localhost:8765) while it runs
   cosim run my.toml --plant other/Plant.fmu   any FMI 2.0/3.0 plant with tau[i] in, q_meas[i] out
   cosim report runs/paper-20261213-101500/run.mcap
+  cosim recover runs/paper-20261213-101500/run.mcap   a killed run's log, with index and footer again
   cosim analyze paper --out /tmp/analysis
   cosim campaign cosim/campaigns/example.toml --workers 2
   cosim bench --quick
 """
+
+
+#: Characters of an error line; what input repeats in a message (a huge array, a whole file) is cut.
+MAX_MESSAGE = 600
 
 
 class UsageError(ValueError):
@@ -56,21 +65,43 @@ def cmd_run(args) -> int:
     out = Path(args.out) if args.out else Path("runs") / f"{scenario.name}-{time.strftime('%Y%m%d-%H%M%S')}"
     if args.plant and not Path(args.plant).is_file():
         raise UsageError(f"--plant {args.plant}: no such file")
+    live = _live_view(args.live)
     update, close = _progress(args.stop_time or scenario.stop_time, scenario.name)
     try:
-        summary = run_scenario(scenario, out, args.plant, args.stop_time, progress=update)
+        summary = run_scenario(scenario, out, args.plant, args.stop_time, progress=update, live=live,
+                               overwrite=args.overwrite)
     finally:
         close()
-    _print_summary(summary, out)
+        if live is not None:
+            live.close()
+    _print_summary(summary, f"wrote {out}/run.mcap, summary.json, report.md, figures/")
     return 0
 
 
-def _print_summary(summary: dict, out: Path) -> None:
+def _live_view(port: int | None):
+    """The WebSocket server of ``--live [PORT]`` (None without it)."""
+    if port is None:
+        return None
+    from .live import LiveView
+
+    try:
+        live = LiveView(port)
+    except Exception as exc:  # the SDK raises its own error for a port in use
+        raise UsageError(f"--live {port}: cannot serve on 127.0.0.1:{port}: {exc}") from None
+    print(f"serving the run live on ws://127.0.0.1:{live.port} (Foxglove: Open connection, Foxglove WebSocket), "
+          "paced to real time", file=sys.stderr, flush=True)
+    return live
+
+
+def _print_summary(summary: dict, wrote: str) -> None:
     def f(v, unit="s"):
         return "—" if v is None else f"{v:.3f} {unit}"
 
     h = summary.get("hybrid") or {}
-    print(f"wrote {out}/run.mcap, summary.json, report.md, figures/")
+    print(wrote)
+    if summary.get("status", "ok") != "ok":
+        print(f"the run did not finish ({summary['status']}: {summary.get('error', 'no error recorded')}); "
+              f"these values cover the {summary.get('simulated_time_s', 0):.3f} s its log holds")
     print(f"first contact {f(summary['t_first_contact'])}, detected {f(summary['t_detect'])} "
           f"(link {summary['isolated_link']}), switch {f(summary['t_switch'])}, false alarms {summary['false_alarms']}")
     if h:
@@ -85,8 +116,23 @@ def cmd_report(args) -> int:
 
     if not Path(args.log).is_file():
         raise UsageError(f"{args.log}: no such file")
+    out = Path(args.out) if args.out else Path(args.log).parent
     summary = report_from_log(Path(args.log), Path(args.out) if args.out else None)
-    _print_summary(summary, Path(args.out) if args.out else Path(args.log).parent)
+    _print_summary(summary, f"wrote {out}/summary.json, report.md, figures/ from {args.log}")
+    return 0
+
+
+def cmd_recover(args) -> int:
+    from .mcap_recover import recover
+
+    if not Path(args.log).is_file():
+        raise UsageError(f"{args.log}: no such file")
+    result = recover(Path(args.log), Path(args.out) if args.out else None)
+    if not result.needed:
+        print(f"{args.log} is complete (it has its summary and footer): nothing to recover")
+    else:
+        print(f"recovered {result.messages} messages (t = {result.first_s:.3f} to {result.last_s:.3f} s) and "
+              f"metadata {', '.join(result.metadata) or 'none'} into {result.path}")
     return 0
 
 
@@ -125,11 +171,19 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--out", help="output folder (default runs/<scenario>-<timestamp>)")
     run.add_argument("--plant", help="plant FMU (FMI 2.0 or 3.0; default build/fmus/Arm2RPlant.fmu)")
     run.add_argument("--stop-time", type=float, help="override the scenario's stop time, s")
+    run.add_argument("--live", nargs="?", const=8765, type=int, metavar="PORT",
+                     help="serve the run to Foxglove over WebSocket while it runs, in real time (default port 8765)")
+    run.add_argument("--overwrite", action="store_true",
+                     help="replace the files of an earlier run in --out (otherwise a non-empty --out is refused)")
     run.set_defaults(func=cmd_run)
     rep = sub.add_parser("report", help="rebuild summary, figures and report from run.mcap")
     rep.add_argument("log", help="a run.mcap written by cosim run")
-    rep.add_argument("--out", help="output folder (default: the log's folder)")
+    rep.add_argument("--out", help="output folder: the log's folder (default) or an empty one")
     rep.set_defaults(func=cmd_report)
+    rec = sub.add_parser("recover", help="rewrite the run.mcap of a killed run with its index and footer")
+    rec.add_argument("log", help="a run.mcap whose writer was killed")
+    rec.add_argument("--out", help="write the recovered log here (default: replace the log)")
+    rec.set_defaults(func=cmd_recover)
     ana = sub.add_parser("analyze", help="frequency analysis of a scenario's observer and loops")
     ana.add_argument("scenario")
     ana.add_argument("--out", help="output folder (default runs/<scenario>-analysis)")
@@ -138,6 +192,9 @@ def build_parser() -> argparse.ArgumentParser:
     cam.add_argument("campaign", help="campaign TOML")
     cam.add_argument("--workers", type=int, default=2, help="local cluster workers (default 2)")
     cam.add_argument("--scheduler", help="address of a running Dask scheduler (instead of a local cluster)")
+    cam.add_argument("--connect-timeout", type=float, default=CONNECT_TIMEOUT,
+                     help=f"seconds --scheduler has to answer as a Dask scheduler (default {CONNECT_TIMEOUT:g})",
+                     metavar="S")
     cam.add_argument("--out", help="output folder (default runs/<campaign>-campaign)")
     cam.add_argument("--resume", action="store_true", help="skip runs already in the output table")
     cam.set_defaults(func=cmd_campaign)
@@ -154,6 +211,8 @@ def main(argv: list[str] | None = None) -> int:
 
     from .master import SimulationError
     from .run import OutputDirError, RunWriteError
+    from .run_folder import FolderBusyError, FolderNotEmptyError
+    from .validation import short
 
     args = build_parser().parse_args(argv)
     try:
@@ -166,7 +225,8 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("cosim: interrupted; the log was closed", file=sys.stderr)
         return 130
-    except (ParameterError, UsageError, OutputDirError, FileNotFoundError) as exc:
+    except (ParameterError, UsageError, OutputDirError, FileNotFoundError, FolderBusyError,
+            FolderNotEmptyError) as exc:
         code, msg = 2, str(exc)
     except ValueError as exc:  # e.g. a plant that breaks the naming contract
         code, msg = 2, str(exc)
@@ -176,7 +236,7 @@ def main(argv: list[str] | None = None) -> int:
         code, msg = 1, str(exc)
     except Exception as exc:
         code, msg = 1, f"{type(exc).__name__}: {exc}"
-    print(f"cosim: error: {msg}", file=sys.stderr)
+    print(f"cosim: error: {short(' '.join(msg.split()), MAX_MESSAGE)}", file=sys.stderr)
     return code
 
 

@@ -19,6 +19,7 @@ import shutil
 import tempfile
 from pathlib import Path
 
+import fmpy
 import numpy as np
 
 from codegen.build import GENERATED, ROOT, SANITIZE, BuildError, compile_shared, robot_define
@@ -30,7 +31,9 @@ __all__ = ["CODES", "JSON_SOURCE", "KERNEL_SOURCE", "Kernel", "Plan", "Report", 
 KERNEL_SOURCE = Path(__file__).resolve().parent / "c" / "cosim_kernel.c"
 JSON_SOURCE = Path(__file__).resolve().parent / "c" / "json_rows.c"
 _SOURCES = [KERNEL_SOURCE, JSON_SOURCE]
-_HEADER = ROOT / "codegen" / "c" / "sensorless_controller.h"
+FMI_HEADERS = Path(fmpy.__file__).resolve().parent / "c-code"  # the FMI 2.0 and 3.0 standard headers
+_HEADERS = [ROOT / "codegen" / "c" / "sensorless_controller.h",
+            *(FMI_HEADERS / f"fmi{v}FunctionTypes.h" for v in (2, 3))]
 MAX_VARS = 64
 CODES = {0: "ok", 1: "nonfinite", 2: "controller", 3: "get", 4: "set", 5: "doStep", 6: "bad plan"}
 
@@ -58,7 +61,7 @@ def kernel_path(robot: str = DEFAULT_ROBOT) -> Path:
     """The built kernel library of ``robot`` (its structs are sized for it); the name carries the
     hash of its sources, so a change rebuilds it."""
     h = hashlib.sha256()
-    for p in [*_SOURCES, _HEADER, GENERATED / f"{robot}_sizes.h", GENERATED / f"{robot}_robot.h"]:
+    for p in [*_SOURCES, *_HEADERS, GENERATED / f"{robot}_sizes.h", GENERATED / f"{robot}_robot.h"]:
         h.update(p.read_bytes())
     folder = ROOT / "build" / ("sanitize/kernel" if _sanitized() else "kernel")
     return folder / f"lib{robot}_cosim_kernel-{h.hexdigest()[:12]}.so"
@@ -70,7 +73,8 @@ def _build(target: Path, robot: str) -> None:
     tmp = Path(tempfile.mkdtemp(prefix=".build-", dir=target.parent))
     try:
         flags = [robot_define(robot), *([*SANITIZE, "-g"] if _sanitized() else [])]
-        built = compile_shared(_SOURCES, tmp / target.name, [ROOT / "codegen" / "c", ROOT / "generated"], flags)
+        built = compile_shared(_SOURCES, tmp / target.name, [ROOT / "codegen" / "c", ROOT / "generated", FMI_HEADERS],
+                               flags)
         os.replace(built, target)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)

@@ -2,8 +2,9 @@
 
 Three groups, each generated into one C file by :mod:`codegen.generate`:
 
-* ``dynamics`` - the contract functions of DESIGN.md with the robot's parameters baked in
-  (``<name>_mass_matrix(q)->M`` ...), for users who want the model alone;
+* ``dynamics`` - the contract functions with the robot's parameters baked in
+  (``<name>_mass_matrix(q)->M`` ...): the model's public interface in the generated C,
+  for users who want the model alone;
 * ``model`` - the plant's terms with the parameter vector ``theta`` as an input
   (forward dynamics, contact with one obstacle, energy), used by the planar plant FMU
   (planar arms only: a spatial arm's plant is a physics engine's, not ours);
@@ -24,10 +25,8 @@ import casadi as ca
 from . import laws
 from .arm import PlanarArm
 from .contact import OBSTACLE_FIELDS, link_contacts
-from .identification import identify_any
+from .identification import identify_any, isolated_link
 from .parameters import ArmParameters
-from .spatial import SpatialArm
-from .spatial_identification import identify_any_point
 from .spatial_parameters import SpatialParameters
 
 __all__ = ["GROUPS", "build", "model_of"]
@@ -86,6 +85,7 @@ def _laws(arm: PlanarArm, prefix: str) -> list[ca.Function]:
         _fn(f"{prefix}_residual_step",
             {"q": q, "v": v, "tau_prev": tau, "r_prev": r, "integral": integ, "K": K, "Ts": Ts, "theta": th},
             {"integral_next": res[0], "r": res[1]}),
+        _fn(f"{prefix}_isolated_link", {"r": r, "threshold": thr}, {"link": isolated_link(r, thr)}),
         _fn(f"{prefix}_momentum_theta", {"q": q, "v": v, "theta": th}, {"p": arm.bind(arm.p, q=q, dq=v)}),
         _fn(f"{prefix}_computed_torque",
             {"q": q, "v": v, "q_d": q_d, "dq_d": dq_d, "ddq_d": ddq_d, "Kp": Kp, "Kd": Kd, "theta": th},
@@ -106,12 +106,14 @@ def _laws(arm: PlanarArm, prefix: str) -> list[ca.Function]:
 
 def _estimates(arm, r, threshold) -> dict:
     """The contact estimates of Sect. III the arm supports, by model name (C: ``contact_model``)."""
-    if isinstance(arm, SpatialArm):
+    if not isinstance(arm, PlanarArm):
+        from .spatial_identification import identify_any_point
+
         return {"tip": identify_any_point(arm, r, threshold, _link_tips(arm))}
     return {model: identify_any(arm, r, threshold, model) for model in ("internal", "tip")}
 
 
-def _link_tips(arm: SpatialArm) -> ca.DM:
+def _link_tips(arm) -> ca.DM:
     """3 x n: the tip of each link in its own frame (the next joint's origin; the chain's tip for link n)."""
     q0 = ca.DM.zeros(arm.n)
     cols = []
@@ -122,8 +124,15 @@ def _link_tips(arm: SpatialArm) -> ca.DM:
 
 
 def model_of(params: ArmParameters | SpatialParameters):
-    """The symbolic model of the arm ``params`` describes: planar, or spatial from its URDF."""
-    return SpatialArm(params) if isinstance(params, SpatialParameters) else PlanarArm(params.n)
+    """The symbolic model of the arm ``params`` describes: planar, or spatial from its URDF.
+
+    adam-robotics is imported only for a spatial arm (it costs ~1 s of start-up).
+    """
+    if isinstance(params, SpatialParameters):
+        from .spatial import SpatialArm
+
+        return SpatialArm(params)
+    return PlanarArm(params.n)
 
 
 def build(params: ArmParameters, prefix: str | None = None) -> dict[str, list[ca.Function]]:

@@ -16,6 +16,7 @@ import pytest
 from mcap.reader import make_reader
 
 from cosim.cli import main
+from cosim.foxglove_scene import SCENE_TOPICS
 from cosim.mcap_log import read_run
 from cosim.run_data import TOPICS, json_schema
 from cosim.scenario import load_scenario
@@ -82,15 +83,16 @@ def test_run_outputs_and_log_contract(paper_run):
     with (out / "run.mcap").open("rb") as fh:
         reader = make_reader(fh)
         summary = reader.get_summary()
-        assert {c.topic for c in summary.channels.values()} == {t.name for t in TOPICS}
-        assert all(c.message_encoding == "json" for c in summary.channels.values())
-        schemas = {c.topic: json.loads(summary.schemas[c.schema_id].data) for c in summary.channels.values()}
+        json_channels = [c for c in summary.channels.values() if c.message_encoding == "json"]
+        assert {c.topic for c in json_channels} == {t.name for t in TOPICS}
+        assert {c.topic for c in summary.channels.values()} - {c.topic for c in json_channels} == set(SCENE_TOPICS)
+        schemas = {c.topic: json.loads(summary.schemas[c.schema_id].data) for c in json_channels}
         counts = summary.statistics.channel_message_counts
-        assert set(counts.values()) == {40001}  # every 1 ms step of 40 s logged
+        assert {counts[c.id] for c in json_channels} == {40001}  # every 1 ms step of 40 s logged
         meta = {m.name: m.metadata for m in reader.iter_metadata()}
         assert meta["scenario"]["name"] == "paper" and meta["versions"]["casadi"] == "3.8.2"
         fh.seek(0)
-        for k, (_, channel, message) in enumerate(make_reader(fh).iter_messages()):
+        for k, (_, channel, message) in enumerate(make_reader(fh).iter_messages(topics=list(schemas))):
             if k % 997 == 0:
                 jsonschema.validate(json.loads(message.data), schemas[channel.topic])
     for topic in TOPICS:
@@ -143,7 +145,9 @@ def test_same_run_twice_gives_identical_payloads(tmp_path):
     for name in ("a", "b"):
         assert main(["run", "paper", "--stop-time", "5", "--out", str(tmp_path / name)]) == 0
     a, b = _payloads(tmp_path / "a" / "run.mcap"), _payloads(tmp_path / "b" / "run.mcap")
-    assert len(a) == 5 * 5001 and a == b
+    assert sum(topic in {t.name for t in TOPICS} for topic, _, _ in a) == 5 * 5001
+    assert len(a) == 5 * 5001 + 3 * 251 + 6  # the 3D topics: 50 Hz, bodies at 1 Hz
+    assert a == b
 
 
 def _start(out: Path) -> subprocess.Popen:
@@ -249,3 +253,19 @@ def test_contact_estimate_over_the_hybrid_phase(paper_run):
     assert ch["samples"] > 20000 and ch["force_true"] > 0.3
     assert ch["distance_rel_error_averaged"] < 0.05 and ch["force_rel_error_averaged"] < 0.05
     assert ch["distance_rel_error"] < 0.1 and ch["force_rel_error"] < 0.1  # per sample: noise of r only
+
+
+def test_a_controller_error_mid_run_names_the_status_and_the_library_text():
+    """A reading the controller refuses (here: exact encoders and v_max = 1 mrad/s, which the arm's
+    first motion exceeds) stops the run with one message: the status once, and the library's text."""
+    from codegen.robot_file import read_toml
+    from cosim.master import SimulationError, simulate
+    from cosim.scenario import from_mapping, scenario_path
+
+    data = read_toml(scenario_path("paper"))
+    data["plant"]["encoder_resolution"] = [0.0, 0.0]
+    data["controller"]["v_max"] = 1e-3
+    with pytest.raises(SimulationError) as err:
+        simulate(from_mapping(data), stop_time=1.0)
+    message = str(err.value)
+    assert message.count("controller:") == 1 and "ERR_INPUT: t or q_meas is" in message, message

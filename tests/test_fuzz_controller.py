@@ -1,11 +1,13 @@
-"""Fuzzing the controller library's ``sensorless_step`` with random and extreme inputs (issue 9).
+"""Fuzzing the controller library's ``sensorless_step`` with random and extreme inputs.
 
 The contract checked on every call (see ``codegen/c/sensorless_controller.h``):
 
 - the status is one of OK, ERR_INPUT (NaN/inf or |q| > 1e6 rad), ERR_TIME (t not one sample
   after the previous call), ERR_NUMERIC (a law gave a non-finite value) or ERR_DEGENERATE
   (hybrid law with ||r|| ~ 0: the defined safe output is computed torque holding q_hat);
-- after ERR_INPUT, ERR_TIME or ERR_NUMERIC the state is byte for byte what it was before;
+- after ERR_INPUT, ERR_TIME or ERR_NUMERIC the state is byte for byte what it was before, and
+  it recovers: the last accepted reading two sample times later (the rejected sample missed),
+  then at the next two samples, gives OK (or ERR_DEGENERATE in HYBRID) steps;
 - after OK or ERR_DEGENERATE every output and every real of the state is finite;
 - at the end, a plausible call (the next sample time, the last accepted reading) succeeds:
   the state is still usable.
@@ -25,10 +27,12 @@ import os
 
 import numpy as np
 import pytest
+from conftest import generic_config
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from codegen.binding import Controller, ControllerConfig, ControllerError, Mode, load_library
+from codegen.binding import Controller, ControllerConfig, ControllerError, Mode, RobotSizes, load_library
+from codegen.robot_file import bundled_robots
 from cosim.scenario import load_scenario
 
 pytestmark = pytest.mark.compiler
@@ -49,13 +53,22 @@ def _config(**overrides) -> ControllerConfig:
     return ControllerConfig(**{**PAPER.__dict__, **overrides})
 
 
+def _robot_config(robot: str, estimator: str) -> ControllerConfig:
+    """The paper's controller for the paper's arm; for another robot the tests' generic one."""
+    if robot == PAPER.robot:
+        return _config(estimator=estimator)
+    n = RobotSizes.read(robot).n
+    return ControllerConfig(**{**generic_config(robot, [0.2] * n).__dict__, "estimator": estimator})
+
+
 def _state_bytes(ctl) -> bytes:
     return bytes(memoryview(ctl.state).cast("B"))
 
 
 def _state_reals(ctl) -> np.ndarray:
     s = ctl.state
-    return np.concatenate([np.asarray(getattr(s, k)) for k in ("q_hat", "v_hat", "integral", "r", "tau", "xi")]
+    reals = ("q_hat", "v_hat", "integral", "r", "tau", "xi", "q_last")
+    return np.concatenate([np.asarray(getattr(s, k)) for k in reals]
                           + [np.array([s.t_prev, s.t_detect, s.t_switch, s.quiet_time])])
 
 
@@ -64,19 +77,35 @@ def _output_reals(out) -> np.ndarray:
                           + [np.array([out.f, out.f_d])])
 
 
-def _check_call(ctl, t, q):
-    """One step with every rule of the contract checked; returns the status."""
+def _recovers(ctl, last_q) -> None:
+    """The next good readings after a rejected call give good steps; the state is then put back."""
+    saved = _state_bytes(ctl)
+    t = ctl.state.t_prev if ctl.state.started else 0.0
+    for k in (2, 3, 4):
+        ctl.step(t + k * PAPER.Ts, last_q, strict=False)
+        assert ctl.status in (OK, ERR_DEGENERATE), f"no recovery: status {ctl.status} at {k} samples after the last"
+    ctypes.memmove(ctypes.addressof(ctl.state), saved, len(saved))
+
+
+def _check_call(ctl, t, q, last_q=None):
+    """One step with every rule of the contract checked; returns the status.
+
+    With ``last_q`` (the last accepted reading), a rejected call is followed by a check that
+    the state recovers from it.
+    """
     before = _state_bytes(ctl)
     out = ctl.step(t, q, strict=False)
     status = ctl.status
     assert status in (OK, *ROLLED_BACK, ERR_DEGENERATE), status
     if status in ROLLED_BACK:
         assert _state_bytes(ctl) == before, f"status {status} changed the state"
+        if last_q is not None:
+            _recovers(ctl, last_q)
     else:
         assert np.isfinite(_output_reals(out)).all(), out.as_dict()
         assert np.isfinite(_state_reals(ctl)).all()
         assert out.mode in (Mode.FREE, Mode.COLLISION, Mode.HYBRID)
-        assert 0 <= out.detected_link <= 2
+        assert 0 <= out.detected_link <= ctl.n
     if status == ERR_DEGENERATE:
         assert out.mode == Mode.HYBRID
     return status
@@ -88,11 +117,18 @@ TIME = st.one_of(
     st.tuples(st.just("absolute"), st.one_of(EXTREME, st.floats(allow_nan=True, allow_infinity=True))),
     st.tuples(st.just("skip"), st.floats(1.0, 1e12)),
 )
-STEP = st.tuples(st.just("step"), TIME, st.tuples(ANGLE, ANGLE))
-# Put the supervisor in HYBRID with a residual around the 1e-9 N m floor of r_hat = r/||r||:
-# the degenerate case of eq. (11) without waiting for a real contact and dwell.
-HYBRID = st.tuples(st.just("hybrid"), st.tuples(st.floats(-3e-9, 3e-9), st.floats(-3e-9, 3e-9)))
-ACTIONS = st.lists(st.one_of(STEP, STEP, STEP, HYBRID), max_size=40)
+#: (robot, estimator): every estimator on the paper's arm, the default one on every other robot
+#: (a seven-joint spatial arm too: its step is the same C over larger generated laws).
+CASES = [(PAPER.robot, e) for e in ("observer", "difference", "filtered")] + [
+    (r, "observer") for r in bundled_robots() if r != PAPER.robot]
+
+
+def _actions(n: int):
+    step = st.tuples(st.just("step"), TIME, st.lists(ANGLE, min_size=n, max_size=n))
+    # Put the supervisor in HYBRID with a residual around the 1e-9 N m floor of r_hat = r/||r||:
+    # the degenerate case of eq. (11) without waiting for a real contact and dwell.
+    hybrid = st.tuples(st.just("hybrid"), st.lists(st.floats(-3e-9, 3e-9), min_size=n, max_size=n))
+    return st.lists(st.one_of(step, step, step, hybrid), max_size=40)
 
 
 def _time(ctl, how, value) -> float:
@@ -107,21 +143,22 @@ def _time(ctl, how, value) -> float:
     return value
 
 
-@pytest.mark.parametrize("estimator", ["observer", "difference", "filtered"])
+@pytest.mark.parametrize(("robot", "estimator"), CASES)
 @FUZZ
-@given(actions=ACTIONS)
-def test_step_never_breaks_its_contract(estimator, actions):
-    ctl = Controller(_config(estimator=estimator))
-    last_q = [0.0, 0.0]
+@given(data=st.data())
+def test_step_never_breaks_its_contract(robot, estimator, data):
+    ctl = Controller(_robot_config(robot, estimator))
+    actions = data.draw(_actions(ctl.n))
+    last_q = [0.0] * ctl.n
     for kind, a, b in ((x[0], x[1], x[2] if len(x) > 2 else None) for x in actions):
         if kind == "hybrid":
             s = ctl.state
             s.mode, s.t_switch = Mode.HYBRID, s.t_prev
-            s.r[0], s.r[1] = a
-            s.xi[0] = s.xi[1] = 0.0
+            s.r[:] = a
+            s.xi[:] = [0.0] * ctl.n
             continue
         t = _time(ctl, *a)
-        if _check_call(ctl, t, list(b)) in (OK, ERR_DEGENERATE):
+        if _check_call(ctl, t, list(b), last_q) in (OK, ERR_DEGENERATE):
             last_q = list(b)
     # still usable: the next sample with the last accepted reading
     t = _time(ctl, "next", 0.0)
@@ -146,6 +183,22 @@ def test_zero_residual_in_hybrid_holds_position(estimator, r):
     if math.hypot(*ctl.output.r) <= 1e-9:
         assert status == ERR_DEGENERATE
     assert _check_call(ctl, t + PAPER.Ts, [0.1, 0.2]) in (OK, ERR_DEGENERATE)
+
+
+@pytest.mark.parametrize("robot", [r for r in bundled_robots() if RobotSizes.read(r).n > 2])
+@pytest.mark.parametrize("sign", [1.0, -1.0])
+def test_residual_along_the_last_joint_holds_position(robot, sign):
+    """r_hat = +-e_n: the Householder basis T of eq. (12) is singular at e_n (no smooth basis of the
+    tangent space covers the sphere for n > 2). The step holds position (ERR_DEGENERATE) instead of
+    rolling back with ERR_NUMERIC, and the controller goes on."""
+    ctl = Controller(_robot_config(robot, "observer"))
+    q = [0.2] * ctl.n
+    s = ctl.state
+    s.mode = Mode.HYBRID  # the first step starts the estimator and keeps r: r_hat is exactly +-e_n
+    s.r[:] = [0.0] * (ctl.n - 1) + [sign * 1e-6]
+    status = _check_call(ctl, 0.0, q)
+    assert status in ((ERR_DEGENERATE,) if sign > 0 else (OK, ERR_DEGENERATE))
+    assert _check_call(ctl, PAPER.Ts, q) in (OK, ERR_DEGENERATE)
 
 
 def test_first_step_in_hybrid_with_zero_residual_is_degenerate():

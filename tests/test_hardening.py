@@ -1,4 +1,4 @@
-"""Inputs at the edges and numerical faults through the command line (issue 9).
+"""Inputs at the edges and numerical faults through the command line.
 
 Each bad input gets exit code 2 (usage or input) or 1 (runtime), exactly one line on
 stderr, no traceback (unless ``--debug``), and never leaves a file that looks complete:
@@ -13,8 +13,10 @@ from __future__ import annotations
 
 import contextlib
 import json
+import shutil
 import subprocess
 import sys
+import time
 import zipfile
 from pathlib import Path
 
@@ -23,6 +25,7 @@ import pytest
 
 from cosim.master import default_plant
 from cosim.mcap_log import read_run
+from cosim.run_folder import LOCK_NAME
 from cosim.scenario import SCENARIOS_DIR
 
 pytestmark = pytest.mark.cosim
@@ -55,8 +58,13 @@ def scenario(tmp_path: Path, old: str, new: str, name: str = "edited.toml") -> P
 # ---- 3. numerical faults --------------------------------------------------------------------
 
 def test_diverging_run_stops_with_time_and_a_closed_log(tmp_path):
-    """Contact stiffness 1e9 N/m with the default 0.1 ms step: RK4 blows up at first contact."""
+    """Contact stiffness 1e9 N/m with the default 0.1 ms step: RK4 blows up at first contact.
+
+    The readings of the arm flung off the obstacle would already be refused by the controller
+    as faster than v_max; a v_max no reading reaches lets the plant's own failure show.
+    """
     path = scenario(tmp_path, "stiffness = 50.0 ", "stiffness = 1e9 ")
+    path.write_text(path.read_text().replace("v_max = 50.0 ", "v_max = 1e12 ", 1))
     out = tmp_path / "run"
     proc = cosim("run", path, "--out", out)
     line = one_line_error(proc, 1, "simulation failed at t = 0.8", "not finite")
@@ -158,7 +166,7 @@ def test_debug_shows_the_traceback(tmp_path):
     ("stiffness = 50.0 ", "stiffness = 0.0 ", "stiffness is invalid"),
     ("v_threshold = 0.015 ", "v_threshold = 0 ", "controller.switch.v_threshold is invalid"),
     ("dwell = 0.175 ", "dwell = -0.1 ", "controller.switch.dwell is invalid"),
-    ("q_d = [1.5707963267948966, 0.0]", "q_d = [1e7, 0.0]", "rejected by the controller library: q_d"),
+    ("q_d = [1.5707963267948966, 0.0]", "q_d = [1e7, 0.0]", "controller.free_motion.q_d[0] is invalid"),
     ("[controller]\n", "[controller]\nsample_time_ms = 1\n", "controller.sample_time_ms is not a known key"),
     ("name = ", "name = = ", "not valid TOML"),
 ])
@@ -217,16 +225,28 @@ def tmpfs(path: Path, size: str):
 
 
 def test_full_disk_fails_before_simulating(tmp_path):
+    """The log of the 40 s paper run needs ~10 MB: refused with the numbers before anything is written."""
     with tmpfs(tmp_path / "disk", "128k") as disk:
         (disk / "filler").write_bytes(b"\0" * 100_000)
-        one_line_error(cosim("run", "paper", "--out", disk / "run"), 2, "is not writable", "No space left")
-        assert sorted(p.name for p in (disk / "run").iterdir()) == ["figures"]  # no probe, no log left behind
+        one_line_error(cosim("run", "paper", "--out", disk / "run"), 2, "need 9.9 MiB of disk for run.mcap",
+                       f"KiB free on {disk / 'run'}")
+        assert sorted(p.name for p in (disk / "run").iterdir()) == [LOCK_NAME]  # no probe, no log left behind
 
 
 def test_disk_filling_up_during_the_run(tmp_path):
-    with tmpfs(tmp_path / "disk", "600k") as disk:
+    """Another process fills the disk once the run has started (its log needs ~10 MB of the 16 MB)."""
+    with tmpfs(tmp_path / "disk", "16m") as disk:
         out = disk / "run"
-        line = one_line_error(cosim("run", "paper", "--stop-time", "10", "--out", out), 1, "No space left")
+        proc = subprocess.Popen([*COSIM, "run", "paper", "--out", str(out)], stdout=subprocess.PIPE,
+                                stderr=subprocess.PIPE, text=True)
+        deadline = time.monotonic() + 120
+        while not (out / "run.mcap").exists() and proc.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.002)
+        with contextlib.suppress(OSError):  # fill what is left but 300 kB
+            (disk / "filler").write_bytes(b"\0" * (shutil.disk_usage(disk).free - 300_000))
+        stdout, stderr = proc.communicate(timeout=300)
+        line = one_line_error(subprocess.CompletedProcess(proc.args, proc.returncode, stdout, stderr), 1,
+                              "No space left")
         assert "run.mcap failed at t = " in line or "writing the figures" in line
         assert not (out / "report.md").exists()
         if (out / "summary.json").exists():

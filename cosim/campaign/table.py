@@ -15,9 +15,10 @@ import json
 import os
 from pathlib import Path
 
+from ..validation import short
 from .worker import RESULT_FIELDS
 
-__all__ = ["SUMMARIES", "TABLE", "ResultsTable", "TableError", "columns_for", "read_rows"]
+__all__ = ["SUMMARIES", "TABLE", "ResultsTable", "TableError", "columns_for", "foreign_rows", "read_rows"]
 
 TABLE = "runs.csv"
 SUMMARIES = "summaries.jsonl"
@@ -27,6 +28,14 @@ _INTS = ("true_link", "isolated_link", "false_alarms")
 
 class TableError(ValueError):
     """The output folder holds a table this campaign cannot continue."""
+
+
+def foreign_rows(path: Path, rows: dict | list, run_ids: set[str]) -> None:
+    """Raise :class:`TableError` if the table at ``path`` holds rows whose run id is not in ``run_ids``."""
+    stale = {r["run_id"] for r in (rows.values() if isinstance(rows, dict) else rows)} - set(run_ids)
+    if stale:
+        raise TableError(f"{path} holds {len(stale)} runs that are not runs of this campaign (its scenario, robot "
+                         "file or builds changed since): start it in another --out")
 
 
 def columns_for(param_keys) -> list[str]:
@@ -51,13 +60,34 @@ def _decode(row: dict, params: list[str]) -> dict:
 
 
 def read_rows(path: Path) -> list[dict]:
-    """The complete rows of a ``runs.csv``, typed (parameters decoded, numbers as numbers, ``None`` for empty)."""
-    lines = _complete_lines(Path(path))
+    """The complete rows of a ``runs.csv``, typed (parameters decoded, numbers as numbers, ``None`` for empty).
+
+    A torn last line (the campaign was killed while writing it) is dropped; any other line
+    that is not a row of the table raises :class:`TableError` naming the file and the line.
+    """
+    path = Path(path)
+    try:
+        lines = _complete_lines(path)
+    except UnicodeDecodeError as exc:
+        raise TableError(f"{path}: not UTF-8 text (byte {exc.start}): not a table written by cosim campaign") from None
     if not lines:
         return []
     reader = csv.DictReader(lines)
+    missing = [c for c in (*_HEAD, *RESULT_FIELDS) if c not in (reader.fieldnames or [])]
+    if missing:
+        raise TableError(f"{path}: the header lacks {', '.join(missing)}: not a table written by cosim campaign")
     params = [c for c in reader.fieldnames if c not in _HEAD and c not in RESULT_FIELDS]
-    return [_decode(r, params) for r in reader if None not in r.values() and None not in r]
+    rows = []
+    for r in reader:
+        try:
+            if None in r.values() or None in r:
+                raise ValueError(f"{len(next(csv.reader([lines[reader.line_num - 1]])))} fields, "
+                                 f"the header has {len(reader.fieldnames)}")
+            rows.append(_decode(r, params))
+        except ValueError as exc:  # json.JSONDecodeError and bad numbers too
+            raise TableError(f"{path}: line {reader.line_num} is not a row of this table ({short(str(exc))}): "
+                             "repair or delete it, or start the campaign in another --out") from None
+    return rows
 
 
 def _rewrite(path: Path, lines: list[str]) -> None:

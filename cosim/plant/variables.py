@@ -19,7 +19,8 @@ from dataclasses import dataclass
 from functools import cache
 
 from codegen.robot_file import DEFAULT_ROBOT, load_robot
-from cosim.scenario import INTEGRATION_STEP, MAX_OBSTACLES
+from cosim.defaults import DEFAULTS
+from cosim.scenario import MAX_OBSTACLES
 from symbolic.contact import OBSTACLE_FIELDS
 from symbolic.parameters import FIELDS as LINK_FIELDS
 
@@ -122,7 +123,7 @@ def variables(robot: str = DEFAULT_ROBOT) -> tuple[Variable, ...]:
     starts["g0"] = params.g0
     starts |= {f"{key}[{i}]": 0.0 for key in ("q_start", "dq_start", "encoder_resolution") for i in range(1, n + 1)}
     starts |= {f"obstacle[{k}].{f}": 0.0 for k in range(1, n_obs + 1) for f in OBSTACLE_FIELDS}
-    starts["integration_step"] = INTEGRATION_STEP
+    starts["integration_step"] = DEFAULTS["plant.integration_step"]
     rows: list[tuple] = [("time", "Real", "independent", "s", "simulation time", "none")]
 
     def vector(name, unit, description, causality="output", rule="none", kind="Real"):
