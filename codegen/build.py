@@ -24,7 +24,7 @@ from pathlib import Path
 from .robot_file import DEFAULT_ROBOT, bundled_robots, load_robot
 
 __all__ = ["ROOT", "SANITIZE", "WARNINGS", "build_controller", "compile_shared", "library_path", "main",
-           "robot_define", "sanitized"]
+           "report_builds", "robot_define", "sanitized"]
 
 ROOT = Path(__file__).resolve().parent.parent
 GENERATED = ROOT / "generated"
@@ -99,6 +99,25 @@ def build_controller(robot: str = DEFAULT_ROBOT, sanitize: bool | None = None, c
     return compile_shared(sources, library_path(robot, sanitize), [GENERATED, CSRC], flags, cc)
 
 
+def report_builds(builds) -> int:
+    """Print each path ``builds()`` yields (a callable, so that its errors are caught here too); the
+    exit code of a build command.
+
+    A compiler failure is exit 1 with its output; a robot file that does not load is exit 2
+    with the field and the file (:class:`symbolic.parameters.ParameterError`).
+    """
+    try:
+        for path in builds():
+            print(f"built {path}")
+    except BuildError as exc:
+        print(f"error: build failed: {exc}", file=sys.stderr)
+        return 1
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     """Command line entry point."""
     ap = argparse.ArgumentParser(prog="python -m codegen.build", description=__doc__.split("\n\n")[0])
@@ -106,16 +125,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--sanitize", action="store_true", help="ASan + UBSan build into build/sanitize/lib")
     ap.add_argument("--cc", default=None, help="C compiler (default $CC or cc)")
     args = ap.parse_args(argv)
-    try:
-        for robot in args.robot or bundled_robots():
-            print(f"built {build_controller(load_robot(robot).name, args.sanitize, args.cc)}")
-    except BuildError as exc:
-        print(f"error: build failed: {exc}", file=sys.stderr)
-        return 1
-    except ValueError as exc:  # ParameterError: a robot file that does not load
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
-    return 0
+    return report_builds(lambda: (build_controller(load_robot(r).name, args.sanitize, args.cc)
+                                  for r in args.robot or bundled_robots()))
 
 
 if __name__ == "__main__":

@@ -30,9 +30,9 @@ from pathlib import Path
 
 import fmpy
 
-from codegen.build import GENERATED, ROOT, SANITIZE, BuildError, compile_shared, sanitized
+from codegen.build import GENERATED, ROOT, SANITIZE, BuildError, compile_shared, report_builds, sanitized
 from codegen.robot_file import DEFAULT_ROBOT, bundled_robots, load_robot
-from symbolic.parameters import ArmParameters
+from symbolic.parameters import ArmParameters, ParameterError
 
 from .generate import DEFINITIONS, build_description, c_header, model_description, model_identifier, source_set
 
@@ -93,7 +93,8 @@ def build_fmu(fmi_version: str = "3.0", sanitize: bool | None = None, cc: str | 
     sanitize = sanitized(sanitize)
     params = load_robot(robot)
     if not isinstance(params, ArmParameters):
-        raise BuildError(f"robot {params.name} is spatial: the native plant models planar arms only")
+        raise ParameterError("robot", f"{params.name} is spatial: the native plant models planar arms only",
+                             params.source)
     model_c = GENERATED / f"{params.name}_model.c"
     if not model_c.exists():
         raise BuildError(f"{model_c} is missing: run `make codegen ROBOT={robot}` (python -m codegen.generate) first")
@@ -148,16 +149,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--cc", default=None, help="C compiler (default $CC or cc)")
     ap.add_argument("--force", action="store_true", help="rebuild even if the inputs are unchanged")
     args = ap.parse_args(argv)
-    try:
-        for path in build_all(args.sanitize, args.cc, args.force, args.robot):
-            print(f"built {path.relative_to(ROOT)}")
-    except BuildError as exc:
-        print(f"error: build failed: {exc}", file=sys.stderr)
-        return 1
-    except ValueError as exc:  # ParameterError: a robot file that does not load
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
-    return 0
+    return report_builds(lambda: (path.relative_to(ROOT)
+                                  for path in build_all(args.sanitize, args.cc, args.force, args.robot)))
 
 
 if __name__ == "__main__":
