@@ -169,7 +169,8 @@ def build_parser() -> argparse.ArgumentParser:
                          formatter_class=argparse.RawDescriptionHelpFormatter)
     run.add_argument("scenario", help="bundled scenario name (paper, link1, ...) or a TOML path")
     run.add_argument("--out", help="output folder (default runs/<scenario>-<timestamp>)")
-    run.add_argument("--plant", help="plant FMU (FMI 2.0 or 3.0; default build/fmus/Arm2RPlant.fmu)")
+    run.add_argument("--plant",
+                     help="plant FMU (FMI 2.0 or 3.0; default build/fmus/<robot>_plant.fmu of the scenario's robot)")
     run.add_argument("--stop-time", type=float, help="override the scenario's stop time, s")
     run.add_argument("--live", nargs="?", const=8765, type=int, metavar="PORT",
                      help="serve the run to Foxglove over WebSocket while it runs, in real time (default port 8765)")

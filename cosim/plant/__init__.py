@@ -1,7 +1,8 @@
-"""The plant FMU ``Arm2RPlant``: the paper's two-link arm with encoders and compliant obstacles.
+"""The plant FMU ``<robot>_plant``: a planar arm of any joint count with encoders and compliant obstacles.
 
-One set of C sources (``c/``) over the generated dynamics (``generated/arm2r_model.c``) is
-built as an FMI 3.0 and an FMI 2.0 Co-Simulation FMU by :mod:`cosim.plant.build`; the
+One set of C sources (``c/``) over a robot's generated dynamics (``generated/<robot>_model.c``)
+is built as an FMI 3.0 and an FMI 2.0 Co-Simulation FMU per planar robot by
+:mod:`cosim.plant.build`; the
 variable list lives once in :mod:`cosim.plant.variables`; :mod:`cosim.plant.fmu` drives an
 instance of either version from Python with little per-step overhead.
 """

@@ -7,7 +7,8 @@ call and one :meth:`~PlantFMU.read` at most one get call per variable type, on c
 arrays allocated once (value references cached, no per-step Python lists). Every failing
 FMI call raises :class:`PlantError` whose message carries the FMU's own error log (e.g.
 ``Variable m[1] must be > 0, got -1``). Works with any co-simulation FMU whose variables
-are Real/Float64, Integer/Int32 or Boolean scalars; the bundled one is ``Arm2RPlant``.
+are Real/Float64, Integer/Int32 or Boolean scalars; the bundled ones are
+``<robot>_plant`` (:mod:`cosim.plant.build`).
 
 Several instances may live in one process (FMI 2.0 or 3.0, one shared binary or not): each
 gets its own log. FMI 3.0 takes a logger per instance. FMI 2.0's logger is variadic, so its
