@@ -20,6 +20,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from codegen.robot_file import DEFAULT_ROBOT
+
 from ..scenario import ScenarioError, from_mapping
 from .campaign_file import Campaign, set_key
 from .keys import build_key
@@ -89,7 +91,7 @@ def _spec(campaign: Campaign, case: str, point: dict, repeat: int, builds: dict)
     scenario.setdefault("plant", {})["obstacles"] = obstacles
     for key, value in params.items():
         set_key(scenario, key, value)
-    robot = scenario.get("robot", "arm2r")
+    robot = scenario.get("robot", DEFAULT_ROBOT)
     if robot not in builds:  # one digest of each file per expansion
         builds[robot] = build_key(scenario)
     return RunSpec(run_id(scenario, builds[robot]), case, params, scenario)
