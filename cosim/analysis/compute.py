@@ -82,7 +82,8 @@ def analyze(scenario, identify: bool = True, simulate: bool = True) -> dict:
         check_filter_parameters(K, Ts)
     K = float(c.K[0])
     n = scenario.robot.n
-    out: dict = {"scenario": scenario.name, "source": scenario.source, "sample_time_s": Ts, "K": list(c.K),
+    out: dict = {"scenario": scenario.name, "source": scenario.source, "robot": scenario.robot.name,
+                 "sample_time_s": Ts, "K": list(c.K),
                  "estimator": c.estimator, "observer_omega": c.observer_omega, "threshold": c.threshold,
                  "bandwidth_margin": BANDWIDTH_MARGIN}
     systems: dict = {}

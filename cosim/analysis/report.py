@@ -81,8 +81,8 @@ def write_markdown(a: dict, path: Path, figures) -> Path:
           f"cross-coupling between joints {_g(f['cross_coupling_max_gain'], 2)} "
           "(r = H(z) tau_c holds for the arm).", ""]
     if f["library_identification"]:
-        L += ["Compiled library (`libarm2r_controller.so`) identified with a known torque sinusoid (0.01 N m, arm at "
-              "q_d, RK4 plant, no quantisation):", "",
+        L += [f"Compiled library (`lib{a['robot']}_controller.so`) identified with a known torque sinusoid "
+              "(0.01 N m, arm at q_d, RK4 plant, no quantisation):", "",
               "| w (rad/s) | gain | phase (deg) | rel. diff. to linearised loop | to M-scaled model |",
               "|---|---|---|---|---|"]
         for r in f["library_identification"]:
