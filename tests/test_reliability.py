@@ -10,6 +10,7 @@ refused up front with one line naming the file and the key. The list is in READM
 
 from __future__ import annotations
 
+import argparse
 import contextlib
 import fcntl
 import http.server
@@ -26,7 +27,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from codegen.robot_file import ROBOTS_DIR
+from codegen.robot_file import DEFAULT_ROBOT, ROBOTS_DIR
 from cosim.campaign.keys import KEY_FILE
 from cosim.campaign.table import TABLE, columns_for
 from cosim.mcap_log import RunLogWriter, read_run
@@ -281,6 +282,24 @@ def test_a_run_too_long_for_memory_is_refused_with_the_numbers(tmp_path, overrid
                           "of memory")
     assert "PiB" in line and "available" in line
     assert not out.exists()
+
+
+def test_a_campaign_checks_the_plant_of_its_own_robot(tmp_path, monkeypatch):
+    """The builds checked before a local cluster starts are those of the campaign's robot, not the default's."""
+    from cosim import master
+    from cosim.campaign import cli as campaign_cli
+
+    fmus = tmp_path / "build" / "fmus"
+    fmus.mkdir(parents=True)
+    (fmus / f"{DEFAULT_ROBOT}_plant.fmu").write_bytes(b"")  # only the default robot's plant is there
+    monkeypatch.setattr(master, "ROOT", tmp_path)
+    monkeypatch.setattr(campaign_cli, "dask_client", lambda *a: pytest.fail("a cluster was started"))
+    path = tmp_path / "arm3r.toml"
+    path.write_text(CAMPAIGN.replace("base.toml", "arm3r_contact"))
+    args = argparse.Namespace(campaign=str(path), out=str(tmp_path / "out"), workers=1, scheduler=None,
+                              resume=False, debug=True)
+    with pytest.raises(FileNotFoundError, match=r"arm3r_plant\.fmu not built: run `make fmu ROBOT=arm3r`"):
+        campaign_cli.run_campaign_command(args)
 
 
 def test_a_campaign_too_long_for_memory_is_refused(tiny, tmp_path):

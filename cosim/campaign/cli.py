@@ -20,6 +20,7 @@ import sys
 from pathlib import Path
 
 from codegen.binding import load_library
+from codegen.robot_file import DEFAULT_ROBOT, load_robot, robot_path
 
 from .. import resources
 from ..defaults import CONNECT_TIMEOUT
@@ -139,6 +140,12 @@ def _compare_key(out: Path, stored: Path, key: dict) -> None:
                          "its results cannot be mixed with these: start it in another --out")
 
 
+def _robots(specs) -> list[str]:
+    """Names of the robots the runs of ``specs`` use, whose builds the local workers load."""
+    files = {s.scenario.get("robot", DEFAULT_ROBOT) for s in specs}
+    return sorted({load_robot(robot_path(f)).name for f in files})
+
+
 def run_campaign_command(args) -> int:
     """Run ``args.campaign`` (with ``workers``, ``scheduler``, ``out``, ``resume``); exit code."""
     campaign = load_campaign(args.campaign)
@@ -146,9 +153,10 @@ def run_campaign_command(args) -> int:
     out = Path(args.out) if args.out else Path("runs") / f"{campaign.name}-campaign"
     workers = args.workers
     if not args.scheduler:  # a remote cluster's workers use their own builds
-        load_library()
-        if not default_plant().is_file():
-            raise FileNotFoundError(f"plant FMU {default_plant()} not built: run `make fmu`")
+        for name in _robots(specs):
+            load_library(robot=name)
+            if not default_plant(robot=name).is_file():
+                raise FileNotFoundError(f"plant FMU {default_plant(robot=name)} not built: run `make fmu ROBOT={name}`")
         if workers < 1:
             raise ValueError(f"--workers must be >= 1, got {workers}")
         workers = _workers(workers)
