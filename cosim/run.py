@@ -64,7 +64,9 @@ def check_plant(path: Path) -> None:
 
     path = Path(path)
     if not path.is_file():
-        hint = ": run `make fmu`" if path == default_plant() else ""
+        bundled = path.name.endswith("_plant.fmu") and path.parent in (default_plant().parent,
+                                                                        default_plant("2.0").parent)
+        hint = f": run `make fmu ROBOT={path.name.removesuffix('_plant.fmu')}`" if bundled else ""
         raise FileNotFoundError(f"plant FMU {path} does not exist{hint}")
     if not zipfile.is_zipfile(path):
         raise PlantFileError(f"plant {path} is not an FMU: not a zip archive")

@@ -302,6 +302,18 @@ def test_a_campaign_checks_the_plant_of_its_own_robot(tmp_path, monkeypatch):
         campaign_cli.run_campaign_command(args)
 
 
+@pytest.mark.parametrize("fmi_version", ["3.0", "2.0"])
+def test_a_missing_bundled_plant_names_the_make_target_of_its_robot(tmp_path, monkeypatch, fmi_version):
+    from cosim import master
+    from cosim.run import check_plant
+
+    monkeypatch.setattr(master, "ROOT", tmp_path)
+    with pytest.raises(FileNotFoundError, match=r"arm3r_plant\.fmu does not exist: run `make fmu ROBOT=arm3r`"):
+        check_plant(master.default_plant(fmi_version, robot="arm3r"))
+    with pytest.raises(FileNotFoundError, match=r"elsewhere_plant\.fmu does not exist$"):
+        check_plant(tmp_path / "elsewhere_plant.fmu")
+
+
 def test_a_campaign_too_long_for_memory_is_refused(tiny, tmp_path):
     tiny.write_text(CAMPAIGN.replace("stop_time = 0.3", "stop_time = 1e8"))
     one_line_error(cosim("campaign", tiny, "--out", tmp_path / "out", timeout=120), 2, str(tiny),
