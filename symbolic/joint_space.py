@@ -13,8 +13,9 @@ __all__ = ["JointSpaceModel"]
 
 
 class JointSpaceModel:
-    """Mixin over a model with SX attributes ``q, dq, tau, theta, M, c, g``."""
+    """Mixin over a model of ``n`` joints with SX attributes ``q, dq, tau, theta, M, c, g, alpha, p``."""
 
+    n: int
     q: ca.SX
     dq: ca.SX
     tau: ca.SX
@@ -22,6 +23,8 @@ class JointSpaceModel:
     M: ca.SX
     c: ca.SX
     g: ca.SX
+    alpha: ca.SX
+    p: ca.SX
 
     def forward_dynamics(self, tau_total=None) -> ca.SX:
         """Joint accelerations (rad/s^2) from eq. (1) with total joint torque ``tau_total``."""

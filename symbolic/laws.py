@@ -1,4 +1,4 @@
-"""The paper's control and estimation laws as symbolic expressions over a :class:`PlanarArm`.
+"""The paper's control and estimation laws as symbolic expressions over any arm model (planar or spatial).
 
 One sample of each law, in discrete time with sample time ``Ts`` (s), as the controller
 library runs it:
@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import casadi as ca
 
-from .arm import PlanarArm
+from .joint_space import JointSpaceModel
 
 __all__ = [
     "computed_torque",
@@ -41,7 +41,7 @@ def observer_gains(omega, Ts):
     return 1 - z0**2, (1 - z0) ** 2 / Ts
 
 
-def velocity_observer(arm: PlanarArm, q_meas, q_hat, v_hat, tau, r, omega, Ts):
+def velocity_observer(arm: JointSpaceModel, q_meas, q_hat, v_hat, tau, r, omega, Ts):
     """One predict-correct step of the velocity observer.
 
     Parameters
@@ -69,7 +69,7 @@ def velocity_observer(arm: PlanarArm, q_meas, q_hat, v_hat, tau, r, omega, Ts):
     return q_pred + l1 * err, v_pred + l2 * err
 
 
-def residual_step(arm: PlanarArm, q, v, tau_prev, r_prev, integral, K, Ts):
+def residual_step(arm: JointSpaceModel, q, v, tau_prev, r_prev, integral, K, Ts):
     """One sample of the generalized-momentum residual, eq. (5).
 
     ``integral`` holds ``int (alpha - tau - r) dt`` started at ``-p(0)`` so that r(0) = 0.
@@ -85,7 +85,7 @@ def residual_step(arm: PlanarArm, q, v, tau_prev, r_prev, integral, K, Ts):
     return integral_new, K * (integral_new + p)
 
 
-def computed_torque(arm: PlanarArm, q, v, q_d, dq_d, ddq_d, Kp, Kd):
+def computed_torque(arm: JointSpaceModel, q, v, q_d, dq_d, ddq_d, Kp, Kd):
     """Computed-torque law ``tau = M (ddq_d + Kd (dq_d - v) + Kp (q_d - q)) + c + g`` (N m)."""
     M = arm.bind(arm.M, q=q)
     cg = arm.bind(arm.c + arm.g, q=q, dq=v)
@@ -112,7 +112,7 @@ def tangent_basis(r_hat) -> ca.SX:
     return H[:, : n - 1]
 
 
-def hybrid_torque(arm: PlanarArm, q, v, r, s_d, ds_d, f_d, xi, gains, Ts):
+def hybrid_torque(arm: JointSpaceModel, q, v, r, s_d, ds_d, f_d, xi, gains, Ts):
     """Hybrid force/motion law, eqs. (11)-(17), one sample.
 
     Parameters
