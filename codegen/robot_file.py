@@ -112,7 +112,7 @@ def _spatial(data: dict, folder: Path, source: str, stem: str) -> SpatialParamet
     roots = [name for name in links if name not in parent_of]
     if len(roots) != 1:
         raise ParameterError("robot", f"must be one tree with one root link, found roots {roots}", where)
-    tip = data.get("tip") or _only_leaf(links, joints, where, source)
+    tip = data.get("tip") or _only_leaf(links, joints, source)
     if tip not in links:
         raise ParameterError("tip", f"names no link of {urdf_path.name} (links: {', '.join(links)})", source)
     path = _path_to(tip, parent_of)  # joints from the URDF root to the tip
@@ -168,7 +168,7 @@ def _path_to(link: str, parent_of: dict) -> list[dict]:
     return path
 
 
-def _only_leaf(links: dict, joints: dict, where: str, source: str) -> str:
+def _only_leaf(links: dict, joints: dict, source: str) -> str:
     parents = {j["parent"] for j in joints.values()}
     leaves = [name for name in links if name not in parents]
     if len(leaves) != 1:

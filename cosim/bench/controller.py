@@ -266,13 +266,13 @@ def bench_controller(scenario, data, work: Path, quick: bool) -> dict:
     laws = {f.name().removeprefix(f"{robot}_"): f for f in build(load_robot(robot))["laws"]}
     per_step = [laws[n] for n in ("velocity_observer", "residual_step", "hybrid_torque", "identify_internal")]
 
-    def ctypes_run(n):
+    def ctypes_run():
         ctl = Controller(cfg)
         C.memmove(C.addressof(ctl.state), snap, len(snap))
         return ctl
 
     # equal work: every implementation's torque over the whole window against the C library's
-    ref = ctypes_run(0)
+    ref = ctypes_run()
     tau_c = np.array([list(ref.step(t0 + j * Ts, qw[j]).tau) for j in range(WINDOW)])
     cas, npc = CasadiController(laws, cfg, dict(state)), NumpyController(cfg, dict(state))
     tau_cas = np.array([np.asarray(cas.step(t0 + j * Ts, qw[j])).ravel() for j in range(WINDOW)])
@@ -309,7 +309,7 @@ def bench_controller(scenario, data, work: Path, quick: bool) -> dict:
     qw_lists = qw.tolist()
 
     def ctypes_loop(n):
-        ctl = ctypes_run(0)
+        ctl = ctypes_run()
         for j in range(n):
             ctl.step(t0 + j * Ts, qw_lists[j])
 
