@@ -68,7 +68,7 @@ static int allowed(Plant *p, unsigned modes, const char *what) {
 
 static int obstacle_present(const PlantValues *v, int k) { return v->obstacle[k].radius > 0; }
 
-/* Contact of both links with obstacle k at (q, dq): tau_c (N m) and per link force (N), point (m). */
+/* Contact of every link with obstacle k at (q, dq): tau_c (N m) and per link force (N), point (m). */
 static void contact(const PlantValues *v, int k, const double theta[], const double q[], const double dq[],
                     double tau_c[], double force[], double x[], double y[]) {
     const double obstacle[] = PLANT_OBSTACLE(&v->obstacle[k]);
