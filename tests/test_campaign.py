@@ -12,6 +12,8 @@ import pytest
 from cosim.campaign import dask_client, expand, load_campaign, parse_campaign, run_campaign
 from cosim.campaign.analysis import analyze, thresholds
 from cosim.campaign.cli import write_report
+from cosim.campaign.plots import write_plots
+from cosim.campaign.report import campaign_markdown
 from cosim.campaign.table import SUMMARIES, TABLE, TableError, read_rows
 from cosim.campaign.worker import CONTACT_WINDOW, run_one
 from cosim.cli import main
@@ -259,3 +261,32 @@ def test_campaign_against_a_separate_scheduler(tmp_path):
     local = json.loads((tmp_path / "local" / "campaign.json").read_text())
     assert len(read_rows(tmp_path / "remote" / TABLE)) == 6
     assert remote["operating_point"] == local["operating_point"] and remote["confusion"] == local["confusion"]
+
+
+def _row(i: int, struck: int, isolated: int, delay: float | None) -> dict:
+    """A finished run of a synthetic campaign: ``struck`` 0 is a run without contact."""
+    t_contact = 0.5 if struck else None
+    return {"run_id": f"r{i}", "case": f"link{struck}", "status": "ok", "error": "", "true_link": struck,
+            "t_first_contact": t_contact, "isolated_link": isolated, "false_alarms": 0,
+            "t_detect": None if delay is None else 0.5 + delay, "detection_delay": delay,
+            "r_peak_free": 0.01, "r_peak_contact": 0.05 if struck else None, "wall_time_s": 0.1}
+
+
+def test_statistics_report_and_plots_cover_every_link_of_a_three_joint_arm(tmp_path):
+    rows = [_row(0, 0, 0, None), _row(1, 1, 1, 0.02), _row(2, 2, 2, 0.03), _row(3, 3, 3, 0.04),
+            _row(4, 3, 2, 0.05)]
+    stats = analyze(rows, np.geomspace(0.005, 0.1, 5), 0.02, None, [], CONTACT_WINDOW, n_links=3)
+    assert stats["links"] == [0, 1, 2, 3]
+    assert stats["confusion"] == [[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 1, 1]]
+    assert stats["delays"] == {"1": [0.02], "2": [0.03], "3": [0.04, 0.05]}
+    assert stats["placement"]["link3"] == {"0": 0, "1": 0, "2": 0, "3": 2}
+    figures = write_plots(stats, tmp_path)
+    assert figures["isolation"].stat().st_size > 0 and figures["delays"].stat().st_size > 0
+    text = campaign_markdown("three", "", stats, {"new": 5, "wall_time_s": 1.0, "workers": 1, "throughput": 5.0,
+                                                  "stop_time": 1.0}, figures)
+    assert "| **link 3** | 0 | 0 | 1 | 1 |" in text
+    assert "link 3: median 45 ms" in text
+    # without the joint count, the links the runs reached; a robot's unreached links still get a row
+    assert analyze(rows[:3], np.geomspace(0.005, 0.1, 5), 0.02, None, [], CONTACT_WINDOW)["links"] == [0, 1, 2]
+    assert analyze(rows[:3], np.geomspace(0.005, 0.1, 5), 0.02, None, [], CONTACT_WINDOW, n_links=3)["links"] == [
+        0, 1, 2, 3]

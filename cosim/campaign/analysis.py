@@ -17,15 +17,11 @@ import json
 
 import numpy as np
 
-__all__ = ["LINKS", "TABLE_FACTORS", "analyze", "breakdown", "confusion", "cross_table", "delays", "label",
+__all__ = ["TABLE_FACTORS", "analyze", "breakdown", "confusion", "cross_table", "delays", "label", "link_classes",
            "operating_point", "roc", "thresholds"]
 
 #: Thresholds of the report's ROC table, as multiples of the operating threshold.
 TABLE_FACTORS = (0.5, 0.75, 1.0, 1.5, 2.0, 5.0, 10.0)
-#: Row/column labels of the confusion table: no contact/no alarm, link 1, link 2.
-LINKS = (0, 1, 2)
-
-
 def thresholds(spec: dict) -> np.ndarray:
     """The geometric threshold grid (N m) of a campaign's ``analysis.thresholds``."""
     return np.geomspace(spec["min"], spec["max"], spec["count"])
@@ -80,10 +76,20 @@ def operating_point(rows) -> dict:
             "false_alarm_rate": _rate(alarms, len(free))}
 
 
-def delays(rows) -> dict:
-    """Detection delays (s) of the contact runs detected after the contact, by true link (``"1"``, ``"2"``)."""
+def link_classes(rows, n_links: int | None = None) -> tuple[int, ...]:
+    """Row/column labels of the confusion table: 0 (no contact, no alarm), then the links 1 to n.
+
+    ``n_links`` is the robot's joint count; a finished run struck on or isolating a higher link
+    (or no ``n_links``) extends the labels to that link.
+    """
+    seen = [max(r["true_link"], r["isolated_link"]) for r in _ok(rows)]
+    return tuple(range(max([n_links or 0, *seen]) + 1))
+
+
+def delays(rows, n_links: int | None = None) -> dict:
+    """Detection delays (s) of the contact runs detected after the contact, by true link (``"1"``, ``"2"``, …)."""
     out = {}
-    for link in LINKS[1:]:
+    for link in link_classes(rows, n_links)[1:]:
         d = [r["detection_delay"] for r in _contact(rows) if r["true_link"] == link
              and r["detection_delay"] is not None and r["detection_delay"] >= 0]
         out[str(link)] = sorted(d)
@@ -104,12 +110,13 @@ def _judged(rows):
             or r["t_detect"] >= r["t_first_contact"]]
 
 
-def confusion(rows) -> list[list[int]]:
-    """Counts ``[true link][isolated link]``, links :data:`LINKS`, over the free runs and the contact
+def confusion(rows, n_links: int | None = None) -> list[list[int]]:
+    """Counts ``[true link][isolated link]``, links :func:`link_classes`, over the free runs and the contact
     runs that did not alarm before the contact (their isolated link would be the false alarm's)."""
-    table = np.zeros((len(LINKS), len(LINKS)), int)
+    n = len(link_classes(rows, n_links))
+    table = np.zeros((n, n), int)
     for r in _judged(rows):
-        table[LINKS.index(r["true_link"]), LINKS.index(r["isolated_link"])] += 1
+        table[r["true_link"], r["isolated_link"]] += 1
     return table.tolist()
 
 
@@ -196,7 +203,7 @@ def _at_reference(rows, reference: dict, free_key: str):
 
 
 def analyze(rows, theta: np.ndarray, operating_threshold: float, group: str | None, params: list[str],
-            window: float, reference: dict | None = None) -> dict:
+            window: float, reference: dict | None = None, n_links: int | None = None) -> dict:
     """Every statistic of a campaign, JSON-ready.
 
     Parameters
@@ -218,28 +225,33 @@ def analyze(rows, theta: np.ndarray, operating_threshold: float, group: str | No
     reference : dict, optional
         Parameter -> reference value (the base scenario's, e.g. mismatch 0 and K 50): each
         breakdown holds the other reference parameters there, one at a time around the base.
+    n_links : int, optional
+        The robot's joint count: the links of the placement, delay and confusion tables
+        (:func:`link_classes`; ``links`` in the result).
     """
     reference = {k: v for k, v in (reference or {}).items() if any(_level(r[k]) == _level(v) for r in _ok(rows))}
     ok = _ok(rows)
     theta = np.union1d(theta, [operating_threshold])
     cases = sorted({r["case"] for r in rows})
-    placement = {c: {str(k): sum(r["case"] == c and r["true_link"] == k for r in ok) for k in LINKS} for c in cases}
+    links = link_classes(rows, n_links)
+    placement = {c: {str(k): sum(r["case"] == c and r["true_link"] == k for r in ok) for k in links} for c in cases}
     by = {k: breakdown(_at_reference(rows, reference, k), k, operating_threshold) for k in params
           if len({_level(r[k]) for r in ok}) > 1}
     roc_groups = {}
     if group is not None:
         for level in (b["level"] for b in by.get(group, [])):
             roc_groups[level] = roc([r for r in rows if _level(r[group]) == level], theta)
-    d = delays(rows)
+    d = delays(rows, n_links)
     return {
         "runs": len(rows), "finished": len(ok), "failed": [{"run_id": r["run_id"], "case": r["case"],
                                                            "error": r["error"]} for r in rows if r["status"] != "ok"],
-        "placement": placement, "operating_threshold": operating_threshold, "contact_window": window,
+        "links": list(links), "placement": placement, "operating_threshold": operating_threshold,
+        "contact_window": window,
         "roc_table": roc(rows, operating_threshold * np.array(TABLE_FACTORS)),
         "operating_point": operating_point(rows), "roc": roc(rows, theta), "roc_group": group,
         "roc_by_group": roc_groups, "delays": d,
         "delay_stats": {link: _stats(v) for link, v in d.items()} | {"all": _stats([x for v in d.values() for x in v])},
-        "confusion": confusion(rows), "isolation_accuracy": _isolation_accuracy(rows), "breakdown": by,
+        "confusion": confusion(rows, n_links), "isolation_accuracy": _isolation_accuracy(rows), "breakdown": by,
         "reference": {k: label(_level(v)) for k, v in reference.items()},
         "cross": cross_table(rows, *list(by)[:2]) if len(by) >= 2 else None,
     }

@@ -59,7 +59,8 @@ def write_report(campaign: Campaign, run: CampaignRun, out: Path) -> dict:
     """Statistics, figures and ``campaign.md`` of a finished campaign into ``out``; returns the statistics."""
     params = [*campaign.grid, *(k for k, d in campaign.random.items() if "choice" in d)]
     stats = analyze(run.rows, thresholds(campaign.thresholds), float(campaign.base["controller"]["threshold"]),
-                    campaign.group, params, CONTACT_WINDOW, reference_values(campaign))
+                    campaign.group, params, CONTACT_WINDOW, reference_values(campaign),
+                    n_links=load_robot(robot_path(campaign.base.get("robot", DEFAULT_ROBOT))).n)
     speed = {"new": run.new, "wall_time_s": run.wall_time_s, "workers": run.workers, "throughput": run.throughput,
              "stop_time": float(campaign.base["stop_time"])}
     write_atomic(out / "campaign.json", json.dumps({"campaign": campaign.name, "speed": speed, **stats}, indent=1))

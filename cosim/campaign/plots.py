@@ -18,7 +18,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
-from .analysis import LINKS, label
+from .analysis import label
 
 __all__ = ["plot_breakdown", "plot_confusion", "plot_cross", "plot_delays", "plot_roc", "write_plots"]
 
@@ -71,10 +71,10 @@ def plot_delays(stats: dict, path: Path) -> Path:
     fig, ax = plt.subplots(figsize=(7.0, 3.6), layout="constrained")
     all_ms = [1e3 * d for ds in stats["delays"].values() for d in ds]
     bins = np.arange(0, (max(all_ms) if all_ms else 1) + 2, 1.0)
-    for (link, ds), color in zip(stats["delays"].items(), ("tab:blue", "tab:orange"), strict=True):
+    for i, (link, ds) in enumerate(stats["delays"].items()):
         s = stats["delay_stats"][link]
         if ds:
-            ax.hist(1e3 * np.asarray(ds), bins=bins, histtype="stepfilled", alpha=0.55, color=color,
+            ax.hist(1e3 * np.asarray(ds), bins=bins, histtype="stepfilled", alpha=0.55, color=f"C{i}",
                     label=f"link {link}: n = {s['n']}, median {1e3 * s['median']:.0f} ms, p90 {1e3 * s['p90']:.0f} ms")
     ax.set_xlabel("detection delay after the first contact [ms]")
     ax.set_ylabel("runs")
@@ -90,9 +90,9 @@ def plot_confusion(stats: dict, path: Path) -> Path:
     table = np.asarray(stats["confusion"])
     fig, ax = plt.subplots(figsize=(4.6, 3.8), layout="constrained")
     ax.imshow(table, cmap="Blues")
-    names = ["none", "link 1", "link 2"]
-    ax.set_xticks(range(len(LINKS)), names)
-    ax.set_yticks(range(len(LINKS)), names)
+    names = [f"link {k}" if k else "none" for k in stats["links"]]
+    ax.set_xticks(range(len(names)), names)
+    ax.set_yticks(range(len(names)), names)
     ax.set_xlabel("isolated by the controller (eq. 8)")
     ax.set_ylabel("struck in the plant")
     for (i, j), n in np.ndenumerate(table):

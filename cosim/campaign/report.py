@@ -9,11 +9,12 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from .analysis import LINKS
-
 __all__ = ["campaign_markdown"]
 
-_NAMES = {0: "none", 1: "link 1", 2: "link 2"}
+
+
+def _name(link: int) -> str:
+    return f"link {link}" if link else "none"
 
 
 def _pct(x) -> str:
@@ -42,7 +43,8 @@ def _headline(s: dict) -> list[str]:
         f"- **False-alarm rate** {_pct(op['false_alarm_rate'])}: {op['false_alarms']} of {op['free_runs']} runs "
         f"without contact alarmed.",
         f"- **Detection delay** median {_ms(d['all']['median'])}, 90th percentile {_ms(d['all']['p90'])}, "
-        f"max {_ms(d['all']['max'])} (link 1: median {_ms(d['1']['median'])}, link 2: {_ms(d['2']['median'])}).",
+        f"max {_ms(d['all']['max'])} ("
+        + ", ".join(f"link {k}: median {_ms(v['median'])}" for k, v in d.items() if k != "all") + ").",
         f"- **Isolation accuracy** {_pct(s['isolation_accuracy'])} of the detected contacts (eq. 8).", "",
     ]
 
@@ -68,12 +70,12 @@ def _delays(s: dict, figures: dict) -> list[str]:
 
 
 def _isolation(s: dict, figures: dict) -> list[str]:
-    rows = [[f"**{_NAMES[t]}**", *row] for t, row in zip(LINKS, s["confusion"], strict=True)]
-    return ["## Isolation (link 1 vs link 2)", "",
+    rows = [[f"**{_name(t)}**", *row] for t, row in zip(s["links"], s["confusion"], strict=True)]
+    return ["## Isolation (" + " vs ".join(_name(k) for k in s["links"][1:]) + ")", "",
             "Rows: the link the plant reports in contact (none: the run never touched an obstacle); columns: "
             "the link the controller isolated (none: no alarm). Contact runs that alarmed before the contact "
             f"({s['operating_point']['early_alarm']}) are left out: their isolated link is the false alarm's.", "",
-            *_table(["struck \\ isolated", *(_NAMES[k] for k in LINKS)], rows), "",
+            *_table(["struck \\ isolated", *map(_name, s["links"])], rows), "",
             f"![isolation]({figures['isolation'].name})", ""]
 
 
@@ -117,14 +119,14 @@ def campaign_markdown(name: str, description: str, s: dict, speed: dict, figures
     figures : dict
         :func:`~cosim.campaign.plots.write_plots` output (linked by file name).
     """
-    placement = [[f"`{case}`", *(p[str(k)] for k in LINKS)] for case, p in s["placement"].items()]
+    placement = [[f"`{case}`", *(p[str(k)] for k in s["links"])] for case, p in s["placement"].items()]
     rate = "—" if speed["throughput"] is None else f"{speed['throughput']:.1f} runs/s"
     lines = [f"# Campaign `{name}`", "", *([description, ""] if description else []),
              f"{s['runs']} runs ({s['finished']} finished, {len(s['failed'])} failed) of {speed['stop_time']:g} s "
              f"each. This invocation ran {speed['new']} of them in {speed['wall_time_s']:.1f} s on "
              f"{speed['workers']} Dask worker(s): **{rate}**.", "",
              "Where the cases' obstacles were actually struck (runs by case and struck link):", "",
-             *_table(["case", "no contact", "link 1", "link 2"], placement), "",
+             *_table(["case", "no contact", *(_name(k) for k in s["links"][1:])], placement), "",
              *_headline(s), *_roc(s, figures), *_delays(s, figures), *_isolation(s, figures)]
     if s["cross"]:
         lines += _cross(s, figures)
