@@ -215,6 +215,22 @@ def tiny(tmp_path) -> Path:
     return path
 
 
+def test_a_base_scenario_names_its_robot_file_relative_to_itself(tmp_path):
+    """As for `cosim run`, a relative robot file of a campaign's base scenario is found beside that scenario."""
+    from cosim.campaign import expand, load_campaign
+    from cosim.campaign.keys import campaign_key
+
+    sub = tmp_path / "sub"
+    sub.mkdir()
+    (sub / "robot.toml").write_text(ROBOT)
+    edited(sub, ('robot = "arm2r"', 'robot = "robot.toml"'), name="base.toml")
+    path = tmp_path / "tiny.toml"
+    path.write_text(CAMPAIGN.replace('base = "base.toml"', 'base = "sub/base.toml"'))
+    campaign = load_campaign(path)
+    assert campaign_key(campaign)["builds"]["robot_file"] == str(sub / "robot.toml")
+    assert [s.scenario["robot"] for s in expand(campaign)] == [str(sub / "robot.toml")] * 2
+
+
 @pytest.mark.slow
 def test_resume_refuses_a_changed_robot_file_or_stop_time(tiny, tmp_path):
     out = tmp_path / "out"

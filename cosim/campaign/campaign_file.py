@@ -26,6 +26,7 @@ from symbolic.parameters import ParameterError
 
 from ..scenario import NAME_PATTERN, scenario_path
 from ..scenario import SCHEMA as SCENARIO_SCHEMA
+from ..scenario import _robot_reference as robot_reference
 from ..validation import ScenarioError, check_schema
 
 __all__ = [
@@ -202,6 +203,8 @@ def _base(data: dict, path: Path | None, source: str) -> dict:
         base = read_toml(candidate)
     except ParameterError:
         raise ScenarioError("base", f"'{name}' is neither a scenario file nor a bundled scenario", source) from None
+    if isinstance(base.get("robot"), str):  # a robot file is relative to the base scenario, as in `cosim run`
+        base["robot"] = str(robot_reference(base["robot"], str(candidate)))
     if "stop_time" in data:
         base["stop_time"] = data["stop_time"]
     for key, value in _flatten(data.get("set", {})).items():
