@@ -4,11 +4,11 @@ One sample of each law, in discrete time with sample time ``Ts`` (s), as the con
 library runs it:
 
 * :func:`velocity_observer` - the model-based joint-velocity estimator (our choice; the
-  paper differentiates encoder data, which the prototype showed cannot meet the paper's
-  threshold with quantised encoders). It is a Luenberger observer of the rigid model
-  driven by the commanded torque plus the residual (the current estimate of the contact
-  torque, so that the estimate is unbiased while in contact), with both error poles
-  placed at ``z = exp(-omega Ts)``.
+  paper differentiates encoder data, which cannot meet the paper's threshold with quantised
+  encoders: at its resolutions the free-motion residual is then 14 times the threshold). It
+  is a Luenberger observer of the rigid model driven by the commanded torque plus the
+  residual (the current estimate of the contact torque, so that the estimate is unbiased
+  while in contact), with both error poles placed at ``z = exp(-omega Ts)``.
 * :func:`residual_step` - eq. (5), Euler-integrated: ``r_k = (1 - K Ts) r_{k-1} + K Ts tau_c``.
 * :func:`computed_torque` - the free-motion decoupling and linearising law.
 * :func:`tangent_basis` and :func:`hybrid_torque` - eqs. (11)-(17).

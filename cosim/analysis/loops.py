@@ -11,7 +11,7 @@ with ``H = K/(s + K)`` the closed-loop characteristic polynomial is
 formed in discrete time with the library's integrators (``xi += Ts e`` before use) and
 its residual (:func:`cosim.analysis.filters.implemented_residual`). :func:`contact_mode`
 linearises the computed-torque loop with the obstacle's spring at a contact configuration
-(the mode that the prototype findings put near 53 rad/s).
+(near 53 rad/s for the paper's arm and obstacle).
 """
 
 from __future__ import annotations
