@@ -10,6 +10,7 @@ refused up front with one line naming the file and the key. The list is in READM
 
 from __future__ import annotations
 
+import argparse
 import contextlib
 import fcntl
 import http.server
@@ -26,7 +27,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from codegen.robot_file import ROBOTS_DIR
+from codegen.robot_file import DEFAULT_ROBOT, ROBOTS_DIR
 from cosim.campaign.keys import KEY_FILE
 from cosim.campaign.table import TABLE, columns_for
 from cosim.mcap_log import RunLogWriter, read_run
@@ -214,6 +215,22 @@ def tiny(tmp_path) -> Path:
     return path
 
 
+def test_a_base_scenario_names_its_robot_file_relative_to_itself(tmp_path):
+    """As for `cosim run`, a relative robot file of a campaign's base scenario is found beside that scenario."""
+    from cosim.campaign import expand, load_campaign
+    from cosim.campaign.keys import campaign_key
+
+    sub = tmp_path / "sub"
+    sub.mkdir()
+    (sub / "robot.toml").write_text(ROBOT)
+    edited(sub, ('robot = "arm2r"', 'robot = "robot.toml"'), name="base.toml")
+    path = tmp_path / "tiny.toml"
+    path.write_text(CAMPAIGN.replace('base = "base.toml"', 'base = "sub/base.toml"'))
+    campaign = load_campaign(path)
+    assert campaign_key(campaign)["builds"]["robot_file"] == str(sub / "robot.toml")
+    assert [s.scenario["robot"] for s in expand(campaign)] == [str(sub / "robot.toml")] * 2
+
+
 @pytest.mark.slow
 def test_resume_refuses_a_changed_robot_file_or_stop_time(tiny, tmp_path):
     out = tmp_path / "out"
@@ -281,6 +298,36 @@ def test_a_run_too_long_for_memory_is_refused_with_the_numbers(tmp_path, overrid
                           "of memory")
     assert "PiB" in line and "available" in line
     assert not out.exists()
+
+
+def test_a_campaign_checks_the_plant_of_its_own_robot(tmp_path, monkeypatch):
+    """The builds checked before a local cluster starts are those of the campaign's robot, not the default's."""
+    from cosim import master
+    from cosim.campaign import cli as campaign_cli
+
+    fmus = tmp_path / "build" / "fmus"
+    fmus.mkdir(parents=True)
+    (fmus / f"{DEFAULT_ROBOT}_plant.fmu").write_bytes(b"")  # only the default robot's plant is there
+    monkeypatch.setattr(master, "ROOT", tmp_path)
+    monkeypatch.setattr(campaign_cli, "dask_client", lambda *a: pytest.fail("a cluster was started"))
+    path = tmp_path / "arm3r.toml"
+    path.write_text(CAMPAIGN.replace("base.toml", "arm3r_contact"))
+    args = argparse.Namespace(campaign=str(path), out=str(tmp_path / "out"), workers=1, scheduler=None,
+                              resume=False, debug=True)
+    with pytest.raises(FileNotFoundError, match=r"arm3r_plant\.fmu not built: run `make fmu ROBOT=arm3r`"):
+        campaign_cli.run_campaign_command(args)
+
+
+@pytest.mark.parametrize("fmi_version", ["3.0", "2.0"])
+def test_a_missing_bundled_plant_names_the_make_target_of_its_robot(tmp_path, monkeypatch, fmi_version):
+    from cosim import master
+    from cosim.run import check_plant
+
+    monkeypatch.setattr(master, "ROOT", tmp_path)
+    with pytest.raises(FileNotFoundError, match=r"arm3r_plant\.fmu does not exist: run `make fmu ROBOT=arm3r`"):
+        check_plant(master.default_plant(fmi_version, robot="arm3r"))
+    with pytest.raises(FileNotFoundError, match=r"elsewhere_plant\.fmu does not exist$"):
+        check_plant(tmp_path / "elsewhere_plant.fmu")
 
 
 def test_a_campaign_too_long_for_memory_is_refused(tiny, tmp_path):

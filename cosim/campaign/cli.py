@@ -20,6 +20,7 @@ import sys
 from pathlib import Path
 
 from codegen.binding import load_library
+from codegen.robot_file import DEFAULT_ROBOT, load_robot, robot_path
 
 from .. import resources
 from ..defaults import CONNECT_TIMEOUT
@@ -58,7 +59,8 @@ def write_report(campaign: Campaign, run: CampaignRun, out: Path) -> dict:
     """Statistics, figures and ``campaign.md`` of a finished campaign into ``out``; returns the statistics."""
     params = [*campaign.grid, *(k for k, d in campaign.random.items() if "choice" in d)]
     stats = analyze(run.rows, thresholds(campaign.thresholds), float(campaign.base["controller"]["threshold"]),
-                    campaign.group, params, CONTACT_WINDOW, reference_values(campaign))
+                    campaign.group, params, CONTACT_WINDOW, reference_values(campaign),
+                    n_links=load_robot(robot_path(campaign.base.get("robot", DEFAULT_ROBOT))).n)
     speed = {"new": run.new, "wall_time_s": run.wall_time_s, "workers": run.workers, "throughput": run.throughput,
              "stop_time": float(campaign.base["stop_time"])}
     write_atomic(out / "campaign.json", json.dumps({"campaign": campaign.name, "speed": speed, **stats}, indent=1))
@@ -139,6 +141,12 @@ def _compare_key(out: Path, stored: Path, key: dict) -> None:
                          "its results cannot be mixed with these: start it in another --out")
 
 
+def _robots(specs) -> list[str]:
+    """Names of the robots the runs of ``specs`` use, whose builds the local workers load."""
+    files = {s.scenario.get("robot", DEFAULT_ROBOT) for s in specs}
+    return sorted({load_robot(robot_path(f)).name for f in files})
+
+
 def run_campaign_command(args) -> int:
     """Run ``args.campaign`` (with ``workers``, ``scheduler``, ``out``, ``resume``); exit code."""
     campaign = load_campaign(args.campaign)
@@ -146,9 +154,10 @@ def run_campaign_command(args) -> int:
     out = Path(args.out) if args.out else Path("runs") / f"{campaign.name}-campaign"
     workers = args.workers
     if not args.scheduler:  # a remote cluster's workers use their own builds
-        load_library()
-        if not default_plant().is_file():
-            raise FileNotFoundError(f"plant FMU {default_plant()} not built: run `make fmu`")
+        for name in _robots(specs):
+            load_library(robot=name)
+            if not default_plant(robot=name).is_file():
+                raise FileNotFoundError(f"plant FMU {default_plant(robot=name)} not built: run `make fmu ROBOT={name}`")
         if workers < 1:
             raise ValueError(f"--workers must be >= 1, got {workers}")
         workers = _workers(workers)
