@@ -22,7 +22,6 @@ from pathlib import Path
 import numpy as np
 
 from codegen.binding import Controller
-from codegen.build import ROOT
 from codegen.robot_file import DEFAULT_ROBOT
 
 from .kernel import CODES, Report, build_error, load_kernel
@@ -84,10 +83,11 @@ class RunInfo:
 
 
 def default_plant(fmi_version: str = "3.0", robot: str = DEFAULT_ROBOT) -> Path:
-    """The bundled plant FMU of ``robot`` built by ``make fmu``."""
-    root = ROOT / "build" / "fmus"
-    name = f"{robot}_plant.fmu"
-    return root / name if fmi_version.startswith("3") else root / "fmi2" / name
+    """The bundled plant FMU of ``robot`` built by ``make fmu`` (its sanitized build under
+    ``SENSORLESS_SANITIZE=1``, as for every default path: :func:`codegen.build.sanitized`)."""
+    from .plant.build import fmu_path
+
+    return fmu_path("3.0" if fmi_version.startswith("3") else "2.0", robot=robot)
 
 
 def _bind(plant: PlantFMU, n: int):
