@@ -302,13 +302,13 @@ def test_a_run_too_long_for_memory_is_refused_with_the_numbers(tmp_path, overrid
 
 def test_a_campaign_checks_the_plant_of_its_own_robot(tmp_path, monkeypatch):
     """The builds checked before a local cluster starts are those of the campaign's robot, not the default's."""
-    from cosim import master
     from cosim.campaign import cli as campaign_cli
+    from cosim.plant import build as plant_build
 
     fmus = tmp_path / "build" / "fmus"
     fmus.mkdir(parents=True)
     (fmus / f"{DEFAULT_ROBOT}_plant.fmu").write_bytes(b"")  # only the default robot's plant is there
-    monkeypatch.setattr(master, "ROOT", tmp_path)
+    monkeypatch.setattr(plant_build, "ROOT", tmp_path)
     monkeypatch.setattr(campaign_cli, "dask_client", lambda *a: pytest.fail("a cluster was started"))
     path = tmp_path / "arm3r.toml"
     path.write_text(CAMPAIGN.replace("base.toml", "arm3r_contact"))
@@ -321,9 +321,10 @@ def test_a_campaign_checks_the_plant_of_its_own_robot(tmp_path, monkeypatch):
 @pytest.mark.parametrize("fmi_version", ["3.0", "2.0"])
 def test_a_missing_bundled_plant_names_the_make_target_of_its_robot(tmp_path, monkeypatch, fmi_version):
     from cosim import master
+    from cosim.plant import build as plant_build
     from cosim.run import check_plant
 
-    monkeypatch.setattr(master, "ROOT", tmp_path)
+    monkeypatch.setattr(plant_build, "ROOT", tmp_path)
     with pytest.raises(FileNotFoundError, match=r"arm3r_plant\.fmu does not exist: run `make fmu ROBOT=arm3r`"):
         check_plant(master.default_plant(fmi_version, robot="arm3r"))
     with pytest.raises(FileNotFoundError, match=r"elsewhere_plant\.fmu does not exist$"):
