@@ -1,6 +1,6 @@
 """Fuzzing the plant FMU with random sequences of FMI calls and values.
 
-A hypothesis state machine drives one instance of ``Arm2RPlant`` (FMI 3.0 and 2.0) through
+A hypothesis state machine drives one instance of the paper arm's plant ``arm2r_plant`` (FMI 3.0 and 2.0) through
 fmpy's raw function bindings: initialisation, parameters and inputs of any value (NaN, inf,
 huge, unknown value references), doStep at wrong times and with any step size, get/set of
 FMU states, serialised states that are truncated or corrupted, terminate and reset in any

@@ -105,7 +105,7 @@ def _model_exchange_only(path: Path) -> Path:
             start = data.index(b"<CoSimulation")
             close = data.find(b"</CoSimulation>", start)  # the element has children (its SourceFiles)
             end = close + len(b"</CoSimulation>") if close >= 0 else data.index(b"/>", start) + 2
-            data = data[:start] + b'<ModelExchange modelIdentifier="Arm2RPlant" />' + data[end:]
+            data = data[:start] + b'<ModelExchange modelIdentifier="arm2r_plant" />' + data[end:]
         return data
     return _rewrite_fmu(default_plant("2.0"), path, edit)
 
@@ -113,7 +113,7 @@ def _model_exchange_only(path: Path) -> Path:
 def _windows_only(path: Path) -> Path:
     _rewrite_fmu(default_plant("2.0"), path, lambda name, data: None if name.startswith("binaries/") else data)
     with zipfile.ZipFile(path, "a") as zf:
-        zf.writestr("binaries/win64/Arm2RPlant.dll", b"MZ")
+        zf.writestr("binaries/win64/arm2r_plant.dll", b"MZ")
     return path
 
 

@@ -1,4 +1,4 @@
-"""The plant FMU Arm2RPlant (FMI 3.0 and 2.0) against independent references.
+"""The paper arm's plant FMU arm2r_plant (FMI 3.0 and 2.0) against independent references.
 
 References: scipy ``solve_ivp`` (DOP853, rtol 1e-10) of CasADi functions built here from
 :mod:`symbolic` (not from the generated C), the symbolic gravity torque and energy, and a
