@@ -50,12 +50,16 @@ class RobotSizes:
         Robot name, the prefix of its generated symbols.
     n, theta_size, ident_size : int
         Joints, length of the model vector ``theta``, length of the contact estimate.
+    contact_point : tuple of float
+        Default of the point law's ``contact_point`` (3 per link, m, each link's tip in its frame);
+        empty for a robot without that law (a planar arm).
     """
 
     name: str
     n: int
     theta_size: int
     ident_size: int
+    contact_point: tuple[float, ...] = ()
 
     @classmethod
     def read(cls, robot: str, folder: Path = GENERATED) -> RobotSizes:
@@ -63,8 +67,11 @@ class RobotSizes:
         path = Path(folder) / f"{robot}_sizes.h"
         if not path.exists():
             raise FileNotFoundError(f"{path} not generated: run `make codegen ROBOT={robot}`")
-        defines = {m[1]: int(m[2]) for m in re.finditer(rf"#define {robot.upper()}_(\w+) (\d+)\b", path.read_text())}
-        return cls(robot, defines["N"], defines["THETA_SIZE"], defines["IDENT_SIZE"])
+        text = path.read_text()
+        defines = {m[1]: int(m[2]) for m in re.finditer(rf"#define {robot.upper()}_(\w+) (\d+)\b", text)}
+        point = re.search(rf"#define {robot.upper()}_CONTACT_POINT_DEFAULT {{([^}}]*)}}", text)
+        return cls(robot, defines["N"], defines["THETA_SIZE"], defines["IDENT_SIZE"],
+                   tuple(float(v) for v in point[1].split(",")) if point else ())
 
 
 class Mode:
@@ -111,7 +118,7 @@ def _structs(robot: str) -> Structs:
         ("Kp", Real * N), ("Kd", Real * N), ("v_threshold", Real), ("dwell", Real), ("f_d", Real),
         ("s_amplitude", Real), ("s_frequency", Real), ("gains", Real * 4), ("observer_omega", Real), ("v_max", Real),
         ("estimator", C.c_int), ("contact_model", C.c_int), ("enable_hybrid", C.c_int), ("max_missed", C.c_int),
-    ]})
+    ] + ([("contact_point", Real * len(sz.contact_point))] if sz.contact_point else [])})
     state = type("State", (C.Structure,), {"_fields_": [("p", params)] + [
         (k, Real * N) for k in ("q_hat", "v_hat", "integral", "r", "tau", "xi", "q_last")] + [
         (k, Real) for k in ("t_prev", "t_detect", "t_switch", "quiet_time")] + [
@@ -133,8 +140,10 @@ class ControllerConfig:
     ``v_max`` (rad/s) bounds the joint speed a reading may imply: one farther than
     ``v_max * h`` from the estimate after ``h`` seconds is an encoder glitch and rejected.
     ``max_missed`` is how many missed or rejected samples in a row the controller bridges
-    (integrating over the elapsed time). The defaults here are the only ones: scenarios
-    that do not set them use these.
+    (integrating over the elapsed time). ``contact_point`` (m, 3 per link, link k's point in its
+    own frame) is where ``contact_model="point"`` assumes a contact on each link; None takes each
+    link's tip from the robot's generated sizes header. The defaults here are the only ones:
+    scenarios that do not set them use these.
     """
 
     theta: list[float]
@@ -157,6 +166,10 @@ class ControllerConfig:
     v_max: float = 50.0
     max_missed: int = 3
     robot: str = DEFAULT_ROBOT
+    contact_point: list[float] | None = None
+
+    #: Contact models by name (the C ``contact_model``); ``point`` needs a robot with the point law.
+    CONTACT_MODELS: ClassVar[dict[str, int]] = {"internal": 0, "tip": 1, "point": 2}
 
     def to_struct(self):
         """The C ``sensorless_params`` of :attr:`robot`."""
@@ -167,7 +180,9 @@ class ControllerConfig:
             if name == "estimator":
                 value = Estimator.BY_NAME[value]
             elif name == "contact_model":
-                value = {"internal": 0, "tip": 1}[value]
+                value = self.CONTACT_MODELS[value]
+            elif name == "contact_point" and value is None:
+                value = structs(self.robot).sizes.contact_point
             elif name == "enable_hybrid":
                 value = int(bool(value))
             if isinstance(value, (list, tuple, np.ndarray)):

@@ -73,10 +73,25 @@ def _sizes_header(params: ArmParameters, laws: list[ca.Function], prefix: str) -
         *(f"#define {up}_SZ_{k.upper()} {v}" for k, v in sizes.items()),
         f"/* Default parameters of {prefix}, from its robot file: {params.theta_units}. */",
         f"#define {up}_THETA_DEFAULT {{{theta}}}",
+        *_contact_point_lines(params, laws, prefix),
         "#endif",
         "",
     ]
     return "\n".join(lines)
+
+
+def _contact_point_lines(params, laws: list[ca.Function], prefix: str) -> list[str]:
+    """Size and default (each link's tip in its own frame) of the point law's ``contact_point`` input, if any."""
+    law = next((f for f in laws if f.name() == f"{prefix}_identify_point"), None)
+    if law is None:
+        return []
+    from symbolic.functions import link_tips, model_of
+
+    up = prefix.upper()
+    tips = ", ".join(repr(float(v)) for v in link_tips(model_of(params)).T.full().ravel())
+    return [f"#define {up}_CONTACT_POINT_SIZE {law.numel_in(4)} /* 3 x n, m: link k's assumed contact point in "
+            "its frame */",
+            f"#define {up}_CONTACT_POINT_DEFAULT {{{tips}}} /* each link's tip (the next joint's origin) */"]
 
 
 #: What the controller layer needs of a robot, in its own generic names.
@@ -86,6 +101,7 @@ _ROBOT_ALIASES = ("N", "THETA_SIZE", "THETA_POSITIVE_INDEX", "IDENT_SIZE", "SZ_I
 def _robot_header(prefix: str, laws: list[ca.Function]) -> str:
     up = prefix.upper()
     has_internal = int(any(f.name() == f"{prefix}_identify_internal" for f in laws))
+    has_point = int(any(f.name() == f"{prefix}_identify_point" for f in laws))
     lines = [
         f"/* Binds the robot-independent controller layer (codegen/c) to {prefix}: build it with",
         f' * -DSENSORLESS_ROBOT_HEADER=\'"{prefix}_robot.h"\' (written by codegen.generate; do not edit). */',
@@ -97,6 +113,9 @@ def _robot_header(prefix: str, laws: list[ca.Function]) -> str:
         f"#define SENSORLESS_LAW(fn) {prefix}_##fn",
         *(f"#define SENSORLESS_{k} {up}_{k}" for k in _ROBOT_ALIASES),
         f"#define SENSORLESS_HAS_IDENTIFY_INTERNAL {has_internal} /* the planar 'internal' contact model */",
+        f"#define SENSORLESS_HAS_IDENTIFY_POINT {has_point} /* the contact model at a given point per link */",
+        *([f"#define SENSORLESS_CONTACT_POINT_SIZE {up}_CONTACT_POINT_SIZE",
+           f"#define SENSORLESS_CONTACT_POINT_DEFAULT {up}_CONTACT_POINT_DEFAULT"] if has_point else []),
         "#endif",
         "",
     ]

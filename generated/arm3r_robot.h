@@ -13,4 +13,5 @@
 #define SENSORLESS_SZ_IW ARM3R_SZ_IW
 #define SENSORLESS_SZ_W ARM3R_SZ_W
 #define SENSORLESS_HAS_IDENTIFY_INTERNAL 1 /* the planar 'internal' contact model */
+#define SENSORLESS_HAS_IDENTIFY_POINT 0 /* the contact model at a given point per link */
 #endif

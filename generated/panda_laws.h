@@ -143,6 +143,24 @@ int panda_identify_tip_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi
 #define panda_identify_tip_SZ_RES 1
 #define panda_identify_tip_SZ_IW 0
 #define panda_identify_tip_SZ_W 0
+int panda_identify_point(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int panda_identify_point_checkout(void);
+void panda_identify_point_release(int mem);
+void panda_identify_point_incref(void);
+void panda_identify_point_decref(void);
+casadi_int panda_identify_point_n_in(void);
+casadi_int panda_identify_point_n_out(void);
+casadi_real panda_identify_point_default_in(casadi_int i);
+const char* panda_identify_point_name_in(casadi_int i);
+const char* panda_identify_point_name_out(casadi_int i);
+const casadi_int* panda_identify_point_sparsity_in(casadi_int i);
+const casadi_int* panda_identify_point_sparsity_out(casadi_int i);
+int panda_identify_point_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int panda_identify_point_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define panda_identify_point_SZ_ARG 5
+#define panda_identify_point_SZ_RES 1
+#define panda_identify_point_SZ_IW 0
+#define panda_identify_point_SZ_W 0
 void panda_laws_casadi_version(int* major, int* minor, int* patch);
 int panda_laws_casadi_int_size(void);
 int panda_laws_casadi_real_size(void);

@@ -15,7 +15,9 @@ The same laws serve a planar arm (:class:`symbolic.arm.PlanarArm`) and a spatial
 a URDF (:class:`symbolic.spatial.SpatialArm`): they need only the joint-space terms. What
 differs is the Sect. III contact estimate: the planar ``internal`` and ``tip`` models, or on
 a spatial arm the Cartesian force at the tip of the isolated link
-(:mod:`symbolic.spatial_identification`), all with one signature.
+(:mod:`symbolic.spatial_identification`), all with one signature; a spatial arm also gets
+``<name>_identify_point``, the same estimate at a contact point per link given as an input
+(a scenario that knows where its obstacle strikes the arm).
 """
 
 from __future__ import annotations
@@ -29,7 +31,7 @@ from .identification import identify_any, isolated_link
 from .parameters import ArmParameters
 from .spatial_parameters import SpatialParameters
 
-__all__ = ["GROUPS", "build", "model_of"]
+__all__ = ["GROUPS", "build", "link_tips", "model_of"]
 
 GROUPS = ("dynamics", "model", "laws")
 _OPTS = {"cse": True}
@@ -101,7 +103,21 @@ def _laws(arm: PlanarArm, prefix: str) -> list[ca.Function]:
     for model, estimate in _estimates(arm, r, thr).items():
         out.append(_fn(f"{prefix}_identify_{model}", {"q": q, "r": r, "threshold": thr, "theta": th},
                        {"estimate": arm.bind(ca.vertcat(*estimate), q=q)}))
+    if not isinstance(arm, PlanarArm):
+        out.append(_point_law(arm, prefix, q, r, thr))
     return out
+
+
+def _point_law(arm, prefix: str, q, r, threshold) -> ca.Function:
+    """Sect. III at a contact point the caller knows: ``contact_point`` (3 x n, m) holds one point per link,
+    column k-1 in link k's frame; the law isolates the link (eq. 8) and estimates F at that link's point."""
+    from .spatial_identification import identify_any_point
+
+    points = ca.SX.sym("contact_point", 3, arm.n)
+    estimate = identify_any_point(arm, r, threshold, points)
+    return _fn(f"{prefix}_identify_point",
+               {"q": q, "r": r, "threshold": threshold, "theta": arm.theta, "contact_point": points},
+               {"estimate": arm.bind(ca.vertcat(*estimate), q=q)})
 
 
 def _estimates(arm, r, threshold) -> dict:
@@ -109,11 +125,11 @@ def _estimates(arm, r, threshold) -> dict:
     if not isinstance(arm, PlanarArm):
         from .spatial_identification import identify_any_point
 
-        return {"tip": identify_any_point(arm, r, threshold, _link_tips(arm))}
+        return {"tip": identify_any_point(arm, r, threshold, link_tips(arm))}
     return {model: identify_any(arm, r, threshold, model) for model in ("internal", "tip")}
 
 
-def _link_tips(arm) -> ca.DM:
+def link_tips(arm) -> ca.DM:
     """3 x n: the tip of each link in its own frame (the next joint's origin; the chain's tip for link n)."""
     q0 = ca.DM.zeros(arm.n)
     cols = []

@@ -41,6 +41,9 @@
 #define IDENTIFY_INTERNAL SENSORLESS_LAW(identify_tip)
 #endif
 
+/* The contact models this robot's laws provide: 0 internal, 1 tip, 2 a given point per link. */
+#define MAX_CONTACT_MODEL (1 + SENSORLESS_HAS_IDENTIFY_POINT)
+
 typedef int (*casadi_fn)(const casadi_real **arg, casadi_real **res, casadi_int *iw, casadi_real *w, int mem);
 
 /* Evaluate one generated function with stack work arrays sized by the robot's sizes header. */
@@ -125,9 +128,14 @@ sensorless_status sensorless_check_params(const sensorless_params *p, char *msg,
     if (p->estimator != SENSORLESS_VEL_DIFFERENCE && (!(p->observer_omega > R(0)) || !isfinite(p->observer_omega)))
         return fail(msg, len, "observer_omega", "must be > 0");
     if (!(p->v_max > R(0)) || !isfinite(p->v_max)) return fail(msg, len, "v_max", "must be > 0 and finite");
-    if (p->contact_model < !SENSORLESS_HAS_IDENTIFY_INTERNAL || p->contact_model > 1)
+    if (p->contact_model < !SENSORLESS_HAS_IDENTIFY_INTERNAL || p->contact_model > MAX_CONTACT_MODEL)
         return fail(msg, len, "contact_model",
-                    SENSORLESS_HAS_IDENTIFY_INTERNAL ? "must be 0 or 1" : "must be 1 (tip): this robot has no internal model");
+                    SENSORLESS_HAS_IDENTIFY_INTERNAL ? "must be 0 or 1"
+                    : "must be 1 (tip) or 2 (point): this robot has no internal model");
+#if SENSORLESS_HAS_IDENTIFY_POINT
+    if (!all_finite(p->contact_point, SENSORLESS_CONTACT_POINT_SIZE))
+        return fail(msg, len, "contact_point", "must be finite");
+#endif
     return SENSORLESS_OK;
 }
 
@@ -255,8 +263,14 @@ static int hybrid_torque(sensorless_state *s, double t, casadi_real h, const cas
 }
 
 static int identify(const sensorless_state *s, const casadi_real *q, casadi_real *est) {
-    const casadi_real *arg[4] = {q, s->r, &s->p.threshold, s->p.theta};
+    const casadi_real *arg[5] = {q, s->r, &s->p.threshold, s->p.theta, 0};
     casadi_real *res[1] = {est};
+#if SENSORLESS_HAS_IDENTIFY_POINT
+    if (s->p.contact_model == 2) {
+        arg[4] = s->p.contact_point;
+        return eval(SENSORLESS_LAW(identify_point), arg, res);
+    }
+#endif
     return eval(s->p.contact_model ? SENSORLESS_LAW(identify_tip) : IDENTIFY_INTERNAL, arg, res);
 }
 
@@ -295,7 +309,8 @@ static int valid_state(const sensorless_state *s) {
     const sensorless_params *p = &s->p;
     if (s->marker != STATE_MARKER || s->mode < SENSORLESS_FREE || s->mode > SENSORLESS_HYBRID) return 0;
     if ((s->started != 0 && s->started != 1) || s->detected_link < 0 || s->detected_link > N) return 0;
-    if (p->estimator < 0 || p->estimator > 2 || p->contact_model < 0 || p->contact_model > 1 || p->max_missed < 0)
+    if (p->estimator < 0 || p->estimator > 2 || p->contact_model < 0 ||
+        p->contact_model > MAX_CONTACT_MODEL || p->max_missed < 0)
         return 0;
     if (!(p->Ts > R(0)) || !isfinite(p->Ts) || !(p->v_max > R(0)) || !isfinite(s->t_prev)) return 0;
     return all_finite(s->q_hat, N) && all_finite(s->v_hat, N) && all_finite(s->integral, N) && all_finite(s->r, N) &&

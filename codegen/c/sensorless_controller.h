@@ -96,10 +96,15 @@ typedef struct {
     casadi_real v_max;                   /* joint speed no reading can imply: |q_meas - q_last| > v_max h
                                             is a glitch (ERR_INPUT), rad/s */
     int estimator;                       /* sensorless_velocity */
-    int contact_model;                   /* 0: internal contact on a smooth obstacle, 1: at the link tip */
+    int contact_model;                   /* 0: internal contact on a smooth obstacle, 1: at the link tip,
+                                            2: at contact_point (robots with SENSORLESS_HAS_IDENTIFY_POINT) */
     int enable_hybrid;                   /* 0: stay in computed torque after a detection */
     int max_missed;                      /* missed or rejected samples in a row that are bridged, >= 0;
                                             K (max_missed + 1) Ts < 2 keeps eq. (5) stable over the gap */
+#if SENSORLESS_HAS_IDENTIFY_POINT
+    casadi_real contact_point[SENSORLESS_CONTACT_POINT_SIZE]; /* contact_model 2: link k's assumed contact
+                                            point at [3(k-1), 3k), m, in link k's frame */
+#endif
 } sensorless_params;
 
 typedef struct {
