@@ -8,6 +8,8 @@ from __future__ import annotations
 
 from codegen.binding import ControllerConfig
 
+from .engines import DEFAULT_ENGINE
+
 __all__ = ["CONNECT_TIMEOUT", "DEFAULTS", "default"]
 
 #: Seconds ``cosim campaign --scheduler`` waits for the address to answer as a Dask scheduler.
@@ -16,6 +18,7 @@ CONNECT_TIMEOUT = 30.0
 #: Dotted scenario key -> default value (SI units: s, rad/s, N m, N m/s).
 DEFAULTS: dict[str, object] = {
     "seed": 0,
+    "plant.engine": DEFAULT_ENGINE,  # the project's own plant FMU (cosim.engines)
     # the plant FMU's own start value of integration_step: RK4 substeps of 0.1 ms inside a 1 ms step
     "plant.integration_step": 1e-4,
     "plant.torque_noise": 0.0,

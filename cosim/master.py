@@ -23,7 +23,10 @@ import numpy as np
 
 from codegen.binding import Controller
 from codegen.robot_file import DEFAULT_ROBOT
+from symbolic.identification import IDENT_OUTPUTS
+from symbolic.spatial_identification import IDENT_SPATIAL_OUTPUTS
 
+from .engines import DEFAULT_ENGINE, plant_fmu
 from .kernel import CODES, Report, build_error, load_kernel
 from .plant.fmu import PlantFMU
 from .run_data import RunData
@@ -42,7 +45,7 @@ __all__ = [
 
 #: Rows handed to the log sink at once (1 s of a 1 kHz run).
 BLOCK = 1000
-_CONTACT_SCALARS = ("active", "link", "force", "x", "y", "angle")
+_CONTACT_SCALARS = ("active", "link", "force", "x", "y", "z", "angle")
 
 
 def required_inputs(n: int) -> tuple[str, ...]:
@@ -82,12 +85,10 @@ class RunInfo:
     degenerate_steps: int
 
 
-def default_plant(fmi_version: str = "3.0", robot: str = DEFAULT_ROBOT) -> Path:
-    """The bundled plant FMU of ``robot`` built by ``make fmu`` (its sanitized build under
-    ``SENSORLESS_SANITIZE=1``, as for every default path: :func:`codegen.build.sanitized`)."""
-    from .plant.build import fmu_path
-
-    return fmu_path("3.0" if fmi_version.startswith("3") else "2.0", robot=robot)
+def default_plant(fmi_version: str = "3.0", robot: str = DEFAULT_ROBOT, engine: str = DEFAULT_ENGINE) -> Path:
+    """The bundled plant FMU of ``robot`` on ``engine`` built by ``make fmu [ENGINE=mujoco]`` (its sanitized
+    build under ``SENSORLESS_SANITIZE=1``, as for every default path: :func:`codegen.build.sanitized`)."""
+    return plant_fmu(robot, engine, "3.0" if fmi_version.startswith("3") else "2.0")
 
 
 def _bind(plant: PlantFMU, n: int):
@@ -130,7 +131,7 @@ def simulate(scenario: Scenario, plant_path: Path | None = None, stop_time: floa
     stop = scenario.stop_time if stop_time is None else stop_time
     steps = round(stop / Ts)
     n = scenario.robot.n
-    plant = PlantFMU(plant_path or default_plant(robot=scenario.robot.name))
+    plant = PlantFMU(plant_path or default_plant(robot=scenario.robot.name, engine=scenario.engine))
     outputs, absent = _bind(plant, n)
     plant.setup(scenario.plant_parameters, start_time=0.0)
     plant.select(inputs=list(required_inputs(n)), outputs=outputs)
@@ -248,8 +249,25 @@ def _materialize(data: RunData, raw_plant, raw_ctl, cols, a: int, b: int) -> Non
     data["command.s"][a:b] = c["s"][:, 0] if m == 1 else c["s"][:, :m]
     data["command.s_d"][a:b] = c["s_d"][:, 0] if m == 1 else c["s_d"][:, :m]
     data["residual.r"][a:b] = c["r"]
-    est = c["estimate"]
-    data["estimate.link"][a:b] = est[:, 0].astype(np.int32)
-    for j, name in enumerate(("distance", "force_normal", "force_tangential", "moment"), start=1):
-        data[f"estimate.{name}"][a:b] = est[:, j]
-    data["estimate.identifiable"][a:b] = est[:, 5] > 0.5
+    _materialize_estimate(data, c["estimate"], c["r"], a, b)
+
+
+def _materialize_estimate(data: RunData, est: np.ndarray, r: np.ndarray, a: int, b: int) -> None:
+    """The contact estimate's columns from the law's vector: the planar layout (:data:`IDENT_OUTPUTS`) or the
+    spatial one (:data:`IDENT_SPATIAL_OUTPUTS`, told apart by its length); what a layout lacks is NaN."""
+    link = est[:, 0].astype(np.int32)
+    data["estimate.link"][a:b] = link
+    if est.shape[1] == len(IDENT_OUTPUTS):
+        for j, name in enumerate(IDENT_OUTPUTS[1:-1], start=1):
+            data[f"estimate.{name}"][a:b] = est[:, j]
+        for axis in "xyz":
+            data[f"estimate.force_{axis}"][a:b] = np.nan
+    else:
+        fields = dict(zip(IDENT_SPATIAL_OUTPUTS, est.T, strict=True))
+        for name in ("distance", "force_normal", "force_tangential"):
+            data[f"estimate.{name}"][a:b] = np.nan
+        for axis in "xyz":
+            data[f"estimate.force_{axis}"][a:b] = fields[f"force_{axis}"]
+        rows = np.arange(len(link))
+        data["estimate.moment"][a:b] = np.where(link > 0, r[rows, np.clip(link - 1, 0, r.shape[1] - 1)], 0.0)
+    data["estimate.identifiable"][a:b] = est[:, -1] > 0.5

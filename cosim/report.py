@@ -79,16 +79,18 @@ def render(summary: dict, scenario_name: str, figures: list[str], notes: list[st
               f"- largest |r_i| in free motion: {_fmt(summary.get('free_motion_residual_max'), ' N m', 4)}",
               f"- isolated link (eq. 8): {summary.get('isolated_link')} (true: {summary.get('true_link')})"]
     if ce.get("samples"):
-        lines.append(f"- contact estimate (Sect. III, quasi-static, {ce['samples']} samples): distance "
-                     f"{_fmt(ce['distance_estimated'], ' m')} vs true {_fmt(ce['distance_true'], ' m')}, normal force "
+        distance = (f"distance {_fmt(ce['distance_estimated'], ' m')} vs true {_fmt(ce['distance_true'], ' m')}, "
+                    if "distance_true" in ce else "at the given contact point, ")
+        lines.append(f"- contact estimate (Sect. III, quasi-static, {ce['samples']} samples): {distance}normal force "
                      f"{_fmt(ce['force_estimated'], ' N')} vs true {_fmt(ce['force_true'], ' N')}")
     ch = summary.get("contact_estimate_hybrid")
     if ch:
+        distance = (f"of the distance {_fmt(100 * ch['distance_rel_error'], ' %', 1)} per sample, "
+                    f"{_fmt(100 * ch['distance_rel_error_averaged'], ' %', 1)} after a {ch['average_s'] * 1e3:.0f} ms "
+                    "moving mean; " if "distance_rel_error" in ch else f"({ch['average_s'] * 1e3:.0f} ms moving mean) ")
         lines.append(f"- contact estimate over the hybrid phase ({ch['samples']} samples, normal force "
-                     f"{_fmt(ch['force_true'], ' N')}): median relative error of the distance "
-                     f"{_fmt(100 * ch['distance_rel_error'], ' %', 1)} per sample, "
-                     f"{_fmt(100 * ch['distance_rel_error_averaged'], ' %', 1)} after a {ch['average_s'] * 1e3:.0f} ms "
-                     f"moving mean; of the normal force {_fmt(100 * ch['force_rel_error'], ' %', 1)}, "
+                     f"{_fmt(ch['force_true'], ' N')}): median relative error {distance}"
+                     f"of the normal force {_fmt(100 * ch['force_rel_error'], ' %', 1)}, "
                      f"{_fmt(100 * ch['force_rel_error_averaged'], ' %', 1)}")
     h = summary.get("hybrid")
     if h:

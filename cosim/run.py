@@ -29,6 +29,7 @@ from codegen.binding import Controller, ControllerError
 from codegen.build import library_path
 
 from . import resources
+from .engines import build_hint
 from .figures import write_figures
 from .master import SimulationError, default_plant, simulate
 from .mcap_log import RunLogWriter, read_run
@@ -64,10 +65,8 @@ def check_plant(path: Path) -> None:
 
     path = Path(path)
     if not path.is_file():
-        bundled = path.name.endswith("_plant.fmu") and path.parent in (default_plant().parent,
-                                                                        default_plant("2.0").parent)
-        hint = f": run `make fmu ROBOT={path.name.removesuffix('_plant.fmu')}`" if bundled else ""
-        raise FileNotFoundError(f"plant FMU {path} does not exist{hint}")
+        make = build_hint(path)
+        raise FileNotFoundError(f"plant FMU {path} does not exist" + (f": run `{make}`" if make else ""))
     if not zipfile.is_zipfile(path):
         raise PlantFileError(f"plant {path} is not an FMU: not a zip archive")
     with zipfile.ZipFile(path) as zf:
@@ -230,7 +229,7 @@ def run_scenario(scenario: Scenario, out_dir: Path, plant: Path | None = None, s
     if stop_time is not None and not (math.isfinite(stop_time) and stop_time >= Ts):
         raise ScenarioError("stop_time", f"override must be finite and >= controller.sample_time ({Ts} s), "
                             f"got {stop_time}", scenario.source)
-    plant = Path(plant) if plant else default_plant(robot=scenario.robot.name)
+    plant = Path(plant) if plant else default_plant(robot=scenario.robot.name, engine=scenario.engine)
     check_plant(plant)
     _check_controller(scenario)
     stop = scenario.stop_time if stop_time is None else stop_time

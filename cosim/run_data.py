@@ -53,6 +53,7 @@ TOPICS = (
         ("force", "number", 1, "N", "normal contact force"),
         ("x", "number", 1, "m", "contact point x"),
         ("y", "number", 1, "m", "contact point y"),
+        ("z", "number", 1, "m", "contact point z (a spatial arm's plant; 0 for a planar arm)"),
         ("angle", "number", 1, "rad", "contact point angle on the obstacle contour"),
         ("tau_contact", "number", JOINTS, "N.m", "joint torque of the contact force, J_c^T F_c (eq. 2)"),
     )),
@@ -76,7 +77,11 @@ TOPICS = (
         ("distance", "number", 1, "m", "contact distance from the link's joint"),
         ("force_normal", "number", 1, "N", "force along the link normal"),
         ("force_tangential", "number", 1, "N", "force along the link"),
-        ("moment", "number", 1, "N.m", "d * F_normal, always identifiable"),
+        ("moment", "number", 1, "N.m", "d * F_normal (planar), r_k (spatial): the torque on the isolated link's "
+         "own joint, always identifiable"),
+        ("force_x", "number", 1, "N", "spatial arm: Cartesian force at the known contact point, root frame x"),
+        ("force_y", "number", 1, "N", "spatial arm: same, y"),
+        ("force_z", "number", 1, "N", "spatial arm: same, z"),
         ("identifiable", "boolean", 1, "", "distance and forces are observable from r"),
     )),
 )
@@ -85,8 +90,10 @@ TOPICS = (
 #: Fields of the contact estimate that are unknown when the contact is not identifiable (a
 #: contact on link 1 of a planar arm, or none): they are left out of the message then, so a
 #: schema can declare them plain numbers (Foxglove's JSON-schema parsers reject union types
-#: such as ["number", "null"]) and a plot shows a gap, not a made-up value.
-_NULLABLE = ("distance", "force_normal", "force_tangential")
+#: such as ["number", "null"]) and a plot shows a gap, not a made-up value. A planar arm's
+#: estimate has no Cartesian force vector, a spatial arm's no distance or link-frame components
+#: (its contact point is given, not estimated): those are NaN, so left out too.
+_NULLABLE = ("distance", "force_normal", "force_tangential", "force_x", "force_y", "force_z")
 _ABSENT_NOTE = "; left out when identifiable is false"
 
 

@@ -27,11 +27,13 @@ import copy
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from codegen.binding import ControllerConfig
+from codegen.binding import ControllerConfig, structs
 from codegen.robot_file import DEFAULT_ROBOT, load_robot, read_toml, robot_path
 from symbolic.parameters import ArmParameters, ParameterError
+from symbolic.spatial_parameters import SpatialParameters
 
 from .defaults import default
+from .engines import DEFAULT_ENGINE, ENGINES
 from .obstacles import obstacle_fault
 from .validation import ScenarioError, check_schema
 
@@ -56,9 +58,9 @@ def _range(lo: float, hi: float, exclusive_lo: bool = False) -> dict:
     return {"type": "number", **low, "maximum": hi}
 
 
-def _vec2_of(item):
-    """A point of the arm's plane, m."""
-    return {"type": "array", "items": item, "minItems": 2, "maxItems": 2}
+def _point_of(item):
+    """A point, m: of the arm's plane (2) or of space (3); which one the robot needs is checked after."""
+    return {"type": "array", "items": item, "minItems": 2, "maxItems": 3}
 
 
 def _vec_of(item):
@@ -88,6 +90,8 @@ SCHEMA = _table({
     "stop_time": {"type": "number", "exclusiveMinimum": 0},
     "seed": {"type": "integer", "minimum": 0},
     "plant": _table({
+        # which physics computes the plant: the native FMU (planar arms) or the MuJoCo FMU (any arm)
+        "engine": {"enum": list(ENGINES)},
         "q_start": _vec_of(_angle), "dq_start": _vec_of(_speed),
         # rad: pi/2 is a 4-count encoder; anything coarser is no position sensor
         "encoder_resolution": _vec_of(_range(0.0, 1.6)),
@@ -96,7 +100,7 @@ SCHEMA = _table({
         "integration_step": _range(1e-6, 0.01),
         "torque_noise": _range(0.0, 100.0),  # N m, standard deviation
         "obstacles": {"type": "array", "maxItems": MAX_OBSTACLES, "items": _table({
-            "center": _vec2_of(_position),
+            "center": _point_of(_position),
             "radius": _range(0.0, 100.0, exclusive_lo=True),      # m
             "stiffness": _range(0.0, 1e12, exclusive_lo=True),    # N/m: steel on steel is ~1e9
             "damping": _range(0.0, 1e9),                          # N s/m
@@ -110,7 +114,10 @@ SCHEMA = _table({
         "observer_omega": _range(0.0, 1e6, exclusive_lo=True),  # rad/s
         "v_max": _range(0.0, 1e6, exclusive_lo=True),          # rad/s, and v_max*sample_time > 2 counts
         "max_missed": {"type": "integer", "minimum": 0, "maximum": 1000},  # samples bridged in a row
-        "contact_model": {"enum": ["internal", "tip"]},
+        "contact_model": {"enum": list(ControllerConfig.CONTACT_MODELS)},
+        # the point a spatial arm is assumed struck at (contact_model "point"): link, and m in its frame
+        "contact_point": _table({"link": {"type": "integer", "minimum": 1},
+                                 "offset": {**_point_of(_position), "minItems": 3}}, ("link", "offset")),
         # the controller's model masses/inertias: 1/100 to 100 times the plant's
         "mass_scale": _range(0.01, 100.0), "inertia_scale": _range(0.01, 100.0),
         "free_motion": _table({"q_d": _vec_of(_angle), "omega": _range(0.0, 1e4, exclusive_lo=True)},
@@ -138,13 +145,14 @@ class Scenario:
     name: str
     source: str
     stop_time: float
-    robot: ArmParameters
+    robot: ArmParameters | SpatialParameters
     plant_parameters: dict
     controller: ControllerConfig
     obstacles: list[dict]
     torque_noise: float = 0.0
     seed: int = 0
     raw: dict = field(default_factory=dict, repr=False)
+    engine: str = DEFAULT_ENGINE
 
     @property
     def sample_time(self) -> float:
@@ -152,11 +160,14 @@ class Scenario:
         return self.controller.Ts
 
 
-def _plant_parameters(robot: ArmParameters, plant: dict, obstacles: list[dict]) -> dict:
+def _plant_parameters(robot: ArmParameters | SpatialParameters, plant: dict, obstacles: list[dict],
+                      engine: str) -> dict:
+    """FMU parameters; the native plant takes a planar arm's numbers, MuJoCo's model is built from the robot file."""
     out = {}
-    for i, link in enumerate(robot.links, start=1):
-        out.update({f"m[{i}]": link.m, f"l[{i}]": link.l, f"I[{i}]": link.I, f"h[{i}]": link.h})
-    out["g0"] = robot.g0
+    if engine == DEFAULT_ENGINE:
+        for i, link in enumerate(robot.links, start=1):
+            out.update({f"m[{i}]": link.m, f"l[{i}]": link.l, f"I[{i}]": link.I, f"h[{i}]": link.h})
+        out["g0"] = robot.g0
     for key in ("q_start", "dq_start", "encoder_resolution"):
         for i, v in enumerate(plant.get(key, []), start=1):
             out[f"{key}[{i}]"] = float(v)
@@ -166,13 +177,25 @@ def _plant_parameters(robot: ArmParameters, plant: dict, obstacles: list[dict]) 
         ob = obstacles[k - 1] if k <= len(obstacles) else None
         out[f"obstacle[{k}].radius"] = float(ob["radius"]) if ob else 0.0
         if ob:
-            out[f"obstacle[{k}].center_x"], out[f"obstacle[{k}].center_y"] = map(float, ob["center"])
+            for axis, value in zip("xyz", ob["center"], strict=False):
+                out[f"obstacle[{k}].center_{axis}"] = float(value)
             out[f"obstacle[{k}].stiffness"] = float(ob["stiffness"])
             out[f"obstacle[{k}].damping"] = float(ob.get("damping", 0.0))
     return out
 
 
-def _controller(robot: ArmParameters, data: dict) -> ControllerConfig:
+def _contact_points(robot: ArmParameters | SpatialParameters, data: dict) -> list[float] | None:
+    """The point law's contact point of every link: each link's tip, the scenario's point on its link."""
+    given = data["controller"].get("contact_point")
+    if given is None:
+        return None
+    points = list(structs(robot.name).sizes.contact_point)
+    k = given["link"]
+    points[3 * (k - 1):3 * k] = map(float, given["offset"])
+    return points
+
+
+def _controller(robot: ArmParameters | SpatialParameters, data: dict) -> ControllerConfig:
     c = data["controller"]
 
     def get(key: str):
@@ -191,6 +214,7 @@ def _controller(robot: ArmParameters, data: dict) -> ControllerConfig:
         observer_omega=float(get("observer_omega")), estimator=get("estimator"),
         contact_model=get("contact_model"), enable_hybrid=bool(get("switch.enabled")) and bool(c.get("hybrid")),
         v_max=float(get("v_max")), max_missed=int(get("max_missed")), robot=robot.name,
+        contact_point=_contact_points(robot, data),
     )
 
 
@@ -231,7 +255,29 @@ def _check_joint_counts(robot: ArmParameters, data: dict, robot_file: str, sourc
                                 source)
 
 
-def _check_obstacles(robot: ArmParameters, plant: dict, source: str | None) -> None:
+def _check_robot_fit(robot: ArmParameters | SpatialParameters, data: dict, robot_file: str,
+                     source: str | None) -> None:
+    """The engine models the robot, obstacle centres are points of its space, the contact point is on one of its links."""
+    spatial = isinstance(robot, SpatialParameters)
+    engine = default(data, "plant.engine")
+    if spatial and engine == DEFAULT_ENGINE:
+        raise ScenarioError("plant.engine", f"is '{engine}' (the default), whose plant models planar arms only, but "
+                            f"the robot {robot_file} is spatial: set plant.engine = \"mujoco\"", source)
+    dims = 3 if spatial else 2
+    for i, ob in enumerate(data["plant"].get("obstacles", [])):
+        if len(ob["center"]) != dims:
+            raise ScenarioError(f"plant.obstacles[{i}].center", f"has {len(ob['center'])} values but the robot "
+                                f"{robot_file} is {'spatial' if spatial else 'planar'}: give {dims} (m)", source)
+    point, model = data["controller"].get("contact_point"), default(data, "controller.contact_model")
+    if (point is not None) != (model == "point"):
+        raise ScenarioError("controller.contact_point", "must be given exactly when controller.contact_model = "
+                            f"\"point\" (contact_model is '{model}')", source)
+    if point is not None and point["link"] > robot.n:
+        raise ScenarioError("controller.contact_point.link", f"is {point['link']} but the robot {robot_file} has "
+                            f"{robot.n} links", source)
+
+
+def _check_obstacles(robot: ArmParameters | SpatialParameters, plant: dict, source: str | None) -> None:
     q_start = plant.get("q_start", [0.0] * robot.n)
     for i, ob in enumerate(plant.get("obstacles", [])):
         fault = obstacle_fault(robot, q_start, ob)
@@ -249,8 +295,9 @@ def from_mapping(data: dict, source: str | None = None) -> Scenario:
     except ParameterError as exc:
         raise ScenarioError("robot", f"cannot be loaded: {exc}", source) from None
     plant = data["plant"]
-    _check_joint_counts(robot, data, str(robot_path(_robot_reference(data.get("robot", DEFAULT_ROBOT), source))),
-                        source)
+    robot_file = str(robot_path(_robot_reference(data.get("robot", DEFAULT_ROBOT), source)))
+    _check_joint_counts(robot, data, robot_file, source)
+    _check_robot_fit(robot, data, robot_file, source)
     _check_obstacles(robot, plant, source)
     obstacles = plant.get("obstacles", [])
     try:
@@ -261,9 +308,9 @@ def from_mapping(data: dict, source: str | None = None) -> Scenario:
                             f"library: {exc}", source) from None
     return Scenario(
         name=data["name"], source=source or "<mapping>", stop_time=float(data["stop_time"]), robot=robot,
-        plant_parameters=_plant_parameters(robot, plant, obstacles), controller=controller,
-        obstacles=obstacles, torque_noise=float(default(data, "plant.torque_noise")), seed=int(default(data, "seed")),
-        raw=data,
+        plant_parameters=_plant_parameters(robot, plant, obstacles, default(data, "plant.engine")),
+        controller=controller, obstacles=obstacles, torque_noise=float(default(data, "plant.torque_noise")),
+        seed=int(default(data, "seed")), raw=data, engine=default(data, "plant.engine"),
     )
 
 

@@ -16,8 +16,9 @@ import numpy as np
 
 from symbolic.arm import PlanarArm
 from symbolic.parameters import ArmParameters
+from symbolic.spatial_parameters import SpatialParameters
 
-__all__ = ["FALSE_ALARM_MEMORY", "HYBRID_SETTLE", "joint_positions", "summarize", "true_contact_distance"]
+__all__ = ["FALSE_ALARM_MEMORY", "HYBRID_SETTLE", "estimated_force", "joint_positions", "summarize", "true_contact_distance"]
 
 #: Time after the switch before the hybrid phase is judged (s): the f integrator
 #: (K_If = 0.1) and the s loop need a few seconds to settle from the switch transient.
@@ -85,16 +86,23 @@ def _contact_estimate(robot: ArmParameters, data, v_threshold: float) -> dict:
     use &= data["estimate.identifiable"].astype(bool) & (data["estimate.link"] == data["contact.link"])
     if not np.any(use):
         return {"samples": 0, "distance_error": None, "force_error": None}
+    f_true, f_est = data["contact.force"][use], estimated_force(data)[use]
+    out = {"samples": int(use.sum()), "force_true": float(np.median(f_true)),
+           "force_estimated": float(np.median(f_est)), "force_error": float(np.median(np.abs(f_est - f_true)))}
+    if isinstance(robot, SpatialParameters):  # the contact point is given, not estimated: no distance
+        return out | {"distance_error": None}
     d_true = true_contact_distance(robot, data)[use]
     d_est = data["estimate.distance"][use]
-    f_true, f_est = data["contact.force"][use], np.abs(data["estimate.force_normal"][use])
-    return {
-        "samples": int(use.sum()),
-        "distance_true": float(np.median(d_true)), "distance_estimated": float(np.median(d_est)),
-        "distance_error": float(np.median(np.abs(d_est - d_true))),
-        "force_true": float(np.median(f_true)), "force_estimated": float(np.median(f_est)),
-        "force_error": float(np.median(np.abs(f_est - f_true))),
-    }
+    return out | {"distance_true": float(np.median(d_true)), "distance_estimated": float(np.median(d_est)),
+                  "distance_error": float(np.median(np.abs(d_est - d_true)))}
+
+
+def estimated_force(data) -> np.ndarray:
+    """The estimated contact force to compare with the plant's normal force (N): |F_n| of a planar arm's
+    estimate, the norm of a spatial arm's Cartesian F (a frictionless contact's force is normal)."""
+    planar = np.abs(data["estimate.force_normal"])
+    spatial = np.linalg.norm(np.column_stack([data[f"estimate.force_{a}"] for a in "xyz"]), axis=1)
+    return np.where(np.isfinite(planar), planar, spatial)
 
 
 #: Moving-mean window (s) of the hybrid-phase contact estimate: 2.5 residual time constants 1/K
@@ -120,20 +128,20 @@ def _contact_estimate_hybrid(robot: ArmParameters, data, t_switch, Ts: float) ->
     use &= data["estimate.identifiable"].astype(bool) & (data["estimate.link"] == data["contact.link"])
     if not np.any(use):
         return None
-    d_true, f_true = true_contact_distance(robot, data), data["contact.force"]
-    d_est, f_est = data["estimate.distance"], np.abs(data["estimate.force_normal"])
+    f_true, f_est = data["contact.force"], estimated_force(data)
     width = max(1, round(ESTIMATE_AVERAGE / Ts))
 
     def rel(est, true):
         return float(np.median(np.abs(est[use] - true[use]) / true[use]))
 
-    return {
-        "samples": int(use.sum()), "average_s": width * Ts,
-        "distance_true": float(np.median(d_true[use])), "force_true": float(np.median(f_true[use])),
-        "distance_rel_error": rel(d_est, d_true), "force_rel_error": rel(f_est, f_true),
-        "distance_rel_error_averaged": rel(_moving_mean(d_est, use, width), d_true),
-        "force_rel_error_averaged": rel(_moving_mean(f_est, use, width), f_true),
-    }
+    out = {"samples": int(use.sum()), "average_s": width * Ts, "force_true": float(np.median(f_true[use])),
+           "force_rel_error": rel(f_est, f_true), "force_rel_error_averaged": rel(_moving_mean(f_est, use, width),
+                                                                                f_true)}
+    if isinstance(robot, SpatialParameters):
+        return out
+    d_true, d_est = true_contact_distance(robot, data), data["estimate.distance"]
+    return out | {"distance_true": float(np.median(d_true[use])), "distance_rel_error": rel(d_est, d_true),
+                  "distance_rel_error_averaged": rel(_moving_mean(d_est, use, width), d_true)}
 
 
 def _hybrid(data, t_switch) -> dict | None:

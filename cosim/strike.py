@@ -1,0 +1,73 @@
+"""Place a sphere where a chosen point of a chosen link of a spatial arm will strike it.
+
+Under critically damped computed torque with one bandwidth for every joint (the scenario's
+``free_motion.omega``) from rest towards a constant ``q_d``, every joint's error follows the same
+scalar profile ``(1 + w t) exp(-w t)``, so the arm moves along the straight joint-space segment
+from ``q_start`` to ``q_d``. :func:`sphere_on_path` puts the sphere's surface on the chosen
+point when the arm is a given fraction of the way along, ahead of the point's motion, and checks
+that no other link comes within the sphere earlier, so the struck link is the chosen one. The
+numbers of ``panda_contact.toml`` and the three-link test come from here; the kinematics are the
+derived ones (:mod:`cosim.spatial_kinematics`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from symbolic.spatial_parameters import SpatialParameters
+
+from .obstacles import _segment_distance
+from .spatial_kinematics import chain_points, link_point
+
+__all__ = ["Strike", "sphere_on_path"]
+
+#: Poses sampled along the path to check that the chosen link is the first one struck.
+_SAMPLES = 200
+
+
+@dataclass(frozen=True)
+class Strike:
+    """Where the sphere goes and how far the other links stay from it.
+
+    Attributes
+    ----------
+    center : ndarray
+        Sphere centre, m, root frame.
+    normal : ndarray
+        Unit direction from the struck point to the centre at the strike pose (the point's direction
+        of motion there); the contact force on the arm is along ``-normal``.
+    clearance : float
+        Smallest distance (m) from the sphere's surface of any other link before the strike pose.
+    """
+
+    center: np.ndarray
+    normal: np.ndarray
+    clearance: float
+
+
+def sphere_on_path(robot: SpatialParameters, q_start, q_d, link: int, offset, radius: float,
+                   fraction: float = 0.6) -> Strike:
+    """The sphere of ``radius`` (m) that ``offset`` (m, ``link``'s frame) touches at ``fraction`` of the path.
+
+    Raises
+    ------
+    ValueError
+        If another link meets the sphere first (clearance <= 0) or the point does not move there.
+    """
+    q_start, q_d = np.asarray(q_start, dtype=float), np.asarray(q_d, dtype=float)
+    s = np.linspace(0.0, fraction, _SAMPLES + 1)
+    path = q_start + s[:, None] * (q_d - q_start)
+    points = link_point(robot, path, link, offset)
+    motion = points[-1] - points[-2]
+    if not np.linalg.norm(motion) > 0:
+        raise ValueError(f"link {link}'s point does not move at {fraction:g} of the path from q_start to q_d")
+    normal = motion / np.linalg.norm(motion)
+    center = points[-1] + radius * normal
+    chain = chain_points(robot, path[:-1])
+    clearance = min(_segment_distance(center, pose[k], pose[k + 1]) for pose in chain
+                    for k in range(1, robot.n + 1) if k != link) - radius
+    if clearance <= 0:
+        raise ValueError(f"another link meets the sphere before link {link} does (clearance {clearance:.4f} m)")
+    return Strike(center, normal, float(clearance))
