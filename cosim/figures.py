@@ -16,6 +16,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
+from symbolic.parameters import ArmParameters
+
 from .summary import joint_positions
 
 __all__ = ["FIGURES", "write_figures"]
@@ -170,11 +172,14 @@ FIGURES = {
 
 
 def write_figures(data, summary: dict, robot, obstacles: list[dict], out_dir: Path) -> list[Path]:
-    """Save every figure of :data:`FIGURES` as ``out_dir/<name>.png``; return the paths."""
+    """Save every figure of :data:`FIGURES` (a spatial arm's: :data:`cosim.figures_spatial.SPATIAL_FIGURES`) as
+    ``out_dir/<name>.png``; return the paths."""
+    from .figures_spatial import SPATIAL_FIGURES
+
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     paths = []
-    for name, make in FIGURES.items():
+    for name, make in (FIGURES if isinstance(robot, ArmParameters) else SPATIAL_FIGURES).items():
         fig = make(data, summary, robot, obstacles)
         path = out_dir / f"{name}.png"
         fig.savefig(path, dpi=110)

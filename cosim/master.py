@@ -46,6 +46,8 @@ __all__ = [
 #: Rows handed to the log sink at once (1 s of a 1 kHz run).
 BLOCK = 1000
 _CONTACT_SCALARS = ("active", "link", "force", "x", "y", "z", "angle")
+#: Outputs only one kind of plant has (a planar arm's contour angle, a spatial arm's z): not reported missing.
+_GEOMETRY_ONLY = ("contact.z", "contact.angle")
 
 
 def required_inputs(n: int) -> tuple[str, ...]:
@@ -98,7 +100,7 @@ def _bind(plant: PlantFMU, n: int):
         raise ValueError(f"plant FMU {plant.path} lacks required variables: {', '.join(missing)} "
                          f"(naming contract for {n} joints: inputs tau[i], outputs q_meas[i])")
     verify = [v for v in verify_outputs(n) if v in names]
-    absent = tuple(v for v in verify_outputs(n) if v not in names)
+    absent = tuple(v for v in verify_outputs(n) if v not in names and v not in _GEOMETRY_ONLY)
     return list(required_outputs(n)) + verify, absent
 
 

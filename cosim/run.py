@@ -27,6 +27,7 @@ from pathlib import Path
 
 from codegen.binding import Controller, ControllerError
 from codegen.build import library_path
+from symbolic.parameters import ArmParameters
 
 from . import resources
 from .engines import build_hint
@@ -198,11 +199,18 @@ def scenario_metadata(scenario: Scenario, stop_time: float | None) -> dict[str, 
     return record
 
 
-def scene_topics(scenario: Scenario):
-    """The 3D topics of a run (Foxglove's own schemas): the arm, obstacles and contact forces."""
+def scene_topics(scenario: Scenario) -> list:
+    """The 3D topics of a run (Foxglove's own schemas): the arm, obstacles and contact forces.
+
+    A planar arm's only: its scene draws links as boxes in the arm's plane and the estimate in
+    link-plane terms (distance, normal and tangential force). A spatial arm's log has no 3D
+    topics (an empty list); its JSON topics carry the joint angles and the Cartesian estimate.
+    """
     from .foxglove_scene import SceneTopics
 
-    return SceneTopics(scenario.robot, scenario.obstacles, scenario.sample_time)
+    if not isinstance(scenario.robot, ArmParameters):
+        return []
+    return [SceneTopics(scenario.robot, scenario.obstacles, scenario.sample_time)]
 
 
 def run_scenario(scenario: Scenario, out_dir: Path, plant: Path | None = None, stop_time: float | None = None,
@@ -262,7 +270,7 @@ def _locked_output(out_dir: Path):
 def _run(scenario: Scenario, out_dir: Path, plant: Path, stop_time: float | None, progress, live) -> dict:
     _prepare(out_dir)
     meta = {"scenario": scenario_metadata(scenario, stop_time), "versions": versions(plant)}
-    writer = RunLogWriter(out_dir / "run.mcap", meta, scenario.robot.n, extra=[scene_topics(scenario)],
+    writer = RunLogWriter(out_dir / "run.mcap", meta, scenario.robot.n, extra=scene_topics(scenario),
                           live=live)
     status = {"status": "failed"}
     try:

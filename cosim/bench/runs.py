@@ -56,7 +56,7 @@ def _run(scenario, stop, loop: str, writer_cls, folder: Path):
     writer = None
     if writer_cls is RunLogWriter:
         writer = RunLogWriter(folder / "run.mcap", {"bench": {"loop": loop}}, scenario.robot.n,
-                              extra=[scene_topics(scenario)])
+                              extra=scene_topics(scenario))
     elif writer_cls is not None:
         writer = writer_cls(folder / "run.mcap", scenario.robot.n)
     data, info = simulate(scenario, stop_time=stop, sink=writer.write if writer else None, loop=loop)
