@@ -35,6 +35,9 @@ class Strike:
     ----------
     center : ndarray
         Sphere centre, m, root frame.
+    offset : ndarray
+        The struck point on the link's surface, m, in the link's frame: the contact point to give the
+        controller (``controller.contact_point.offset``).
     normal : ndarray
         Unit direction from the struck point to the centre at the strike pose (the point's direction
         of motion there); the contact force on the arm is along ``-normal``.
@@ -43,13 +46,17 @@ class Strike:
     """
 
     center: np.ndarray
+    offset: np.ndarray
     normal: np.ndarray
     clearance: float
 
 
 def sphere_on_path(robot: SpatialParameters, q_start, q_d, link: int, offset, radius: float,
-                   fraction: float = 0.6) -> Strike:
+                   fraction: float = 0.6, link_radius: float = 0.0) -> Strike:
     """The sphere of ``radius`` (m) that ``offset`` (m, ``link``'s frame) touches at ``fraction`` of the path.
+
+    ``link_radius`` (m) is the thickness of the plant's links around their joint-to-joint segments (a
+    capsule's radius): the sphere then touches the link's surface, ``link_radius`` ahead of ``offset``.
 
     Raises
     ------
@@ -64,10 +71,13 @@ def sphere_on_path(robot: SpatialParameters, q_start, q_d, link: int, offset, ra
     if not np.linalg.norm(motion) > 0:
         raise ValueError(f"link {link}'s point does not move at {fraction:g} of the path from q_start to q_d")
     normal = motion / np.linalg.norm(motion)
-    center = points[-1] + radius * normal
+    center = points[-1] + (radius + link_radius) * normal
     chain = chain_points(robot, path[:-1])
     clearance = min(_segment_distance(center, pose[k], pose[k + 1]) for pose in chain
-                    for k in range(1, robot.n + 1) if k != link) - radius
+                    for k in range(1, robot.n + 1) if k != link) - radius - link_radius
     if clearance <= 0:
         raise ValueError(f"another link meets the sphere before link {link} does (clearance {clearance:.4f} m)")
-    return Strike(center, normal, float(clearance))
+    at_strike = np.repeat(path[-1:], 3, axis=0)
+    axes = link_point(robot, at_strike, link, np.eye(3)) - link_point(robot, at_strike, link, np.zeros(3))
+    surface = np.asarray(offset, dtype=float) + link_radius * (axes @ normal)  # row i: the link's axis i, R e_i
+    return Strike(center, surface, normal, float(clearance))
