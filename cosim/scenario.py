@@ -257,7 +257,7 @@ def _check_joint_counts(robot: ArmParameters, data: dict, robot_file: str, sourc
 
 def _check_robot_fit(robot: ArmParameters | SpatialParameters, data: dict, robot_file: str,
                      source: str | None) -> None:
-    """The engine models the robot, obstacle centres are points of its space, the contact point is on one of its links."""
+    """The engine models the robot, obstacle centres are points of its space, the contact point is on a link."""
     spatial = isinstance(robot, SpatialParameters)
     engine = default(data, "plant.engine")
     if spatial and engine == DEFAULT_ENGINE:

@@ -18,7 +18,8 @@ from symbolic.arm import PlanarArm
 from symbolic.parameters import ArmParameters
 from symbolic.spatial_parameters import SpatialParameters
 
-__all__ = ["FALSE_ALARM_MEMORY", "HYBRID_SETTLE", "estimated_force", "joint_positions", "summarize", "true_contact_distance"]
+__all__ = ["FALSE_ALARM_MEMORY", "HYBRID_SETTLE", "estimated_force", "joint_positions", "summarize",
+           "true_contact_distance"]
 
 #: Time after the switch before the hybrid phase is judged (s): the f integrator
 #: (K_If = 0.1) and the s loop need a few seconds to settle from the switch transient.

@@ -23,7 +23,8 @@ from codegen.binding import load_library
 from codegen.robot_file import DEFAULT_ROBOT, load_robot, robot_path
 
 from .. import resources
-from ..defaults import CONNECT_TIMEOUT
+from ..defaults import CONNECT_TIMEOUT, default
+from ..engines import build_hint
 from ..master import default_plant
 from ..run import write_atomic
 from ..run_folder import locked
@@ -147,6 +148,12 @@ def _robots(specs) -> list[str]:
     return sorted({load_robot(robot_path(f)).name for f in files})
 
 
+def _plants(specs) -> list[tuple[str, str]]:
+    """(robot name, plant engine) of the runs of ``specs``: the plant FMUs the local workers load."""
+    pairs = {(s.scenario.get("robot", DEFAULT_ROBOT), default(s.scenario, "plant.engine")) for s in specs}
+    return sorted({(load_robot(robot_path(f)).name, engine) for f, engine in pairs})
+
+
 def run_campaign_command(args) -> int:
     """Run ``args.campaign`` (with ``workers``, ``scheduler``, ``out``, ``resume``); exit code."""
     campaign = load_campaign(args.campaign)
@@ -156,8 +163,10 @@ def run_campaign_command(args) -> int:
     if not args.scheduler:  # a remote cluster's workers use their own builds
         for name in _robots(specs):
             load_library(robot=name)
-            if not default_plant(robot=name).is_file():
-                raise FileNotFoundError(f"plant FMU {default_plant(robot=name)} not built: run `make fmu ROBOT={name}`")
+        for name, engine in _plants(specs):
+            plant = default_plant(robot=name, engine=engine)
+            if not plant.is_file():
+                raise FileNotFoundError(f"plant FMU {plant} not built: run `{build_hint(plant)}`")
         if workers < 1:
             raise ValueError(f"--workers must be >= 1, got {workers}")
         workers = _workers(workers)

@@ -18,6 +18,7 @@ from pathlib import Path
 from codegen.build import library_path
 from codegen.robot_file import DEFAULT_ROBOT, load_robot, robot_path
 
+from ..defaults import default
 from ..master import default_plant
 
 __all__ = ["KEY_FILE", "build_key", "campaign_key", "changed_keys", "digest"]
@@ -44,7 +45,7 @@ def build_key(scenario: dict) -> dict:
     """Robot file, plant FMU and controller library of a run, each with its content digest."""
     robot = robot_path(scenario.get("robot", DEFAULT_ROBOT))
     name = load_robot(robot).name
-    plant, library = default_plant(robot=name), library_path(name)
+    plant, library = default_plant(robot=name, engine=default(scenario, "plant.engine")), library_path(name)
     return {"robot_file": str(robot), "robot_sha256": digest(robot), "plant_fmu": str(plant),
             "plant_sha256": digest(plant), "controller_library": str(library), "controller_sha256": digest(library)}
 
