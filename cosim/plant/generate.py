@@ -86,9 +86,10 @@ def source_set(fmi_version: str, robot: str = DEFAULT_ROBOT) -> tuple[SourceFile
     """The files that compile into ``robot``'s FMU of ``fmi_version``: exactly what ``sources/`` holds."""
     if fmi_version not in GLUE:
         raise ValueError(f"fmi_version must be one of {sorted(GLUE)}, got {fmi_version!r}")
-    return (SourceFile("model.c", "c", True), SourceFile(GLUE[fmi_version], "c", True),
-            SourceFile(f"{robot}_model.c", "generated", True), SourceFile("model.h", "c", False),
-            SourceFile("plant_variables.h", "build", False), SourceFile(f"{robot}_model.h", "generated", False))
+    return (SourceFile("model.c", "c", True), SourceFile("plant_core.c", "c", True),
+            SourceFile(GLUE[fmi_version], "c", True), SourceFile(f"{robot}_model.c", "generated", True),
+            SourceFile("model.h", "c", False), SourceFile("plant_variables.h", "build", False),
+            SourceFile(f"{robot}_model.h", "generated", False))
 
 
 def build_description(robot: str = DEFAULT_ROBOT) -> str:
@@ -179,6 +180,7 @@ def c_header(robot: str = DEFAULT_ROBOT) -> str:
         f"#define PLANT_FN(f) {name}_##f /* the robot's generated model functions */",
         f"#define PLANT_INSTANTIATION_TOKEN \"{instantiation_token(robot)}\"",
         f"#define PLANT_N_OBSTACLES {n_obstacles()}",
+        "#define PLANT_ENGINE_STATE_SIZE 0 /* the state is all in the values */",
         "typedef struct {",
         *_struct(vs),
         "} PlantValues;",

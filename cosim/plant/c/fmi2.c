@@ -5,6 +5,7 @@
  * Exchange and asynchronous ones return fmi2Error with a message. fmi2Real, fmi2Integer and
  * fmi2ValueReference are double, int and unsigned int, the same types as the model API's
  * double, int32_t and uint32_t on the platforms built for (a mismatch fails to compile). */
+#include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -53,12 +54,35 @@ fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t nC
     return fmi2OK;
 }
 
+/* The resources folder as a path (malloc'ed, NULL if none) from FMI 2's fmuResourceLocation
+ * URI: file:///abs/path or file:/abs/path (RFC 8089), %XX escapes decoded; a plain path as is. */
+static char *resource_path(const char *uri) {
+    const char *s = uri;
+    char *path, *out;
+    unsigned byte;
+    if (!uri) return NULL;
+    if (strncmp(s, "file://", 7) == 0) s += 7 + (strncmp(s + 7, "localhost/", 10) == 0 ? 9 : 0);
+    else if (strncmp(s, "file:", 5) == 0) s += 5;
+    if (!(path = malloc(strlen(s) + 1))) return NULL;
+    for (out = path; *s; s++) {
+        if (s[0] == '%' && s[1] && s[2] && sscanf(s + 1, "%2x", &byte) == 1) {
+            *out++ = (char)byte;
+            s += 2;
+        } else {
+            *out++ = *s;
+        }
+    }
+    *out = '\0';
+    return path;
+}
+
 fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID,
                               fmi2String fmuResourceLocation, const fmi2CallbackFunctions *functions,
                               fmi2Boolean visible, fmi2Boolean loggingOn) {
     Instance *inst;
     const char *problem = NULL, *name = instanceName ? instanceName : PLANT_MODEL_IDENTIFIER;
-    (void)fmuResourceLocation, (void)visible;
+    char *resources = NULL;
+    (void)visible;
     if (fmuType != fmi2CoSimulation)
         problem = "fmi2Instantiate: only Co-Simulation is supported";
     else if (!fmuGUID || strcmp(fmuGUID, PLANT_INSTANTIATION_TOKEN) != 0)
@@ -77,12 +101,19 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     strcpy(inst->name, name);
     if (functions) inst->callbacks = *functions;
     inst->logging_on = loggingOn;
-    plant_init(&inst->plant, log_message, inst);
+    resources = resource_path(fmuResourceLocation);
+    if (plant_init(&inst->plant, log_message, inst, resources) != PLANT_OK) { /* logged */
+        free(resources);
+        fmi2FreeInstance(inst);
+        return NULL;
+    }
+    free(resources);
     return inst;
 }
 
 void fmi2FreeInstance(fmi2Component c) {
     if (!c) return;
+    plant_free(PLANT_OF(c));
     free(((Instance *)c)->name);
     free(c);
 }
@@ -178,7 +209,7 @@ fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t 
 
 /* A state allocated here is handed out only when it was filled: a failed call leaks nothing. */
 fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
-    PlantValues *state;
+    PlantState *state;
     REQUIRE_INSTANCE(c);
     if (!FMUstate) return to_fmi2(plant_error(PLANT_OF(c), "fmi2GetFMUstate: FMUstate is NULL"));
     if (!(state = *FMUstate ? *FMUstate : plant_state_new(PLANT_OF(c)))) return fmi2Error;
@@ -219,7 +250,7 @@ fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate FMUstate, fmi2Byt
 
 fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedState[], size_t size,
                                    fmi2FMUstate *FMUstate) {
-    PlantValues *state;
+    PlantState *state;
     REQUIRE_INSTANCE(c);
     if (!FMUstate) return to_fmi2(plant_error(PLANT_OF(c), "fmi2DeSerializeFMUstate: FMUstate is NULL"));
     /* as fmi2GetFMUstate: a non-NULL *FMUstate is a previous state whose memory is reused */

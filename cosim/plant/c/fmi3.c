@@ -60,7 +60,6 @@ fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, fmi3String ins
     Instance *inst;
     const char *problem = NULL;
     (void)instanceName;
-    (void)resourcePath;
     (void)visible;
     (void)earlyReturnAllowed;
     (void)requiredIntermediateVariables;
@@ -83,7 +82,11 @@ fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, fmi3String ins
     inst->environment = instanceEnvironment;
     inst->log_message = logMessage;
     inst->logging_on = loggingOn;
-    plant_init(&inst->plant, log_message, inst);
+    if (plant_init(&inst->plant, log_message, inst, resourcePath) != PLANT_OK) { /* logged */
+        plant_free(&inst->plant);
+        free(inst);
+        return NULL;
+    }
     return inst;
 }
 
@@ -118,7 +121,11 @@ fmi3Instance fmi3InstantiateScheduledExecution(fmi3String instanceName, fmi3Stri
     return NULL;
 }
 
-void fmi3FreeInstance(fmi3Instance instance) { free(instance); }
+void fmi3FreeInstance(fmi3Instance instance) {
+    if (!instance) return;
+    plant_free(PLANT_OF(instance));
+    free(instance);
+}
 
 fmi3Status fmi3EnterInitializationMode(fmi3Instance instance, fmi3Boolean toleranceDefined, fmi3Float64 tolerance,
                                        fmi3Float64 startTime, fmi3Boolean stopTimeDefined, fmi3Float64 stopTime) {
@@ -240,7 +247,7 @@ fmi3Status fmi3GetVariableDependencies(fmi3Instance instance, fmi3ValueReference
 
 /* A state allocated here is handed out only when it was filled: a failed call leaks nothing. */
 fmi3Status fmi3GetFMUState(fmi3Instance instance, fmi3FMUState *FMUState) {
-    PlantValues *state;
+    PlantState *state;
     REQUIRE_INSTANCE(instance);
     if (!FMUState) return to_fmi3(plant_error(PLANT_OF(instance), "fmi3GetFMUState: FMUState is NULL"));
     if (!(state = *FMUState ? *FMUState : plant_state_new(PLANT_OF(instance)))) return fmi3Error;
@@ -282,7 +289,7 @@ fmi3Status fmi3SerializeFMUState(fmi3Instance instance, fmi3FMUState FMUState, f
 
 fmi3Status fmi3DeserializeFMUState(fmi3Instance instance, const fmi3Byte serializedState[], size_t size,
                                    fmi3FMUState *FMUState) {
-    PlantValues *state;
+    PlantState *state;
     REQUIRE_INSTANCE(instance);
     if (!FMUState) return to_fmi3(plant_error(PLANT_OF(instance), "fmi3DeserializeFMUState: FMUState is NULL"));
     /* FMI 3: a non-NULL *FMUState is a previously returned state whose memory is reused. */
