@@ -7,7 +7,10 @@ types and out-of-range values raise :class:`ScenarioError` naming the key and th
 the schema bounds every physical value to a plausible range (a typo of orders of magnitude
 is refused, not simulated), a ``name`` is an identifier (it becomes a folder name), and an
 obstacle around the base or on the start pose is refused (:mod:`cosim.obstacles`). Keys a
-file leaves out take their value from :data:`cosim.defaults.DEFAULTS`.
+file leaves out take their value from :data:`cosim.defaults.DEFAULTS`. ``plant.engine`` picks
+the plant FMU's physics (:mod:`cosim.engines`): a spatial robot needs ``mujoco``, its obstacle
+centres have three coordinates, and ``controller.contact_point`` gives the point the ``point``
+contact model assumes on one link.
 :func:`load_scenario` accepts a bundled name (``paper``) or a path; :func:`from_mapping`
 takes an already-parsed mapping (campaigns build variants that way). Computed-torque gains
 come from one bandwidth ``omega``: ``Kp = omega^2``, ``Kd = 2 omega`` (critically damped).
