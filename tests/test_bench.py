@@ -46,7 +46,7 @@ def test_c_loop_gives_the_python_loops_rows(fmi):
     assert info_c.rows == info_p.rows == 4001
     assert info_c.degenerate_steps == info_p.degenerate_steps
     for key in fast:
-        assert np.array_equal(fast[key], slow[key]), key
+        assert np.array_equal(fast[key], slow[key], equal_nan=fast[key].dtype.kind == "f"), key  # NaN: not estimated
     assert fast["command.mode"].max() >= 1  # the window includes the collision
 
 
