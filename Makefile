@@ -10,6 +10,8 @@ SCENARIO ?= paper
 # ROBOT: one robot of codegen/robots (or a robot file); empty means every bundled robot.
 ROBOT   ?=
 ROBOT_ARGS := $(if $(ROBOT),--robot $(ROBOT),)
+# ENGINE: the plant FMU's physics, native (the generated model, planar arms) or mujoco (any robot).
+ENGINE  ?= native
 
 .PHONY: all run test codegen generate controller fmu bench sanitize valgrind test-embedded lint clean check-generated gallery
 
@@ -39,7 +41,7 @@ check-generated: $(STAMP)
 	$(VPY) -m codegen.generate --check
 
 fmu: generate
-	$(VPY) -m cosim.plant.build $(ROBOT_ARGS)
+	$(VPY) -m cosim.plant.build $(ROBOT_ARGS) --engine $(ENGINE)
 
 run: codegen fmu
 	$(VENV)/bin/cosim run $(SCENARIO)

@@ -45,8 +45,9 @@ def _run(cmd: list[str]) -> None:
 
 
 def compile_shared(sources: list[Path], output: Path, includes: list[Path], flags: list[str],
-                   cc: str | None = None) -> Path:
-    """Compile ``sources`` into the shared object ``output``; generated files get relaxed flags.
+                   cc: str | None = None, libraries: tuple[str, ...] = ()) -> Path:
+    """Compile ``sources`` into the shared object ``output``; generated files get relaxed flags;
+    ``libraries`` are linker arguments after the objects (e.g. a shared library and its rpath).
 
     Objects are written next to ``output`` so a failed build leaves no library behind.
     """
@@ -62,7 +63,7 @@ def compile_shared(sources: list[Path], output: Path, includes: list[Path], flag
               "-c", str(src), "-o", str(obj)])
         objects.append(str(obj))
     tmp = output.with_suffix(".so.tmp")
-    _run([cc, "-shared", *flags, *objects, "-o", str(tmp), "-lm"])
+    _run([cc, "-shared", *flags, *objects, "-o", str(tmp), *libraries, "-lm"])
     tmp.replace(output)
     return output
 

@@ -14,8 +14,8 @@ with the same preprocessor definitions the build description lists.
 A build whose inputs are unchanged is skipped. ``--sanitize`` builds an ASan/UBSan variant
 into ``build/sanitize/fmus``.
 
-Usage: ``python -m cosim.plant.build [--robot NAME] [--sanitize] [--cc CC] [--force]`` (default:
-every bundled planar robot).
+Usage: ``python -m cosim.plant.build [--robot NAME] [--engine native|mujoco] [--sanitize] [--cc CC] [--force]``
+(default: every bundled robot the engine models; ``--engine mujoco``: :mod:`cosim.plant.mujoco_build`).
 """
 
 from __future__ import annotations
@@ -108,22 +108,36 @@ def build_fmu(fmi_version: str = "3.0", sanitize: bool | None = None, cc: str | 
     if fmi_version == "3.0":
         members["sources/buildDescription.xml"] = build_description(robot).encode()
     members["modelDescription.xml"] = xml.encode()
-    flags = ["-isystem", str(FMI_HEADERS), *(f"-D{name}={value}" for name, value in DEFINITIONS.items()),
-             *([*SANITIZE, "-g"] if sanitize else [])]
+    flags = [*(f"-D{name}={value}" for name, value in DEFINITIONS.items())]
+    return package(fmu_path(fmi_version, sanitize, robot), work / f"fmi{fmi_version[0]}", ident, fmi_version,
+                   [paths[f.name] for f in files if f.compiled], [CSRC, include, GENERATED], flags, members,
+                   sanitize, cc, force)
+
+
+def package(output: Path, objects: Path, ident: str, fmi_version: str, sources: list[Path], includes: list[Path],
+            flags: list[str], members: dict[str, bytes], sanitize: bool, cc: str | None, force: bool,
+            libraries: tuple[str, ...] = (), binaries: dict[str, bytes] | None = None) -> Path:
+    """Compile ``sources`` into ``<ident>.so`` (in ``objects``) and zip it with ``members`` (name ->
+    bytes) and further ``binaries`` (file name -> bytes, beside the library) into ``output``.
+
+    Skipped when the inputs (compiler, flags, members, binaries, sources) are those of the last build.
+    """
+    flags = ["-isystem", str(FMI_HEADERS), *flags, *([*SANITIZE, "-g"] if sanitize else [])]
     cc = cc or os.environ.get("CC", "cc")
+    binaries = binaries or {}
     digest = hashlib.sha256()
-    for part in [cc, *flags]:
+    for part in [cc, *flags, *libraries]:
         digest.update(part.encode() + b"\0")
-    for name, data in sorted(members.items()):
+    for name, data in sorted((members | binaries).items()) + [(str(src), src.read_bytes()) for src in sources]:
         digest.update(name.encode() + b"\0" + data + b"\0")
-    output, objects = fmu_path(fmi_version, sanitize, robot), work / f"fmi{fmi_version[0]}"
     stamp = objects / "inputs.sha256"
     if not force and output.exists() and stamp.exists() and stamp.read_text() == digest.hexdigest():
         return output
-    library = compile_shared([paths[f.name] for f in files if f.compiled], objects / f"{ident}.so",
-                             [CSRC, include, GENERATED], flags, cc)
+    library = compile_shared(sources, objects / f"{ident}.so", includes, flags, cc, libraries)
     output.parent.mkdir(parents=True, exist_ok=True)
-    _zip(output, members | {f"binaries/{_platform_dir(fmi_version)}/{ident}.so": library.read_bytes()})
+    folder = f"binaries/{_platform_dir(fmi_version)}"
+    _zip(output, members | {f"{folder}/{ident}.so": library.read_bytes()}
+         | {f"{folder}/{name}": data for name, data in binaries.items()})
     stamp.write_text(digest.hexdigest())
     return output
 
@@ -148,9 +162,17 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--sanitize", action="store_true", help="ASan + UBSan build into build/sanitize/fmus")
     ap.add_argument("--cc", default=None, help="C compiler (default $CC or cc)")
     ap.add_argument("--force", action="store_true", help="rebuild even if the inputs are unchanged")
+    ap.add_argument("--engine", choices=("native", "mujoco"), default="native",
+                    help="native: the generated model (planar arms); mujoco: MuJoCo (any robot)")
     args = ap.parse_args(argv)
+    if args.engine == "mujoco":
+        from . import mujoco_build
+
+        build = mujoco_build.build_all
+    else:
+        build = build_all
     return report_builds(lambda: (path.relative_to(ROOT)
-                                  for path in build_all(args.sanitize, args.cc, args.force, args.robot)))
+                                  for path in build(args.sanitize, args.cc, args.force, args.robot)))
 
 
 if __name__ == "__main__":

@@ -31,7 +31,7 @@ from symbolic.parameters import theta_size
 from .variables import RULES, Variable, n_joints, n_obstacles, variables
 
 __all__ = ["DEFINITIONS", "GLUE", "LIBRARIES", "SourceFile", "build_description", "c_header", "instantiation_token",
-           "model_description", "model_identifier", "source_set"]
+           "model_description", "model_identifier", "render_model_description", "source_set"]
 
 GLUE = {"3.0": "fmi3.c", "2.0": "fmi2.c"}  # the FMI glue of each version, in cosim/plant/c
 # Preprocessor definitions of every build: CasADi's switch that keeps the generated model's functions
@@ -45,7 +45,7 @@ _BASE_UNITS = {  # SI exponents of every unit the table uses
     "s": {"s": 1}, "rad": {"rad": 1}, "rad/s": {"rad": 1, "s": -1}, "kg": {"kg": 1}, "m": {"m": 1},
     "kg.m2": {"kg": 1, "m": 2}, "m/s2": {"m": 1, "s": -2}, "N": {"kg": 1, "m": 1, "s": -2},
     "N/m": {"kg": 1, "s": -2}, "N.s/m": {"kg": 1, "s": -1}, "N.m": {"kg": 1, "m": 2, "s": -2},
-    "J": {"kg": 1, "m": 2, "s": -2},
+    "J": {"kg": 1, "m": 2, "s": -2}, "N.m.s/rad": {"kg": 1, "m": 2, "s": -1, "rad": -1},
 }
 _DESCRIPTION = ("{n}-joint planar arm {robot} with encoders and compliant circular obstacles "
                 "(De Luca & Mattone, Sect. V)")
@@ -214,11 +214,20 @@ def model_description(fmi_version: str, robot: str = DEFAULT_ROBOT) -> str:
     """Text of modelDescription.xml of ``robot``'s plant for ``fmi_version`` ``"3.0"`` or ``"2.0"``."""
     if fmi_version not in ("3.0", "2.0"):
         raise ValueError(f"fmi_version must be '3.0' or '2.0', got {fmi_version!r}")
-    fmi3, vs, ident = fmi_version == "3.0", variables(robot), model_identifier(robot)
+    compiled = [f.name for f in source_set(fmi_version, robot) if f.compiled]
+    return render_model_description(fmi_version, variables(robot), model_identifier(robot),
+                                    _DESCRIPTION.format(n=n_joints(robot), robot=load_robot(robot).name),
+                                    instantiation_token(robot), compiled)
+
+
+def render_model_description(fmi_version: str, vs: tuple[Variable, ...], ident: str, description: str, token: str,
+                             sources: list[str]) -> str:
+    """modelDescription.xml of a plant FMU (either engine) with variables ``vs``, model identifier
+    ``ident`` and instantiation token ``token``; FMI 2.0 lists ``sources`` (C files; none: a binary FMU)."""
+    fmi3 = fmi_version == "3.0"
     root = ET.Element("fmiModelDescription", {
-        "fmiVersion": fmi_version, "modelName": ident,
-        "description": _DESCRIPTION.format(n=n_joints(robot), robot=load_robot(robot).name),
-        ("instantiationToken" if fmi3 else "guid"): instantiation_token(robot),
+        "fmiVersion": fmi_version, "modelName": ident, "description": description,
+        ("instantiationToken" if fmi3 else "guid"): token,
         "generationTool": "sensorless cosim.plant.build", "variableNamingConvention": "structured",
         **({} if fmi3 else {"numberOfEventIndicators": "0"}),
     })
@@ -228,17 +237,17 @@ def model_description(fmi_version: str, robot: str = DEFAULT_ROBOT) -> str:
     else:
         cs |= {"canGetAndSetFMUstate": "true", "canSerializeFMUstate": "true"}
     cs_el = ET.SubElement(root, "CoSimulation", cs)
-    if not fmi3:  # FMI 2.0 lists the sources here (FMI 3.0 in sources/buildDescription.xml)
+    if not fmi3 and sources:  # FMI 2.0 lists the sources here (FMI 3.0 in sources/buildDescription.xml)
         files = ET.SubElement(cs_el, "SourceFiles")
-        for f in source_set(fmi_version, robot):
-            if f.compiled:
-                ET.SubElement(files, "File", {"name": f.name})
+        for name in sources:
+            ET.SubElement(files, "File", {"name": name})
     units = ET.SubElement(root, "UnitDefinitions")
     for unit in sorted({v.unit for v in vs if v.unit}):
         ET.SubElement(ET.SubElement(units, "Unit", {"name": unit}), "BaseUnit",
                       {k: str(e) for k, e in _BASE_UNITS[unit].items()})
     cats = ET.SubElement(root, "LogCategories")
     ET.SubElement(cats, "Category", {"name": "logStatusError", "description": "errors: bad values, wrong calls"})
+    ET.SubElement(cats, "Category", {"name": "logStatusWarning", "description": "warnings (e.g. the physics engine's)"})
     ET.SubElement(cats, "Category", {"name": "logEvents", "description": "initialisation, reset"})
     ET.SubElement(root, "DefaultExperiment", {"startTime": "0", "stopTime": "10", "stepSize": "0.001"})
     mv = ET.SubElement(root, "ModelVariables")

@@ -24,7 +24,7 @@ from cosim.scenario import MAX_OBSTACLES
 from symbolic.contact import OBSTACLE_FIELDS
 from symbolic.parameters import FIELDS as LINK_FIELDS
 
-__all__ = ["OBSTACLE_UNITS", "RULES", "Variable", "by_name", "n_joints", "n_obstacles", "variables"]
+__all__ = ["OBSTACLE_UNITS", "RULES", "Variable", "by_name", "n_joints", "n_obstacles", "table", "variables"]
 
 #: Validity rules: C enumerator (``model.c`` checks it and words the message), modelDescription ``min``.
 RULES = {
@@ -155,6 +155,19 @@ def variables(robot: str = DEFAULT_ROBOT) -> tuple[Variable, ...]:
         ("contact.angle", "Real", "output", "rad", "atan2 of the contact point about the obstacle centre", "none"),
         ("energy", "Real", "output", "J", "kinetic plus potential energy of the arm", "none"),
     ]
+    return table(rows, starts)
+
+
+def table(rows: list[tuple], starts: dict) -> tuple[Variable, ...]:
+    """Variables from ``(name, type, causality, unit, description, rule)`` rows in value-reference
+    order and the start values of the parameters and inputs (name -> value; all used up).
+
+    Raises
+    ------
+    ValueError
+        If a parameter or input has no start value, or a start value no variable.
+    """
+    starts = dict(starts)
     out = []
     for vr, (name, kind, causality, unit, description, rule) in enumerate(rows):
         start = starts.pop(name, None) if causality in ("parameter", "input") else None

@@ -20,13 +20,16 @@ typedef struct {
     double start_time; /* s, from fmi2SetupExperiment */
 } Instance;
 
-/* Errors are always reported; other messages only with debug logging on. The message is
- * passed as an argument, never as the format, so a '%' in it cannot be misread. */
+/* Errors and warnings are always reported; other messages only with debug logging on. The
+ * message is passed as an argument, never as the format, so a '%' in it cannot be misread. */
 static void log_message(void *env, PlantStatus status, const char *message) {
     Instance *inst = env;
     if (!inst->callbacks.logger || (status == PLANT_OK && !inst->logging_on)) return;
-    inst->callbacks.logger(inst->callbacks.componentEnvironment, inst->name, status == PLANT_OK ? fmi2OK : fmi2Error,
-                           status == PLANT_OK ? "logEvents" : "logStatusError", "%s", message);
+    inst->callbacks.logger(inst->callbacks.componentEnvironment, inst->name,
+                           status == PLANT_OK ? fmi2OK : status == PLANT_WARNING ? fmi2Warning : fmi2Error,
+                           status == PLANT_OK ? "logEvents"
+                                              : status == PLANT_WARNING ? "logStatusWarning" : "logStatusError",
+                           "%s", message);
 }
 
 static fmi2Status to_fmi2(PlantStatus status) { return status == PLANT_OK ? fmi2OK : fmi2Error; }

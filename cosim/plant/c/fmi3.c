@@ -17,12 +17,14 @@ typedef struct {
     fmi3Boolean logging_on;
 } Instance;
 
-/* Errors are always reported; other messages only with debug logging on. */
+/* Errors and warnings are always reported; other messages only with debug logging on. */
 static void log_message(void *env, PlantStatus status, const char *message) {
     Instance *inst = env;
     if (!inst->log_message || (status == PLANT_OK && !inst->logging_on)) return;
-    inst->log_message(inst->environment, status == PLANT_OK ? fmi3OK : fmi3Error,
-                      status == PLANT_OK ? "logEvents" : "logStatusError", message);
+    inst->log_message(inst->environment,
+                      status == PLANT_OK ? fmi3OK : status == PLANT_WARNING ? fmi3Warning : fmi3Error,
+                      status == PLANT_OK ? "logEvents" : status == PLANT_WARNING ? "logStatusWarning" : "logStatusError",
+                      message);
 }
 
 static fmi3Status to_fmi3(PlantStatus status) { return status == PLANT_OK ? fmi3OK : fmi3Error; }

@@ -21,7 +21,8 @@
 enum { PLANT_INDEPENDENT, PLANT_PARAMETER, PLANT_INPUT, PLANT_OUTPUT };
 enum { PLANT_RULE_NONE, PLANT_RULE_FINITE, PLANT_RULE_NONNEGATIVE, PLANT_RULE_POSITIVE };
 
-typedef enum { PLANT_OK, PLANT_ERROR } PlantStatus;
+/* PLANT_WARNING is a log status only (a call that logs a warning succeeds with PLANT_OK). */
+typedef enum { PLANT_OK, PLANT_ERROR, PLANT_WARNING } PlantStatus;
 
 typedef enum {
     PLANT_INSTANTIATED,
@@ -82,6 +83,7 @@ PlantStatus plant_deserialize(Plant *p, const unsigned char in[], size_t size, P
 /* Log through the instance's callback; plant_error returns PLANT_ERROR for `return plant_error(...)`. */
 PlantStatus plant_error(Plant *p, const char *format, ...) PLANT_PRINTF;
 void plant_info(Plant *p, const char *format, ...) PLANT_PRINTF;
+void plant_warning(Plant *p, const char *format, ...) PLANT_PRINTF;
 
 /* 1 if value obeys rule (PLANT_RULE_*), else log "Variable <name> <rule>, got <value>" and return 0. */
 int plant_check(Plant *p, const char *name, int rule, double value);

@@ -45,6 +45,13 @@ void plant_info(Plant *p, const char *format, ...) {
     va_end(args);
 }
 
+void plant_warning(Plant *p, const char *format, ...) {
+    va_list args;
+    va_start(args, format);
+    vlog(p, PLANT_WARNING, format, args);
+    va_end(args);
+}
+
 static int allowed(Plant *p, unsigned modes, const char *what) {
     if (modes & MODE(p->mode)) return 1;
     plant_error(p, "%s is not allowed in %s", what, mode_name(p->mode));
