@@ -29,7 +29,7 @@ from symbolic.parameters import ArmParameters
 
 from .generate import _struct, _xmacro, render_model_description
 from .mjcf import MAX_OBSTACLES, chain_names, mjcf
-from .mujoco_variables import CONTACT_IMPEDANCE, variables
+from .mujoco_variables import variables
 
 __all__ = ["build_all", "build_fmu", "c_header", "fmu_path", "model_description", "model_identifier",
            "mujoco_files"]
@@ -37,7 +37,8 @@ __all__ = ["build_all", "build_fmu", "c_header", "fmu_path", "model_description"
 CSRC = Path(__file__).resolve().parent / "c"
 SOURCES = ("plant_core.c", "mujoco.c")  # and the version's glue
 _GLUE = {"3.0": "fmi3.c", "2.0": "fmi2.c"}
-_DESCRIPTION = "{n}-joint arm {robot} simulated by MuJoCo {version} with encoders and obstacles (spheres, capsules, boxes)"
+_DESCRIPTION = ("{n}-joint arm {robot} simulated by MuJoCo {version} with encoders and obstacles "
+                "(spheres, capsules, boxes)")
 
 
 def mujoco_files() -> tuple[Path, Path]:
@@ -105,7 +106,6 @@ def c_header(robot: str, model: str | None = None) -> str:
         f"#define PLANT_JOINTS {_names(chain.joints)}",
         f"#define PLANT_GEOMS {_names(chain.geoms)}",
         f"#define PLANT_TIP \"{chain.tip}\"",
-        f"#define PLANT_CONTACT_IMPEDANCE {CONTACT_IMPEDANCE!r} /* solimp d of every contact */",
         "typedef struct {",
         *_struct(vs),
         "} PlantValues;",

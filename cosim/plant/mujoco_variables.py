@@ -32,9 +32,11 @@ __all__ = ["INTEGRATORS", "SHAPES", "variables"]
 SHAPES = {0: "sphere", 1: "capsule", 2: "box"}
 #: ``integrator`` value -> MuJoCo integrator (mjtIntegrator).
 INTEGRATORS = {0: "Euler", 1: "RK4", 2: "implicit", 3: "implicitfast"}
-#: Solver impedance of every contact (MuJoCo's solimp d, dmin = dmax): near-rigid; the
-#: stiffness and damping come from solref (see mujoco.c, contact_solref).
-CONTACT_IMPEDANCE = 0.99
+#: Start value of ``contact_impedance``, MuJoCo's solimp d (dmin = dmax) of every contact:
+#: MuJoCo's smallest (mjMINIMP), so the contact force is the spring-damper K_c depth + D_c rate
+#: to within O(d A / w) (mujoco.c, contact_solref; README, contact laws); near 1 the contact
+#: is a stiff constraint with a slow reference spring instead.
+CONTACT_IMPEDANCE = 1e-4
 
 _OBSTACLE = {  # field: (type, unit, description, rule), in the FMU's order
     "shape": ("Integer", "", "shape of obstacle {k}: 0 sphere, 1 capsule (axis: local z), 2 box", "none"),
@@ -89,10 +91,12 @@ def variables(robot: str) -> tuple[Variable, ...]:
     rows += [
         ("payload", "Real", "parameter", "kg", "point mass at the tip", "nonnegative"),
         ("link_radius", "Real", "parameter", "m", "radius of the links' collision capsules", "positive"),
+        ("contact_impedance", "Real", "parameter", "", "MuJoCo solimp d of every contact, in (0, 1)", "positive"),
         ("integration_step", "Real", "parameter", "s", "MuJoCo timestep inside doStep", "positive"),
         ("integrator", "Integer", "parameter", "", "0 Euler, 1 RK4, 2 implicit, 3 implicitfast", "none"),
     ]
-    starts |= {"payload": 0.0, "link_radius": LINK_RADIUS["planar" if planar else "spatial"],
+    starts |= {"payload": 0.0, "contact_impedance": CONTACT_IMPEDANCE,
+               "link_radius": LINK_RADIUS["planar" if planar else "spatial"],
                "integration_step": DEFAULTS["plant.integration_step"], "integrator": 1}
     vector("tau", "N.m", "commanded torque of joint {i}", "input", "finite", start=0.0)
     vector("q_meas", "rad", "encoder reading of joint {i}: round(q/res)*res")

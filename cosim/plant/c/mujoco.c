@@ -6,8 +6,8 @@
  * friction loss, gravity, timestep, integrator) and it is compiled, so every quantity MuJoCo
  * derives (subtree masses, bounding volumes, invweight0) follows the parameters. Absent
  * obstacle slots and their contact pairs are deleted before compiling. Each contact pair then
- * gets solref = (-k, -b), solimp = (d, d, ...) with k and b such that MuJoCo's quasi-static
- * contact force is K_c * depth + D_c * depth rate (contact_solref).
+ * gets solref = (-k, -b), solimp = (d, d, ...) (d = contact_impedance) with k and b such that
+ * MuJoCo's contact force is K_c * depth + D_c * depth rate (contact_solref).
  *
  * A doStep runs mj_step as often as the communication step needs (the last one shorter) and
  * one mj_forward at the end, so the outputs (contacts, J^T F) belong to the state at t + h.
@@ -102,6 +102,8 @@ static double base_distance(const PlantValues *v, int k) {
 static int check_engine_parameters(Plant *p) {
     const PlantValues *v = &p->v;
     int k, ok = 1;
+    if (!(v->contact_impedance < 1))
+        ok = !plant_error(p, "Variable contact_impedance must be < 1 (MuJoCo's solimp d), got %g", v->contact_impedance);
     if (v->integrator < 0 || v->integrator > 3)
         ok = !plant_error(p, "Variable integrator must be 0 (Euler), 1 (RK4), 2 (implicit) or 3 (implicitfast), got %d",
                           (int)v->integrator);
@@ -220,19 +222,23 @@ static int set_obstacles(Plant *p, mjSpec *spec) {
     return 1;
 }
 
-/* solref/solimp of one pair from K (N/m), D (N s/m) at the contact's approximate inverse mass
- * w (1/kg, MuJoCo's invweight0 of the link body; the obstacle is fixed): with impedance d,
- * MuJoCo's regulariser is R = w (1 - d) / d and its reference acceleration -b v - k d r
- * equals R f in a quasi-static contact, so f = k d^2 r / ((1 - d) w) + b d v / ((1 - d) w). */
+/* solref of one pair from K (N/m), D (N s/m), the contact's approximate inverse mass w (1/kg:
+ * MuJoCo's invweight0 of the link body, the obstacle is fixed) and the impedance d. MuJoCo
+ * reads a negative solref as k = -solref[0] / d^2, b = -solref[1] / d; its normal force is
+ * f = (aref - a0) / (A + R) with aref = b rate + k d depth, the regulariser R = w (1 - d) / d,
+ * A the true inverse mass at the contact and a0 the contact's acceleration without it. So
+ * f = (K depth + D rate) R / (A + R) - a0 / (A + R) with solref = (-K (1 - d) w, -D (1 - d) w):
+ * the spring-damper as d / (1 - d) -> 0, off by the share A / (A + R) = O(d A / w) of it and
+ * by the load term a0 / (A + R) (README, contact laws). */
 static void contact_solref(double K, double D, double w, double d, double solref[2]) {
-    solref[0] = -K * (1 - d) * w / (d * d);
-    solref[1] = -D * (1 - d) * w / d;
+    solref[0] = -K * (1 - d) * w;
+    solref[1] = -D * (1 - d) * w;
 }
 
 static void set_pairs(Plant *p) {
     const PlantValues *v = &p->v;
     mjModel *m = ENGINE(p)->m;
-    const double d = PLANT_CONTACT_IMPEDANCE;
+    const double d = v->contact_impedance;
     char name[64];
     int k, j, id, i;
     for (k = 0; k < PLANT_N_OBSTACLES; k++) {
@@ -349,9 +355,12 @@ static int link_of(const Engine *e, int body) {
 }
 
 /* Contact i: the chain index of the link it touches (-1: none), the force on that link (world,
- * N), the normal force (N) and the obstacle's index. mj_contactForce gives the force in the
- * contact frame (rows of frame: normal from geom[0] to geom[1], tangents) on geom[1]. */
-static int contact_on_link(const Engine *e, int i, double force[3], double *normal, int *obstacle) {
+ * N), the normal force (N), the link's deepest point in the obstacle (m) and the obstacle's
+ * index. mj_contactForce gives the force in the contact frame (rows of frame: the normal from
+ * geom[0] to geom[1], the tangents) on geom[1]; pos is midway between the two surfaces, each
+ * |dist| / 2 from it along the normal. */
+static int contact_on_link(const Engine *e, int i, double force[3], double *normal, double point[3],
+                           int *obstacle) {
     const mjContact *c = &e->d->contact[i];
     double local[6];
     int side, k;
@@ -363,19 +372,21 @@ static int contact_on_link(const Engine *e, int i, double force[3], double *norm
             if (c->geom[side] != e->obstacle[k]) continue;
             *obstacle = k;
             if (side == 1) mju_scl3(force, force, -1); /* the link is geom[0]: it feels the reaction */
+            mju_addScl3(point, c->pos, c->frame, (side == 1 ? -0.5 : 0.5) * c->dist);
             return link_of(e, e->m->geom_bodyid[c->geom[1 - side]]);
         }
     return -1;
 }
 
 /* Outputs from the state: encoders, tau_contact = sum over contacts of J_c^T F (J_c: the
- * translational Jacobian of the contact point on the link's body), the contact with the
- * largest normal force, the energy. */
+ * translational Jacobian, on the link's body, of the point MuJoCo applies the force at), the
+ * contact with the largest normal force (its point on the link, as the native plant's), the
+ * energy. */
 static void update_outputs(Plant *p) {
     Engine *e = ENGINE(p);
     PlantValues *v = &p->v;
     mjData *d = e->d;
-    double jacp[3 * N], force[3], normal;
+    double jacp[3 * N], force[3], normal, point[3];
     int i, c, k = 0, link;
     for (i = 0; i < N; i++) {
         v->q[i] = d->qpos[e->qpos[i]];
@@ -388,7 +399,7 @@ static void update_outputs(Plant *p) {
     v->contact.force = v->contact.x = v->contact.y = v->contact.z = v->contact.angle = 0;
     for (c = 0; c < d->ncon; c++) {
         const mjContact *con = &d->contact[c];
-        if (con->efc_address < 0 || (link = contact_on_link(e, c, force, &normal, &k)) < 0) continue;
+        if (con->efc_address < 0 || (link = contact_on_link(e, c, force, &normal, point, &k)) < 0) continue;
         mj_jac(e->m, d, jacp, NULL, con->pos, e->body[link]); /* 3 x nv, nv = N (checked at compile) */
         for (i = 0; i < N; i++)
             v->tau_contact[i] += jacp[e->dof[i]] * force[0] + jacp[N + e->dof[i]] * force[1] +
@@ -397,10 +408,10 @@ static void update_outputs(Plant *p) {
             v->contact.active = true;
             v->contact.link = link + 1;
             v->contact.force = normal;
-            v->contact.x = con->pos[0];
-            v->contact.y = con->pos[1];
-            v->contact.z = con->pos[2];
-            v->contact.angle = atan2(con->pos[1] - v->obstacle[k].center_y, con->pos[0] - v->obstacle[k].center_x);
+            v->contact.x = point[0];
+            v->contact.y = point[1];
+            v->contact.z = point[2];
+            v->contact.angle = atan2(point[1] - v->obstacle[k].center_y, point[0] - v->obstacle[k].center_x);
         }
     }
     v->energy = d->energy[0] + d->energy[1];
