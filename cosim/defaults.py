@@ -19,6 +19,9 @@ DEFAULTS: dict[str, object] = {
     # the plant FMU's own start value of integration_step: RK4 substeps of 0.1 ms inside a 1 ms step
     "plant.integration_step": 1e-4,
     "plant.torque_noise": 0.0,
+    # rad/s: the Coulomb friction's smoothing velocity v_s (symbolic.friction): 96 % of c at
+    # 0.02 rad/s, and c/v_s stays a mild damping for RK4 at the default step
+    "plant.friction_velocity": 0.01,
     "controller.estimator": "observer",
     # rad/s: 150 false-alarms at rest with the paper's encoders (README, velocity estimation)
     "controller.observer_omega": 120.0,

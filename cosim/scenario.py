@@ -95,6 +95,11 @@ SCHEMA = _table({
         # of 1e6 substeps per step, and 100 times finer than the default
         "integration_step": _range(1e-6, 0.01),
         "torque_noise": _range(0.0, 100.0),  # N m, standard deviation
+        # joint friction of symbolic.friction and a point mass at the tip (kg): a real arm's
+        "friction_viscous": _vec_of(_range(0.0, 100.0)),    # N m s/rad
+        "friction_coulomb": _vec_of(_range(0.0, 100.0)),    # N m
+        "friction_velocity": _range(1e-6, 10.0),            # rad/s, the Coulomb smoothing v_s
+        "payload": _range(0.0, 1e3),                        # kg
         "obstacles": {"type": "array", "maxItems": MAX_OBSTACLES, "items": _table({
             "center": _vec2_of(_position),
             "radius": _range(0.0, 100.0, exclusive_lo=True),      # m
@@ -157,11 +162,12 @@ def _plant_parameters(robot: ArmParameters, plant: dict, obstacles: list[dict]) 
     for i, link in enumerate(robot.links, start=1):
         out.update({f"m[{i}]": link.m, f"l[{i}]": link.l, f"I[{i}]": link.I, f"h[{i}]": link.h})
     out["g0"] = robot.g0
-    for key in ("q_start", "dq_start", "encoder_resolution"):
+    for key in ("q_start", "dq_start", "encoder_resolution", "friction_viscous", "friction_coulomb"):
         for i, v in enumerate(plant.get(key, []), start=1):
             out[f"{key}[{i}]"] = float(v)
-    if "integration_step" in plant:
-        out["integration_step"] = float(plant["integration_step"])
+    for key in ("integration_step", "friction_velocity", "payload"):
+        if key in plant:
+            out[key] = float(plant[key])
     for k in range(1, MAX_OBSTACLES + 1):
         ob = obstacles[k - 1] if k <= len(obstacles) else None
         out[f"obstacle[{k}].radius"] = float(ob["radius"]) if ob else 0.0
@@ -217,7 +223,8 @@ def _check_consistency(data: dict, source: str | None) -> None:
 
 
 #: Scenario keys that hold one value per joint.
-PER_JOINT = ("plant.q_start", "plant.dq_start", "plant.encoder_resolution", "controller.K",
+PER_JOINT = ("plant.q_start", "plant.dq_start", "plant.encoder_resolution", "plant.friction_viscous",
+             "plant.friction_coulomb", "controller.K",
              "controller.free_motion.q_d")
 
 

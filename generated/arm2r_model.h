@@ -31,7 +31,7 @@ const casadi_int* arm2r_plant_ddq_sparsity_in(casadi_int i);
 const casadi_int* arm2r_plant_ddq_sparsity_out(casadi_int i);
 int arm2r_plant_ddq_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int arm2r_plant_ddq_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define arm2r_plant_ddq_SZ_ARG 4
+#define arm2r_plant_ddq_SZ_ARG 6
 #define arm2r_plant_ddq_SZ_RES 1
 #define arm2r_plant_ddq_SZ_IW 0
 #define arm2r_plant_ddq_SZ_W 0
@@ -67,7 +67,7 @@ const casadi_int* arm2r_energy_sparsity_in(casadi_int i);
 const casadi_int* arm2r_energy_sparsity_out(casadi_int i);
 int arm2r_energy_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int arm2r_energy_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define arm2r_energy_SZ_ARG 3
+#define arm2r_energy_SZ_ARG 4
 #define arm2r_energy_SZ_RES 1
 #define arm2r_energy_SZ_IW 0
 #define arm2r_energy_SZ_W 0

@@ -85,6 +85,10 @@ class PlanarArm(JointSpaceModel):
         return ca.jacobian(self.point(k, d), self.q)
 
     # --- dynamics ---------------------------------------------------------------------
+    def _extra_energy(self) -> tuple:
+        """Kinetic and potential energy (J) of bodies carried besides the links: none here."""
+        return 0, 0
+
     def _derive(self) -> None:
         n, q, dq = self.n, self.q, self.dq
         kinetic, potential = 0, 0
@@ -94,6 +98,8 @@ class PlanarArm(JointSpaceModel):
             omega = ca.sum1(dq[:k])
             kinetic += 0.5 * self.m[k - 1] * ca.dot(vc, vc) + 0.5 * self.I[k - 1] * omega**2
             potential += self.m[k - 1] * self.g0 * pc[1]
+        extra_kinetic, extra_potential = self._extra_energy()
+        kinetic, potential = kinetic + extra_kinetic, potential + extra_potential
         self.kinetic, self.potential = kinetic, potential
         self.energy = kinetic + potential
         self.M = ca.simplify(ca.hessian(kinetic, dq)[0])

@@ -6,8 +6,9 @@ Three groups, each generated into one C file by :mod:`codegen.generate`:
   (``<name>_mass_matrix(q)->M`` ...): the model's public interface in the generated C,
   for users who want the model alone;
 * ``model`` - the plant's terms with the parameter vector ``theta`` as an input
-  (forward dynamics, contact with one obstacle, energy), used by the planar plant FMU
-  (planar arms only: a spatial arm's plant is a physics engine's, not ours);
+  (forward dynamics with joint friction and a payload at the tip, contact with one
+  obstacle, energy), used by the planar plant FMU (planar arms only: a spatial arm's
+  plant is a physics engine's, not ours);
 * ``laws`` - one sample of each controller law with ``theta`` as an input, used by the
   controller library (so model mismatch is a run-time choice).
 
@@ -25,8 +26,10 @@ import casadi as ca
 from . import laws
 from .arm import PlanarArm
 from .contact import OBSTACLE_FIELDS, link_contacts
+from .friction import friction_size, friction_torque
 from .identification import identify_any, isolated_link
 from .parameters import ArmParameters
+from .payload import LoadedPlanarArm
 from .spatial_parameters import SpatialParameters
 
 __all__ = ["GROUPS", "build", "model_of"]
@@ -55,14 +58,17 @@ def _dynamics(arm: PlanarArm, prefix: str, theta0) -> list[ca.Function]:
     ]
 
 
-def _model(arm: PlanarArm, prefix: str) -> list[ca.Function]:
-    q, dq, tau, th = arm.q, arm.dq, arm.tau, arm.theta
+def _model(arm: LoadedPlanarArm, prefix: str) -> list[ca.Function]:
+    q, dq, tau, th, payload = arm.q, arm.dq, arm.tau, arm.theta, arm.payload
     obstacle = ca.SX.sym("obstacle", len(OBSTACLE_FIELDS))
+    friction = ca.SX.sym("friction", friction_size(arm.n))
     contact = link_contacts(arm, obstacle)
+    ddq = arm.forward_dynamics(tau - friction_torque(dq, friction))
     return [
-        _fn(f"{prefix}_plant_ddq", {"q": q, "dq": dq, "tau": tau, "theta": th}, {"ddq": arm.forward_dynamics()}),
+        _fn(f"{prefix}_plant_ddq", {"q": q, "dq": dq, "tau": tau, "theta": th, "friction": friction,
+                                    "payload": payload}, {"ddq": ddq}),
         _fn(f"{prefix}_contact", {"q": q, "dq": dq, "theta": th, "obstacle": obstacle}, contact),
-        _fn(f"{prefix}_energy", {"q": q, "dq": dq, "theta": th}, {"E": arm.energy}),
+        _fn(f"{prefix}_energy", {"q": q, "dq": dq, "theta": th, "payload": payload}, {"E": arm.energy}),
         _fn(f"{prefix}_point", {"q": q, "theta": th},
             {"joints": ca.horzcat(*[arm.joint(k) for k in range(1, arm.n + 2)])}),
     ]
@@ -149,6 +155,6 @@ def build(params: ArmParameters, prefix: str | None = None) -> dict[str, list[ca
     arm = model_of(params)
     groups = {"dynamics": _dynamics(arm, prefix, params.vector())}
     if isinstance(arm, PlanarArm):
-        groups["model"] = _model(arm, prefix)
+        groups["model"] = _model(LoadedPlanarArm(arm.n), prefix)
     groups["laws"] = _laws(arm, prefix)
     return groups

@@ -46,7 +46,7 @@ class RigidPlant:
         self.h = h
 
     def _f(self, x, tau):
-        a = np.array(self.ddq(x[:2], x[2:], tau, self.theta)).ravel()
+        a = np.array(self.ddq(x[:2], x[2:], tau, self.theta, [0, 0, 0, 0, 1], 0)).ravel()  # no friction, payload
         return np.concatenate([x[2:], a])
 
     def step(self, tau, Ts):

@@ -21,6 +21,7 @@ import casadi as ca
 import control as ct
 import numpy as np
 
+from symbolic.friction import friction_vector
 from symbolic.functions import build
 
 from ..defaults import DEFAULTS
@@ -49,8 +50,10 @@ def plant_step_function(robot, Ts: float, substeps: int) -> ca.Function:
     h = Ts / substeps
     x = ca.vertcat(q, v)
 
+    still = friction_vector([0.0] * n, [0.0] * n, 1.0)  # the rigid model: no friction, no payload
+
     def f(x):
-        return ca.vertcat(x[n:], ddq(x[:n], x[n:], tau, th))
+        return ca.vertcat(x[n:], ddq(x[:n], x[n:], tau, th, still, 0.0))
 
     for _ in range(substeps):
         k1 = f(x)

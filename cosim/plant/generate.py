@@ -25,6 +25,7 @@ from dataclasses import dataclass
 
 from codegen.robot_file import DEFAULT_ROBOT, load_robot
 from symbolic.contact import OBSTACLE_FIELDS
+from symbolic.friction import FRICTION_LAYOUT
 from symbolic.parameters import FIELDS as LINK_FIELDS
 from symbolic.parameters import theta_size
 
@@ -45,7 +46,7 @@ _BASE_UNITS = {  # SI exponents of every unit the table uses
     "s": {"s": 1}, "rad": {"rad": 1}, "rad/s": {"rad": 1, "s": -1}, "kg": {"kg": 1}, "m": {"m": 1},
     "kg.m2": {"kg": 1, "m": 2}, "m/s2": {"m": 1, "s": -2}, "N": {"kg": 1, "m": 1, "s": -2},
     "N/m": {"kg": 1, "s": -2}, "N.s/m": {"kg": 1, "s": -1}, "N.m": {"kg": 1, "m": 2, "s": -2},
-    "J": {"kg": 1, "m": 2, "s": -2},
+    "J": {"kg": 1, "m": 2, "s": -2}, "N.m.s/rad": {"kg": 1, "m": 2, "s": -1, "rad": -1},
 }
 _DESCRIPTION = ("{n}-joint planar arm {robot} with encoders and compliant circular obstacles "
                 "(De Luca & Mattone, Sect. V)")
@@ -165,6 +166,8 @@ def c_header(robot: str = DEFAULT_ROBOT) -> str:
     if len(theta) != theta_size(n):
         raise ValueError(f"theta packing has {len(theta)} entries, symbolic.parameters expects {theta_size(n)}")
     obstacle = [f"(o)->{f}" for f in OBSTACLE_FIELDS]
+    friction = [f"(v)->{f}[{i}]" for f in ("friction_viscous", "friction_coulomb") for i in range(n)]
+    friction.append("(v)->friction_velocity")
     lines = [
         f"/* Variables of the {model_identifier(robot)} FMU, written by cosim.plant.build from "
         "cosim/plant/variables.py;",
@@ -186,6 +189,8 @@ def c_header(robot: str = DEFAULT_ROBOT) -> str:
         f"#define PLANT_THETA(v) {{{', '.join(theta)}}}",
         "/* obstacle = [c_x, c_y, rho, K_c, D_c] of symbolic.contact */",
         f"#define PLANT_OBSTACLE(o) {{{', '.join(obstacle)}}}",
+        f"/* friction = {FRICTION_LAYOUT} of symbolic.friction */",
+        f"#define PLANT_FRICTION(v) {{{', '.join(friction)}}}",
     ]
     for kind, macro in (("Real", "PLANT_FLOAT64"), ("Integer", "PLANT_INT32"), ("Boolean", "PLANT_BOOLEAN")):
         lines += _xmacro(macro, [v for v in vs if v.type == kind])

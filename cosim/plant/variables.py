@@ -8,7 +8,7 @@ causality, a unit, a description, a validity rule and a value reference (its pos
 names. There is one table per robot (one FMU per planar robot, its vectors sized by the robot's
 joint count). Start values are not typed here: the robot's come from its robot file
 (``codegen/robots/<name>.toml``); the plant settings are neutral (at rest, exact encoders,
-obstacles absent, the default RK4 step): a co-simulation sets every parameter from its
+obstacles absent, no friction and no payload, the default RK4 step): a co-simulation sets every parameter from its
 scenario.
 """
 
@@ -124,6 +124,9 @@ def variables(robot: str = DEFAULT_ROBOT) -> tuple[Variable, ...]:
     starts |= {f"{key}[{i}]": 0.0 for key in ("q_start", "dq_start", "encoder_resolution") for i in range(1, n + 1)}
     starts |= {f"obstacle[{k}].{f}": 0.0 for k in range(1, n_obs + 1) for f in OBSTACLE_FIELDS}
     starts["integration_step"] = DEFAULTS["plant.integration_step"]
+    starts |= {f"{key}[{i}]": 0.0 for key in ("friction_viscous", "friction_coulomb") for i in range(1, n + 1)}
+    starts["friction_velocity"] = DEFAULTS["plant.friction_velocity"]
+    starts["payload"] = 0.0
     rows: list[tuple] = [("time", "Real", "independent", "s", "simulation time", "none")]
 
     def vector(name, unit, description, causality="output", rule="none", kind="Real"):
@@ -153,8 +156,14 @@ def variables(robot: str = DEFAULT_ROBOT) -> tuple[Variable, ...]:
         ("contact.x", "Real", "output", "m", "x of the contact point", "none"),
         ("contact.y", "Real", "output", "m", "y of the contact point", "none"),
         ("contact.angle", "Real", "output", "rad", "atan2 of the contact point about the obstacle centre", "none"),
-        ("energy", "Real", "output", "J", "kinetic plus potential energy of the arm", "none"),
+        ("energy", "Real", "output", "J", "kinetic plus potential energy of the arm and its payload", "none"),
     ]
+    # after the outputs, so that the value references of the earlier variables stay as they were
+    vector("friction_viscous", "N.m.s/rad", "viscous friction b of joint {i}", "parameter", "nonnegative")
+    vector("friction_coulomb", "N.m", "Coulomb friction c of joint {i}: c tanh(dq/friction_velocity)", "parameter",
+           "nonnegative")
+    rows += [("friction_velocity", "Real", "parameter", "rad/s", "Coulomb smoothing velocity v_s", "positive"),
+             ("payload", "Real", "parameter", "kg", "point mass at the tip of the last link", "nonnegative")]
     out = []
     for vr, (name, kind, causality, unit, description, rule) in enumerate(rows):
         start = starts.pop(name, None) if causality in ("parameter", "input") else None

@@ -4,8 +4,9 @@
  *
  * All dynamics come from the robot's generated/<robot>_model.c (CasADi, parametric in theta),
  * bound by the build's plant_variables.h (PLANT_FN(f) -> <robot>_f, PLANT_N joints):
- * plant_ddq solves M ddq = tau + tau_c - c - g, contact gives tau_c = J_c^T n F per
- * obstacle, energy the total energy. Nothing of the model is retyped here. */
+ * plant_ddq solves M ddq = tau + tau_c - c - g - tau_f (joint friction tau_f, a payload at
+ * the tip), contact gives tau_c = J_c^T n F per obstacle, energy the total energy. Nothing
+ * of the model is retyped here. */
 #include "model.h"
 
 #include <math.h>
@@ -82,7 +83,8 @@ static void contact(const PlantValues *v, int k, const double theta[], const dou
 /* dx/dt of x = [q, dq]: eq. (1) with the commanded torque plus the contact torques of eq. (2). */
 static void derivatives(const PlantValues *v, const double theta[], const double x[], double dx[]) {
     double tau[N], tau_c[N];
-    const casadi_real *arg[PLANT_FN(plant_ddq_SZ_ARG)] = {x, x + N, tau, theta};
+    const double friction[] = PLANT_FRICTION(v);
+    const casadi_real *arg[PLANT_FN(plant_ddq_SZ_ARG)] = {x, x + N, tau, theta, friction, &v->payload};
     casadi_real *res[PLANT_FN(plant_ddq_SZ_RES)] = {dx + N};
     casadi_real w[WORK(plant_ddq)];
     int i, k;
@@ -126,7 +128,7 @@ static double quantise(double q, double resolution) {
 /* Outputs from the state: encoder readings, the contact with the largest force, the energy. */
 static void update_outputs(PlantValues *v) {
     const double theta[] = PLANT_THETA(v);
-    const casadi_real *arg[PLANT_FN(energy_SZ_ARG)] = {v->q, v->dq, theta};
+    const casadi_real *arg[PLANT_FN(energy_SZ_ARG)] = {v->q, v->dq, theta, &v->payload};
     casadi_real *res[PLANT_FN(energy_SZ_RES)] = {&v->energy};
     casadi_real w[WORK(energy)];
     double tau_c[N], force[N], x[N], y[N];
