@@ -1,4 +1,4 @@
-"""The ``cosim`` command: run, report, recover, analyze, campaign, bench.
+"""The ``cosim`` command: run, report, recover, analyze, identify, campaign, bench.
 
 Exit codes: 0 success, 1 runtime failure (the simulation diverged, the disk filled up
 mid-run), 2 bad usage or input (a scenario key, a plant FMU that breaks the naming
@@ -28,6 +28,7 @@ EPILOG = """examples:
   cosim report runs/paper-20261213-101500/run.mcap
   cosim recover runs/paper-20261213-101500/run.mcap   a killed run's log, with index and footer again
   cosim analyze paper --out /tmp/analysis
+  cosim identify paper --out /tmp/id     identify the plant; then controller.robot = "/tmp/id/identified.toml"
   cosim campaign cosim/campaigns/example.toml --workers 2
   cosim bench --quick
 """
@@ -159,6 +160,12 @@ def cmd_bench(args) -> int:
     return run_bench(quick=args.quick, out=Path(args.out) if args.out else None)
 
 
+def cmd_identify(args) -> int:
+    from .identify.cli import run_identify
+
+    return run_identify(args.scenario, args.out)
+
+
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="cosim", description="Sensorless collision detection: co-simulation, "
                                  "reports, analysis, campaigns, benchmarks.", epilog=EPILOG,
@@ -189,6 +196,10 @@ def build_parser() -> argparse.ArgumentParser:
     ana.add_argument("scenario")
     ana.add_argument("--out", help="output folder (default runs/<scenario>-analysis)")
     ana.set_defaults(func=cmd_analyze)
+    ide = sub.add_parser("identify", help="identify a scenario's plant (excitation, least squares, robot file)")
+    ide.add_argument("scenario")
+    ide.add_argument("--out", help="output folder (default runs/<scenario>-identify)")
+    ide.set_defaults(func=cmd_identify)
     cam = sub.add_parser("campaign", help="many randomised runs on dask.distributed")
     cam.add_argument("campaign", help="campaign TOML")
     cam.add_argument("--workers", type=int, default=2, help="local cluster workers (default 2)")

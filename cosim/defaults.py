@@ -43,6 +43,17 @@ DEFAULTS: dict[str, object] = {
     "controller.hybrid.K_Is": 1.0,
     "controller.hybrid.K_Pf": 1.0,
     "controller.hybrid.K_If": 1.0,
+    # cosim identify (cosim.identify): excitation, experiment and estimation settings
+    "identify.harmonics": 5,            # Fourier harmonics per joint
+    "identify.base_frequency": 0.1,     # Hz: the excitation's period is 10 s
+    "identify.duration": 20.0,          # s of excitation (two periods)
+    "identify.validation_duration": 10.0,  # s of the separate validation trajectory
+    "identify.q_range": 1.5,            # rad: joints stay within q_start +- q_range unless q_min/q_max say
+    "identify.speed_limit": 2.0,        # rad/s
+    "identify.torque_limit": 10.0,      # N m, judged with the model the controller has
+    "identify.cutoff": 5.0,             # Hz: zero-phase low-pass of the encoder readings (50x the base)
+    "identify.window": 0.1,             # s: integration window of the momentum form
+    "identify.margin": 1.5,             # dynamic threshold: this times the largest validation residual
 }
 
 

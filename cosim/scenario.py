@@ -118,6 +118,8 @@ SCHEMA = _table({
         "contact_model": {"enum": ["internal", "tip"]},
         # the controller's model masses/inertias: 1/100 to 100 times the plant's
         "mass_scale": _range(0.01, 100.0), "inertia_scale": _range(0.01, 100.0),
+        # the controller's model: a robot file (e.g. written by cosim identify) instead of the plant's
+        "robot": {"type": "string"},
         "free_motion": _table({"q_d": _vec_of(_angle), "omega": _range(0.0, 1e4, exclusive_lo=True)},
                               ("q_d", "omega")),
         "switch": _table({"enabled": {"type": "boolean"}, "v_threshold": _range(0.0, 100.0, exclusive_lo=True),
@@ -125,6 +127,19 @@ SCHEMA = _table({
         "hybrid": _table({k: _gain for k in ("K_Ps", "K_Is", "K_Pf", "K_If")} | {
             "f_d": _range(-1e4, 1e4), "s_amplitude": _speed, "s_frequency": _range(0.0, 1e3)}),
     }, ("sample_time", "K", "threshold", "free_motion")),
+    "identify": _table({  # cosim identify: defaults in cosim.defaults
+        "harmonics": {"type": "integer", "minimum": 1, "maximum": 20},
+        "base_frequency": _range(0.0, 10.0, exclusive_lo=True),      # Hz
+        "duration": _range(0.0, 3600.0, exclusive_lo=True),          # s
+        "validation_duration": _range(0.0, 3600.0, exclusive_lo=True),  # s
+        "q_range": _range(0.0, 10.0, exclusive_lo=True),             # rad
+        "q_min": _vec_of(_angle), "q_max": _vec_of(_angle),          # rad, per joint
+        "speed_limit": _range(0.0, 100.0, exclusive_lo=True),        # rad/s
+        "torque_limit": _range(0.0, 1e4, exclusive_lo=True),         # N m
+        "cutoff": _range(0.0, 500.0, exclusive_lo=True),             # Hz
+        "window": _range(0.0, 10.0, exclusive_lo=True),              # s
+        "margin": _range(1.0, 100.0),
+    }),
 }, ("name", "stop_time", "plant", "controller"))
 
 
@@ -178,13 +193,27 @@ def _plant_parameters(robot: ArmParameters, plant: dict, obstacles: list[dict]) 
     return out
 
 
-def _controller(robot: ArmParameters, data: dict) -> ControllerConfig:
+def _model_robot(robot: ArmParameters, data: dict, source: str | None) -> ArmParameters:
+    """The controller's model before mismatch: ``controller.robot`` (same robot, other values) or the plant's."""
+    if "robot" not in data["controller"]:
+        return robot
+    try:
+        model = load_robot(_robot_reference(data["controller"]["robot"], source))
+    except ParameterError as exc:
+        raise ScenarioError("controller.robot", f"cannot be loaded: {exc}", source) from None
+    if not isinstance(model, ArmParameters) or model.name != robot.name or model.n != robot.n:
+        raise ScenarioError("controller.robot", f"must describe the plant's robot {robot.name} ({robot.n} joints) "
+                            f"with other values, got {getattr(model, 'name', model)}", source)
+    return model
+
+
+def _controller(robot: ArmParameters, data: dict, source: str | None = None) -> ControllerConfig:
     c = data["controller"]
 
     def get(key: str):
         return default(data, f"controller.{key}")
 
-    model = robot.scaled(float(get("mass_scale")), float(get("inertia_scale")))
+    model = _model_robot(robot, data, source).scaled(float(get("mass_scale")), float(get("inertia_scale")))
     fm = c["free_motion"]
     w = float(fm["omega"])
     return ControllerConfig(
@@ -224,7 +253,7 @@ def _check_consistency(data: dict, source: str | None) -> None:
 
 #: Scenario keys that hold one value per joint.
 PER_JOINT = ("plant.q_start", "plant.dq_start", "plant.encoder_resolution", "plant.friction_viscous",
-             "plant.friction_coulomb", "controller.K",
+             "plant.friction_coulomb", "identify.q_min", "identify.q_max", "controller.K",
              "controller.free_motion.q_d")
 
 
@@ -261,8 +290,10 @@ def from_mapping(data: dict, source: str | None = None) -> Scenario:
     _check_obstacles(robot, plant, source)
     obstacles = plant.get("obstacles", [])
     try:
-        controller = _controller(robot, data)
+        controller = _controller(robot, data, source)
         controller.to_struct()  # sizes of the library's parameter struct
+    except ScenarioError:
+        raise
     except ValueError as exc:  # the robot file does not fit the controller library that was built
         raise ScenarioError("robot", f"'{data.get('robot', DEFAULT_ROBOT)}' does not fit the built controller "
                             f"library: {exc}", source) from None

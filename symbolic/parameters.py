@@ -3,7 +3,9 @@
 Every symbolic function of the project takes the robot parameters as one flat vector
 ``theta`` so that the plant and the controller can use different values of the same
 model (e.g. model mismatch) without regenerating code. This module owns that layout:
-``theta = [m_1..m_n, l_1..l_n, I_1..I_n, h_1..h_n, g0]``. It does no I/O; reading a
+``theta = [m_1..m_n, l_1..l_n, I_1..I_n, h_1..h_n, g0]``. A robot file may also state its
+joints' friction (``[friction]``, :class:`symbolic.friction.JointFriction`), kept apart
+from ``theta``. It does no I/O; reading a
 TOML file into these objects is done in :mod:`codegen.robot_file`.
 """
 
@@ -11,6 +13,8 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+
+from .friction import JointFriction
 
 __all__ = ["ArmParameters", "Link", "ParameterError", "theta_size"]
 
@@ -77,6 +81,8 @@ class ArmParameters:
     links: tuple[Link, ...]
     g0: float = 9.81
     name: str = field(default="arm", compare=False)
+    #: joint friction the file states (an identified robot's); None: the model has none
+    friction: JointFriction | None = None
 
     @property
     def n(self) -> int:
@@ -100,7 +106,7 @@ class ArmParameters:
     def scaled(self, mass_factor: float = 1.0, inertia_factor: float = 1.0) -> ArmParameters:
         """A copy with masses and inertias multiplied (model mismatch studies)."""
         links = tuple(Link(k.m * mass_factor, k.l, k.I * inertia_factor, k.h) for k in self.links)
-        return ArmParameters(links, self.g0, self.name)
+        return ArmParameters(links, self.g0, self.name, self.friction)
 
     @classmethod
     def from_mapping(cls, data: dict, source: str | None = None, name: str = "arm") -> ArmParameters:
@@ -113,9 +119,9 @@ class ArmParameters:
         """
         if not isinstance(data, dict):
             raise ParameterError("robot", "must be a table", source)
-        unknown = set(data) - {"g0", "links", "name"}
+        unknown = set(data) - {"g0", "links", "name", "friction"}
         if unknown:
-            raise ParameterError(sorted(unknown)[0], "is not a known robot key (g0, links, name)", source)
+            raise ParameterError(sorted(unknown)[0], "is not a known robot key (g0, links, name, friction)", source)
         raw = data.get("links")
         if not isinstance(raw, list) or not raw:
             raise ParameterError("links", "must be a non-empty array of tables", source)
@@ -134,7 +140,13 @@ class ArmParameters:
                 raise ParameterError(f"links[{k}].h", f"must be <= links[{k}].l ({vals['l']}), got {vals['h']}", source)
             links.append(Link(**vals))
         g0 = _positive(data.get("g0", 9.81), "g0", source, allow_zero=True)
-        return cls(tuple(links), g0, str(data.get("name", name)))
+        friction = None
+        if "friction" in data:
+            try:
+                friction = JointFriction.from_mapping(data["friction"], len(links))
+            except ValueError as exc:
+                raise ParameterError(*exc.args, source) from None
+        return cls(tuple(links), g0, str(data.get("name", name)), friction)
 
 
 def theta_size(n: int) -> int:

@@ -14,6 +14,12 @@ the torque coming from :class:`symbolic.arm.PlanarArm` with ``theta`` written in
 linear in ``pi``, the Jacobian does not depend on the point it is taken at; it is taken at
 a uniform rod per link, and the tests check ``Y pi = tau`` for other ``pi``.
 
+The same holds for the generalized momentum of eq. (3) and its rate, eq. (4) with friction,
+``dp/dt = tau - alpha - tau_f``: :func:`momentum_regressor` gives ``Y_p`` and ``Y_h`` with
+``p = Y_p(q, dq) pi`` and ``alpha + tau_f = Y_h(q, dq) pi``, so that over any interval
+``[Y_p]_a^b pi + (int_a^b Y_h dt) pi = int_a^b tau dt``: a linear model of the parameters
+that needs joint velocities but no accelerations.
+
 Not every column of Y is independent: a planar arm's torques never see ``m_1`` and see
 ``m_k`` (k >= 2) only together with the links before it. :func:`base_parameters` stacks Y
 over random states and takes a QR decomposition with column pivoting,
@@ -34,8 +40,8 @@ from .arm import PlanarArm
 from .friction import friction_torque
 from .parameters import ArmParameters
 
-__all__ = ["PI_FIELDS", "BaseParameters", "base_parameters", "pi_names", "pi_of", "random_states", "regressor", "stack",
-           "theta_of"]
+__all__ = ["PI_FIELDS", "BaseParameters", "base_parameters", "momentum_regressor", "pi_names", "pi_of",
+           "random_states", "regressor", "stack", "theta_of"]
 
 #: Fields of ``pi``, each with one entry per joint, and their units.
 PI_FIELDS = {"m": "kg", "mh": "kg m", "J": "kg m^2", "b": "N m s/rad", "c": "N m"}
@@ -72,19 +78,40 @@ def theta_of(pi, lengths, g0: float):
     return ca.vertcat(m, ca.DM(list(lengths)), J - s**2 / m, s / m, g0)
 
 
-def regressor(robot: ArmParameters, velocity: float) -> ca.Function:
-    """``Y(q, dq, ddq)`` (n x 5n) of ``robot``'s lengths and gravity, Coulomb smoothing ``velocity`` (rad/s)."""
+def _linear_forms(robot: ArmParameters, velocity: float):
+    """(arm, pi, jacobian) where ``jacobian(expr)`` is d expr / d pi of an expression linear in pi.
+
+    ``expr`` is written over ``arm``'s symbols with ``theta`` of :func:`theta_of`; the
+    Jacobian is taken at a uniform rod per link (any point gives the same, expr being linear).
+    """
     n = robot.n
     arm = PlanarArm(n)
     pi = ca.SX.sym("pi", 5 * n)
-    ddq = ca.SX.sym("ddq", n)
     lengths = [k.l for k in robot.links]
     theta = theta_of(pi, lengths, robot.g0)
-    rigid = arm.bind(ca.mtimes(arm.M, ddq) + arm.c + arm.g, theta=theta)
-    tau = rigid + friction_torque(arm.dq, ca.vertcat(pi[3 * n:], velocity))
+    friction = friction_torque(arm.dq, ca.vertcat(pi[3 * n:], velocity))
     rod = np.concatenate([np.ones(n), np.array(lengths) / 2, np.array(lengths) ** 2 / 3, np.zeros(2 * n)])
-    Y = ca.substitute(ca.jacobian(tau, pi), pi, ca.DM(rod))
+
+    def jacobian(expr, with_friction: bool):
+        expr = arm.bind(expr, theta=theta) + (friction if with_friction else 0)
+        return ca.substitute(ca.jacobian(expr, pi), pi, ca.DM(rod))
+
+    return arm, jacobian
+
+
+def regressor(robot: ArmParameters, velocity: float) -> ca.Function:
+    """``Y(q, dq, ddq)`` (n x 5n) of ``robot``'s lengths and gravity, Coulomb smoothing ``velocity`` (rad/s)."""
+    arm, jacobian = _linear_forms(robot, velocity)
+    ddq = ca.SX.sym("ddq", robot.n)
+    Y = jacobian(ca.mtimes(arm.M, ddq) + arm.c + arm.g, True)
     return ca.Function("regressor", [arm.q, arm.dq, ddq], [Y], ["q", "dq", "ddq"], ["Y"])
+
+
+def momentum_regressor(robot: ArmParameters, velocity: float) -> ca.Function:
+    """``(q, dq) -> (Y_p, Y_h)``, each n x 5n: ``p = Y_p pi`` (eq. 3) and ``alpha + tau_f = Y_h pi`` (eq. 4)."""
+    arm, jacobian = _linear_forms(robot, velocity)
+    return ca.Function("momentum_regressor", [arm.q, arm.dq], [jacobian(arm.p, False), jacobian(arm.alpha, True)],
+                       ["q", "dq"], ["Y_p", "Y_h"])
 
 
 @dataclass(frozen=True)

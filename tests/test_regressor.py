@@ -7,7 +7,7 @@ import pytest
 from codegen.robot_file import load_robot
 from symbolic.friction import friction_torque, friction_vector
 from symbolic.payload import LoadedPlanarArm
-from symbolic.regressor import base_parameters, pi_of, random_states, regressor, stack
+from symbolic.regressor import base_parameters, momentum_regressor, pi_of, random_states, regressor, stack
 
 V_S = 0.01  # rad/s
 
@@ -55,3 +55,19 @@ def test_base_parameters_from_noise_free_data_equal_the_truth(name):
     W = stack(Y, random_states(robot.n, 300, rng))
     estimate, *_ = np.linalg.lstsq(base.reduce(W), W @ truth, rcond=None)
     assert np.max(np.abs(estimate - base.of(truth)) / np.abs(base.of(truth)).clip(1e-3)) < 1e-8
+
+
+def test_momentum_regressor_gives_eq3_and_eq4_with_friction():
+    robot = load_robot("arm3r")
+    rng = np.random.default_rng(3)
+    viscous, coulomb, payload = rng.uniform(0, 0.01, 3), rng.uniform(0, 0.02, 3), 0.05
+    arm = LoadedPlanarArm(3)
+    exprs = [arm.p, arm.alpha + friction_torque(arm.dq, friction_vector(viscous, coulomb, V_S))]
+    exprs = [ca.substitute(arm.bind(e, theta=ca.DM(robot.vector())), arm.payload, payload) for e in exprs]
+    reference = ca.Function("ref", [arm.q, arm.dq], exprs)
+    Y = momentum_regressor(robot, V_S)
+    pi = pi_of(robot, viscous, coulomb, payload)
+    for q, dq, _ in random_states(3, 20, rng):
+        for got, expected in zip(Y(q, dq), reference(q, dq), strict=True):
+            expected = np.array(expected).ravel()
+            assert np.max(np.abs(np.array(got) @ pi - expected)) < 1e-12 * max(1.0, np.max(np.abs(expected)))

@@ -1,0 +1,154 @@
+"""From an experiment's encoder readings and torques to the base parameters, and a physical full set.
+
+The parameters are estimated from the momentum form of the dynamics, eqs. (3)-(4) with
+friction, integrated over short windows ``[a, b]``:
+
+.. math:: \\left[Y_p\right]_a^b \\pi + \\int_a^b Y_h \\,dt\\; \\pi = \\int_a^b \tau\\, dt ,
+
+which needs q and dq but no acceleration, and integrates the commanded torque exactly (it
+is held over each sample). We chose it over the acceleration form ``tau = Y(q, dq, ddq) pi``
+with zero-phase filtered double differentiation after measuring both on the ``paper``
+plant with 10 % mismatch and friction (README, identification): with the paper's encoders
+(pi/2048 rad on joint 2) twice-differentiated readings left errors of 5-60 % on the
+inertia and friction base parameters at any cut-off (2-15 Hz; quantisation noise grows
+with the cut-off, filter distortion of the tracking transients without it), while the
+momentum form needs one derivative only. Velocities come from the encoder readings
+through a zero-phase Butterworth low-pass (``scipy.signal.sosfiltfilt``: no lag, so q and
+dq stay aligned with the torque) and central differences; identify.md reports their error
+against the plant's true velocity.
+
+Least squares on the base regressor gives the base parameters. A robot file needs the full
+set (masses, centres of mass, inertias): :func:`physical_set` finds the full set nearest to
+the model one had (scaled per field) whose base projection equals the estimate and which
+is physically consistent (mass > 0, centre of mass on the link, inertia about the centre
+of mass >= 0, the planar form of the pseudo-inertia's positivity), by SLSQP.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+import scipy.optimize
+import scipy.signal
+
+from symbolic.regressor import BaseParameters
+
+from .experiment import Record
+
+__all__ = ["ConsistencyError", "LeastSquares", "Samples", "least_squares", "momentum_samples", "physical_set"]
+
+#: Filter order and the time (s) dropped at both ends of a record (the filter's start-up).
+ORDER, EDGE = 4, 0.5
+
+
+class ConsistencyError(ValueError):
+    """The estimate admits no physically consistent full set (the message says which rule fails)."""
+
+
+@dataclass(frozen=True)
+class Samples:
+    """Rows of the momentum form per window, as mean torques: ``W pi = tau`` (N m), window end times ``t`` (s).
+
+    ``dq_error`` is the RMS error (rad/s, per joint) of the filtered velocity against the plant's truth.
+    """
+
+    W: np.ndarray
+    tau: np.ndarray
+    t: np.ndarray
+    dq_error: np.ndarray
+
+
+def _blocks(fn_out, count: int, n: int) -> np.ndarray:
+    """A mapped CasADi output (n x count p) as count x n x p."""
+    return np.array(fn_out).reshape(n, count, -1).transpose(1, 0, 2)
+
+
+def momentum_samples(record: Record, Yph: ca.Function, cutoff: float, window: float, stride: float,
+                     slowest: float = 0.0) -> Samples:
+    """Windows of ``window`` s every ``stride`` s of ``record``; velocities filtered at ``cutoff`` Hz.
+
+    Windows in which a joint's filtered speed falls below ``slowest`` (rad/s) are left out:
+    near a velocity reversal the smooth Coulomb term ``c tanh(dq/v_s)`` turns over within
+    a few v_s, where a velocity error of a fraction of v_s is a large error of the term.
+    """
+    Ts = record.t[1] - record.t[0]
+    count, n = record.q_meas.shape
+    sos = scipy.signal.butter(ORDER, cutoff, fs=1.0 / Ts, output="sos")
+    q = scipy.signal.sosfiltfilt(sos, record.q_meas, axis=0)
+    dq = np.gradient(q, Ts, axis=0)
+    Y_p, Y_h = (_blocks(y, count, n) for y in Yph.map(count)(q.T, dq.T))
+    C_h = np.concatenate([np.zeros((1, *Y_h.shape[1:])), np.cumsum(0.5 * (Y_h[1:] + Y_h[:-1]) * Ts, axis=0)])
+    C_tau = np.concatenate([np.zeros((1, n)), np.cumsum(record.tau[:-1] * Ts, axis=0)])
+    edge, width, step = round(EDGE / Ts), round(window / Ts), max(1, round(stride / Ts))
+    a = np.arange(edge, count - edge - width, step)
+    moving = np.min(np.abs(dq), axis=1) >= slowest
+    run = np.concatenate([[0], np.cumsum(~moving)])  # slow samples before each index
+    a = a[run[a + width + 1] - run[a] == 0]
+    b = a + width
+    W = ((Y_p[b] - Y_p[a] + C_h[b] - C_h[a]) / (width * Ts)).reshape(-1, Y_p.shape[2])
+    tau = ((C_tau[b] - C_tau[a]) / (width * Ts)).ravel()
+    inner = slice(edge, count - edge)
+    dq_error = np.sqrt(np.mean((dq[inner] - record.dq[inner]) ** 2, axis=0))
+    return Samples(W, tau, record.t[b], dq_error)
+
+
+@dataclass(frozen=True)
+class LeastSquares:
+    """Base-parameter estimate ``beta``, its standard deviation ``std``, ``cond`` of the base regressor and
+    the RMS fit error per joint (N m)."""
+
+    beta: np.ndarray
+    std: np.ndarray
+    cond: float
+    rms_error: np.ndarray
+
+
+def least_squares(base: BaseParameters, samples: Samples, n: int) -> LeastSquares:
+    """Ordinary least squares of the base parameters on momentum-form rows."""
+    W = base.reduce(samples.W)
+    beta, *_ = np.linalg.lstsq(W, samples.tau, rcond=None)
+    error = samples.tau - W @ beta
+    dof = max(1, len(error) - len(beta))
+    cov = (error @ error / dof) * np.linalg.pinv(W.T @ W)
+    return LeastSquares(beta, np.sqrt(np.diag(cov)), float(np.linalg.cond(W)),
+                        np.sqrt(np.mean(error.reshape(-1, n) ** 2, axis=0)))
+
+
+def physical_set(base: BaseParameters, beta: np.ndarray, prior: np.ndarray, lengths) -> np.ndarray:
+    """The full ``pi`` nearest ``prior`` whose base projection is ``beta``, with physical links and friction.
+
+    The friction coefficients are base parameters of their own; an estimate below zero (a
+    joint without friction, read through noise) becomes 0. The inertial base parameters are
+    matched exactly.
+
+    Raises
+    ------
+    ConsistencyError
+        If no physical set matches ``beta`` (e.g. a base inertia below what the masses need).
+    """
+    n = len(lengths)
+    length = np.asarray(lengths, float)
+    inertial = np.all(base.combination[:, 3 * n:] == 0, axis=1)
+    rows, target = base.combination[inertial][:, :3 * n], beta[inertial]
+    prior = np.asarray(prior, float)[:3 * n]
+    scale = np.maximum(np.abs(prior), 1e-3 * np.max(np.abs(prior)))
+
+    def rules(x):
+        m, s, J = x[:n], x[n:2 * n], x[2 * n:]
+        return np.concatenate([m - 1e-6 * scale[:n], s, m * length - s, J * m - s**2])
+
+    result = scipy.optimize.minimize(
+        lambda x: np.sum(((x - prior) / scale) ** 2), prior, method="SLSQP",
+        constraints=[{"type": "eq", "fun": lambda x: (rows @ x - target) / np.abs(target).clip(1e-9)},
+                     {"type": "ineq", "fun": rules}], options={"maxiter": 500, "ftol": 1e-16})
+    x = result.x
+    mismatch = np.max(np.abs(rows @ x - target) / np.abs(target).clip(1e-9))
+    if np.min(rules(x)) < -1e-9 * np.max(np.abs(prior)) or mismatch > 1e-6:
+        raise ConsistencyError("the identified base parameters admit no physically consistent robot (mass > 0, "
+                               f"centre of mass on the link, inertia >= 0): {result.message}")
+    friction = np.zeros(2 * n)
+    for row, value in zip(base.combination[~inertial], beta[~inertial], strict=True):
+        friction[int(np.flatnonzero(row)[0]) - 3 * n] = max(value, 0.0)
+    return np.concatenate([x, friction])

@@ -1,0 +1,121 @@
+"""Files of an identification: the identified robot file, identify.md, identify.json and the validation plot.
+
+Writing and plotting only; every number comes from :class:`.procedure.Identification`.
+The robot file has the plant robot's name (so the same controller library runs it), its
+lengths and gravity, the identified masses, centres of mass and inertias, and a
+``[friction]`` table; a scenario uses it with ``controller.robot = "<file>"``.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+import numpy as np
+
+from symbolic.parameters import ArmParameters
+from symbolic.regressor import PI_FIELDS, pi_names
+
+from ..run import write_atomic
+from .procedure import Identification, robot_of
+
+__all__ = ["FILES", "robot_toml", "write_identification"]
+
+FILES = ("identified.toml", "identify.md", "identify.json", "validation_torque.png")
+
+
+def robot_toml(robot: ArmParameters, comment: str) -> str:
+    """A robot file's text for ``robot`` (planar, with its friction)."""
+    lines = [f"# {line}" for line in comment.splitlines()]
+    lines += [f'name = "{robot.name}"', f"g0 = {robot.g0!r}", ""]
+    for link in robot.links:
+        lines += ["[[links]]", f"m = {link.m!r}       # kg", f"l = {link.l!r}       # m",
+                  f"I = {link.I!r}       # kg m^2 about the centre of mass", f"h = {link.h!r}       # m", ""]
+    f = robot.friction
+    lines += ["[friction]              # tau_f = b dq + c tanh(dq / velocity)",
+              f"viscous = {list(f.viscous)!r}  # N m s/rad", f"coulomb = {list(f.coulomb)!r}  # N m",
+              f"velocity = {f.velocity!r}  # rad/s", ""]
+    return "\n".join(lines)
+
+
+def _row(cells) -> str:
+    return "| " + " | ".join(cells) + " |"
+
+
+def _percent(estimate, truth) -> str:
+    return f"{100 * (estimate - truth) / truth:+.2f} %" if abs(truth) > 1e-12 else f"{estimate:+.3g} (truth 0)"
+
+
+def _markdown(ident: Identification, scenario_name: str) -> str:
+    n = ident.robot.n
+    truth_b = ident.base.of(ident.truth)
+    units = [u for u in PI_FIELDS.values() for _ in range(n)]
+    L = [f"# Identification of the `{scenario_name}` plant", "",
+         f"Excitation: {ident.excitation.a.shape[1]} harmonics per joint, period {ident.excitation.period:g} s, "
+         f"{ident.records[0].t[-1] + ident.records[0].t[1]:g} s run; condition number of the stacked base regressor "
+         f"**{ident.fit.cond:.1f}** ({len(ident.samples.tau) // n} windows). "
+         "Velocity from zero-phase filtered encoders: RMS error "
+         f"{', '.join(f'{e:.2g}' for e in ident.samples.dq_error)} rad/s against the plant's truth.", "",
+         "## Base parameters (what the joint torques determine)", "",
+         _row(["base parameter", "truth", "identified", "std", "error"]), _row(["---"] * 5)]
+    for name, t, e, s in zip(ident.base.names, truth_b, ident.fit.beta, ident.fit.std, strict=True):
+        L.append(_row([f"`{name}`", f"{t:.6g}", f"{e:.6g}", f"{s:.2g}", _percent(e, t)]))
+    L += ["", "## Full parameters (the robot file)", "",
+          "Only the base combinations are determined by the data; the rest is the physically consistent set nearest "
+          "to the model the controller had (prior). The truth is the plant's links with the payload folded into the "
+          "last link.", "", _row(["parameter", "unit", "truth", "prior", "identified", "error"]), _row(["---"] * 6)]
+    for name, unit, t, p, e in zip(pi_names(n), units, ident.truth, ident.prior, ident.identified, strict=False):
+        L.append(_row([name, unit, f"{t:.6g}", f"{p:.6g}", f"{e:.6g}", _percent(e, t)]))
+    val = ident.validation_error
+    rms = np.sqrt(np.mean(ident.validation_samples.tau.reshape(-1, n) ** 2, axis=0))
+    L += ["", "## Validation on a separate trajectory", "",
+          "Torque averaged over each momentum window, measured (commanded) vs predicted by the identified robot:", "",
+          _row(["joint", "RMS torque [N m]", "RMS prediction error [N m]", "relative"]), _row(["---"] * 4)]
+    for i in range(n):
+        L.append(_row([str(i + 1), f"{rms[i]:.4g}", f"{val[i]:.3g}", f"{100 * val[i] / rms[i]:.2f} %"]))
+    L += ["", "![measured vs predicted torque](validation_torque.png)", "",
+          "Use it: `controller.robot = \"identified.toml\"` in a scenario whose plant is this one.", ""]
+    return "\n".join(L)
+
+
+def _plot(ident: Identification, path: Path) -> None:
+    n = ident.robot.n
+    s = ident.validation_samples
+    measured, predicted = s.tau.reshape(-1, n), (s.W @ ident.identified).reshape(-1, n)
+    fig, axes = plt.subplots(n, 1, figsize=(8, 2.2 * n), sharex=True, squeeze=False)
+    for i, ax in enumerate(axes[:, 0]):
+        ax.plot(s.t, measured[:, i], ".", ms=2, color="0.4", label="measured (commanded)")
+        ax.plot(s.t, predicted[:, i], "-", lw=1, color="tab:red", label="predicted, identified robot")
+        ax.set_ylabel(f"τ{i + 1} [N m]")
+        ax.grid(alpha=0.3)
+    axes[0, 0].legend(loc="upper right", fontsize=8)
+    axes[-1, 0].set_xlabel("t [s], end of each momentum window (validation trajectory; torque averaged over it)")
+    fig.suptitle("Joint torque on the validation trajectory")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def write_identification(ident: Identification, scenario_name: str, out: Path) -> dict:
+    """Write :data:`FILES` into ``out`` (created); return the JSON summary."""
+    out.mkdir(parents=True, exist_ok=True)
+    truth_robot = robot_of(ident.truth, ident.robot, ident.robot.friction.velocity)
+    summary = {
+        "scenario": scenario_name, "condition_number": ident.fit.cond,
+        "base": {name: {"truth": float(t), "identified": float(e), "std": float(s)} for name, t, e, s in
+                 zip(ident.base.names, ident.base.of(ident.truth), ident.fit.beta, ident.fit.std, strict=True)},
+        "full": {name: {"truth": float(t), "identified": float(e)} for name, t, e in
+                 zip(pi_names(ident.robot.n), ident.truth, ident.identified, strict=True)},
+        "validation_rms_error": ident.validation_error.tolist(), "velocity_rms_error": ident.samples.dq_error.tolist(),
+        "truth_equivalent_links": [vars(link) for link in truth_robot.links],
+    }
+    write_atomic(out / "identified.toml", robot_toml(ident.robot, f"Identified by cosim identify from the plant of "
+                                                                  f"scenario {scenario_name} (see identify.md)."))
+    write_atomic(out / "identify.md", _markdown(ident, scenario_name))
+    write_atomic(out / "identify.json", json.dumps(summary, indent=2) + "\n")
+    _plot(ident, out / "validation_torque.png")
+    return summary
