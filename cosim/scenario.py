@@ -102,6 +102,11 @@ SCHEMA = _table({
         # of 1e6 substeps per step, and 100 times finer than the default
         "integration_step": _range(1e-6, 0.01),
         "torque_noise": _range(0.0, 100.0),  # N m, standard deviation
+        # joint friction of symbolic.friction and a point mass at the tip (kg): a real arm's
+        "friction_viscous": _vec_of(_range(0.0, 100.0)),    # N m s/rad
+        "friction_coulomb": _vec_of(_range(0.0, 100.0)),    # N m
+        "friction_velocity": _range(1e-6, 10.0),            # rad/s, the Coulomb smoothing v_s
+        "payload": _range(0.0, 1e3),                        # kg
         "obstacles": {"type": "array", "maxItems": MAX_OBSTACLES, "items": _table({
             "center": _point_of(_position),
             "radius": _range(0.0, 100.0, exclusive_lo=True),      # m
@@ -123,6 +128,8 @@ SCHEMA = _table({
                                  "offset": {**_point_of(_position), "minItems": 3}}, ("link", "offset")),
         # the controller's model masses/inertias: 1/100 to 100 times the plant's
         "mass_scale": _range(0.01, 100.0), "inertia_scale": _range(0.01, 100.0),
+        # the controller's model: a robot file (e.g. written by cosim identify) instead of the plant's
+        "robot": {"type": "string"},
         "free_motion": _table({"q_d": _vec_of(_angle), "omega": _range(0.0, 1e4, exclusive_lo=True)},
                               ("q_d", "omega")),
         "switch": _table({"enabled": {"type": "boolean"}, "v_threshold": _range(0.0, 100.0, exclusive_lo=True),
@@ -130,6 +137,19 @@ SCHEMA = _table({
         "hybrid": _table({k: _gain for k in ("K_Ps", "K_Is", "K_Pf", "K_If")} | {
             "f_d": _range(-1e4, 1e4), "s_amplitude": _speed, "s_frequency": _range(0.0, 1e3)}),
     }, ("sample_time", "K", "threshold", "free_motion")),
+    "identify": _table({  # cosim identify: defaults in cosim.defaults
+        "harmonics": {"type": "integer", "minimum": 1, "maximum": 20},
+        "base_frequency": _range(0.0, 10.0, exclusive_lo=True),      # Hz
+        "duration": _range(0.0, 3600.0, exclusive_lo=True),          # s
+        "validation_duration": _range(0.0, 3600.0, exclusive_lo=True),  # s
+        "q_range": _range(0.0, 10.0, exclusive_lo=True),             # rad
+        "q_min": _vec_of(_angle), "q_max": _vec_of(_angle),          # rad, per joint
+        "speed_limit": _range(0.0, 100.0, exclusive_lo=True),        # rad/s
+        "torque_limit": _range(0.0, 1e4, exclusive_lo=True),         # N m
+        "cutoff": _range(0.0, 500.0, exclusive_lo=True),             # Hz
+        "window": _range(0.0, 10.0, exclusive_lo=True),              # s
+        "margin": _range(1.0, 100.0),
+    }),
 }, ("name", "stop_time", "plant", "controller"))
 
 
@@ -171,11 +191,12 @@ def _plant_parameters(robot: ArmParameters | SpatialParameters, plant: dict, obs
         for i, link in enumerate(robot.links, start=1):
             out.update({f"m[{i}]": link.m, f"l[{i}]": link.l, f"I[{i}]": link.I, f"h[{i}]": link.h})
         out["g0"] = robot.g0
-    for key in ("q_start", "dq_start", "encoder_resolution"):
+    for key in ("q_start", "dq_start", "encoder_resolution", "friction_viscous", "friction_coulomb"):
         for i, v in enumerate(plant.get(key, []), start=1):
             out[f"{key}[{i}]"] = float(v)
-    if "integration_step" in plant:
-        out["integration_step"] = float(plant["integration_step"])
+    for key in ("integration_step", "friction_velocity", "payload"):
+        if key in plant:
+            out[key] = float(plant[key])
     for k in range(1, MAX_OBSTACLES + 1):
         ob = obstacles[k - 1] if k <= len(obstacles) else None
         out[f"obstacle[{k}].radius"] = float(ob["radius"]) if ob else 0.0
@@ -198,13 +219,27 @@ def _contact_points(robot: ArmParameters | SpatialParameters, data: dict) -> lis
     return points
 
 
-def _controller(robot: ArmParameters | SpatialParameters, data: dict) -> ControllerConfig:
+def _model_robot(robot: ArmParameters, data: dict, source: str | None) -> ArmParameters:
+    """The controller's model before mismatch: ``controller.robot`` (same robot, other values) or the plant's."""
+    if "robot" not in data["controller"]:
+        return robot
+    try:
+        model = load_robot(_robot_reference(data["controller"]["robot"], source))
+    except ParameterError as exc:
+        raise ScenarioError("controller.robot", f"cannot be loaded: {exc}", source) from None
+    if not isinstance(model, ArmParameters) or model.name != robot.name or model.n != robot.n:
+        raise ScenarioError("controller.robot", f"must describe the plant's robot {robot.name} ({robot.n} joints) "
+                            f"with other values, got {getattr(model, 'name', model)}", source)
+    return model
+
+
+def _controller(robot: ArmParameters | SpatialParameters, data: dict, source: str | None = None) -> ControllerConfig:
     c = data["controller"]
 
     def get(key: str):
         return default(data, f"controller.{key}")
 
-    model = robot.scaled(float(get("mass_scale")), float(get("inertia_scale")))
+    model = _model_robot(robot, data, source).scaled(float(get("mass_scale")), float(get("inertia_scale")))
     fm = c["free_motion"]
     w = float(fm["omega"])
     return ControllerConfig(
@@ -244,7 +279,8 @@ def _check_consistency(data: dict, source: str | None) -> None:
 
 
 #: Scenario keys that hold one value per joint.
-PER_JOINT = ("plant.q_start", "plant.dq_start", "plant.encoder_resolution", "controller.K",
+PER_JOINT = ("plant.q_start", "plant.dq_start", "plant.encoder_resolution", "plant.friction_viscous",
+             "plant.friction_coulomb", "identify.q_min", "identify.q_max", "controller.K",
              "controller.free_motion.q_d")
 
 
@@ -304,8 +340,10 @@ def from_mapping(data: dict, source: str | None = None) -> Scenario:
     _check_obstacles(robot, plant, source)
     obstacles = plant.get("obstacles", [])
     try:
-        controller = _controller(robot, data)
+        controller = _controller(robot, data, source)
         controller.to_struct()  # sizes of the library's parameter struct
+    except ScenarioError:
+        raise
     except ValueError as exc:  # the robot file does not fit the controller library that was built
         raise ScenarioError("robot", f"'{data.get('robot', DEFAULT_ROBOT)}' does not fit the built controller "
                             f"library: {exc}", source) from None
