@@ -11,14 +11,14 @@ from __future__ import annotations
 
 import ctypes as C
 import re
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import cache
 from pathlib import Path
 from typing import ClassVar
 
 import numpy as np
 
-from .build import GENERATED, library_path
+from .build import CSRC, GENERATED, library_path
 from .robot_file import DEFAULT_ROBOT
 
 __all__ = [
@@ -29,6 +29,7 @@ __all__ = [
     "Estimator",
     "GeneratedFunction",
     "Mode",
+    "ReactionConfig",
     "RobotSizes",
     "Structs",
     "load_library",
@@ -106,22 +107,80 @@ def structs(robot: str = DEFAULT_ROBOT) -> Structs:
 def _structs(robot: str) -> Structs:
     sz = RobotSizes.read(robot)
     N = sz.n
+    reaction_params, reaction_state, history = _reaction_structs(N)
     params = type("Params", (C.Structure,), {"_fields_": [
         ("theta", Real * sz.theta_size), ("Ts", Real), ("K", Real * N), ("threshold", Real), ("q_d", Real * N),
         ("Kp", Real * N), ("Kd", Real * N), ("v_threshold", Real), ("dwell", Real), ("f_d", Real),
         ("s_amplitude", Real), ("s_frequency", Real), ("gains", Real * 4), ("observer_omega", Real), ("v_max", Real),
         ("estimator", C.c_int), ("contact_model", C.c_int), ("enable_hybrid", C.c_int), ("max_missed", C.c_int),
+        ("reaction", reaction_params),
     ]})
     state = type("State", (C.Structure,), {"_fields_": [("p", params)] + [
         (k, Real * N) for k in ("q_hat", "v_hat", "integral", "r", "tau", "xi", "q_last")] + [
         (k, Real) for k in ("t_prev", "t_detect", "t_switch", "quiet_time")] + [
-        (k, C.c_int) for k in ("mode", "detected_link", "started", "marker")]})
+        (k, C.c_int) for k in ("mode", "detected_link", "started", "marker")] + [
+        ("reaction", reaction_state), ("history", history)]})
     output = type("Output", (_OutputBase,), {
         "__doc__": "One sample's outputs (sensorless_output); arrays are ctypes arrays, see ``as_dict``.",
         "_fields_": [(k, Real * N) for k in ("tau", "r", "dq_est", "s", "s_d")] + [
             ("f", Real), ("f_d", Real), ("estimate", Real * sz.ident_size), ("mode", C.c_int),
             ("detected_link", C.c_int)]})
     return Structs(sz, params, state, output)
+
+
+def _history_length() -> int:
+    """``SENSORLESS_HISTORY``, the retract path's samples, as ``sensorless_reaction.h`` sets it."""
+    return int(re.search(r"#define SENSORLESS_HISTORY (\d+)", (CSRC / "sensorless_reaction.h").read_text())[1])
+
+
+def _reaction_structs(n: int) -> tuple[type, type, type]:
+    """ctypes mirrors of ``sensorless_reaction_params``, ``_state`` and ``sensorless_history``."""
+    params = type("ReactionParams", (C.Structure,), {"_fields_": [
+        ("strategy", C.c_int), ("after_release", C.c_int), ("K_R", Real * n), ("retract_time", Real),
+        ("release_threshold", Real), ("release_dwell", Real)]})
+    state = type("ReactionState", (C.Structure,), {"_fields_": [
+        ("q_ref", Real * n), ("bias", Real * n), ("quiet", Real), ("since", Real)] + [
+        (k, C.c_int) for k in ("active", "held", "count", "head", "skip")]})
+    history = type("History", (C.Structure,), {"_fields_": [("q", Real * n * _history_length())]})
+    return params, state, history
+
+
+@dataclass
+class ReactionConfig:
+    """What the controller does after a detected collision (``sensorless_reaction.h``, SI units).
+
+    ``strategy`` is one of :attr:`STRATEGIES` (the paper's hybrid law is
+    ``ControllerConfig.enable_hybrid`` with strategy ``none``); ``K_R`` the per-joint gain of
+    ``reflex`` (dimensionless) or ``admittance`` (rad/(N m s)), empty for zeros;
+    ``retract_time`` (s) how long ``retract`` runs back along the executed path. The contact is
+    released once ``||r - bias||`` stays below ``release_threshold`` (N m; None:
+    :attr:`RELEASE_FRACTION` of the detection threshold) for ``release_dwell`` (s); then the
+    arm holds its position or resumes the task (``after_release``).
+    """
+
+    STRATEGIES: ClassVar[tuple[str, ...]] = ("none", "stop", "reflex", "admittance", "retract")
+    AFTER_RELEASE: ClassVar[tuple[str, ...]] = ("hold", "resume")
+    #: release threshold as a fraction of the detection threshold when none is given
+    RELEASE_FRACTION: ClassVar[float] = 0.5
+
+    strategy: str = "none"
+    after_release: str = "hold"
+    K_R: tuple[float, ...] = ()
+    retract_time: float = 0.0
+    release_threshold: float | None = None
+    release_dwell: float = 0.1
+
+    def fill(self, target, n: int, threshold: float) -> None:
+        """Write into a ctypes ``ReactionParams`` of ``n`` joints."""
+        if self.K_R and len(self.K_R) != n:
+            raise ValueError(f"ReactionConfig.K_R must have {n} values, got {len(self.K_R)}")
+        target.strategy = self.STRATEGIES.index(self.strategy)
+        target.after_release = self.AFTER_RELEASE.index(self.after_release)
+        target.K_R[:] = [float(k) for k in self.K_R] or [0.0] * n
+        target.retract_time = self.retract_time
+        target.release_threshold = (self.release_threshold if self.release_threshold is not None
+                                    else self.RELEASE_FRACTION * threshold)
+        target.release_dwell = self.release_dwell
 
 
 @dataclass
@@ -157,6 +216,7 @@ class ControllerConfig:
     v_max: float = 50.0
     max_missed: int = 3
     robot: str = DEFAULT_ROBOT
+    reaction: ReactionConfig = field(default_factory=ReactionConfig)
 
     def to_struct(self):
         """The C ``sensorless_params`` of :attr:`robot`."""
@@ -170,6 +230,9 @@ class ControllerConfig:
                 value = {"internal": 0, "tip": 1}[value]
             elif name == "enable_hybrid":
                 value = int(bool(value))
+            elif name == "reaction":
+                value.fill(p.reaction, len(p.q_d), self.threshold)
+                continue
             if isinstance(value, (list, tuple, np.ndarray)):
                 target = getattr(p, name)
                 if len(value) != len(target):

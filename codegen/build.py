@@ -23,7 +23,7 @@ from pathlib import Path
 
 from .robot_file import DEFAULT_ROBOT, bundled_robots, load_robot
 
-__all__ = ["ROOT", "SANITIZE", "WARNINGS", "build_controller", "compile_shared", "library_path", "main",
+__all__ = ["CONTROLLER_SOURCES", "ROOT", "SANITIZE", "WARNINGS", "build_controller", "compile_shared", "library_path", "main",
            "report_builds", "robot_define", "sanitized"]
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -32,6 +32,8 @@ CSRC = Path(__file__).resolve().parent / "c"
 WARNINGS = ["-std=c99", "-Wall", "-Wextra", "-Wpedantic", "-Werror", "-Wshadow"]
 GENERATED_RELAX = ["-Wno-unused-parameter"]
 SANITIZE = ["-fsanitize=address,undefined", "-fno-omit-frame-pointer", "-fno-sanitize-recover=all"]
+#: The hand-written controller layer, compiled with each robot's generated laws into its library.
+CONTROLLER_SOURCES = (CSRC / "sensorless_controller.c", CSRC / "sensorless_reaction.c")
 
 
 class BuildError(RuntimeError):
@@ -95,7 +97,7 @@ def build_controller(robot: str = DEFAULT_ROBOT, sanitize: bool | None = None, c
              robot_define(robot)]
     if sanitize:
         flags += [*SANITIZE, "-g"]
-    sources = [CSRC / "sensorless_controller.c", laws]
+    sources = [*CONTROLLER_SOURCES, laws]
     return compile_shared(sources, library_path(robot, sanitize), [GENERATED, CSRC], flags, cc)
 
 

@@ -26,7 +26,7 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
-from .build import GENERATED, GENERATED_RELAX, ROOT, WARNINGS, BuildError, _run, robot_define
+from .build import CONTROLLER_SOURCES, GENERATED, GENERATED_RELAX, ROOT, WARNINGS, BuildError, _run, robot_define
 from .generate import render_all
 from .robot_file import DEFAULT_ROBOT, bundled_robots, load_robot
 from .targets import TARGETS, Target
@@ -169,7 +169,7 @@ def build_library(target_name: str = "cortex-m4f", precision: str = "double",
     elif not (laws / law_files(robot)[0]).exists():
         raise BuildError(f"{laws / law_files(robot)[0]} is missing: run `make generate ROBOT={robot}`")
     out = build_dir(target_name, precision, robot)
-    objects = compile_objects([CSRC / "sensorless_controller.c", laws / law_files(robot)[0]], out / "obj",
+    objects = compile_objects([*CONTROLLER_SOURCES, laws / law_files(robot)[0]], out / "obj",
                               [laws, CSRC], target_name, flags, relaxed=laws)
     lib = out / library_name(robot)
     tmp = lib.with_suffix(".a.tmp")

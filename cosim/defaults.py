@@ -6,7 +6,7 @@ default cannot differ between the run and its analysis. Keys are the scenario's 
 
 from __future__ import annotations
 
-from codegen.binding import ControllerConfig
+from codegen.binding import ControllerConfig, ReactionConfig
 
 __all__ = ["CONNECT_TIMEOUT", "DEFAULTS", "default"]
 
@@ -40,6 +40,11 @@ DEFAULTS: dict[str, object] = {
     "controller.hybrid.K_Is": 1.0,
     "controller.hybrid.K_Pf": 1.0,
     "controller.hybrid.K_If": 1.0,
+    # after a released contact (cosim.reaction_config): stay where the arm is; a contact ends
+    # after this long below the release threshold (s), which defaults to a fraction of the
+    # detection threshold (ReactionConfig.RELEASE_FRACTION)
+    "controller.after_release": ReactionConfig.after_release,
+    "controller.release.dwell": ReactionConfig.release_dwell,
 }
 
 

@@ -27,11 +27,12 @@ import copy
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from codegen.binding import ControllerConfig
+from codegen.binding import ControllerConfig, ReactionConfig
 from codegen.robot_file import DEFAULT_ROBOT, load_robot, read_toml, robot_path
 from symbolic.parameters import ArmParameters, ParameterError
 
 from .defaults import default
+from . import reaction_config
 from .obstacles import obstacle_fault
 from .validation import ScenarioError, check_schema
 
@@ -119,6 +120,7 @@ SCHEMA = _table({
                           "dwell": _range(0.0, 1e4)}),
         "hybrid": _table({k: _gain for k in ("K_Ps", "K_Is", "K_Pf", "K_If")} | {
             "f_d": _range(-1e4, 1e4), "s_amplitude": _speed, "s_frequency": _range(0.0, 1e3)}),
+        **reaction_config.SCHEMA,
     }, ("sample_time", "K", "threshold", "free_motion")),
 }, ("name", "stop_time", "plant", "controller"))
 
@@ -172,7 +174,7 @@ def _plant_parameters(robot: ArmParameters, plant: dict, obstacles: list[dict]) 
     return out
 
 
-def _controller(robot: ArmParameters, data: dict) -> ControllerConfig:
+def _controller(robot: ArmParameters, data: dict, reaction: ReactionConfig) -> ControllerConfig:
     c = data["controller"]
 
     def get(key: str):
@@ -189,8 +191,9 @@ def _controller(robot: ArmParameters, data: dict) -> ControllerConfig:
         s_frequency=float(get("hybrid.s_frequency")),
         gains=[float(get(f"hybrid.{k}")) for k in ("K_Ps", "K_Is", "K_Pf", "K_If")],
         observer_omega=float(get("observer_omega")), estimator=get("estimator"),
-        contact_model=get("contact_model"), enable_hybrid=bool(get("switch.enabled")) and bool(c.get("hybrid")),
+        contact_model=get("contact_model"), enable_hybrid=reaction_config.enable_hybrid(data),
         v_max=float(get("v_max")), max_missed=int(get("max_missed")), robot=robot.name,
+        reaction=reaction,
     )
 
 
@@ -253,8 +256,9 @@ def from_mapping(data: dict, source: str | None = None) -> Scenario:
                         source)
     _check_obstacles(robot, plant, source)
     obstacles = plant.get("obstacles", [])
+    reaction = reaction_config.reaction_config(data, robot.n, source)
     try:
-        controller = _controller(robot, data)
+        controller = _controller(robot, data, reaction)
         controller.to_struct()  # sizes of the library's parameter struct
     except ValueError as exc:  # the robot file does not fit the controller library that was built
         raise ScenarioError("robot", f"'{data.get('robot', DEFAULT_ROBOT)}' does not fit the built controller "

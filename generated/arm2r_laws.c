@@ -37,6 +37,8 @@ extern "C" {
 #define casadi_f5 CASADI_PREFIX(f5)
 #define casadi_f6 CASADI_PREFIX(f6)
 #define casadi_f7 CASADI_PREFIX(f7)
+#define casadi_f8 CASADI_PREFIX(f8)
+#define casadi_f9 CASADI_PREFIX(f9)
 #define casadi_fabs CASADI_PREFIX(fabs)
 #define casadi_fmax CASADI_PREFIX(fmax)
 #define casadi_s0 CASADI_PREFIX(s0)
@@ -2268,6 +2270,222 @@ CASADI_SYMBOL_EXPORT int arm2r_identify_tip_work(casadi_int *sz_arg, casadi_int*
 CASADI_SYMBOL_EXPORT int arm2r_identify_tip_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
   if (sz_arg) *sz_arg = 4*sizeof(const casadi_real*);
   if (sz_res) *sz_res = 1*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* arm2r_reflex_torque:(q[2],r[2],K_R[2],theta[9])->(tau[2]) */
+static int casadi_f8(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real a0, a1, a2, a3, a4, a5;
+  a0=arg[0]? arg[0][0] : 0;
+  a1=arg[0]? arg[0][1] : 0;
+  a1=(a0+a1);
+  a1=sin(a1);
+  a2=arg[3]? arg[3][7] : 0;
+  a3=arg[3]? arg[3][1] : 0;
+  a4=arg[3]? arg[3][8] : 0;
+  a3=(a3*a4);
+  a2=(a2*a3);
+  a1=(a1*a2);
+  a0=sin(a0);
+  a2=arg[3]? arg[3][2] : 0;
+  a2=(a2*a3);
+  a2=(a0*a2);
+  a2=(a1+a2);
+  a3=arg[3]? arg[3][6] : 0;
+  a5=arg[3]? arg[3][0] : 0;
+  a5=(a5*a4);
+  a3=(a3*a5);
+  a0=(a0*a3);
+  a2=(a2+a0);
+  a0=arg[2]? arg[2][0] : 0;
+  a3=arg[1]? arg[1][0] : 0;
+  a0=(a0*a3);
+  a2=(a2+a0);
+  if (res[0]!=0) res[0][0]=a2;
+  a2=arg[2]? arg[2][1] : 0;
+  a0=arg[1]? arg[1][1] : 0;
+  a2=(a2*a0);
+  a1=(a1+a2);
+  if (res[0]!=0) res[0][1]=a1;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int arm2r_reflex_torque(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f8(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int arm2r_reflex_torque_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void arm2r_reflex_torque_release(int mem) {
+}
+
+CASADI_SYMBOL_EXPORT void arm2r_reflex_torque_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void arm2r_reflex_torque_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int arm2r_reflex_torque_n_in(void) { return 4;}
+
+CASADI_SYMBOL_EXPORT casadi_int arm2r_reflex_torque_n_out(void) { return 1;}
+
+CASADI_SYMBOL_EXPORT casadi_real arm2r_reflex_torque_default_in(casadi_int i) {
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* arm2r_reflex_torque_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "q";
+    case 1: return "r";
+    case 2: return "K_R";
+    case 3: return "theta";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* arm2r_reflex_torque_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "tau";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* arm2r_reflex_torque_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s0;
+    case 1: return casadi_s0;
+    case 2: return casadi_s0;
+    case 3: return casadi_s2;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* arm2r_reflex_torque_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s0;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int arm2r_reflex_torque_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 4;
+  if (sz_res) *sz_res = 1;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int arm2r_reflex_torque_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 4*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 1*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* arm2r_admittance_reference:(q_ref[2],r[2],K_R[2],Ts)->(q_ref_next[2],dq_ref[2]) */
+static int casadi_f9(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real a0, a1, a2, a3, a4;
+  a0=arg[0]? arg[0][0] : 0;
+  a1=arg[3]? arg[3][0] : 0;
+  a2=arg[2]? arg[2][0] : 0;
+  a3=arg[1]? arg[1][0] : 0;
+  a2=(a2*a3);
+  a3=(a1*a2);
+  a0=(a0+a3);
+  if (res[0]!=0) res[0][0]=a0;
+  a0=arg[0]? arg[0][1] : 0;
+  a3=arg[2]? arg[2][1] : 0;
+  a4=arg[1]? arg[1][1] : 0;
+  a3=(a3*a4);
+  a1=(a1*a3);
+  a0=(a0+a1);
+  if (res[0]!=0) res[0][1]=a0;
+  if (res[1]!=0) res[1][0]=a2;
+  if (res[1]!=0) res[1][1]=a3;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int arm2r_admittance_reference(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f9(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int arm2r_admittance_reference_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void arm2r_admittance_reference_release(int mem) {
+}
+
+CASADI_SYMBOL_EXPORT void arm2r_admittance_reference_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void arm2r_admittance_reference_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int arm2r_admittance_reference_n_in(void) { return 4;}
+
+CASADI_SYMBOL_EXPORT casadi_int arm2r_admittance_reference_n_out(void) { return 2;}
+
+CASADI_SYMBOL_EXPORT casadi_real arm2r_admittance_reference_default_in(casadi_int i) {
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* arm2r_admittance_reference_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "q_ref";
+    case 1: return "r";
+    case 2: return "K_R";
+    case 3: return "Ts";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* arm2r_admittance_reference_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "q_ref_next";
+    case 1: return "dq_ref";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* arm2r_admittance_reference_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s0;
+    case 1: return casadi_s0;
+    case 2: return casadi_s0;
+    case 3: return casadi_s1;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* arm2r_admittance_reference_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s0;
+    case 1: return casadi_s0;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int arm2r_admittance_reference_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 4;
+  if (sz_res) *sz_res = 2;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int arm2r_admittance_reference_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 4*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 2*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
   if (sz_w) *sz_w = 0*sizeof(casadi_real);
   return 0;

@@ -161,6 +161,42 @@ int arm2r_identify_tip_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi
 #define arm2r_identify_tip_SZ_RES 1
 #define arm2r_identify_tip_SZ_IW 0
 #define arm2r_identify_tip_SZ_W 0
+int arm2r_reflex_torque(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int arm2r_reflex_torque_checkout(void);
+void arm2r_reflex_torque_release(int mem);
+void arm2r_reflex_torque_incref(void);
+void arm2r_reflex_torque_decref(void);
+casadi_int arm2r_reflex_torque_n_in(void);
+casadi_int arm2r_reflex_torque_n_out(void);
+casadi_real arm2r_reflex_torque_default_in(casadi_int i);
+const char* arm2r_reflex_torque_name_in(casadi_int i);
+const char* arm2r_reflex_torque_name_out(casadi_int i);
+const casadi_int* arm2r_reflex_torque_sparsity_in(casadi_int i);
+const casadi_int* arm2r_reflex_torque_sparsity_out(casadi_int i);
+int arm2r_reflex_torque_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int arm2r_reflex_torque_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define arm2r_reflex_torque_SZ_ARG 4
+#define arm2r_reflex_torque_SZ_RES 1
+#define arm2r_reflex_torque_SZ_IW 0
+#define arm2r_reflex_torque_SZ_W 0
+int arm2r_admittance_reference(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int arm2r_admittance_reference_checkout(void);
+void arm2r_admittance_reference_release(int mem);
+void arm2r_admittance_reference_incref(void);
+void arm2r_admittance_reference_decref(void);
+casadi_int arm2r_admittance_reference_n_in(void);
+casadi_int arm2r_admittance_reference_n_out(void);
+casadi_real arm2r_admittance_reference_default_in(casadi_int i);
+const char* arm2r_admittance_reference_name_in(casadi_int i);
+const char* arm2r_admittance_reference_name_out(casadi_int i);
+const casadi_int* arm2r_admittance_reference_sparsity_in(casadi_int i);
+const casadi_int* arm2r_admittance_reference_sparsity_out(casadi_int i);
+int arm2r_admittance_reference_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int arm2r_admittance_reference_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define arm2r_admittance_reference_SZ_ARG 4
+#define arm2r_admittance_reference_SZ_RES 2
+#define arm2r_admittance_reference_SZ_IW 0
+#define arm2r_admittance_reference_SZ_W 0
 void arm2r_laws_casadi_version(int* major, int* minor, int* patch);
 int arm2r_laws_casadi_int_size(void);
 int arm2r_laws_casadi_real_size(void);

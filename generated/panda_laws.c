@@ -36,6 +36,8 @@ extern "C" {
 #define casadi_f4 CASADI_PREFIX(f4)
 #define casadi_f5 CASADI_PREFIX(f5)
 #define casadi_f6 CASADI_PREFIX(f6)
+#define casadi_f7 CASADI_PREFIX(f7)
+#define casadi_f8 CASADI_PREFIX(f8)
 #define casadi_fabs CASADI_PREFIX(fabs)
 #define casadi_fmax CASADI_PREFIX(fmax)
 #define casadi_fmin CASADI_PREFIX(fmin)
@@ -30429,6 +30431,779 @@ CASADI_SYMBOL_EXPORT int panda_identify_tip_work(casadi_int *sz_arg, casadi_int*
 CASADI_SYMBOL_EXPORT int panda_identify_tip_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
   if (sz_arg) *sz_arg = 4*sizeof(const casadi_real*);
   if (sz_res) *sz_res = 1*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* panda_reflex_torque:(q[7],r[7],K_R[7],theta[71])->(tau[7]) */
+static int casadi_f7(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
+  casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
+  casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
+  casadi_real a36, a37, a38, a39, a40, a41, a42, a43, a44, a45, a46, a47;
+  casadi_real a48, a49, a50, a51, a52, a53, a54, a55, a56, a57, a58, a59;
+  casadi_real a60, a61, a62, a63, a64, a65, a66, a67, a68, a69, a70, a71;
+  casadi_real a72, a73, a74, a75, a76, a77, a78, a79, a80, a81, a82, a83;
+  casadi_real a84, a85, a86, a87, a88, a89, a90, a91, a92, a93, a94;
+  a00=6.1232339957367660e-17;
+  a01=arg[3]? arg[3][10] : 0;
+  a02=arg[3]? arg[3][12] : 0;
+  a02=(a01*a02);
+  a03=arg[0]? arg[0][1] : 0;
+  a04=sin(a03);
+  a05=arg[3]? arg[3][70] : 0;
+  a06=(a04*a05);
+  a07=(a02*a06);
+  a08=arg[3]? arg[3][11] : 0;
+  a08=(a01*a08);
+  a09=1.;
+  a03=cos(a03);
+  a03=(a09-a03);
+  a03=(a09-a03);
+  a10=(a03*a05);
+  a11=(a08*a10);
+  a07=(a07-a11);
+  a11=3.1600000000000000e-01;
+  a12=arg[0]? arg[0][2] : 0;
+  a13=cos(a12);
+  a13=(a09-a13);
+  a13=(a09-a13);
+  a14=(a11*a13);
+  a15=-1.1848102283028675e-33;
+  a16=(a15*a13);
+  a14=(a14-a16);
+  a16=arg[3]? arg[3][20] : 0;
+  a12=sin(a12);
+  a17=(a00*a05);
+  a18=(a12*a17);
+  a19=(a13*a06);
+  a20=(a00*a12);
+  a21=(a20*a10);
+  a19=(a19+a21);
+  a18=(a18-a19);
+  a19=(a16*a18);
+  a21=arg[0]? arg[0][3] : 0;
+  a22=cos(a21);
+  a22=(a09-a22);
+  a22=(a09-a22);
+  a23=arg[3]? arg[3][30] : 0;
+  a24=(a22*a18);
+  a21=sin(a21);
+  a25=(a00*a21);
+  a26=(a12*a06);
+  a27=(a00*a13);
+  a28=(a27*a10);
+  a26=(a26-a28);
+  a28=(a13*a17);
+  a26=(a26+a28);
+  a28=(a25*a26);
+  a24=(a24+a28);
+  a28=3.7493994566546440e-33;
+  a28=(a28*a05);
+  a28=(a10+a28);
+  a05=(a21*a28);
+  a24=(a24+a05);
+  a05=(a23*a24);
+  a29=arg[0]? arg[0][4] : 0;
+  a30=cos(a29);
+  a30=(a09-a30);
+  a30=(a09-a30);
+  a31=arg[3]? arg[3][40] : 0;
+  a32=(a30*a24);
+  a29=sin(a29);
+  a33=(a00*a29);
+  a34=(a00*a22);
+  a35=(a34*a26);
+  a36=(a21*a18);
+  a35=(a35-a36);
+  a36=(a22*a28);
+  a35=(a35+a36);
+  a36=(a33*a35);
+  a32=(a32+a36);
+  a36=(a00*a28);
+  a36=(a36-a26);
+  a37=(a29*a36);
+  a32=(a32-a37);
+  a37=(a31*a32);
+  a38=arg[0]? arg[0][5] : 0;
+  a39=cos(a38);
+  a39=(a09-a39);
+  a39=(a09-a39);
+  a40=arg[3]? arg[3][50] : 0;
+  a41=(a39*a32);
+  a38=sin(a38);
+  a42=(a00*a38);
+  a43=(a00*a30);
+  a44=(a43*a35);
+  a45=(a29*a24);
+  a44=(a44-a45);
+  a45=(a30*a36);
+  a44=(a44-a45);
+  a45=(a42*a44);
+  a41=(a41+a45);
+  a45=(a00*a36);
+  a45=(a35+a45);
+  a46=(a38*a45);
+  a41=(a41+a46);
+  a46=(a40*a41);
+  a47=arg[0]? arg[0][6] : 0;
+  a48=cos(a47);
+  a48=(a09-a48);
+  a09=(a09-a48);
+  a48=arg[3]? arg[3][60] : 0;
+  a49=(a09*a41);
+  a47=sin(a47);
+  a50=(a00*a47);
+  a51=(a00*a39);
+  a52=(a51*a44);
+  a53=(a38*a32);
+  a52=(a52-a53);
+  a53=(a39*a45);
+  a52=(a52+a53);
+  a53=(a50*a52);
+  a49=(a49+a53);
+  a53=(a00*a45);
+  a53=(a53-a44);
+  a54=(a47*a53);
+  a49=(a49+a54);
+  a54=(a48*a49);
+  a55=(a09*a54);
+  a56=(a00*a09);
+  a57=(a56*a52);
+  a58=(a47*a41);
+  a57=(a57-a58);
+  a58=(a09*a53);
+  a57=(a57+a58);
+  a58=(a48*a57);
+  a59=(a47*a58);
+  a55=(a55-a59);
+  a46=(a46+a55);
+  a55=(a39*a46);
+  a59=(a40*a52);
+  a60=(a50*a54);
+  a61=(a56*a58);
+  a60=(a60+a61);
+  a61=(a00*a53);
+  a61=(a61-a52);
+  a62=(a48*a61);
+  a60=(a60-a62);
+  a59=(a59+a60);
+  a60=(a38*a59);
+  a55=(a55-a60);
+  a37=(a37+a55);
+  a55=(a30*a37);
+  a60=(a31*a44);
+  a63=(a42*a46);
+  a64=(a51*a59);
+  a63=(a63+a64);
+  a64=(a40*a53);
+  a65=(a47*a54);
+  a66=(a09*a58);
+  a65=(a65+a66);
+  a66=(a00*a62);
+  a65=(a65+a66);
+  a64=(a64+a65);
+  a63=(a63-a64);
+  a60=(a60+a63);
+  a63=(a29*a60);
+  a55=(a55-a63);
+  a05=(a05+a55);
+  a55=(a22*a05);
+  a63=(a23*a35);
+  a65=(a33*a37);
+  a66=(a43*a60);
+  a65=(a65+a66);
+  a66=(a31*a45);
+  a46=(a38*a46);
+  a59=(a39*a59);
+  a46=(a46+a59);
+  a64=(a00*a64);
+  a46=(a46+a64);
+  a66=(a66+a46);
+  a65=(a65+a66);
+  a63=(a63+a65);
+  a65=(a21*a63);
+  a55=(a55-a65);
+  a19=(a19+a55);
+  a14=(a14*a19);
+  a55=-3.1600000000000000e-01;
+  a65=(a55*a12);
+  a15=(a15*a12);
+  a65=(a65+a15);
+  a15=(a16*a26);
+  a46=(a25*a05);
+  a64=(a34*a63);
+  a46=(a46+a64);
+  a64=(a23*a36);
+  a59=(a00*a66);
+  a67=(a29*a37);
+  a68=(a30*a60);
+  a67=(a67+a68);
+  a59=(a59-a67);
+  a64=(a64+a59);
+  a46=(a46-a64);
+  a15=(a15+a46);
+  a65=(a65*a15);
+  a14=(a14+a65);
+  a65=-1.9349419426528181e-17;
+  a46=(a65*a13);
+  a59=(a46*a12);
+  a65=(a65*a12);
+  a67=(a65*a13);
+  a59=(a59-a67);
+  a67=(a16*a28);
+  a68=(a21*a05);
+  a69=(a22*a63);
+  a68=(a68+a69);
+  a69=(a00*a64);
+  a68=(a68+a69);
+  a67=(a67+a68);
+  a59=(a59*a67);
+  a14=(a14+a59);
+  a59=arg[3]? arg[3][22] : 0;
+  a59=(a16*a59);
+  a68=(a59*a28);
+  a69=arg[3]? arg[3][23] : 0;
+  a69=(a16*a69);
+  a70=(a69*a26);
+  a68=(a68-a70);
+  a70=8.2500000000000004e-02;
+  a71=(a70*a22);
+  a72=(a71*a21);
+  a70=(a70*a21);
+  a73=(a70*a22);
+  a72=(a72-a73);
+  a72=(a72*a64);
+  a73=arg[3]? arg[3][32] : 0;
+  a73=(a23*a73);
+  a74=(a73*a36);
+  a75=arg[3]? arg[3][33] : 0;
+  a75=(a23*a75);
+  a76=(a75*a35);
+  a74=(a74-a76);
+  a76=-3.8400000000000001e-01;
+  a77=(a76*a30);
+  a77=(a77*a60);
+  a78=3.8400000000000001e-01;
+  a79=(a78*a29);
+  a79=(a79*a37);
+  a77=(a77-a79);
+  a79=-8.2500000000000004e-02;
+  a80=(a79*a30);
+  a81=2.3513218543629182e-17;
+  a82=(a81*a29);
+  a80=(a80+a82);
+  a82=(a80*a29);
+  a79=(a79*a29);
+  a81=(a81*a30);
+  a81=(a79-a81);
+  a83=(a81*a30);
+  a82=(a82-a83);
+  a82=(a82*a66);
+  a77=(a77+a82);
+  a82=arg[3]? arg[3][42] : 0;
+  a82=(a31*a82);
+  a83=(a82*a45);
+  a84=arg[3]? arg[3][43] : 0;
+  a84=(a31*a84);
+  a85=(a84*a44);
+  a83=(a83-a85);
+  a85=arg[3]? arg[3][52] : 0;
+  a85=(a40*a85);
+  a86=(a85*a53);
+  a87=arg[3]? arg[3][53] : 0;
+  a87=(a40*a87);
+  a88=(a87*a52);
+  a86=(a86-a88);
+  a88=8.7999999999999995e-02;
+  a89=(a88*a09);
+  a90=(a89*a47);
+  a88=(a88*a47);
+  a91=(a88*a09);
+  a90=(a90-a91);
+  a90=(a90*a62);
+  a91=arg[3]? arg[3][62] : 0;
+  a91=(a48*a91);
+  a92=(a91*a61);
+  a93=arg[3]? arg[3][63] : 0;
+  a93=(a48*a93);
+  a94=(a93*a57);
+  a92=(a92-a94);
+  a94=(a09*a92);
+  a90=(a90+a94);
+  a93=(a93*a49);
+  a94=arg[3]? arg[3][61] : 0;
+  a48=(a48*a94);
+  a61=(a48*a61);
+  a93=(a93-a61);
+  a61=(a47*a93);
+  a90=(a90-a61);
+  a86=(a86+a90);
+  a90=(a39*a86);
+  a87=(a87*a41);
+  a61=arg[3]? arg[3][51] : 0;
+  a40=(a40*a61);
+  a53=(a40*a53);
+  a87=(a87-a53);
+  a53=(a50*a92);
+  a61=(a88*a54);
+  a94=(a89*a58);
+  a61=(a61+a94);
+  a50=(a88*a50);
+  a94=(a89*a56);
+  a50=(a50+a94);
+  a50=(a50*a62);
+  a61=(a61+a50);
+  a53=(a53-a61);
+  a56=(a56*a93);
+  a53=(a53+a56);
+  a48=(a48*a57);
+  a91=(a91*a49);
+  a48=(a48-a91);
+  a53=(a53-a48);
+  a87=(a87+a53);
+  a53=(a38*a87);
+  a90=(a90-a53);
+  a83=(a83+a90);
+  a90=(a30*a83);
+  a77=(a77+a90);
+  a84=(a84*a32);
+  a90=arg[3]? arg[3][41] : 0;
+  a31=(a31*a90);
+  a45=(a31*a45);
+  a84=(a84-a45);
+  a42=(a42*a86);
+  a51=(a51*a87);
+  a42=(a42+a51);
+  a40=(a40*a52);
+  a85=(a85*a41);
+  a40=(a40-a85);
+  a85=5.3884459162483537e-18;
+  a41=(a85*a47);
+  a41=(a41*a54);
+  a85=(a85*a09);
+  a85=(a85*a58);
+  a41=(a41+a85);
+  a88=(a88*a47);
+  a89=(a89*a09);
+  a88=(a88+a89);
+  a88=(a88*a62);
+  a41=(a41-a88);
+  a47=(a47*a92);
+  a41=(a41+a47);
+  a09=(a09*a93);
+  a41=(a41+a09);
+  a09=(a00*a48);
+  a41=(a41+a09);
+  a40=(a40+a41);
+  a42=(a42-a40);
+  a84=(a84+a42);
+  a42=(a29*a84);
+  a77=(a77-a42);
+  a74=(a74+a77);
+  a77=(a22*a74);
+  a72=(a72+a77);
+  a75=(a75*a24);
+  a77=arg[3]? arg[3][31] : 0;
+  a23=(a23*a77);
+  a36=(a23*a36);
+  a75=(a75-a36);
+  a79=(a79*a37);
+  a36=-2.3513218543629182e-17;
+  a36=(a36*a29);
+  a36=(a36+a80);
+  a36=(a36*a60);
+  a79=(a79+a36);
+  a36=(a81*a33);
+  a77=(a80*a43);
+  a36=(a36+a77);
+  a36=(a36*a66);
+  a79=(a79-a36);
+  a33=(a33*a83);
+  a79=(a79+a33);
+  a43=(a43*a84);
+  a79=(a79+a43);
+  a31=(a31*a44);
+  a82=(a82*a32);
+  a31=(a31-a82);
+  a38=(a38*a86);
+  a39=(a39*a87);
+  a38=(a38+a39);
+  a39=(a00*a40);
+  a38=(a38+a39);
+  a31=(a31+a38);
+  a79=(a79+a31);
+  a75=(a75+a79);
+  a79=(a21*a75);
+  a72=(a72-a79);
+  a68=(a68+a72);
+  a72=(a12*a68);
+  a14=(a14+a72);
+  a69=(a69*a18);
+  a72=arg[3]? arg[3][21] : 0;
+  a16=(a16*a72);
+  a28=(a16*a28);
+  a69=(a69-a28);
+  a28=(a25*a74);
+  a72=(a70*a05);
+  a79=(a71*a63);
+  a72=(a72+a79);
+  a25=(a70*a25);
+  a79=(a71*a34);
+  a25=(a25+a79);
+  a25=(a25*a64);
+  a72=(a72+a25);
+  a28=(a28-a72);
+  a34=(a34*a75);
+  a28=(a28+a34);
+  a23=(a23*a35);
+  a73=(a73*a24);
+  a23=(a23-a73);
+  a73=(a00*a81);
+  a78=(a78*a30);
+  a73=(a73-a78);
+  a73=(a73*a37);
+  a37=(a00*a80);
+  a76=(a76*a29);
+  a37=(a37-a76);
+  a37=(a37*a60);
+  a73=(a73+a37);
+  a81=(a81*a29);
+  a80=(a80*a30);
+  a81=(a81+a80);
+  a81=(a81*a66);
+  a73=(a73+a81);
+  a29=(a29*a83);
+  a73=(a73-a29);
+  a30=(a30*a84);
+  a73=(a73-a30);
+  a30=(a00*a31);
+  a73=(a73+a30);
+  a23=(a23+a73);
+  a28=(a28-a23);
+  a69=(a69+a28);
+  a28=(a13*a69);
+  a14=(a14+a28);
+  a16=(a16*a26);
+  a59=(a59*a18);
+  a16=(a16-a59);
+  a59=5.0516680464828323e-18;
+  a18=(a59*a21);
+  a18=(a18*a05);
+  a59=(a59*a22);
+  a59=(a59*a63);
+  a18=(a18+a59);
+  a70=(a70*a21);
+  a71=(a71*a22);
+  a70=(a70+a71);
+  a70=(a70*a64);
+  a18=(a18-a70);
+  a21=(a21*a74);
+  a18=(a18+a21);
+  a22=(a22*a75);
+  a18=(a18+a22);
+  a22=(a00*a23);
+  a18=(a18+a22);
+  a16=(a16+a18);
+  a18=(a00*a16);
+  a14=(a14+a18);
+  a07=(a07+a14);
+  a00=(a00*a07);
+  a14=arg[3]? arg[3][13] : 0;
+  a01=(a01*a14);
+  a10=(a01*a10);
+  a02=(a02*a17);
+  a10=(a10+a02);
+  a55=(a55*a13);
+  a55=(a55*a15);
+  a11=(a11*a12);
+  a11=(a11*a19);
+  a55=(a55-a11);
+  a11=(a46*a13);
+  a15=(a65*a12);
+  a11=(a11+a15);
+  a11=(a11*a67);
+  a55=(a55+a11);
+  a11=(a13*a68);
+  a55=(a55+a11);
+  a12=(a12*a69);
+  a55=(a55-a12);
+  a10=(a10+a55);
+  a04=(a04*a10);
+  a10=1.9349419426528181e-17;
+  a10=(a10*a13);
+  a10=(a10+a46);
+  a10=(a10*a19);
+  a46=(a46*a20);
+  a65=(a65*a27);
+  a46=(a46-a65);
+  a46=(a46*a67);
+  a10=(a10+a46);
+  a20=(a20*a68);
+  a10=(a10+a20);
+  a27=(a27*a69);
+  a10=(a10+a27);
+  a10=(a10-a16);
+  a01=(a01*a06);
+  a08=(a08*a17);
+  a01=(a01+a08);
+  a10=(a10-a01);
+  a03=(a03*a10);
+  a04=(a04+a03);
+  a00=(a00-a04);
+  a04=arg[2]? arg[2][0] : 0;
+  a03=arg[1]? arg[1][0] : 0;
+  a04=(a04*a03);
+  a00=(a00+a04);
+  if (res[0]!=0) res[0][0]=a00;
+  a00=arg[2]? arg[2][1] : 0;
+  a04=arg[1]? arg[1][1] : 0;
+  a00=(a00*a04);
+  a07=(a07+a00);
+  if (res[0]!=0) res[0][1]=a07;
+  a07=arg[2]? arg[2][2] : 0;
+  a00=arg[1]? arg[1][2] : 0;
+  a07=(a07*a00);
+  a16=(a16+a07);
+  if (res[0]!=0) res[0][2]=a16;
+  a16=arg[2]? arg[2][3] : 0;
+  a07=arg[1]? arg[1][3] : 0;
+  a16=(a16*a07);
+  a23=(a23+a16);
+  if (res[0]!=0) res[0][3]=a23;
+  a23=arg[2]? arg[2][4] : 0;
+  a16=arg[1]? arg[1][4] : 0;
+  a23=(a23*a16);
+  a31=(a31+a23);
+  if (res[0]!=0) res[0][4]=a31;
+  a31=arg[2]? arg[2][5] : 0;
+  a23=arg[1]? arg[1][5] : 0;
+  a31=(a31*a23);
+  a40=(a40+a31);
+  if (res[0]!=0) res[0][5]=a40;
+  a40=arg[2]? arg[2][6] : 0;
+  a31=arg[1]? arg[1][6] : 0;
+  a40=(a40*a31);
+  a48=(a48+a40);
+  if (res[0]!=0) res[0][6]=a48;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int panda_reflex_torque(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f7(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int panda_reflex_torque_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void panda_reflex_torque_release(int mem) {
+}
+
+CASADI_SYMBOL_EXPORT void panda_reflex_torque_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void panda_reflex_torque_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int panda_reflex_torque_n_in(void) { return 4;}
+
+CASADI_SYMBOL_EXPORT casadi_int panda_reflex_torque_n_out(void) { return 1;}
+
+CASADI_SYMBOL_EXPORT casadi_real panda_reflex_torque_default_in(casadi_int i) {
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* panda_reflex_torque_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "q";
+    case 1: return "r";
+    case 2: return "K_R";
+    case 3: return "theta";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* panda_reflex_torque_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "tau";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* panda_reflex_torque_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s0;
+    case 1: return casadi_s0;
+    case 2: return casadi_s0;
+    case 3: return casadi_s2;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* panda_reflex_torque_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s0;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int panda_reflex_torque_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 4;
+  if (sz_res) *sz_res = 1;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int panda_reflex_torque_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 4*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 1*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* panda_admittance_reference:(q_ref[7],r[7],K_R[7],Ts)->(q_ref_next[7],dq_ref[7]) */
+static int casadi_f8(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real a0, a1, a2, a3, a4, a5, a6, a7, a8, a9;
+  a0=arg[0]? arg[0][0] : 0;
+  a1=arg[3]? arg[3][0] : 0;
+  a2=arg[2]? arg[2][0] : 0;
+  a3=arg[1]? arg[1][0] : 0;
+  a2=(a2*a3);
+  a3=(a1*a2);
+  a0=(a0+a3);
+  if (res[0]!=0) res[0][0]=a0;
+  a0=arg[0]? arg[0][1] : 0;
+  a3=arg[2]? arg[2][1] : 0;
+  a4=arg[1]? arg[1][1] : 0;
+  a3=(a3*a4);
+  a4=(a1*a3);
+  a0=(a0+a4);
+  if (res[0]!=0) res[0][1]=a0;
+  a0=arg[0]? arg[0][2] : 0;
+  a4=arg[2]? arg[2][2] : 0;
+  a5=arg[1]? arg[1][2] : 0;
+  a4=(a4*a5);
+  a5=(a1*a4);
+  a0=(a0+a5);
+  if (res[0]!=0) res[0][2]=a0;
+  a0=arg[0]? arg[0][3] : 0;
+  a5=arg[2]? arg[2][3] : 0;
+  a6=arg[1]? arg[1][3] : 0;
+  a5=(a5*a6);
+  a6=(a1*a5);
+  a0=(a0+a6);
+  if (res[0]!=0) res[0][3]=a0;
+  a0=arg[0]? arg[0][4] : 0;
+  a6=arg[2]? arg[2][4] : 0;
+  a7=arg[1]? arg[1][4] : 0;
+  a6=(a6*a7);
+  a7=(a1*a6);
+  a0=(a0+a7);
+  if (res[0]!=0) res[0][4]=a0;
+  a0=arg[0]? arg[0][5] : 0;
+  a7=arg[2]? arg[2][5] : 0;
+  a8=arg[1]? arg[1][5] : 0;
+  a7=(a7*a8);
+  a8=(a1*a7);
+  a0=(a0+a8);
+  if (res[0]!=0) res[0][5]=a0;
+  a0=arg[0]? arg[0][6] : 0;
+  a8=arg[2]? arg[2][6] : 0;
+  a9=arg[1]? arg[1][6] : 0;
+  a8=(a8*a9);
+  a1=(a1*a8);
+  a0=(a0+a1);
+  if (res[0]!=0) res[0][6]=a0;
+  if (res[1]!=0) res[1][0]=a2;
+  if (res[1]!=0) res[1][1]=a3;
+  if (res[1]!=0) res[1][2]=a4;
+  if (res[1]!=0) res[1][3]=a5;
+  if (res[1]!=0) res[1][4]=a6;
+  if (res[1]!=0) res[1][5]=a7;
+  if (res[1]!=0) res[1][6]=a8;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int panda_admittance_reference(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f8(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int panda_admittance_reference_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void panda_admittance_reference_release(int mem) {
+}
+
+CASADI_SYMBOL_EXPORT void panda_admittance_reference_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void panda_admittance_reference_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int panda_admittance_reference_n_in(void) { return 4;}
+
+CASADI_SYMBOL_EXPORT casadi_int panda_admittance_reference_n_out(void) { return 2;}
+
+CASADI_SYMBOL_EXPORT casadi_real panda_admittance_reference_default_in(casadi_int i) {
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* panda_admittance_reference_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "q_ref";
+    case 1: return "r";
+    case 2: return "K_R";
+    case 3: return "Ts";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* panda_admittance_reference_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "q_ref_next";
+    case 1: return "dq_ref";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* panda_admittance_reference_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s0;
+    case 1: return casadi_s0;
+    case 2: return casadi_s0;
+    case 3: return casadi_s1;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* panda_admittance_reference_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s0;
+    case 1: return casadi_s0;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int panda_admittance_reference_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 4;
+  if (sz_res) *sz_res = 2;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int panda_admittance_reference_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 4*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 2*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
   if (sz_w) *sz_w = 0*sizeof(casadi_real);
   return 0;

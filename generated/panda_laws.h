@@ -143,6 +143,42 @@ int panda_identify_tip_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi
 #define panda_identify_tip_SZ_RES 1
 #define panda_identify_tip_SZ_IW 0
 #define panda_identify_tip_SZ_W 0
+int panda_reflex_torque(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int panda_reflex_torque_checkout(void);
+void panda_reflex_torque_release(int mem);
+void panda_reflex_torque_incref(void);
+void panda_reflex_torque_decref(void);
+casadi_int panda_reflex_torque_n_in(void);
+casadi_int panda_reflex_torque_n_out(void);
+casadi_real panda_reflex_torque_default_in(casadi_int i);
+const char* panda_reflex_torque_name_in(casadi_int i);
+const char* panda_reflex_torque_name_out(casadi_int i);
+const casadi_int* panda_reflex_torque_sparsity_in(casadi_int i);
+const casadi_int* panda_reflex_torque_sparsity_out(casadi_int i);
+int panda_reflex_torque_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int panda_reflex_torque_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define panda_reflex_torque_SZ_ARG 4
+#define panda_reflex_torque_SZ_RES 1
+#define panda_reflex_torque_SZ_IW 0
+#define panda_reflex_torque_SZ_W 0
+int panda_admittance_reference(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int panda_admittance_reference_checkout(void);
+void panda_admittance_reference_release(int mem);
+void panda_admittance_reference_incref(void);
+void panda_admittance_reference_decref(void);
+casadi_int panda_admittance_reference_n_in(void);
+casadi_int panda_admittance_reference_n_out(void);
+casadi_real panda_admittance_reference_default_in(casadi_int i);
+const char* panda_admittance_reference_name_in(casadi_int i);
+const char* panda_admittance_reference_name_out(casadi_int i);
+const casadi_int* panda_admittance_reference_sparsity_in(casadi_int i);
+const casadi_int* panda_admittance_reference_sparsity_out(casadi_int i);
+int panda_admittance_reference_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int panda_admittance_reference_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define panda_admittance_reference_SZ_ARG 4
+#define panda_admittance_reference_SZ_RES 2
+#define panda_admittance_reference_SZ_IW 0
+#define panda_admittance_reference_SZ_W 0
 void panda_laws_casadi_version(int* major, int* minor, int* patch);
 int panda_laws_casadi_int_size(void);
 int panda_laws_casadi_real_size(void);

@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import casadi as ca
 
-from . import laws
+from . import laws, reactions
 from .arm import PlanarArm
 from .contact import OBSTACLE_FIELDS, link_contacts
 from .identification import identify_any, isolated_link
@@ -101,7 +101,7 @@ def _laws(arm: PlanarArm, prefix: str) -> list[ca.Function]:
     for model, estimate in _estimates(arm, r, thr).items():
         out.append(_fn(f"{prefix}_identify_{model}", {"q": q, "r": r, "threshold": thr, "theta": th},
                        {"estimate": arm.bind(ca.vertcat(*estimate), q=q)}))
-    return out
+    return out + reactions.reaction_functions(arm, prefix, _fn)
 
 
 def _estimates(arm, r, threshold) -> dict:

@@ -6,9 +6,11 @@
 
 #include <float.h>
 #include <math.h>
+#include <stddef.h>
 #include <string.h>
 
 #include SENSORLESS_LAWS_HEADER
+#include "sensorless_eval.h"
 
 #define N SENSORLESS_N
 #define R(x) ((casadi_real)(x))
@@ -40,15 +42,6 @@
 #else
 #define IDENTIFY_INTERNAL SENSORLESS_LAW(identify_tip)
 #endif
-
-typedef int (*casadi_fn)(const casadi_real **arg, casadi_real **res, casadi_int *iw, casadi_real *w, int mem);
-
-/* Evaluate one generated function with stack work arrays sized by the robot's sizes header. */
-static int eval(casadi_fn fn, const casadi_real **arg, casadi_real **res) {
-    casadi_int iw[SENSORLESS_SZ_IW > 0 ? SENSORLESS_SZ_IW : 1];
-    casadi_real w[SENSORLESS_SZ_W > 0 ? SENSORLESS_SZ_W : 1];
-    return fn(arg, res, iw, w, 0);
-}
 
 static int all_finite(const casadi_real *x, int n) {
     int i;
@@ -128,7 +121,7 @@ sensorless_status sensorless_check_params(const sensorless_params *p, char *msg,
     if (p->contact_model < !SENSORLESS_HAS_IDENTIFY_INTERNAL || p->contact_model > 1)
         return fail(msg, len, "contact_model",
                     SENSORLESS_HAS_IDENTIFY_INTERNAL ? "must be 0 or 1" : "must be 1 (tip): this robot has no internal model");
-    return SENSORLESS_OK;
+    return sensorless_reaction_check(p, msg, len) ? SENSORLESS_ERR_PARAM : SENSORLESS_OK;
 }
 
 sensorless_status sensorless_init(sensorless_state *s, const sensorless_params *p, char *msg, int len) {
@@ -185,11 +178,13 @@ static int update_residual(sensorless_state *s, const casadi_real *q, casadi_rea
     return 0;
 }
 
-/* Eq. (8), generated: the most distal link whose |r_i| exceeds the threshold, 0 when none. */
+/* Eq. (8), generated: the most distal link whose |r_i| exceeds the threshold, 0 when none;
+ * r is the residual less the bias latched at the last release of a contact. */
 static int isolated_link(const sensorless_state *s, int *link) {
-    casadi_real k;
-    const casadi_real *arg[2] = {s->r, &s->p.threshold};
+    casadi_real k, r[N];
+    const casadi_real *arg[2] = {r, &s->p.threshold};
     casadi_real *res[1] = {&k};
+    sensorless_reaction_debias(s, r);
     if (eval(SENSORLESS_LAW(isolated_link), arg, res) || !(k >= R(0) && k <= R(N))) return 1;
     *link = (int)k;
     return 0;
@@ -205,11 +200,13 @@ static int supervise(sensorless_state *s, double t, casadi_real h) {
             s->mode = SENSORLESS_COLLISION;
             s->detected_link = link;
             s->t_detect = t;
+            sensorless_reaction_start(s);
         }
         return 0;
     }
     /* A distal residual may cross later than the proximal one: keep the most distal seen. */
     if (link > s->detected_link) s->detected_link = link;
+    if (s->mode == SENSORLESS_COLLISION && sensorless_reaction_release(s, h)) s->mode = SENSORLESS_FREE;
     if (s->mode != SENSORLESS_COLLISION || !p->enable_hybrid) return 0;
     s->quiet_time = norm(s->v_hat) < p->v_threshold ? s->quiet_time + h : R(0);
     if (s->quiet_time >= p->dwell - R(0.5) * p->Ts && norm(s->r) > R_NORM_FLOOR) {
@@ -271,7 +268,9 @@ static sensorless_status command(sensorless_state *s, double t, casadi_real h, c
         return computed_torque(s, q, s->q_hat, out->tau) ? SENSORLESS_ERR_NUMERIC : SENSORLESS_ERR_DEGENERATE;
     }
     out->f = norm(s->r);
-    return computed_torque(s, q, s->p.q_d, out->tau) ? SENSORLESS_ERR_NUMERIC : SENSORLESS_OK;
+    if (sensorless_reaction_commands(s))
+        return sensorless_reaction_torque(s, h, q, out->tau) ? SENSORLESS_ERR_NUMERIC : SENSORLESS_OK;
+    return computed_torque(s, q, sensorless_reaction_target(s), out->tau) ? SENSORLESS_ERR_NUMERIC : SENSORLESS_OK;
 }
 
 /* Every real of the state and of the output is finite: a state with an overflowed residual or
@@ -279,7 +278,8 @@ static sensorless_status command(sensorless_state *s, double t, casadi_real h, c
 static int finite_step(const sensorless_state *s, const sensorless_output *out) {
     return all_finite(s->q_hat, N) && all_finite(s->v_hat, N) && all_finite(s->integral, N) && all_finite(s->r, N) &&
            all_finite(s->xi, N) && all_finite(out->tau, N) && all_finite(out->s, N) && all_finite(out->s_d, N) &&
-           isfinite(out->f) && isfinite(out->f_d) && all_finite(out->estimate, SENSORLESS_IDENT_SIZE);
+           isfinite(out->f) && isfinite(out->f_d) && all_finite(out->estimate, SENSORLESS_IDENT_SIZE) &&
+           sensorless_reaction_valid(s);
 }
 
 /* 1 while the rounding of t (its ulp, at most |t| eps) stays below Ts/4, so the +-50 % window of
@@ -299,7 +299,7 @@ static int valid_state(const sensorless_state *s) {
         return 0;
     if (!(p->Ts > R(0)) || !isfinite(p->Ts) || !(p->v_max > R(0)) || !isfinite(s->t_prev)) return 0;
     return all_finite(s->q_hat, N) && all_finite(s->v_hat, N) && all_finite(s->integral, N) && all_finite(s->r, N) &&
-           all_finite(s->tau, N) && all_finite(s->xi, N) && all_finite(s->q_last, N);
+           all_finite(s->tau, N) && all_finite(s->xi, N) && all_finite(s->q_last, N) && sensorless_reaction_valid(s);
 }
 
 /* Whole sample times m since the last accepted sample: 1 normally, up to max_missed + 1 after
@@ -324,7 +324,7 @@ static int plausible_move(const sensorless_state *s, const casadi_real *q, casad
 }
 
 sensorless_status sensorless_step(sensorless_state *s, double t, const casadi_real *q, sensorless_output *out) {
-    sensorless_state saved;
+    unsigned char saved[offsetof(sensorless_state, history)]; /* the retract path is written only on success */
     sensorless_status st;
     casadi_real h;
     if (!s || !q || !out) return SENSORLESS_ERR_NULL;
@@ -337,18 +337,18 @@ sensorless_status sensorless_step(sensorless_state *s, double t, const casadi_re
         h = (casadi_real)m * s->p.Ts; /* exactly Ts when no sample was missed */
         if (!plausible_move(s, q, h)) return SENSORLESS_ERR_INPUT;
     }
-    saved = *s;
+    memcpy(saved, s, sizeof saved);
     memset(out, 0, sizeof *out);
     if (!s->started) {
         start(s, t, q);
     } else if (estimate_velocity(s, q, h) || update_residual(s, q, h)) {
-        *s = saved;
+        memcpy(s, saved, sizeof saved);
         return SENSORLESS_ERR_NUMERIC;
     }
     st = supervise(s, t, h) ? SENSORLESS_ERR_NUMERIC : command(s, t, h, q, out);
     if (st == SENSORLESS_OK && s->mode != SENSORLESS_FREE && identify(s, q, out->estimate)) st = SENSORLESS_ERR_NUMERIC;
     if (st == SENSORLESS_ERR_NUMERIC || !finite_step(s, out)) {
-        *s = saved;
+        memcpy(s, saved, sizeof saved);
         memset(out, 0, sizeof *out);
         return SENSORLESS_ERR_NUMERIC;
     }
@@ -359,6 +359,7 @@ sensorless_status sensorless_step(sensorless_state *s, double t, const casadi_re
     out->mode = s->mode;
     out->detected_link = s->detected_link;
     s->t_prev = t;
+    sensorless_reaction_record(s);
     return st;
 }
 

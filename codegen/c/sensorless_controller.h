@@ -39,6 +39,8 @@
 #define casadi_int int
 #endif
 
+#include "sensorless_reaction.h"
+
 /* Exported from a shared library built with -fvisibility=hidden -DSENSORLESS_EXPORT. */
 #if defined(SENSORLESS_EXPORT) && defined(__GNUC__)
 #define SENSORLESS_API __attribute__((visibility("default")))
@@ -78,7 +80,7 @@ typedef enum {
     SENSORLESS_VEL_FILTERED = 2    /* backward difference through a 1st-order low-pass at observer_omega */
 } sensorless_velocity;
 
-typedef struct {
+typedef struct sensorless_params {
     casadi_real theta[SENSORLESS_THETA_SIZE]; /* controller's robot model (layout: <name>_sizes.h) */
     casadi_real Ts;                      /* sample time, s */
     casadi_real K[SENSORLESS_N];         /* residual gains of eq. (5), 1/s */
@@ -100,9 +102,10 @@ typedef struct {
     int enable_hybrid;                   /* 0: stay in computed torque after a detection */
     int max_missed;                      /* missed or rejected samples in a row that are bridged, >= 0;
                                             K (max_missed + 1) Ts < 2 keeps eq. (5) stable over the gap */
+    sensorless_reaction_params reaction; /* what follows a detection (sensorless_reaction.h) */
 } sensorless_params;
 
-typedef struct {
+typedef struct sensorless_state {
     sensorless_params p;
     casadi_real q_hat[SENSORLESS_N];    /* estimator position state, rad */
     casadi_real v_hat[SENSORLESS_N];    /* estimated joint velocity, rad/s */
@@ -116,9 +119,11 @@ typedef struct {
     int mode, detected_link, started;
     int marker;                         /* a fixed value written by sensorless_init: a state it did not
                                            write is refused (ERR_STATE) */
+    sensorless_reaction_state reaction;
+    sensorless_history history;         /* last: outside the step's rollback copy */
 } sensorless_state;
 
-typedef struct {
+typedef struct sensorless_output {
     casadi_real tau[SENSORLESS_N];      /* commanded torque, N m */
     casadi_real r[SENSORLESS_N];        /* residual, N m */
     casadi_real dq_est[SENSORLESS_N];   /* estimated joint velocity, rad/s */

@@ -26,7 +26,7 @@ import casadi as ca
 import numpy as np
 
 from codegen.binding import Controller, ControllerConfig, Mode
-from codegen.build import GENERATED, ROOT, WARNINGS, robot_define
+from codegen.build import CONTROLLER_SOURCES, GENERATED, ROOT, WARNINGS, robot_define
 from codegen.robot_file import bundled_robots, load_robot
 from symbolic.laws import observer_gains
 
@@ -197,8 +197,7 @@ def _window(scenario, data):
 
 def _build_harness(out_dir: Path, robot: str) -> Path:
     exe = out_dir / f"{robot}_controller_bench"
-    src = [HERE / "c" / "controller_bench.c", ROOT / "codegen" / "c" / "sensorless_controller.c",
-           GENERATED / f"{robot}_laws.c"]
+    src = [HERE / "c" / "controller_bench.c", *CONTROLLER_SOURCES, GENERATED / f"{robot}_laws.c"]
     cmd = ["cc", *WARNINGS, "-Wno-unused-parameter", "-O2", robot_define(robot), f"-I{ROOT / 'codegen' / 'c'}",
            f"-I{GENERATED}", *map(str, src), "-o", str(exe), "-lm"]
     run_tool(cmd)

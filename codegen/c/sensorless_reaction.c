@@ -1,0 +1,187 @@
+/*
+ * sensorless_reaction.c - the reactions to a detected collision, sequencing generated laws.
+ * See sensorless_reaction.h for the strategies and their sources. C99, no heap, no globals.
+ */
+#include "sensorless_controller.h"
+
+#include <math.h>
+#include <string.h>
+
+#include SENSORLESS_LAWS_HEADER
+#include "sensorless_eval.h"
+
+#define N SENSORLESS_N
+#define R(x) ((casadi_real)(x))
+
+static int reaction_fail(char *msg, int len, const char *text) {
+    int k = 0;
+    if (msg && len > 0) {
+        while (*text && k < len - 1) msg[k++] = *text++;
+        msg[k] = '\0';
+    }
+    return 1;
+}
+
+int sensorless_reaction_check(const sensorless_params *p, char *msg, int len) {
+    const sensorless_reaction_params *rp = &p->reaction;
+    int i;
+    if (rp->strategy < SENSORLESS_REACT_NONE || rp->strategy > SENSORLESS_REACT_RETRACT)
+        return reaction_fail(msg, len, "reaction.strategy must be 0 (none) to 4 (retract)");
+    if (p->enable_hybrid && rp->strategy != SENSORLESS_REACT_NONE)
+        return reaction_fail(msg, len, "reaction.strategy must be 0 (none) with enable_hybrid (the paper's reaction)");
+    if (rp->after_release != SENSORLESS_AFTER_HOLD && rp->after_release != SENSORLESS_AFTER_RESUME)
+        return reaction_fail(msg, len, "reaction.after_release must be 0 (hold) or 1 (resume)");
+    for (i = 0; i < N; i++)
+        if (!(rp->K_R[i] >= R(0)) || !isfinite(rp->K_R[i]))
+            return reaction_fail(msg, len, "reaction.K_R must be >= 0 and finite");
+    if (rp->strategy == SENSORLESS_REACT_RETRACT && (!(rp->retract_time > R(0)) || !isfinite(rp->retract_time)))
+        return reaction_fail(msg, len, "reaction.retract_time must be > 0 and finite");
+    if (!(rp->release_threshold > R(0)) || !(rp->release_threshold <= p->threshold))
+        return reaction_fail(msg, len, "reaction.release_threshold must be > 0 and <= threshold");
+    if (!(rp->release_dwell >= R(0)) || !isfinite(rp->release_dwell))
+        return reaction_fail(msg, len, "reaction.release_dwell must be >= 0 and finite");
+    return 0;
+}
+
+/* Samples between two entries of the retract path: the ring spans retract_time. */
+static int stride(const sensorless_params *p) {
+    casadi_real per = p->reaction.retract_time / (p->Ts * R(SENSORLESS_HISTORY - 1));
+    int whole = per < R(1) ? 1 : (int)per;
+    return R(whole) < per ? whole + 1 : whole;
+}
+
+int sensorless_reaction_valid(const sensorless_state *s) {
+    const sensorless_reaction_state *rs = &s->reaction;
+    int strategy = s->p.reaction.strategy;
+    if (strategy < SENSORLESS_REACT_NONE || strategy > SENSORLESS_REACT_RETRACT) return 0;
+    if ((rs->active != 0 && rs->active != 1) || (rs->held != 0 && rs->held != 1)) return 0;
+    if (rs->count < 0 || rs->count > SENSORLESS_HISTORY || rs->head < 0 || rs->head >= SENSORLESS_HISTORY ||
+        rs->skip < 0)
+        return 0;
+    {
+        int i;
+        for (i = 0; i < N; i++)
+            if (!isfinite(rs->q_ref[i]) || !isfinite(rs->bias[i])) return 0;
+    }
+    return isfinite(rs->quiet) && isfinite(rs->since);
+}
+
+void sensorless_reaction_debias(const sensorless_state *s, casadi_real *r) {
+    int i;
+    for (i = 0; i < N; i++) r[i] = s->r[i] - s->reaction.bias[i];
+}
+
+void sensorless_reaction_start(sensorless_state *s) {
+    sensorless_reaction_state *rs = &s->reaction;
+    if (s->p.enable_hybrid) return;
+    rs->active = 1;
+    rs->held = 0;
+    rs->quiet = rs->since = R(0);
+    memcpy(rs->q_ref, s->q_hat, sizeof rs->q_ref);
+}
+
+static casadi_real debiased_norm2(const sensorless_state *s) {
+    casadi_real r[N], acc = R(0);
+    int i;
+    sensorless_reaction_debias(s, r);
+    for (i = 0; i < N; i++) acc += r[i] * r[i];
+    return acc;
+}
+
+int sensorless_reaction_release(sensorless_state *s, casadi_real h) {
+    const sensorless_reaction_params *rp = &s->p.reaction;
+    sensorless_reaction_state *rs = &s->reaction;
+    if (!rs->active) return 0;
+    rs->since += h;
+    if (rp->strategy == SENSORLESS_REACT_RETRACT && rs->since < rp->retract_time) return 0;
+    rs->quiet = debiased_norm2(s) < rp->release_threshold * rp->release_threshold ? rs->quiet + h : R(0);
+    if (rs->quiet < rp->release_dwell - R(0.5) * s->p.Ts) return 0;
+    memcpy(rs->bias, s->r, sizeof rs->bias);
+    rs->active = 0;
+    rs->held = rp->strategy != SENSORLESS_REACT_NONE && rp->after_release == SENSORLESS_AFTER_HOLD;
+    memcpy(rs->q_ref, s->q_hat, sizeof rs->q_ref);
+    return 1;
+}
+
+int sensorless_reaction_commands(const sensorless_state *s) {
+    return s->reaction.active && s->p.reaction.strategy != SENSORLESS_REACT_NONE;
+}
+
+const casadi_real *sensorless_reaction_target(const sensorless_state *s) {
+    return s->reaction.held ? s->reaction.q_ref : s->p.q_d;
+}
+
+/* tau = CT(q_d, dq_d) with ddq_d = 0, the generated computed-torque law. */
+static int track(const sensorless_state *s, const casadi_real *q, const casadi_real *q_d, const casadi_real *dq_d,
+                 casadi_real *tau) {
+    static const casadi_real zero[N];
+    const casadi_real *arg[8] = {q, s->v_hat, q_d, dq_d, zero, s->p.Kp, s->p.Kd, s->p.theta};
+    casadi_real *res[1] = {tau};
+    return eval(SENSORLESS_LAW(computed_torque), arg, res);
+}
+
+/* Entry k back from the newest of the retract path (k < count). */
+static const casadi_real *path_entry(const sensorless_state *s, int k) {
+    int slot = (s->reaction.head - 1 - k) % SENSORLESS_HISTORY;
+    return s->history.q[slot < 0 ? slot + SENSORLESS_HISTORY : slot];
+}
+
+/* The reversed path at tau' = min(since, retract_time) after the detection and its velocity. */
+static void retract_reference(const sensorless_state *s, casadi_real *q_d, casadi_real *dq_d) {
+    const sensorless_reaction_state *rs = &s->reaction;
+    casadi_real period = R(stride(&s->p)) * s->p.Ts;
+    int moving = rs->since < s->p.reaction.retract_time;
+    casadi_real x = (moving ? rs->since : s->p.reaction.retract_time) / period;
+    int k = (int)x, i;
+    memset(dq_d, 0, N * sizeof *dq_d);
+    if (rs->count == 0) {
+        memcpy(q_d, rs->q_ref, N * sizeof *q_d);
+    } else if (k + 1 >= rs->count) {
+        memcpy(q_d, path_entry(s, rs->count - 1), N * sizeof *q_d);
+    } else {
+        const casadi_real *a = path_entry(s, k), *b = path_entry(s, k + 1);
+        casadi_real w = x - R(k);
+        for (i = 0; i < N; i++) {
+            q_d[i] = a[i] + w * (b[i] - a[i]);
+            if (moving) dq_d[i] = (b[i] - a[i]) / period;
+        }
+    }
+}
+
+int sensorless_reaction_torque(sensorless_state *s, casadi_real h, const casadi_real *q, casadi_real *tau) {
+    sensorless_reaction_state *rs = &s->reaction;
+    const casadi_real *K_R = s->p.reaction.K_R;
+    static const casadi_real zero[N];
+    switch (s->p.reaction.strategy) {
+    case SENSORLESS_REACT_STOP: return track(s, q, rs->q_ref, zero, tau);
+    case SENSORLESS_REACT_REFLEX: {
+        const casadi_real *arg[4] = {q, s->r, K_R, s->p.theta};
+        casadi_real *res[1] = {tau};
+        return eval(SENSORLESS_LAW(reflex_torque), arg, res);
+    }
+    case SENSORLESS_REACT_ADMITTANCE: {
+        casadi_real next[N], dq_ref[N];
+        const casadi_real *arg[4] = {rs->q_ref, s->r, K_R, &h};
+        casadi_real *res[2] = {next, dq_ref};
+        if (eval(SENSORLESS_LAW(admittance_reference), arg, res)) return 1;
+        memcpy(rs->q_ref, next, sizeof next);
+        return track(s, q, rs->q_ref, dq_ref, tau);
+    }
+    case SENSORLESS_REACT_RETRACT: {
+        casadi_real q_d[N], dq_d[N];
+        retract_reference(s, q_d, dq_d);
+        return track(s, q, q_d, dq_d, tau);
+    }
+    default: return track(s, q, sensorless_reaction_target(s), zero, tau);
+    }
+}
+
+void sensorless_reaction_record(sensorless_state *s) {
+    sensorless_reaction_state *rs = &s->reaction;
+    if (s->p.reaction.strategy != SENSORLESS_REACT_RETRACT || rs->active) return;
+    if (rs->count > 0 && ++rs->skip < stride(&s->p)) return;
+    rs->skip = 0;
+    memcpy(s->history.q[rs->head], s->q_hat, sizeof s->history.q[rs->head]);
+    rs->head = (rs->head + 1) % SENSORLESS_HISTORY;
+    if (rs->count < SENSORLESS_HISTORY) rs->count++;
+}
