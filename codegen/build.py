@@ -23,8 +23,8 @@ from pathlib import Path
 
 from .robot_file import DEFAULT_ROBOT, bundled_robots, load_robot
 
-__all__ = ["CONTROLLER_SOURCES", "ROOT", "SANITIZE", "WARNINGS", "build_controller", "compile_shared", "library_path", "main",
-           "report_builds", "robot_define", "sanitized"]
+__all__ = ["CONTROLLER_SOURCES", "ROOT", "SANITIZE", "WARNINGS", "build_controller", "compile_shared",
+           "library_path", "main", "report_builds", "robot_define", "sanitized"]
 
 ROOT = Path(__file__).resolve().parent.parent
 GENERATED = ROOT / "generated"

@@ -31,8 +31,8 @@ from codegen.binding import ControllerConfig, ReactionConfig
 from codegen.robot_file import DEFAULT_ROBOT, load_robot, read_toml, robot_path
 from symbolic.parameters import ArmParameters, ParameterError
 
-from .defaults import default
 from . import reaction_config
+from .defaults import default
 from .obstacles import obstacle_fault
 from .validation import ScenarioError, check_schema
 
