@@ -157,6 +157,33 @@ def fig9_torques(data, summary, *_):
     return fig
 
 
+#: Time (s) shown before the first contact and, at least, after it in the reaction figure.
+_REACTION_BEFORE, _REACTION_AFTER = 0.05, 0.5
+
+
+def fig_reaction_force(data, summary, *_):
+    """The true contact force around the collision, with detection, reaction start and release marked."""
+    rm = summary.get("reaction") or {}
+    fig, ax = _axes(f"Contact force and the reaction '{rm.get('strategy', '?')}'", "normal contact force F [N]")
+    t, force = data["t"], data["contact.force"]
+    active = data["contact.active"].astype(bool)
+    ax.plot(t, force, color=_BLUE, lw=0.9, label="F (plant)")
+    if active.any():
+        t0 = t[active][0]
+        episode_end = max(rm.get("t_release") or t0, t0 + 3 * (rm.get("contact_time_after_detection") or 0.0))
+        ax.set_xlim(t0 - _REACTION_BEFORE, min(t[-1], max(episode_end, t0 + _REACTION_AFTER)) + _REACTION_BEFORE)
+    same = rm.get("t_react") == rm.get("t_detect")
+    for key, label, style in (("t_detect", "detection" + (" = reaction starts" if same else ""), "-."),
+                              ("t_react", "reaction starts", ":"), ("t_release", "release", "--")):
+        if rm.get(key) is not None and not (key == "t_react" and same):
+            ax.axvline(rm[key], color="k" if key != "t_release" else "tab:green", ls=style, lw=1.0,
+                       label=f"{label} {rm[key]:.3f} s")
+    if rm.get("peak_force") is not None:
+        ax.set_ylim(0.0, 1.15 * rm["peak_force"])
+    ax.legend(fontsize=8)
+    return fig
+
+
 FIGURES = {
     "fig2_stroboscopic": fig2_stroboscopic,
     "fig3_residuals": fig3_residuals,
@@ -166,6 +193,7 @@ FIGURES = {
     "fig7_normal_force": fig7_normal_force,
     "fig8_contact_angle": fig8_contact_angle,
     "fig9_torques": fig9_torques,
+    "reaction_force": fig_reaction_force,
 }
 
 

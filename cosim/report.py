@@ -62,6 +62,31 @@ def rows(summary: dict) -> list[tuple[str, str, str, str]]:
     return out
 
 
+def _mm(v):
+    return None if v is None else 1e3 * v
+
+
+def _reaction_lines(m: dict | None) -> list[str]:
+    """The ``## Reaction`` section: what the reaction did to the contact (cosim.reaction_measures)."""
+    if not m:
+        return []
+    release = f", released at {_fmt(m['t_release'], ' s')}" if m.get("t_release") is not None else ", not released"
+    return ["", "## Reaction", "",
+            f"Strategy `{m['strategy']}` (after release: {m['after_release']}); detected at "
+            f"{_fmt(m['t_detect'], ' s')}, reaction from {_fmt(m['t_react'], ' s')}{release}.", "",
+            "| measure | value |", "|---|---|",
+            f"| impact speed (clearance closing rate before the first contact) | {_fmt(m['impact_speed'], ' m/s')} |",
+            f"| contact force at detection | {_fmt(m['force_at_detection'], ' N')} |",
+            f"| peak contact force | {_fmt(m['peak_force'], ' N')} |",
+            f"| peak contact force from the detection on | {_fmt(m['peak_force_after_detection'], ' N')} |",
+            f"| time in contact after detection | {_fmt(m['contact_time_after_detection'], ' s')} |",
+            f"| contact impulse | {_fmt(m['impulse'], ' N s', 4)} |",
+            f"| largest penetration | {_fmt(_mm(m['max_penetration']), ' mm', 2)} |",
+            f"| moved away from the obstacle (clearance at end - at detection) | "
+            f"{_fmt(_mm(m['moved_away']), ' mm', 1)} |",
+            f"| time to rest (speed < {m['rest_speed']:g} rad/s to the end) | {_fmt(m['time_to_rest'], ' s')} |"]
+
+
 def render(summary: dict, scenario_name: str, figures: list[str], notes: list[str] | None = None) -> str:
     """The Markdown report of a run."""
     lines = [f"# Run report: `{scenario_name}`", "",
@@ -97,6 +122,7 @@ def render(summary: dict, scenario_name: str, figures: list[str], notes: list[st
                   f"- s: rms error against s_d {_fmt(h['s_rms_error'], ' rad/s', 4)}",
                   f"- normal force: mean {_fmt(h['normal_force_mean'], ' N')}, peak-to-peak "
                   f"{_fmt(100 * (h['normal_force_peak_to_peak_ratio'] or 0), ' %', 1)} of the mean"]
+    lines += _reaction_lines(summary.get("reaction"))
     if notes:
         lines += ["", "## Notes", ""] + [f"- {n}" for n in notes]
     rt = summary.get("realtime_factor")

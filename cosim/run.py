@@ -32,6 +32,7 @@ from . import resources
 from .figures import write_figures
 from .master import SimulationError, default_plant, simulate
 from .mcap_log import RunLogWriter, read_run
+from .reaction_measures import reaction_summary
 from .report import render
 from .run_folder import FolderBusyError, clear, locked, require_empty
 from .scenario import Scenario, ScenarioError, from_mapping
@@ -179,7 +180,8 @@ def _prepare(out_dir: Path) -> None:
 def _finish(data, scenario: Scenario, out_dir: Path, wall: float | None, notes: list[str],
             status: dict | None = None) -> dict:
     summary = {"status": "ok", **(status or {}), "scenario": scenario.name,
-               **summarize(data, scenario.robot, scenario.controller.v_threshold, wall, min(scenario.controller.K))}
+               **summarize(data, scenario.robot, scenario.controller.v_threshold, wall, min(scenario.controller.K)),
+               "reaction": reaction_summary(data, scenario)}
     figures = write_figures(data, summary, scenario.robot, scenario.obstacles, out_dir / "figures")
     write_atomic(out_dir / "report.md", render(summary, scenario.name, [p.name for p in figures], notes))
     write_atomic(out_dir / "summary.json", json.dumps(summary, indent=2) + "\n")

@@ -14,6 +14,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..master import simulate
+from ..reaction_measures import reaction_summary
 from ..scenario import from_mapping
 from ..summary import summarize
 
@@ -71,6 +72,7 @@ def run_one(spec: dict) -> dict:
     scenario = from_mapping(spec["scenario"], spec["run_id"])
     data, info = simulate(scenario)
     summary = summarize(data, scenario.robot, scenario.controller.v_threshold, info.wall_time_s)
+    summary["reaction"] = reaction_summary(data, scenario)
     free, contact = residual_peaks(data["t"], data["residual.r"], data["contact.active"].astype(bool))
     result = {k: summary[k] for k in RESULT_FIELDS if k in summary}
     return {**result, "r_peak_free": free, "r_peak_contact": contact, "summary": summary}
