@@ -32,6 +32,8 @@ class ReactionMeasures:
     ----------
     strategy, after_release : str
         ``controller.reaction`` and ``controller.after_release`` as run.
+    first_link : int
+        The link the plant reports at the first contact (0: no contact).
     t_detect, t_react, t_release : float or None
         Detection, start of the reaction's law, first release after the detection, s.
     impact_speed : float or None
@@ -59,6 +61,7 @@ class ReactionMeasures:
 
     strategy: str
     after_release: str
+    first_link: int
     t_detect: float | None
     t_react: float | None
     t_release: float | None
@@ -131,7 +134,8 @@ def measure(data, robot: ArmParameters, obstacles: list[dict], strategy: str, af
         impact = float((gap[k_contact - 1] - gap[k_contact]) / Ts)
     after = t >= t[k_detect] if k_detect is not None else np.zeros(t.size, bool)
     return ReactionMeasures(
-        strategy=strategy, after_release=after_release, t_detect=at(k_detect), t_react=at(k_react),
+        strategy=strategy, after_release=after_release,
+        first_link=0 if k_contact is None else int(data["contact.link"][k_contact]), t_detect=at(k_detect), t_react=at(k_react),
         t_release=at(k_release), impact_speed=impact,
         force_at_detection=None if k_detect is None else float(force[k_detect]),
         peak_force=float(force.max()) if active.any() else None,

@@ -33,6 +33,7 @@ from .campaign_file import MISMATCH, Campaign, load_campaign
 from .driver import CampaignRun, dask_client, run_campaign
 from .keys import KEY_FILE, campaign_key, changed_keys
 from .plots import write_plots
+from .reactions import plot_reactions, reaction_markdown, reaction_stats, read_reactions
 from .report import campaign_markdown
 from .sampling import expand
 from .table import TABLE, TableError, foreign_rows, read_rows
@@ -63,9 +64,13 @@ def write_report(campaign: Campaign, run: CampaignRun, out: Path) -> dict:
                     n_links=load_robot(robot_path(campaign.base.get("robot", DEFAULT_ROBOT))).n)
     speed = {"new": run.new, "wall_time_s": run.wall_time_s, "workers": run.workers, "throughput": run.throughput,
              "stop_time": float(campaign.base["stop_time"])}
+    stats["reactions"] = reaction_stats(run.rows, read_reactions(out))
     write_atomic(out / "campaign.json", json.dumps({"campaign": campaign.name, "speed": speed, **stats}, indent=1))
     figures = write_plots(stats, out)
-    write_atomic(out / "campaign.md", campaign_markdown(campaign.name, campaign.description, stats, speed, figures))
+    text = campaign_markdown(campaign.name, campaign.description, stats, speed, figures)
+    if stats["reactions"]:
+        text += "\n".join(reaction_markdown(stats["reactions"], plot_reactions(stats["reactions"], out / "reactions.png")))
+    write_atomic(out / "campaign.md", text)
     return stats
 
 
