@@ -135,7 +135,8 @@ def measure(data, robot: ArmParameters, obstacles: list[dict], strategy: str, af
     after = t >= t[k_detect] if k_detect is not None else np.zeros(t.size, bool)
     return ReactionMeasures(
         strategy=strategy, after_release=after_release,
-        first_link=0 if k_contact is None else int(data["contact.link"][k_contact]), t_detect=at(k_detect), t_react=at(k_react),
+        first_link=0 if k_contact is None else int(data["contact.link"][k_contact]),
+        t_detect=at(k_detect), t_react=at(k_react),
         t_release=at(k_release), impact_speed=impact,
         force_at_detection=None if k_detect is None else float(force[k_detect]),
         peak_force=float(force.max()) if active.any() else None,

@@ -69,7 +69,8 @@ def write_report(campaign: Campaign, run: CampaignRun, out: Path) -> dict:
     figures = write_plots(stats, out)
     text = campaign_markdown(campaign.name, campaign.description, stats, speed, figures)
     if stats["reactions"]:
-        text += "\n".join(reaction_markdown(stats["reactions"], plot_reactions(stats["reactions"], out / "reactions.png")))
+        figure = plot_reactions(stats["reactions"], out / "reactions.png")
+        text += "\n".join(reaction_markdown(stats["reactions"], figure))
     write_atomic(out / "campaign.md", text)
     return stats
 

@@ -23,7 +23,8 @@ import numpy as np
 
 from .table import SUMMARIES
 
-__all__ = ["CURVE_KEYS", "MEASURES", "REACTION_KEY", "plot_reactions", "reaction_markdown", "reaction_stats", "read_reactions"]
+__all__ = ["CURVE_KEYS", "MEASURES", "REACTION_KEY", "plot_reactions", "reaction_markdown", "reaction_stats",
+           "read_reactions"]
 
 #: The campaign parameter whose levels are the strategies compared.
 REACTION_KEY = "controller.reaction"
