@@ -77,11 +77,12 @@ class ReactionMeasures:
     rest_speed: float
 
 
-def clearance(robot: ArmParameters, q: np.ndarray, obstacles: list[dict]) -> np.ndarray:
+def clearance(robot: ArmParameters, q: np.ndarray, obstacles: list[dict], t: np.ndarray) -> np.ndarray:
     """Signed distance (m) from the arm's links to the nearest obstacle surface, per row of ``q``.
 
     Negative inside an obstacle (the penetration); +inf without obstacles. Links are the
-    segments between consecutive joints, obstacles circles (``center``, ``radius``).
+    segments between consecutive joints, obstacles circles (``center``, ``radius``); an
+    obstacle with ``t_end`` counts at the times ``t`` (s) before it only, as in the plant.
     """
     joints = joint_positions(robot, q)  # rows, n + 1, 2
     a, b = joints[:, :-1, :], joints[:, 1:, :]
@@ -92,7 +93,8 @@ def clearance(robot: ArmParameters, q: np.ndarray, obstacles: list[dict]) -> np.
         length2 = np.maximum(np.sum(ab * ab, axis=2), 1e-300)
         s = np.clip(np.sum((c - a) * ab, axis=2) / length2, 0.0, 1.0)
         d = np.linalg.norm(c - (a + s[..., None] * ab), axis=2) - float(ob["radius"])
-        best = np.minimum(best, d.min(axis=1))
+        present = t < ob["t_end"] if ob.get("t_end") else np.ones(t.shape, bool)
+        best = np.minimum(best, np.where(present, d.min(axis=1), np.inf))
     return best
 
 
@@ -116,7 +118,7 @@ def measure(data, robot: ArmParameters, obstacles: list[dict], strategy: str, af
     force = data["contact.force"]
     active = data["contact.active"].astype(bool)
     Ts = float(t[1] - t[0]) if t.size > 1 else 0.0
-    gap = clearance(robot, data["state.q"], obstacles)
+    gap = clearance(robot, data["state.q"], obstacles, t)
     k_contact, k_detect = _first_index(active), _first_index(mode >= 1)
     k_switch = _first_index(mode == 2)
     k_release = None

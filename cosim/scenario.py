@@ -101,6 +101,7 @@ SCHEMA = _table({
             "radius": _range(0.0, 100.0, exclusive_lo=True),      # m
             "stiffness": _range(0.0, 1e12, exclusive_lo=True),    # N/m: steel on steel is ~1e9
             "damping": _range(0.0, 1e9),                          # N s/m
+            "t_end": _range(0.0, 1e9, exclusive_lo=True),         # s: absent from then on (a short-lived contact)
         }, ("center", "radius", "stiffness"))},
     }),
     "controller": _table({
@@ -171,6 +172,7 @@ def _plant_parameters(robot: ArmParameters, plant: dict, obstacles: list[dict]) 
             out[f"obstacle[{k}].center_x"], out[f"obstacle[{k}].center_y"] = map(float, ob["center"])
             out[f"obstacle[{k}].stiffness"] = float(ob["stiffness"])
             out[f"obstacle[{k}].damping"] = float(ob.get("damping", 0.0))
+            out[f"obstacle[{k}].t_end"] = float(ob.get("t_end", 0.0))
     return out
 
 

@@ -61,7 +61,7 @@ int sensorless_reaction_valid(const sensorless_state *s) {
     {
         int i;
         for (i = 0; i < N; i++)
-            if (!isfinite(rs->q_ref[i]) || !isfinite(rs->bias[i])) return 0;
+            if (!isfinite(rs->q_ref[i]) || !isfinite(rs->bias[i]) || !isfinite(rs->quiet_sum[i])) return 0;
     }
     return isfinite(rs->quiet) && isfinite(rs->since);
 }
@@ -77,6 +77,7 @@ void sensorless_reaction_start(sensorless_state *s) {
     rs->active = 1;
     rs->held = 0;
     rs->quiet = rs->since = R(0);
+    memset(rs->quiet_sum, 0, sizeof rs->quiet_sum);
     memcpy(rs->q_ref, s->q_hat, sizeof rs->q_ref);
 }
 
@@ -91,12 +92,19 @@ static casadi_real debiased_norm2(const sensorless_state *s) {
 int sensorless_reaction_release(sensorless_state *s, casadi_real h) {
     const sensorless_reaction_params *rp = &s->p.reaction;
     sensorless_reaction_state *rs = &s->reaction;
+    int i;
     if (!rs->active) return 0;
     rs->since += h;
     if (rp->strategy == SENSORLESS_REACT_RETRACT && rs->since < rp->retract_time) return 0;
-    rs->quiet = debiased_norm2(s) < rp->release_threshold * rp->release_threshold ? rs->quiet + h : R(0);
+    if (debiased_norm2(s) < rp->release_threshold * rp->release_threshold) {
+        rs->quiet += h;
+        for (i = 0; i < N; i++) rs->quiet_sum[i] += h * s->r[i];
+    } else {
+        rs->quiet = R(0);
+        memset(rs->quiet_sum, 0, sizeof rs->quiet_sum);
+    }
     if (rs->quiet < rp->release_dwell - R(0.5) * s->p.Ts) return 0;
-    memcpy(rs->bias, s->r, sizeof rs->bias);
+    for (i = 0; i < N; i++) rs->bias[i] = rs->quiet > R(0) ? rs->quiet_sum[i] / rs->quiet : s->r[i];
     rs->active = 0;
     rs->held = rp->strategy != SENSORLESS_REACT_NONE && rp->after_release == SENSORLESS_AFTER_HOLD;
     memcpy(rs->q_ref, s->q_hat, sizeof rs->q_ref);

@@ -28,8 +28,9 @@
  *
  * Release (every strategy but the paper's hybrid): once ||r - bias|| stays below
  * release_threshold for release_dwell (for RETRACT: counted from the end of the retraction),
- * the contact is over: bias := r (latched, subtracted from r in the detection test from then
- * on, so a lingering offset does not re-trigger), the supervisor returns to FREE and detects
+ * the contact is over: bias := the mean of r over that dwell (latched, subtracted from r in the
+ * detection test from then on, so a lingering offset does not re-trigger; the mean, not the last
+ * sample, so that one encoder count's spike is not latched as an offset), the supervisor returns to FREE and detects
  * again, and the free motion targets q_d (RESUME, and always for NONE, which never left the
  * task) or q_hat at the release (HOLD).
  */
@@ -63,6 +64,7 @@ typedef struct {
 typedef struct {
     casadi_real q_ref[SENSORLESS_N];     /* position reference of STOP, ADMITTANCE and HOLD, rad */
     casadi_real bias[SENSORLESS_N];      /* residual latched at the last release, N m */
+    casadi_real quiet_sum[SENSORLESS_N]; /* integral of r over the current quiet time, N m s */
     casadi_real quiet;                   /* time ||r - bias|| has stayed below release_threshold, s */
     casadi_real since;                   /* time since the reaction started, s */
     int active;                          /* 1 from the detection to the release */

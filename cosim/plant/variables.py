@@ -155,6 +155,11 @@ def variables(robot: str = DEFAULT_ROBOT) -> tuple[Variable, ...]:
         ("contact.angle", "Real", "output", "rad", "atan2 of the contact point about the obstacle centre", "none"),
         ("energy", "Real", "output", "J", "kinetic plus potential energy of the arm", "none"),
     ]
+    # last, so that every other value reference stays where it was before obstacles could vanish
+    rows += [(f"obstacle[{k}].t_end", "Real", "parameter", "s",
+              f"time from which obstacle {k} is absent (0: present throughout)", "nonnegative")
+             for k in range(1, n_obs + 1)]
+    starts |= {f"obstacle[{k}].t_end": 0.0 for k in range(1, n_obs + 1)}
     out = []
     for vr, (name, kind, causality, unit, description, rule) in enumerate(rows):
         start = starts.pop(name, None) if causality in ("parameter", "input") else None

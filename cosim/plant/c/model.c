@@ -66,7 +66,11 @@ static int allowed(Plant *p, unsigned modes, const char *what) {
 
 /* ---- physics ------------------------------------------------------------------------- */
 
-static int obstacle_present(const PlantValues *v, int k) { return v->obstacle[k].radius > 0; }
+/* Present when it has a radius and, with t_end > 0, before t_end (judged at the start of each step
+ * and at each communication point: a scenario's short-lived contact). */
+static int obstacle_present(const PlantValues *v, int k) {
+    return v->obstacle[k].radius > 0 && !(v->obstacle[k].t_end > 0 && v->time >= v->obstacle[k].t_end);
+}
 
 /* Contact of every link with obstacle k at (q, dq): tau_c (N m) and per link force (N), point (m). */
 static void contact(const PlantValues *v, int k, const double theta[], const double q[], const double dq[],
