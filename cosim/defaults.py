@@ -6,7 +6,7 @@ default cannot differ between the run and its analysis. Keys are the scenario's 
 
 from __future__ import annotations
 
-from codegen.binding import ControllerConfig
+from codegen.binding import ControllerConfig, ReactionConfig
 
 from .engines import DEFAULT_ENGINE
 
@@ -57,6 +57,11 @@ DEFAULTS: dict[str, object] = {
     "identify.cutoff": 5.0,             # Hz: zero-phase low-pass of the encoder readings (50x the base)
     "identify.window": 0.1,             # s: integration window of the momentum form
     "identify.margin": 1.5,             # dynamic threshold: this times the largest validation residual
+    # after a released contact (cosim.reaction_config): stay where the arm is; a contact ends
+    # after this long below the release threshold (s), which defaults to a fraction of the
+    # detection threshold (ReactionConfig.RELEASE_FRACTION)
+    "controller.after_release": ReactionConfig.after_release,
+    "controller.release.dwell": ReactionConfig.release_dwell,
 }
 
 

@@ -30,11 +30,12 @@ import copy
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from codegen.binding import ControllerConfig, structs
+from codegen.binding import ControllerConfig, ReactionConfig, structs
 from codegen.robot_file import DEFAULT_ROBOT, load_robot, read_toml, robot_path
 from symbolic.parameters import ArmParameters, ParameterError
 from symbolic.spatial_parameters import SpatialParameters
 
+from . import reaction_config
 from .defaults import default
 from .engines import DEFAULT_ENGINE, ENGINES
 from .obstacles import obstacle_fault
@@ -112,6 +113,7 @@ SCHEMA = _table({
             "radius": _range(0.0, 100.0, exclusive_lo=True),      # m
             "stiffness": _range(0.0, 1e12, exclusive_lo=True),    # N/m: steel on steel is ~1e9
             "damping": _range(0.0, 1e9),                          # N s/m
+            "t_end": _range(0.0, 1e9, exclusive_lo=True),         # s: absent from then on (a short-lived contact)
         }, ("center", "radius", "stiffness"))},
     }),
     "controller": _table({
@@ -136,6 +138,7 @@ SCHEMA = _table({
                           "dwell": _range(0.0, 1e4)}),
         "hybrid": _table({k: _gain for k in ("K_Ps", "K_Is", "K_Pf", "K_If")} | {
             "f_d": _range(-1e4, 1e4), "s_amplitude": _speed, "s_frequency": _range(0.0, 1e3)}),
+        **reaction_config.SCHEMA,
     }, ("sample_time", "K", "threshold", "free_motion")),
     "identify": _table({  # cosim identify: defaults in cosim.defaults
         "harmonics": {"type": "integer", "minimum": 1, "maximum": 20},
@@ -205,6 +208,7 @@ def _plant_parameters(robot: ArmParameters | SpatialParameters, plant: dict, obs
                 out[f"obstacle[{k}].center_{axis}"] = float(value)
             out[f"obstacle[{k}].stiffness"] = float(ob["stiffness"])
             out[f"obstacle[{k}].damping"] = float(ob.get("damping", 0.0))
+            out[f"obstacle[{k}].t_end"] = float(ob.get("t_end", 0.0))
     return out
 
 
@@ -233,7 +237,8 @@ def _model_robot(robot: ArmParameters, data: dict, source: str | None) -> ArmPar
     return model
 
 
-def _controller(robot: ArmParameters | SpatialParameters, data: dict, source: str | None = None) -> ControllerConfig:
+def _controller(robot: ArmParameters | SpatialParameters, data: dict, reaction: ReactionConfig,
+                source: str | None = None) -> ControllerConfig:
     c = data["controller"]
 
     def get(key: str):
@@ -250,9 +255,10 @@ def _controller(robot: ArmParameters | SpatialParameters, data: dict, source: st
         s_frequency=float(get("hybrid.s_frequency")),
         gains=[float(get(f"hybrid.{k}")) for k in ("K_Ps", "K_Is", "K_Pf", "K_If")],
         observer_omega=float(get("observer_omega")), estimator=get("estimator"),
-        contact_model=get("contact_model"), enable_hybrid=bool(get("switch.enabled")) and bool(c.get("hybrid")),
+        contact_model=get("contact_model"), enable_hybrid=reaction_config.enable_hybrid(data),
         v_max=float(get("v_max")), max_missed=int(get("max_missed")), robot=robot.name,
         contact_point=_contact_points(robot, data),
+        reaction=reaction,
     )
 
 
@@ -339,8 +345,9 @@ def from_mapping(data: dict, source: str | None = None) -> Scenario:
     _check_robot_fit(robot, data, robot_file, source)
     _check_obstacles(robot, plant, source)
     obstacles = plant.get("obstacles", [])
+    reaction = reaction_config.reaction_config(data, robot.n, source)
     try:
-        controller = _controller(robot, data, source)
+        controller = _controller(robot, data, reaction, source)
         controller.to_struct()  # sizes of the library's parameter struct
     except ScenarioError:
         raise

@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import casadi as ca
 
-from . import laws
+from . import laws, reactions
 from .arm import PlanarArm
 from .contact import OBSTACLE_FIELDS, link_contacts
 from .friction import friction_size, friction_torque
@@ -111,7 +111,7 @@ def _laws(arm: PlanarArm, prefix: str) -> list[ca.Function]:
                        {"estimate": arm.bind(ca.vertcat(*estimate), q=q)}))
     if not isinstance(arm, PlanarArm):
         out.append(_point_law(arm, prefix, q, r, thr))
-    return out
+    return out + reactions.reaction_functions(arm, prefix, _fn)
 
 
 def _point_law(arm, prefix: str, q, r, threshold) -> ca.Function:

@@ -164,6 +164,11 @@ def variables(robot: str = DEFAULT_ROBOT) -> tuple[Variable, ...]:
            "nonnegative")
     rows += [("friction_velocity", "Real", "parameter", "rad/s", "Coulomb smoothing velocity v_s", "positive"),
              ("payload", "Real", "parameter", "kg", "point mass at the tip of the last link", "nonnegative")]
+    # last, so that every other value reference stays where it was before obstacles could vanish
+    rows += [(f"obstacle[{k}].t_end", "Real", "parameter", "s",
+              f"time from which obstacle {k} is absent (0: present throughout)", "nonnegative")
+             for k in range(1, n_obs + 1)]
+    starts |= {f"obstacle[{k}].t_end": 0.0 for k in range(1, n_obs + 1)}
     return table(rows, starts)
 
 
