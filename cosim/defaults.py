@@ -16,8 +16,10 @@ CONNECT_TIMEOUT = 30.0
 #: Dotted scenario key -> default value (SI units: s, rad/s, N m, N m/s).
 DEFAULTS: dict[str, object] = {
     "seed": 0,
-    # the plant FMU's own start value of integration_step: RK4 substeps of 0.1 ms inside a 1 ms step
-    "plant.integration_step": 1e-4,
+    # the plant FMU's own start value of integration_step: one RK4 step per 1 ms sample; its
+    # one-step error at contact onset is 4e-8 rad, 1/20000 of an encoder count (README, Speed;
+    # measured by python -m cosim.bench.substep)
+    "plant.integration_step": 1e-3,
     "plant.torque_noise": 0.0,
     "controller.estimator": "observer",
     # rad/s: 150 false-alarms at rest with the paper's encoders (README, velocity estimation)

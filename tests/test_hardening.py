@@ -58,13 +58,15 @@ def scenario(tmp_path: Path, old: str, new: str, name: str = "edited.toml") -> P
 # ---- 3. numerical faults --------------------------------------------------------------------
 
 def test_diverging_run_stops_with_time_and_a_closed_log(tmp_path):
-    """Contact stiffness 1e9 N/m with the default 0.1 ms step: RK4 blows up at first contact.
+    """Contact stiffness 1e9 N/m with a 0.1 ms step: RK4 blows up at first contact (at the default
+    1 ms step the first reading past it is already beyond 1e6 rad, refused by the controller).
 
     The readings of the arm flung off the obstacle would already be refused by the controller
     as faster than v_max; a v_max no reading reaches lets the plant's own failure show.
     """
     path = scenario(tmp_path, "stiffness = 50.0 ", "stiffness = 1e9 ")
-    path.write_text(path.read_text().replace("v_max = 50.0 ", "v_max = 1e6 ", 1))
+    path.write_text(path.read_text().replace("v_max = 50.0 ", "v_max = 1e6 ", 1)
+                    .replace("integration_step = 1e-3 ", "integration_step = 1e-4 ", 1))
     out = tmp_path / "run"
     proc = cosim("run", path, "--out", out)
     line = one_line_error(proc, 1, "simulation failed at t = 0.8", "not finite")
@@ -162,7 +164,7 @@ def test_debug_shows_the_traceback(tmp_path):
     ("q_start = [0.0, 0.0] ", "q_start = [nan, 0.0] ", "plant.q_start[0] must be finite, got nan"),
     ("sample_time = 1e-3 ", "sample_time = 1.0 ", "controller.sample_time is invalid"),  # s, not ms
     ("stop_time = 40.0 ", 'stop_time = "40 s" ', "stop_time is invalid: '40 s' is not of type 'number'"),
-    ("integration_step = 1e-4 ", "integration_step = 0.1 ", "plant.integration_step is invalid"),
+    ("integration_step = 1e-3 ", "integration_step = 0.1 ", "plant.integration_step is invalid"),
     ("stiffness = 50.0 ", "stiffness = 0.0 ", "stiffness is invalid"),
     ("v_threshold = 0.015 ", "v_threshold = 0 ", "controller.switch.v_threshold is invalid"),
     ("dwell = 0.175 ", "dwell = -0.1 ", "controller.switch.dwell is invalid"),

@@ -375,7 +375,7 @@ def test_diverging_state_is_an_error_naming_the_time(fmus, version):
         plant.setup(NO_OBSTACLE)
         plant.select(["tau[1]", "tau[2]"], STATE)
         run_from(plant, 0.0, 10, tau=(0.0, 0.0))
-        with pytest.raises(PlantError, match=r"state is not finite at t = 0\.010\d* s"):
+        with pytest.raises(PlantError, match=r"not finite at t = 0\.01\d* s \(substep 1 of \d+ from t = 0\.01 s\)"):
             plant.step(0.01, 1e-3, (1e308, -1e308))
         with pytest.raises(PlantError, match=r"tau\[1\] can only be set .*, not in Error"):
             plant.step(0.011, 1e-3, (0.0, 0.0))

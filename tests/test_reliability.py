@@ -78,7 +78,8 @@ def failed_run(tmp_path_factory) -> Path:
     """A run that diverges at first contact (stiffness 1e9 N/m with the 0.1 ms step)."""
     tmp = tmp_path_factory.mktemp("failed")
     # v_max no reading reaches: the plant's own divergence, not the controller's glitch check, ends it
-    path = edited(tmp, ("stiffness = 50.0 ", "stiffness = 1e9 "), ("v_max = 50.0 ", "v_max = 1e6 "))
+    path = edited(tmp, ("stiffness = 50.0 ", "stiffness = 1e9 "), ("v_max = 50.0 ", "v_max = 1e6 "),
+                  ("integration_step = 1e-3 ", "integration_step = 1e-4 "))
     out = tmp / "run"
     assert cosim("run", path, "--stop-time", 1.2, "--out", out).returncode == 1
     return out
@@ -425,7 +426,7 @@ def _array(n: int) -> str:
 
 @pytest.mark.parametrize(("edit", "needle"), [
     (("q_start = [0.0, 0.0] ", "q_start = [1e7, 0.0] "), "plant.q_start[0] is invalid: 10000000.0 is greater than"),
-    (("integration_step = 1e-4 ", "integration_step = 1e-12 "), "plant.integration_step is invalid: 1e-12 is less"),
+    (("integration_step = 1e-3 ", "integration_step = 1e-12 "), "plant.integration_step is invalid: 1e-12 is less"),
     (("encoder_resolution = [7.669903939428206e-4, 1.5339807878856412e-3]", "encoder_resolution = [1e300, 1e300]"),
      "plant.encoder_resolution[0] is invalid"),
     (("radius = 0.2 ", "radius = 1e300 "), "plant.obstacles[0].radius is invalid"),

@@ -1,10 +1,11 @@
 """Benchmark of the plant FMU's step (1 ms with its RK4 substeps): from C, from fmpy, through PlantFMU.
 
-All three replay the commanded torques of a recorded ``paper`` run (so the plant goes
-through free motion, the collision and the contact phase) on the FMI 3.0 FMU with the
-scenario's parameters. Per step: set ``tau``, ``doStep``, get the Float64 outputs the
-master logs. The C harness (``cosim/bench/c/fmu_bench.c``) loads the FMU's binary with
-dlopen and calls its FMI functions directly.
+The C replay runs twice in the same session, at the scenario's substep and at the former
+default of 1e-4 s, so the substep's saving is a measured ratio. All three replay the commanded
+torques of a recorded ``paper`` run (so the plant goes through free motion, the collision and
+the contact phase) on the FMI 3.0 FMU with the scenario's parameters. Per step: set ``tau``,
+``doStep``, get the Float64 outputs the master logs. The C harness (``cosim/bench/c/fmu_bench.c``)
+loads the FMU's binary with dlopen and calls its FMI functions directly.
 """
 
 from __future__ import annotations
@@ -26,6 +27,8 @@ from .timing import median, run_tool
 __all__ = ["bench_plant"]
 
 HERE = Path(__file__).resolve().parent
+#: The substep of every bundled scenario before it was chosen by accuracy (cosim.bench.substep), s.
+FORMER_SUBSTEP = 1e-4
 
 
 def _harness(work: Path) -> Path:
@@ -50,24 +53,28 @@ def bench_plant(scenario, data, work: Path, quick: bool) -> dict:
     out_vrs = [by_name[o].valueReference for o in real_out]
     repeats = 3 if quick else 5
 
-    # C: dlopen the FMU's binary
+    # C: dlopen the FMU's binary; the scenario's substep and the former default side by side
     unzip = work / "fmu3"
     with zipfile.ZipFile(fmu) as z:
         z.extractall(unzip)
     binary = unzip / "binaries" / "x86_64-linux" / f"{md.coSimulation.modelIdentifier}.so"
-    kinds = {"Float64": "r", "Int32": "i", "Boolean": "b"}
-    lines = [f"{Ts!r} {len(scenario.plant_parameters)} {len(in_vrs)} {len(out_vrs)} {n}"]
-    for name, value in scenario.plant_parameters.items():
-        v = by_name[name]
-        lines.append(f"{kinds[v.type]} {v.valueReference} {float(value)!r}")
-    lines += [" ".join(map(str, in_vrs)), " ".join(map(str, out_vrs))]
-    lines += [" ".join(repr(x) for x in row) for row in tau.tolist()]
-    inp = work / "fmu_replay.txt"
-    inp.write_text("\n".join(lines) + "\n")
     exe = _harness(work)
-    c = json.loads(run_tool([exe, binary, md.guid, str(unzip / "resources") + "/", inp, repeats]))
+
+    def c_replay(parameters: dict) -> dict:
+        kinds = {"Float64": "r", "Int32": "i", "Boolean": "b"}
+        lines = [f"{Ts!r} {len(parameters)} {len(in_vrs)} {len(out_vrs)} {n}"]
+        lines += [f"{kinds[by_name[k].type]} {by_name[k].valueReference} {float(v)!r}" for k, v in parameters.items()]
+        lines += [" ".join(map(str, in_vrs)), " ".join(map(str, out_vrs))]
+        lines += [" ".join(repr(x) for x in row) for row in tau.tolist()]
+        inp = work / "fmu_replay.txt"
+        inp.write_text("\n".join(lines) + "\n")
+        return json.loads(run_tool([exe, binary, md.guid, str(unzip / "resources") + "/", inp, repeats]))
+
+    former = c_replay({**scenario.plant_parameters, "integration_step": FORMER_SUBSTEP})
+    c = c_replay(scenario.plant_parameters)
     c_step = median([r[0] for r in c["ns_per_step"]])
     c_do = median([r[1] for r in c["ns_per_step"]])
+    former_do = median([r[1] for r in former["ns_per_step"]])
 
     # fmpy's own API (FMU3Slave.setFloat64 / doStep / getFloat64) and the PlantFMU wrapper
     def replay_fmpy():
@@ -111,6 +118,8 @@ def bench_plant(scenario, data, work: Path, quick: bool) -> dict:
         "substep_s": scenario.plant_parameters.get("integration_step"),
         "outputs_per_get": len(out_vrs),
         "c_ns_per_step": c_step, "c_doStep_ns": c_do, "c_set_get_ns": c_step - c_do,
+        "former_substep_s": FORMER_SUBSTEP, "c_doStep_former_substep_ns": former_do,
+        "ratio_doStep_to_former_substep": c_do / former_do,
         "fmpy_ns_per_step": fmpy_ns, "ratio_fmpy_to_c": fmpy_ns / c_step,
         "plantfmu_read_ns": read_ns, "plantfmu_step_ns": step_ns,
         "plantfmu_ns_per_step": read_ns + step_ns, "ratio_plantfmu_to_c": (read_ns + step_ns) / c_step,
