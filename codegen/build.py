@@ -1,7 +1,10 @@
 """Compile the generated C and the controller layer into ``build/lib/lib<name>_controller.so``.
 
 One library per robot: the robot-independent layer of ``codegen/c`` is compiled against the
-robot's generated ``<name>_robot.h`` and ``<name>_laws.c``.
+robot's generated ``<name>_robot.h``, ``<name>_laws.c`` and ``<name>_step.c`` (the fused step,
+:data:`codegen.generate.FUSED_STEP`). Only the fused step's file is compiled with
+:data:`STEP_FLAGS` (``-O3``): the hand-written layer keeps ``-O2`` and strict IEEE arithmetic, which
+its ``isfinite`` checks need (``-ffast-math`` would remove them).
 
 The compiler is called with an argument list (never a shell). Hand-written C is held to
 ``-Wall -Wextra -Wpedantic -Werror``; CasADi's generated files get the same flags except
@@ -23,8 +26,8 @@ from pathlib import Path
 
 from .robot_file import DEFAULT_ROBOT, bundled_robots, load_robot
 
-__all__ = ["ROOT", "SANITIZE", "WARNINGS", "build_controller", "compile_shared", "library_path", "main",
-           "report_builds", "robot_define", "sanitized"]
+__all__ = ["ROOT", "SANITIZE", "STEP_FLAGS", "VARIANTS", "WARNINGS", "build_controller", "compile_shared",
+           "controller_sources", "library_path", "main", "report_builds", "robot_define", "sanitized"]
 
 ROOT = Path(__file__).resolve().parent.parent
 GENERATED = ROOT / "generated"
@@ -32,6 +35,16 @@ CSRC = Path(__file__).resolve().parent / "c"
 WARNINGS = ["-std=c99", "-Wall", "-Wextra", "-Wpedantic", "-Werror", "-Wshadow"]
 GENERATED_RELAX = ["-Wno-unused-parameter"]
 SANITIZE = ["-fsanitize=address,undefined", "-fno-omit-frame-pointer", "-fno-sanitize-recover=all"]
+#: Flags added for the fused step's generated file only (after the common ones, so -O3 wins over -O2).
+STEP_FLAGS = ["-O3"]
+#: Variants of the library the benchmark and the tests compare with the default one, each
+#: (flags of every file, flags of the fused step's file alone): ``separate`` evaluates every law
+#: on its own (the former four-function step), ``fast`` compiles the fused step's file alone with
+#: -march=native -ffast-math (never the layer: fast-math removes isfinite).
+VARIANTS = {
+    "separate": (["-DSENSORLESS_SEPARATE_LAWS"], []),
+    "fast": ([], ["-march=native", "-ffast-math"]),
+}
 
 
 class BuildError(RuntimeError):
@@ -45,11 +58,13 @@ def _run(cmd: list[str]) -> None:
 
 
 def compile_shared(sources: list[Path], output: Path, includes: list[Path], flags: list[str],
-                   cc: str | None = None) -> Path:
+                   cc: str | None = None, extra: dict[Path, list[str]] | None = None) -> Path:
     """Compile ``sources`` into the shared object ``output``; generated files get relaxed flags.
 
-    Objects are written next to ``output`` so a failed build leaves no library behind.
+    ``extra`` maps a source to flags for it alone (the fused step's ``-O3``). Objects are
+    written next to ``output`` so a failed build leaves no library behind.
     """
+    extra = extra or {}
     cc = cc or os.environ.get("CC", "cc")
     output = Path(output)
     output.parent.mkdir(parents=True, exist_ok=True)
@@ -58,7 +73,7 @@ def compile_shared(sources: list[Path], output: Path, includes: list[Path], flag
     for src in sources:
         obj = output.parent / f"{output.stem}.{Path(src).stem}.o"
         relax = GENERATED_RELAX if Path(src).resolve().parent == GENERATED else []
-        _run([cc, *WARNINGS, *relax, "-O2", "-fPIC", "-fvisibility=hidden", *flags, *inc,
+        _run([cc, *WARNINGS, *relax, "-O2", "-fPIC", "-fvisibility=hidden", *flags, *extra.get(src, []), *inc,
               "-c", str(src), "-o", str(obj)])
         objects.append(str(obj))
     tmp = output.with_suffix(".so.tmp")
@@ -85,18 +100,32 @@ def robot_define(robot: str) -> str:
     return f'-DSENSORLESS_ROBOT_HEADER="{robot}_robot.h"'
 
 
-def build_controller(robot: str = DEFAULT_ROBOT, sanitize: bool | None = None, cc: str | None = None) -> Path:
-    """Build the controller library of ``robot`` (generated files must exist); return its path."""
+def controller_sources(robot: str, generated: Path = GENERATED) -> tuple[Path, Path, Path]:
+    """The C files of ``robot``'s controller: the hand-written layer, its laws, its fused step."""
+    return CSRC / "sensorless_controller.c", generated / f"{robot}_laws.c", generated / f"{robot}_step.c"
+
+
+def build_controller(robot: str = DEFAULT_ROBOT, sanitize: bool | None = None, cc: str | None = None,
+                     variant: str | None = None) -> Path:
+    """Build the controller library of ``robot`` (generated files must exist); return its path.
+
+    ``variant`` (a key of :data:`VARIANTS`) builds ``build/lib/variants/lib<robot>_controller_<variant>.so``.
+    """
     sanitize = sanitized(sanitize)
-    laws = GENERATED / f"{robot}_laws.c"
-    if not laws.exists():
-        raise BuildError(f"{laws} is missing: run `make codegen ROBOT={robot}` (python -m codegen.generate)")
+    common, step_only = VARIANTS[variant] if variant else ([], [])
+    sources = controller_sources(robot)
+    for generated in sources[1:]:
+        if not generated.exists():
+            raise BuildError(f"{generated} is missing: run `make codegen ROBOT={robot}` (python -m codegen.generate)")
     flags = ["-DCASADI_SYMBOL_EXPORT=__attribute__((visibility(\"default\")))", "-DSENSORLESS_EXPORT",
              robot_define(robot)]
     if sanitize:
         flags += [*SANITIZE, "-g"]
-    sources = [CSRC / "sensorless_controller.c", laws]
-    return compile_shared(sources, library_path(robot, sanitize), [GENERATED, CSRC], flags, cc)
+    out = library_path(robot, sanitize)
+    if variant:
+        out = out.parent / "variants" / f"lib{robot}_controller_{variant}.so"
+    return compile_shared(list(sources), out, [GENERATED, CSRC], [*flags, *common], cc,
+                          {sources[2]: [*STEP_FLAGS, *step_only]})
 
 
 def report_builds(builds) -> int:

@@ -83,10 +83,12 @@ def library_name(robot: str | Path = DEFAULT_ROBOT) -> str:
     return f"lib{robot_name(robot)}_controller.a"
 
 
-def law_files(robot: str | Path = DEFAULT_ROBOT) -> tuple[str, str, str, str]:
-    """The generated files a controller build needs: laws source and header, sizes and robot headers."""
+def law_files(robot: str | Path = DEFAULT_ROBOT) -> tuple[str, ...]:
+    """The generated files a controller build needs: laws source and header, sizes and robot headers,
+    then the fused step's source, header and argument indices."""
     name = robot_name(robot)
-    return f"{name}_laws.c", f"{name}_laws.h", f"{name}_sizes.h", f"{name}_robot.h"
+    return (f"{name}_laws.c", f"{name}_laws.h", f"{name}_sizes.h", f"{name}_robot.h", f"{name}_step.c",
+            f"{name}_step.h", f"{name}_step_io.h")
 
 
 def build_dir(target: str, precision: str, robot: str | Path = DEFAULT_ROBOT) -> Path:
@@ -169,7 +171,8 @@ def build_library(target_name: str = "cortex-m4f", precision: str = "double",
     elif not (laws / law_files(robot)[0]).exists():
         raise BuildError(f"{laws / law_files(robot)[0]} is missing: run `make generate ROBOT={robot}`")
     out = build_dir(target_name, precision, robot)
-    objects = compile_objects([CSRC / "sensorless_controller.c", laws / law_files(robot)[0]], out / "obj",
+    files = law_files(robot)
+    objects = compile_objects([CSRC / "sensorless_controller.c", laws / files[0], laws / files[4]], out / "obj",
                               [laws, CSRC], target_name, flags, relaxed=laws)
     lib = out / library_name(robot)
     tmp = lib.with_suffix(".a.tmp")

@@ -8,6 +8,10 @@ robot-independent controller layer to this robot (``SENSORLESS_N``, ``SENSORLESS
 -> ``<name>_fn`` ...), so that the hand-written C sizes every buffer at compile time, needs
 no heap and names no robot. Every artefact is named after the robot, acados-style.
 
+``<name>_step.c/.h`` and ``<name>_step_io.h`` are the controller's fused step, the laws of
+:data:`FUSED_STEP` as one function with shared subexpressions (:mod:`codegen.fused`), with index
+macros of its arguments by name.
+
 ``<name>_dynamics.c`` is the model for users on a host: it is generated with CasADi's own
 ``casadi_int`` so that ``casadi.external("<name>_mass_matrix", "lib.so")`` loads it. The
 files the controller and the plant compile use ``casadi_int = int``, native on 32-bit
@@ -33,9 +37,10 @@ import casadi as ca
 from symbolic.functions import build
 from symbolic.parameters import ArmParameters, ParameterError
 
+from .fused import fuse, io_names
 from .robot_file import bundled_robots, load_robot
 
-__all__ = ["CODEGEN_OPTIONS", "HOST_GROUPS", "generate", "main", "render_all"]
+__all__ = ["CODEGEN_OPTIONS", "FUSED_STEP", "HOST_GROUPS", "fused_step", "generate", "main", "render_all"]
 
 ROOT = Path(__file__).resolve().parent.parent
 #: ``casadi_int = int`` keeps index arithmetic native on 32-bit microcontrollers.
@@ -43,6 +48,18 @@ CODEGEN_OPTIONS = {"with_header": True, "casadi_int": "int", "verbose": False}
 #: Groups generated with CasADi's default ``casadi_int`` (``long long``): the documented host
 #: contract, loadable with ``casadi.external``.
 HOST_GROUPS = ("dynamics",)
+#: The laws the controller's fused step (``<name>_step``, :mod:`codegen.fused`) computes in one
+#: function, in order; an entry ``(name, (law, ...))`` is the first of those laws the robot has,
+#: its outputs named after ``name`` (the contact estimate: the planar internal model, else the tip
+#: model of a spatial arm; the other model is evaluated on its own when a run selects it).
+#: Adding a generated law to the step is one line here.
+FUSED_STEP = (
+    "residual_step",
+    "isolated_link",
+    "computed_torque",
+    "hybrid_torque",
+    ("identify", ("identify_internal", "identify_tip")),
+)
 
 
 def _render(functions: list[ca.Function], filename: str, options: dict) -> dict[str, str]:
@@ -97,9 +114,36 @@ def _robot_header(prefix: str, laws: list[ca.Function]) -> str:
         f"#define SENSORLESS_LAW(fn) {prefix}_##fn",
         *(f"#define SENSORLESS_{k} {up}_{k}" for k in _ROBOT_ALIASES),
         f"#define SENSORLESS_HAS_IDENTIFY_INTERNAL {has_internal} /* the planar 'internal' contact model */",
+        f'#define SENSORLESS_STEP_HEADER "{prefix}_step.h" /* the fused step, codegen.generate.FUSED_STEP */',
+        f'#include "{prefix}_step_io.h"',
+        f"#define SENSORLESS_STEP {prefix}_step",
+        f"#define SENSORLESS_STEP_IN(x) {up}_STEP_IN_##x",
+        f"#define SENSORLESS_STEP_OUT(x) {up}_STEP_OUT_##x",
+        *(f"#define SENSORLESS_STEP_SZ_{k} {up}_STEP_SZ_{k}" for k in ("ARG", "RES", "IW", "W")),
         "#endif",
         "",
     ]
+    return "\n".join(lines)
+
+
+def fused_step(laws: list[ca.Function], prefix: str, fold_theta=None) -> ca.Function:
+    """``<prefix>_step``: the :data:`FUSED_STEP` laws of ``laws`` as one function (θ folded if given)."""
+    by_name = {f.name().removeprefix(f"{prefix}_"): f for f in laws}
+    entries = [(entry, (entry,)) if isinstance(entry, str) else entry for entry in FUSED_STEP]
+    members = [(name, by_name[next(a for a in alternatives if a in by_name)]) for name, alternatives in entries]
+    return fuse(f"{prefix}_step", members, None if fold_theta is None else {"theta": fold_theta})
+
+
+def _step_header(prefix: str, step: ca.Function) -> str:
+    """Index macros of the fused step's inputs and outputs, and its work-array sizes."""
+    up = prefix.upper()
+    ins, outs = io_names(step)
+    lines = [f"/* Argument indices and sizes of {prefix}_step (written by codegen.generate; do not edit). */",
+             f"#ifndef {up}_STEP_IO_H", f"#define {up}_STEP_IO_H",
+             *(f"#define {up}_STEP_IN_{name} {i}" for i, name in enumerate(ins)),
+             *(f"#define {up}_STEP_OUT_{name} {i}" for i, name in enumerate(outs)),
+             *(f"#define {up}_STEP_SZ_{k.upper()} {getattr(step, f'sz_{k}')()}" for k in ("arg", "res", "iw", "w")),
+             "#endif", ""]
     return "\n".join(lines)
 
 
@@ -107,6 +151,7 @@ def render_all(params: ArmParameters, prefix: str | None = None, options: dict |
     """Every generated file's text, by file name, without touching the disk."""
     prefix = prefix or params.name
     options = {**CODEGEN_OPTIONS, **(options or {})}
+    fold = options.pop("fold_theta", False)
     groups = build(params, prefix)
     files: dict[str, str] = {}
     for group, functions in groups.items():
@@ -114,6 +159,9 @@ def render_all(params: ArmParameters, prefix: str | None = None, options: dict |
         files.update(_render(functions, f"{prefix}_{group}.c", group_options))
     files[f"{prefix}_sizes.h"] = _sizes_header(params, groups["laws"], prefix)
     files[f"{prefix}_robot.h"] = _robot_header(prefix, groups["laws"])
+    step = fused_step(groups["laws"], prefix, params.vector() if fold else None)
+    files.update(_render([step], f"{prefix}_step.c", options))
+    files[f"{prefix}_step_io.h"] = _step_header(prefix, step)
     return files
 
 
@@ -150,7 +198,14 @@ def main(argv: list[str] | None = None) -> int:
                     help="robot name (codegen/robots) or robot file path; repeatable (default: every bundled robot)")
     ap.add_argument("--out", type=Path, default=ROOT / "generated", help="output folder (default generated/)")
     ap.add_argument("--check", action="store_true", help="do not write; exit 1 if any file is stale")
+    ap.add_argument("--fold-constants", action="store_true",
+                    help="fold the robot file's parameters into <name>_step.c (an embedded build of a known arm; "
+                         "theta stays in the signature, unused); needs an --out other than generated/")
     args = ap.parse_args(argv)
+    if args.fold_constants and args.out.resolve() == (ROOT / "generated").resolve():
+        print("error: --fold-constants: give an --out other than generated/ (it holds the theta-input step)",
+              file=sys.stderr)
+        return 2
     try:
         robots = [load_robot(r) for r in (args.robot or bundled_robots())]
     except ParameterError as exc:
@@ -163,7 +218,7 @@ def main(argv: list[str] | None = None) -> int:
         return 1 if stale else 0
     for params in robots:
         try:
-            changed = generate(params, args.out)
+            changed = generate(params, args.out, options={"fold_theta": True} if args.fold_constants else None)
         except OSError as exc:  # e.g. a read-only generated/ whose files are stale
             print(f"error: cannot write {exc.filename or args.out}: {exc.strerror or exc}", file=sys.stderr)
             return 1

@@ -13,4 +13,13 @@
 #define SENSORLESS_SZ_IW ARM2R_SZ_IW
 #define SENSORLESS_SZ_W ARM2R_SZ_W
 #define SENSORLESS_HAS_IDENTIFY_INTERNAL 1 /* the planar 'internal' contact model */
+#define SENSORLESS_STEP_HEADER "arm2r_step.h" /* the fused step, codegen.generate.FUSED_STEP */
+#include "arm2r_step_io.h"
+#define SENSORLESS_STEP arm2r_step
+#define SENSORLESS_STEP_IN(x) ARM2R_STEP_IN_##x
+#define SENSORLESS_STEP_OUT(x) ARM2R_STEP_OUT_##x
+#define SENSORLESS_STEP_SZ_ARG ARM2R_STEP_SZ_ARG
+#define SENSORLESS_STEP_SZ_RES ARM2R_STEP_SZ_RES
+#define SENSORLESS_STEP_SZ_IW ARM2R_STEP_SZ_IW
+#define SENSORLESS_STEP_SZ_W ARM2R_STEP_SZ_W
 #endif

@@ -13,4 +13,13 @@
 #define SENSORLESS_SZ_IW ARM3R_SZ_IW
 #define SENSORLESS_SZ_W ARM3R_SZ_W
 #define SENSORLESS_HAS_IDENTIFY_INTERNAL 1 /* the planar 'internal' contact model */
+#define SENSORLESS_STEP_HEADER "arm3r_step.h" /* the fused step, codegen.generate.FUSED_STEP */
+#include "arm3r_step_io.h"
+#define SENSORLESS_STEP arm3r_step
+#define SENSORLESS_STEP_IN(x) ARM3R_STEP_IN_##x
+#define SENSORLESS_STEP_OUT(x) ARM3R_STEP_OUT_##x
+#define SENSORLESS_STEP_SZ_ARG ARM3R_STEP_SZ_ARG
+#define SENSORLESS_STEP_SZ_RES ARM3R_STEP_SZ_RES
+#define SENSORLESS_STEP_SZ_IW ARM3R_STEP_SZ_IW
+#define SENSORLESS_STEP_SZ_W ARM3R_STEP_SZ_W
 #endif

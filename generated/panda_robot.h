@@ -13,4 +13,13 @@
 #define SENSORLESS_SZ_IW PANDA_SZ_IW
 #define SENSORLESS_SZ_W PANDA_SZ_W
 #define SENSORLESS_HAS_IDENTIFY_INTERNAL 0 /* the planar 'internal' contact model */
+#define SENSORLESS_STEP_HEADER "panda_step.h" /* the fused step, codegen.generate.FUSED_STEP */
+#include "panda_step_io.h"
+#define SENSORLESS_STEP panda_step
+#define SENSORLESS_STEP_IN(x) PANDA_STEP_IN_##x
+#define SENSORLESS_STEP_OUT(x) PANDA_STEP_OUT_##x
+#define SENSORLESS_STEP_SZ_ARG PANDA_STEP_SZ_ARG
+#define SENSORLESS_STEP_SZ_RES PANDA_STEP_SZ_RES
+#define SENSORLESS_STEP_SZ_IW PANDA_STEP_SZ_IW
+#define SENSORLESS_STEP_SZ_W PANDA_STEP_SZ_W
 #endif

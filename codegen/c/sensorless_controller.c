@@ -9,6 +9,7 @@
 #include <string.h>
 
 #include SENSORLESS_LAWS_HEADER
+#include SENSORLESS_STEP_HEADER
 
 #define N SENSORLESS_N
 #define R(x) ((casadi_real)(x))
@@ -49,6 +50,21 @@ static int eval(casadi_fn fn, const casadi_real **arg, casadi_real **res) {
     casadi_real w[SENSORLESS_SZ_W > 0 ? SENSORLESS_SZ_W : 1];
     return fn(arg, res, iw, w, 0);
 }
+
+/* The outputs of the fused step (<robot>_step: the laws of codegen.generate.FUSED_STEP as one generated
+ * function, sharing their common subexpressions), evaluated once per sample from the state as the
+ * velocity estimate leaves it. The call sites below take a law's result from here when its inputs
+ * are the ones the fused step saw, and evaluate the law on its own otherwise: computed torque
+ * towards q_hat (the safe hold), the hybrid law at the switch (xi reset, s_d restarted). Built with
+ * -DSENSORLESS_SEPARATE_LAWS every law is evaluated on its own (the former four-function step, the
+ * benchmark's comparison). */
+/* The contact model of the fused step's estimate: the planar internal one where the robot has it. */
+#define FUSED_MODEL (SENSORLESS_HAS_IDENTIFY_INTERNAL ? 0 : 1)
+typedef struct {
+    casadi_real integral[N], r[N], link, tau_free[N], tau_hybrid[N], s[N], f, xi[N];
+    casadi_real estimate[SENSORLESS_IDENT_SIZE];  /* of the robot's first contact model (FUSED_MODEL) */
+    int hybrid; /* the hybrid law's outputs hold: the step began in HYBRID (same xi, same s_d) */
+} fused_results;
 
 static int all_finite(const casadi_real *x, int n) {
     int i;
@@ -174,32 +190,101 @@ static int estimate_velocity(sensorless_state *s, const casadi_real *q, casadi_r
     return 0;
 }
 
+/* s_d(t) of the hybrid phase and its derivative, t_switch seconds after the switch. */
+static void desired_s(const sensorless_params *p, casadi_real since_switch, casadi_real *s_d, casadi_real *ds_d) {
+    casadi_real phase = TWO_PI * p->s_frequency * since_switch;
+    int i;
+    for (i = 0; i < N - 1; i++) {
+        s_d[i] = p->s_amplitude * M_SIN(phase);
+        ds_d[i] = p->s_amplitude * TWO_PI * p->s_frequency * M_COS(phase);
+    }
+}
+
+/* Evaluate the fused step into *f (once per sample, after the velocity estimate) and point *use at it. */
+static int evaluate_fused(const sensorless_state *s, double t, casadi_real h, const casadi_real *q, fused_results *f,
+                          const fused_results **use) {
+#ifdef SENSORLESS_SEPARATE_LAWS
+    (void)s, (void)t, (void)h, (void)q, (void)f, (void)use;
+    return 0;
+#else
+    static const casadi_real zero[N];
+    const sensorless_params *p = &s->p;
+    casadi_real s_d[N] = {0}, ds_d[N] = {0};
+    const casadi_real *arg[SENSORLESS_STEP_SZ_ARG] = {0};
+    casadi_real *res[SENSORLESS_STEP_SZ_RES] = {0};
+    casadi_int iw[SENSORLESS_STEP_SZ_IW > 0 ? SENSORLESS_STEP_SZ_IW : 1];
+    casadi_real w[SENSORLESS_STEP_SZ_W > 0 ? SENSORLESS_STEP_SZ_W : 1];
+    f->hybrid = s->mode == SENSORLESS_HYBRID;
+    if (f->hybrid) desired_s(p, (casadi_real)(t - s->t_switch), s_d, ds_d); /* exact in double */
+    arg[SENSORLESS_STEP_IN(q)] = q;
+    arg[SENSORLESS_STEP_IN(v)] = s->v_hat;
+    arg[SENSORLESS_STEP_IN(tau_prev)] = s->tau;
+    arg[SENSORLESS_STEP_IN(r_prev)] = s->r;
+    arg[SENSORLESS_STEP_IN(integral)] = s->integral;
+    arg[SENSORLESS_STEP_IN(K)] = p->K;
+    arg[SENSORLESS_STEP_IN(Ts)] = &h;
+    arg[SENSORLESS_STEP_IN(theta)] = p->theta;
+    arg[SENSORLESS_STEP_IN(threshold)] = &p->threshold;
+    arg[SENSORLESS_STEP_IN(q_d)] = p->q_d;
+    arg[SENSORLESS_STEP_IN(dq_d)] = zero;
+    arg[SENSORLESS_STEP_IN(ddq_d)] = zero;
+    arg[SENSORLESS_STEP_IN(Kp)] = p->Kp;
+    arg[SENSORLESS_STEP_IN(Kd)] = p->Kd;
+    arg[SENSORLESS_STEP_IN(s_d)] = s_d;
+    arg[SENSORLESS_STEP_IN(ds_d)] = ds_d;
+    arg[SENSORLESS_STEP_IN(f_d)] = &p->f_d;
+    arg[SENSORLESS_STEP_IN(xi)] = s->xi;
+    arg[SENSORLESS_STEP_IN(gains)] = p->gains;
+    res[SENSORLESS_STEP_OUT(residual_step_integral_next)] = f->integral;
+    res[SENSORLESS_STEP_OUT(residual_step_r)] = f->r;
+    res[SENSORLESS_STEP_OUT(isolated_link_link)] = &f->link;
+    res[SENSORLESS_STEP_OUT(computed_torque_tau)] = f->tau_free;
+    res[SENSORLESS_STEP_OUT(hybrid_torque_tau)] = f->tau_hybrid;
+    res[SENSORLESS_STEP_OUT(hybrid_torque_s)] = f->s;
+    res[SENSORLESS_STEP_OUT(hybrid_torque_f)] = &f->f;
+    res[SENSORLESS_STEP_OUT(hybrid_torque_xi_next)] = f->xi;
+    res[SENSORLESS_STEP_OUT(identify_estimate)] = f->estimate;
+    if (SENSORLESS_STEP(arg, res, iw, w, 0)) return 1;
+    *use = f;
+    return 0;
+#endif
+}
+
 /* Eq. (5) over h seconds with the torque held since the last accepted sample. */
-static int update_residual(sensorless_state *s, const casadi_real *q, casadi_real h) {
+static int update_residual(sensorless_state *s, const casadi_real *q, casadi_real h, const fused_results *f) {
     casadi_real integ[N], r[N];
     const casadi_real *arg[8] = {q, s->v_hat, s->tau, s->r, s->integral, s->p.K, &h, s->p.theta};
     casadi_real *res[2] = {integ, r};
-    if (eval(SENSORLESS_LAW(residual_step), arg, res)) return 1;
+    if (f) {
+        memcpy(integ, f->integral, sizeof integ);
+        memcpy(r, f->r, sizeof r);
+    } else if (eval(SENSORLESS_LAW(residual_step), arg, res)) {
+        return 1;
+    }
     memcpy(s->integral, integ, sizeof integ);
     memcpy(s->r, r, sizeof r);
     return 0;
 }
 
 /* Eq. (8), generated: the most distal link whose |r_i| exceeds the threshold, 0 when none. */
-static int isolated_link(const sensorless_state *s, int *link) {
+static int isolated_link(const sensorless_state *s, int *link, const fused_results *f) {
     casadi_real k;
     const casadi_real *arg[2] = {s->r, &s->p.threshold};
     casadi_real *res[1] = {&k};
-    if (eval(SENSORLESS_LAW(isolated_link), arg, res) || !(k >= R(0) && k <= R(N))) return 1;
+    if (f)
+        k = f->link;
+    else if (eval(SENSORLESS_LAW(isolated_link), arg, res))
+        return 1;
+    if (!(k >= R(0) && k <= R(N))) return 1;
     *link = (int)k;
     return 0;
 }
 
 /* Mode switches of Sect. V after a step of h seconds; nonzero when eq. (8) fails. */
-static int supervise(sensorless_state *s, double t, casadi_real h) {
+static int supervise(sensorless_state *s, double t, casadi_real h, const fused_results *f) {
     const sensorless_params *p = &s->p;
     int link = 0;
-    if (isolated_link(s, &link)) return 1;
+    if (isolated_link(s, &link, f)) return 1;
     if (s->mode == SENSORLESS_FREE) {
         if (link) {
             s->mode = SENSORLESS_COLLISION;
@@ -220,31 +305,39 @@ static int supervise(sensorless_state *s, double t, casadi_real h) {
     return 0;
 }
 
-static int computed_torque(sensorless_state *s, const casadi_real *q, const casadi_real *q_d, casadi_real *tau) {
+/* Computed torque towards q_d; the fused step's when q_d is the target it was given (not the hold). */
+static int computed_torque(sensorless_state *s, const casadi_real *q, const casadi_real *q_d, casadi_real *tau,
+                           const fused_results *f) {
     static const casadi_real zero[N];
     const casadi_real *arg[8] = {q, s->v_hat, q_d, zero, zero, s->p.Kp, s->p.Kd, s->p.theta};
     casadi_real *res[1] = {tau};
+    if (f && q_d == s->p.q_d) {
+        memcpy(tau, f->tau_free, sizeof f->tau_free);
+        return 0;
+    }
     return eval(SENSORLESS_LAW(computed_torque), arg, res);
 }
 
 static int hybrid_torque(sensorless_state *s, double t, casadi_real h, const casadi_real *q, casadi_real *tau,
-                         sensorless_output *out) {
+                         sensorless_output *out, const fused_results *f) {
     const sensorless_params *p = &s->p;
-    casadi_real phase = TWO_PI * p->s_frequency * (casadi_real)(t - s->t_switch); /* exact in double */
-    casadi_real s_d[N], ds_d[N], xi[N], sv[N];
+    casadi_real s_d[N] = {0}, ds_d[N] = {0}, xi[N], sv[N];
     const casadi_real *arg[10] = {q, s->v_hat, s->r, s_d, ds_d, &p->f_d, s->xi, p->gains, &h, p->theta};
     casadi_real *res[4] = {tau, sv, &out->f, xi};
     int i;
-    for (i = 0; i < N; i++) {
-        s_d[i] = p->s_amplitude * M_SIN(phase);
-        ds_d[i] = p->s_amplitude * TWO_PI * p->s_frequency * M_COS(phase);
+    desired_s(p, (casadi_real)(t - s->t_switch), s_d, ds_d); /* exact in double */
+    if (f && f->hybrid) {
+        memcpy(tau, f->tau_hybrid, sizeof f->tau_hybrid);
+        memcpy(sv, f->s, sizeof sv);
+        memcpy(xi, f->xi, sizeof xi);
+        out->f = f->f;
+    } else if (eval(SENSORLESS_LAW(hybrid_torque), arg, res)) {
+        return 1;
     }
     /* A non-finite law here is the tangent basis T of eq. (12) at its one singular direction
      * (r_hat = e_n for n > 2: no smooth basis covers the whole sphere), reported to the caller,
      * which holds position; nothing is committed. */
-    if (eval(SENSORLESS_LAW(hybrid_torque), arg, res) || !all_finite(tau, N) || !all_finite(xi, N) ||
-        !all_finite(sv, N) || !isfinite(out->f))
-        return 1;
+    if (!all_finite(tau, N) || !all_finite(xi, N) || !all_finite(sv, N) || !isfinite(out->f)) return 1;
     memcpy(s->xi, xi, sizeof xi);
     for (i = 0; i < N - 1; i++) {
         out->s[i] = sv[i];
@@ -254,24 +347,28 @@ static int hybrid_torque(sensorless_state *s, double t, casadi_real h, const cas
     return 0;
 }
 
-static int identify(const sensorless_state *s, const casadi_real *q, casadi_real *est) {
+static int identify(const sensorless_state *s, const casadi_real *q, casadi_real *est, const fused_results *f) {
     const casadi_real *arg[4] = {q, s->r, &s->p.threshold, s->p.theta};
     casadi_real *res[1] = {est};
+    if (f && s->p.contact_model == FUSED_MODEL) {
+        memcpy(est, f->estimate, sizeof f->estimate);
+        return 0;
+    }
     return eval(s->p.contact_model ? SENSORLESS_LAW(identify_tip) : IDENTIFY_INTERNAL, arg, res);
 }
 
 /* Torque of the current mode; SENSORLESS_ERR_DEGENERATE when the hybrid law is undefined. */
 static sensorless_status command(sensorless_state *s, double t, casadi_real h, const casadi_real *q,
-                                 sensorless_output *out) {
+                                 sensorless_output *out, const fused_results *f) {
     if (s->mode == SENSORLESS_HYBRID) {
-        if (norm(s->r) > R_NORM_FLOOR && !hybrid_torque(s, t, h, q, out->tau, out)) return SENSORLESS_OK;
+        if (norm(s->r) > R_NORM_FLOOR && !hybrid_torque(s, t, h, q, out->tau, out, f)) return SENSORLESS_OK;
         /* r_hat of eq. (11) undefined, or T of eq. (12) singular: computed torque holding the
          * estimated position, the defined safe output. */
         memset(out, 0, sizeof *out);
-        return computed_torque(s, q, s->q_hat, out->tau) ? SENSORLESS_ERR_NUMERIC : SENSORLESS_ERR_DEGENERATE;
+        return computed_torque(s, q, s->q_hat, out->tau, f) ? SENSORLESS_ERR_NUMERIC : SENSORLESS_ERR_DEGENERATE;
     }
     out->f = norm(s->r);
-    return computed_torque(s, q, s->p.q_d, out->tau) ? SENSORLESS_ERR_NUMERIC : SENSORLESS_OK;
+    return computed_torque(s, q, s->p.q_d, out->tau, f) ? SENSORLESS_ERR_NUMERIC : SENSORLESS_OK;
 }
 
 /* Every real of the state and of the output is finite: a state with an overflowed residual or
@@ -327,6 +424,8 @@ sensorless_status sensorless_step(sensorless_state *s, double t, const casadi_re
     sensorless_state saved;
     sensorless_status st;
     casadi_real h;
+    fused_results fused;
+    const fused_results *f = NULL; /* the fused step's results, once evaluated */
     if (!s || !q || !out) return SENSORLESS_ERR_NULL;
     if (!valid_state(s)) return SENSORLESS_ERR_STATE;
     if (!isfinite(t) || !plausible(q) || !time_resolves(t, s->p.Ts)) return SENSORLESS_ERR_INPUT;
@@ -341,12 +440,13 @@ sensorless_status sensorless_step(sensorless_state *s, double t, const casadi_re
     memset(out, 0, sizeof *out);
     if (!s->started) {
         start(s, t, q);
-    } else if (estimate_velocity(s, q, h) || update_residual(s, q, h)) {
+    } else if (estimate_velocity(s, q, h) || evaluate_fused(s, t, h, q, &fused, &f) || update_residual(s, q, h, f)) {
         *s = saved;
         return SENSORLESS_ERR_NUMERIC;
     }
-    st = supervise(s, t, h) ? SENSORLESS_ERR_NUMERIC : command(s, t, h, q, out);
-    if (st == SENSORLESS_OK && s->mode != SENSORLESS_FREE && identify(s, q, out->estimate)) st = SENSORLESS_ERR_NUMERIC;
+    st = supervise(s, t, h, f) ? SENSORLESS_ERR_NUMERIC : command(s, t, h, q, out, f);
+    if (st == SENSORLESS_OK && s->mode != SENSORLESS_FREE && identify(s, q, out->estimate, f))
+        st = SENSORLESS_ERR_NUMERIC;
     if (st == SENSORLESS_ERR_NUMERIC || !finite_step(s, out)) {
         *s = saved;
         memset(out, 0, sizeof *out);

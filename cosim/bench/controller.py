@@ -26,7 +26,7 @@ import casadi as ca
 import numpy as np
 
 from codegen.binding import Controller, ControllerConfig, Mode
-from codegen.build import GENERATED, ROOT, WARNINGS, robot_define
+from codegen.build import GENERATED, ROOT, STEP_FLAGS, VARIANTS, WARNINGS, controller_sources, robot_define
 from codegen.robot_file import bundled_robots, load_robot
 from symbolic.laws import observer_gains
 
@@ -195,24 +195,50 @@ def _window(scenario, data):
     return snap, state, q[WINDOW_START:WINDOW_START + WINDOW], WINDOW_START * Ts
 
 
-def _build_harness(out_dir: Path, robot: str) -> Path:
-    exe = out_dir / f"{robot}_controller_bench"
-    src = [HERE / "c" / "controller_bench.c", ROOT / "codegen" / "c" / "sensorless_controller.c",
-           GENERATED / f"{robot}_laws.c"]
-    cmd = ["cc", *WARNINGS, "-Wno-unused-parameter", "-O2", robot_define(robot), f"-I{ROOT / 'codegen' / 'c'}",
-           f"-I{GENERATED}", *map(str, src), "-o", str(exe), "-lm"]
-    run_tool(cmd)
+def _build_harness(out_dir: Path, robot: str, variant: str | None) -> Path:
+    """The harness over ``robot``'s controller as the library builds it (``variant`` of
+    :data:`codegen.build.VARIANTS`, None the default): the fused step's file with its own flags."""
+    exe = out_dir / f"{robot}_controller_bench_{variant or 'fused'}"
+    common, step_only = VARIANTS[variant] if variant else ([], [])
+    layer, laws, step = controller_sources(robot)
+    base = ["cc", *WARNINGS, "-Wno-unused-parameter", "-O2", robot_define(robot), f"-I{ROOT / 'codegen' / 'c'}",
+            f"-I{GENERATED}", *common]
+    step_obj = out_dir / f"{robot}_step_{variant or 'fused'}.o"
+    run_tool([*base, *STEP_FLAGS, *step_only, "-c", str(step), "-o", str(step_obj)])
+    run_tool([*base, str(HERE / "c" / "controller_bench.c"), str(layer), str(laws), str(step_obj), "-o", str(exe),
+              "-lm"])
     return exe
 
 
+#: The builds of the step timed side by side: the former four-function step, the fused step
+#: (the library's default), the fused step's file with -march=native -ffast-math.
+STEP_VARIANTS = {"four_function": "separate", "fused": None, "fused_fast_math": "fast"}
+
+
 def _time_harness(work: Path, robot: str, snap: bytes, qw: np.ndarray, t0: float, quick: bool) -> dict:
-    """The harness's JSON for ``robot`` replaying ``qw`` from the state ``snap`` (ns per step, last torque)."""
-    exe = _build_harness(work, robot)
+    """Each of :data:`STEP_VARIANTS` replaying ``qw`` from the state ``snap``, by variant: ns per step
+    of every repeat, the last torque and the statuses. The repeats alternate between the variants
+    (one repeat of each in turn), so that a shared machine's drift falls on all of them alike;
+    ``ratio_to_four_function`` is the median of the per-round ratios."""
+    exes = {name: _build_harness(work, robot, v) for name, v in STEP_VARIANTS.items()}
     inp = work / f"{robot}_controller_window.bin"
     inp.write_bytes(struct.pack("<id", len(qw), t0) + snap + np.ascontiguousarray(qw).astype("<f8").tobytes())
     steps, repeats = (200_000, 3) if quick else (1_000_000, 7)
-    out = json.loads(run_tool([exe, inp, steps, repeats]))
-    return out | {"steps": steps}
+    rounds = [{name: json.loads(run_tool([exe, inp, steps, 1])) for name, exe in exes.items()} for _ in range(repeats)]
+    out = {}
+    for name in exes:
+        runs = [r[name] for r in rounds]
+        out[name] = {"ns_per_step": [r["ns_per_step"][0] for r in runs], "steps": steps,
+                     "bad_status": sum(r["bad_status"] for r in runs), "tau_after_window": runs[-1]["tau_after_window"],
+                     "ratio_to_four_function": median([r[name]["ns_per_step"][0] / r["four_function"]["ns_per_step"][0]
+                                                       for r in rounds])}
+    return out
+
+
+def _check_harness(harness: dict, tau: list, atol: float, robot: str) -> None:
+    for name, h in harness.items():
+        if h["bad_status"] or not np.allclose(h["tau_after_window"], tau, rtol=0, atol=atol):
+            raise RuntimeError(f"controller harness ({name}) of {robot} disagrees with the library: {h}")
 
 
 def _held_window(robot: str):
@@ -246,10 +272,12 @@ def bench_robot_steps(work: Path, quick: bool) -> dict:
     for robot in bundled_robots():
         snap, qw, t0, last = _held_window(robot)
         h = _time_harness(work, robot, snap, qw, t0, quick)
-        if h["bad_status"] or not np.allclose(h["tau_after_window"], last, rtol=0, atol=1e-9):
-            raise RuntimeError(f"controller harness of {robot} disagrees with the library: {h}")
-        out[robot] = {"joints": qw.shape[1], "c_ns_per_step": median(h["ns_per_step"]),
-                      "c_repeats_ns": h["ns_per_step"], "c_steps_per_repeat": h["steps"]}
+        _check_harness(h, last, 1e-9, robot)
+        out[robot] = {"joints": qw.shape[1], "c_ns_per_step": median(h["fused"]["ns_per_step"]),
+                      "c_repeats_ns": h["fused"]["ns_per_step"], "c_steps_per_repeat": h["fused"]["steps"],
+                      "variants": {name: {"ns_per_step": median(v["ns_per_step"]),
+                                          "ratio_to_four_function": v["ratio_to_four_function"]}
+                                   for name, v in h.items()}}
     return out
 
 
@@ -285,10 +313,10 @@ def bench_controller(scenario, data, work: Path, quick: bool) -> dict:
             raise RuntimeError(f"controller benchmark: implementations disagree ({key} = {check[key]:.3g} N m)")
 
     # C harness
-    harness = _time_harness(work, robot, snap, qw, t0, quick)
+    variants = _time_harness(work, robot, snap, qw, t0, quick)
+    _check_harness(variants, tau_c[-1], 1e-12, robot)
+    harness = variants["fused"]
     steps = harness["steps"]
-    if harness["bad_status"] or not np.allclose(harness["tau_after_window"], tau_c[-1], rtol=0, atol=1e-12):
-        raise RuntimeError(f"controller harness disagrees with the library: {harness}")
     c_ns = median(harness["ns_per_step"])
 
     # Python-side timings: each replays the window from the snapshot
@@ -324,6 +352,8 @@ def bench_controller(scenario, data, work: Path, quick: bool) -> dict:
         "scenario": scenario.name, "mode": "hybrid", "window": [WINDOW_START, WINDOW],
         "functions_per_step": [f.name() for f in per_step],
         "c_ns_per_step": c_ns, "c_repeats_ns": harness["ns_per_step"], "c_steps_per_repeat": steps,
+        "c_variants": {name: {"ns_per_step": median(v["ns_per_step"]), "repeats_ns": v["ns_per_step"],
+                              "ratio_to_four_function": v["ratio_to_four_function"]} for name, v in variants.items()},
         "casadi_python_ns_per_step": cas_ns, "numpy_ns_per_step": np_ns, "ctypes_ns_per_step": ct_ns,
         "ratio_casadi_to_c": cas_ns / c_ns, "ratio_numpy_to_c": np_ns / c_ns, "ratio_ctypes_to_c": ct_ns / c_ns,
         "flops": flops, "flops_fused_step": fused, "cpu_mhz": mhz,

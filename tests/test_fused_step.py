@@ -1,0 +1,108 @@
+"""The fused controller step (``<robot>_step``, one generated function for the laws of
+``codegen.generate.FUSED_STEP``) gives the outputs of the laws evaluated one by one, and its
+fast-math build (the generated file alone) stays within 1e-12 of the strict build.
+
+The reference is the same controller layer built with ``-DSENSORLESS_SEPARATE_LAWS`` (every law its
+own generated function, as before the fusion), replayed on the encoder readings of a real run in
+every mode (free motion, collision, hybrid), for each velocity estimator and contact model."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from codegen.binding import Controller, ControllerConfig, Mode
+from codegen.build import build_controller
+from codegen.fused import fuse
+from codegen.generate import FUSED_STEP, fused_step
+from codegen.robot_file import load_robot
+from cosim.master import simulate
+from cosim.scenario import load_scenario
+from symbolic.functions import build
+
+pytestmark = [pytest.mark.compiler]
+
+FIELDS = ("tau", "r", "dq_est", "s", "s_d", "f", "f_d", "estimate", "mode", "detected_link")
+MODE = -2  # the column of the mode in a replay's rows (the last two fields are scalars)
+
+
+@pytest.fixture(scope="module")
+def variants():
+    return {v: build_controller("arm2r", variant=v) for v in ("separate", "fast")}
+
+
+@pytest.fixture(scope="module")
+def readings():
+    scenario = load_scenario("paper")
+    data, _ = simulate(scenario, stop_time=6.0)  # free motion, collision at 0.8 s, hybrid from 3.1 s
+    return scenario, np.ascontiguousarray(data["state.q_meas"])
+
+
+def _replay(cfg, library, q) -> dict[str, np.ndarray]:
+    ctl = Controller(cfg, library)
+    rows = []
+    for k, qk in enumerate(q):
+        out = ctl.step(k * cfg.Ts, qk, strict=False)
+        rows.append(np.concatenate([np.ravel(getattr(out, f)) for f in FIELDS]).astype(float))
+    return np.array(rows)
+
+
+@pytest.mark.parametrize(("estimator", "contact_model"), [("observer", "internal"), ("observer", "tip"),
+                                                          ("difference", "internal"), ("filtered", "tip")])
+def test_fused_step_equals_the_laws_one_by_one(variants, readings, estimator, contact_model):
+    scenario, q = readings
+    cfg = dataclasses.replace(scenario.controller, estimator=estimator, contact_model=contact_model)
+    fused, separate = _replay(cfg, None, q), _replay(cfg, variants["separate"], q)
+    if estimator == "observer":
+        assert {Mode.FREE, Mode.COLLISION, Mode.HYBRID} <= set(fused[:, MODE].astype(int).tolist())
+    np.testing.assert_array_equal(fused, separate)  # the same operations in the same order
+
+
+def test_fast_math_build_of_the_step_stays_within_1e_12_of_the_strict_build(variants, readings):
+    scenario, q = readings
+    strict, fast = _replay(scenario.controller, None, q), _replay(scenario.controller, variants["fast"], q)
+    assert np.abs(fast - strict).max() <= 1e-12
+    assert (fast[:, MODE] == strict[:, MODE]).all()  # the same mode at every sample
+
+
+def test_fused_composition_wires_the_residual_into_the_later_laws():
+    laws = {f.name().removeprefix("arm2r_"): f for f in build(load_robot("arm2r"))["laws"]}
+    step = fused_step(list(laws.values()), "arm2r")
+    names = [step.name_in(i) for i in range(step.n_in())]
+    assert "r" not in names and "r_prev" in names  # the later laws read the residual's new r
+    members = [m if isinstance(m, str) else m[0] for m in FUSED_STEP]
+    assert [m for m in members if f"{m}_" in " ".join(step.name_out(i) for i in range(step.n_out()))] == members
+    rng = np.random.default_rng(1)
+    args = {n: rng.normal(size=step.size_in(n)) for n in names}
+    args["theta"] = load_robot("arm2r").vector()
+    out = step(**args)
+    integ, r = laws["residual_step"](args["q"], args["v"], args["tau_prev"], args["r_prev"], args["integral"],
+                                     args["K"], args["Ts"], args["theta"])
+    np.testing.assert_allclose(out["residual_step_r"], r, rtol=1e-14)
+    np.testing.assert_allclose(out["residual_step_integral_next"], integ, rtol=1e-14)
+    est = laws["identify_internal"](args["q"], r, args["threshold"], args["theta"])
+    np.testing.assert_allclose(out["identify_estimate"], est, rtol=1e-12, atol=1e-14)
+    # theta folded: the same values, theta no longer read
+    folded = fuse("folded", [(m, laws[m]) for m in members if m in laws], {"theta": args["theta"]})
+    out2 = folded(**{**args, "theta": np.zeros(9)})
+    np.testing.assert_allclose(out2["hybrid_torque_tau"], out["hybrid_torque_tau"], rtol=1e-12)
+    assert not ca.depends_on(folded.call(folded.sx_in())[folded.index_out("hybrid_torque_tau")],
+                             folded.sx_in(folded.index_in("theta")))
+
+
+def test_fused_step_of_the_spatial_arm_equals_the_laws_one_by_one():
+    params = load_robot("panda")
+    n = params.n
+    separate = build_controller("panda", variant="separate")
+    q0 = np.array([0.5 * (lo + hi) for lo, hi in params.joint_limits])
+    cfg = ControllerConfig(theta=params.vector(), Ts=1e-3, K=[50.0] * n, threshold=1e-4, q_d=list(q0 + 0.2),
+                           Kp=[9.0] * n, Kd=[6.0] * n, v_threshold=0.015, dwell=0.05, f_d=0.2, s_amplitude=0.1,
+                           s_frequency=0.1, gains=[2.0, 1.0, 0.1, 0.1], observer_omega=120.0, contact_model="tip",
+                           robot="panda")
+    q = np.tile(q0, (600, 1))  # held still: the holding torque reads as a contact, detects and switches
+    fused, sep = _replay(cfg, None, q), _replay(cfg, separate, q)
+    assert fused[-1, MODE] == Mode.HYBRID
+    np.testing.assert_array_equal(fused, sep)
