@@ -19,8 +19,10 @@ CONNECT_TIMEOUT = 30.0
 DEFAULTS: dict[str, object] = {
     "seed": 0,
     "plant.engine": DEFAULT_ENGINE,  # the project's own plant FMU (cosim.engines)
-    # the plant FMU's own start value of integration_step: RK4 substeps of 0.1 ms inside a 1 ms step
-    "plant.integration_step": 1e-4,
+    # the plant FMU's own start value of integration_step: one RK4 step per 1 ms sample; its
+    # one-step error at contact onset is 4e-8 rad, 1/20000 of an encoder count (README, Speed;
+    # measured by python -m cosim.bench.substep)
+    "plant.integration_step": 1e-3,
     "plant.torque_noise": 0.0,
     # rad/s: the Coulomb friction's smoothing velocity v_s (symbolic.friction): 96 % of c at
     # 0.02 rad/s, and c/v_s stays a mild damping for RK4 at the default step
