@@ -27,6 +27,7 @@ The FMU reads the chain from the names: bodies and joints in chain order (:func:
 
 from __future__ import annotations
 
+import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 
 import mujoco
@@ -134,11 +135,59 @@ def _build(robot: str) -> mujoco.MjSpec:
     return spec
 
 
+def _numbers(values) -> str:
+    return " ".join(repr(float(v)) for v in values)
+
+
+def _body(parent: ET.Element, body) -> None:
+    """``body`` of a spec as MJCF under ``parent``, every number at full precision (MuJoCo's own
+    writer rounds to 6 digits, which would change the URDF's inertias)."""
+    el = ET.SubElement(parent, "body", {"name": body.name, "pos": _numbers(body.pos), "quat": _numbers(body.quat)})
+    if body.mass > 0:
+        inertial = {"pos": _numbers(body.ipos), "mass": repr(float(body.mass))}
+        if np.isnan(body.fullinertia[0]):
+            inertial |= {"quat": _numbers(body.iquat), "diaginertia": _numbers(body.inertia)}
+        else:
+            inertial["fullinertia"] = _numbers(body.fullinertia)
+        ET.SubElement(el, "inertial", inertial)
+    for joint in body.joints:
+        ET.SubElement(el, "joint", {"name": joint.name, "type": "hinge", "pos": _numbers(joint.pos),
+                                    "axis": _numbers(joint.axis)})
+    for geom in body.geoms:
+        _geom(el, geom)
+    for child in body.bodies:
+        _body(el, child)
+
+
+def _geom(parent: ET.Element, geom) -> None:
+    kind = {mujoco.mjtGeom.mjGEOM_SPHERE: "sphere", mujoco.mjtGeom.mjGEOM_CAPSULE: "capsule"}[geom.type]
+    attrs = {"name": geom.name, "type": kind, "contype": "0", "conaffinity": "0"}
+    if np.isnan(geom.fromto[0]):
+        attrs |= {"pos": _numbers(geom.pos), "quat": _numbers(geom.quat), "size": _numbers(geom.size[:1])}
+    else:
+        attrs |= {"fromto": _numbers(geom.fromto), "size": _numbers(geom.size[:1])}
+    ET.SubElement(parent, "geom", attrs)
+
+
 def mjcf(robot: str) -> str:
     """MJCF text of ``robot`` (a bundled name or a robot file), checked by compiling it."""
     spec = _build(robot)
-    spec.compile()
-    return spec.to_xml()
+    spec.compile()  # MuJoCo's checks (inertia, names, pairs) on the spec the text is written from
+    root = ET.Element("mujoco", {"model": spec.modelname})
+    ET.SubElement(root, "compiler", {"angle": "radian", "inertiafromgeom": "false", "balanceinertia": "false",
+                                     "autolimits": "false", "fusestatic": "false"})
+    ET.SubElement(root, "option", {"gravity": _numbers(spec.option.gravity), "integrator": "RK4"})
+    world = ET.SubElement(root, "worldbody")
+    for geom in spec.worldbody.geoms:
+        _geom(world, geom)
+    for body in spec.worldbody.bodies:
+        _body(world, body)
+    contact = ET.SubElement(root, "contact")
+    for pair in spec.pairs:
+        ET.SubElement(contact, "pair", {"name": pair.name, "geom1": pair.geomname1, "geom2": pair.geomname2,
+                                        "condim": "1"})
+    ET.indent(root)
+    return ET.tostring(root, encoding="unicode") + "\n"
 
 
 def compile_model(robot: str) -> mujoco.MjModel:

@@ -159,8 +159,7 @@ static int set_links(Plant *p, mjSpec *spec) {
         b->ipos[1] = -v->h[k];
         b->inertia[0] = b->inertia[1] = b->inertia[2] = v->I[k];
         mjs_asBody(next)->pos[1] = -v->l[k];
-        geom->pos[1] = -v->l[k] / 2; /* the capsule lies along -y (its orientation is the MJCF's) */
-        geom->size[1] = v->l[k] / 2;
+        geom->fromto[4] = -v->l[k]; /* the capsule from joint k to joint k+1 (the MJCF gives fromto) */
 #endif
         (void)b;
         geom->size[0] = v->link_radius;
@@ -455,6 +454,7 @@ PlantStatus engine_start(Plant *p) {
     for (i = 0; i < N; i++) {
         e->d->qpos[e->qpos[i]] = p->v.q_start[i];
         e->d->qvel[e->dof[i]] = p->v.dq_start[i];
+        e->d->qfrc_applied[e->dof[i]] = p->v.tau[i]; /* the contact solution depends on the load */
     }
     e->d->time = p->v.time;
     mj_forward(e->m, e->d);

@@ -1,0 +1,212 @@
+"""The MuJoCo plant FMU against independent references: the native plant, Pinocchio, physics.
+
+- The paper's arm: a free swing through the MuJoCo FMU equals one through the native plant FMU
+  (the generated CasADi model) to 1e-5 rad, and the compiled MJCF's masses, centres of mass and
+  inertias are the robot file's (read back with MuJoCo's Python bindings, no armature, no damping).
+- The 7-joint panda: free motion from a random pose under tau = 0 equals scipy's ``solve_ivp``
+  over Pinocchio's ``aba`` from the same URDF (1e-4 rad over 1 s); under tau = g(q) (Pinocchio's
+  RNEA at rest) the arm holds still; a sphere against each of three links gives that link as
+  ``contact.link`` and ``tau_contact = J_c^T F`` with Pinocchio's Jacobian of the contact point.
+- A contact on the paper's arm: the static force is K_c times the depth (the solref mapping).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+import pytest
+from pinocchio_oracle import pinocchio_model
+from scipy.integrate import solve_ivp
+
+from codegen.robot_file import load_robot
+from cosim.plant import mujoco_build
+from cosim.plant.build import build_fmu
+from cosim.plant.fmu import PlantFMU
+from cosim.plant.mjcf import LINK_RADIUS, compile_model, mjcf
+
+pytestmark = [pytest.mark.compiler]
+
+
+@pytest.fixture(scope="session")
+def mujoco_fmus():
+    """MuJoCo FMUs (FMI 3.0 and 2.0) of arm2r and panda, built once (skipped when unchanged)."""
+    return {(robot, version): mujoco_build.build_fmu(version, robot=robot)
+            for robot in ("arm2r", "panda") for version in ("3.0", "2.0")}
+
+
+def trajectory(path, parameters: dict, n: int, steps: int, h: float = 1e-3, tau=None) -> np.ndarray:
+    """q after every step of ``h`` s (rows), from ``parameters``, under constant ``tau`` (default 0)."""
+    tau = np.zeros(n) if tau is None else np.asarray(tau, float)
+    with PlantFMU(path) as plant:
+        plant.setup(parameters)
+        plant.select([f"tau[{i}]" for i in range(1, n + 1)], [f"q[{i}]" for i in range(1, n + 1)])
+        out = np.empty((steps, n))
+        for k in range(steps):
+            plant.step(k * h, h, tau)
+            out[k] = plant.read()
+    return out
+
+
+def starts(q0, dq0=None) -> dict:
+    dq0 = np.zeros(len(q0)) if dq0 is None else dq0
+    return ({f"q_start[{i}]": float(v) for i, v in enumerate(q0, 1)}
+            | {f"dq_start[{i}]": float(v) for i, v in enumerate(dq0, 1)})
+
+
+# ---- the paper's arm ----------------------------------------------------------------------------
+
+@pytest.mark.parametrize("version", ["3.0", "2.0"])
+def test_arm2r_free_swing_equals_the_native_plant(mujoco_fmus, version):
+    parameters = starts((-0.5, 0.3))
+    ours = trajectory(mujoco_fmus["arm2r", version], parameters, 2, 2000)
+    native = trajectory(build_fmu("3.0", robot="arm2r"), parameters, 2, 2000)
+    assert np.ptp(native[:, 1]) > 0.5  # it does swing
+    assert np.max(np.abs(ours - native)) < 1e-5
+
+
+def test_arm2r_mjcf_has_the_robot_files_inertials():
+    params, m = load_robot("arm2r"), compile_model("arm2r")
+    for k, link in enumerate(params.links, 1):
+        body = m.body(f"link{k}")
+        assert body.mass[0] == link.m
+        np.testing.assert_array_equal(body.ipos, [0.0, -link.h, 0.0])
+        assert body.inertia[2] == link.I  # about z, the only axis planar motion turns about
+    assert np.all(m.dof_armature == 0) and np.all(m.dof_damping == 0) and np.all(m.dof_frictionloss == 0)
+    np.testing.assert_array_equal(m.opt.gravity, [0.0, -params.g0, 0.0])
+    assert not m.jnt_limited.any()
+
+
+def test_panda_mjcf_keeps_the_urdf_inertias_and_joint_order():
+    params, m = load_robot("panda"), compile_model("panda")
+    assert [m.joint(i).name for i in range(m.njnt)] == [link.joint for link in params.links]
+    for link in params.links:
+        body = m.body(link.name)
+        assert body.mass[0] == pytest.approx(link.mass, rel=1e-12)
+        R = np.zeros(9)
+        import mujoco
+
+        mujoco.mju_quat2Mat(R, body.iquat)
+        R = R.reshape(3, 3)
+        full = R @ np.diag(body.inertia) @ R.T  # MuJoCo keeps the principal axes: the same tensor
+        ixx, ixy, ixz, iyy, iyz, izz = link.inertia
+        np.testing.assert_allclose(full, [[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]], atol=1e-12)
+        np.testing.assert_allclose(body.ipos, link.com, atol=1e-12)
+    assert np.all(m.dof_armature == 0) and np.all(m.dof_damping == 0)
+
+
+def test_the_fmu_carries_the_mjcf_and_mujoco(mujoco_fmus):
+    import zipfile
+
+    with zipfile.ZipFile(mujoco_fmus["panda", "3.0"]) as zf:
+        names = set(zf.namelist())
+        assert zf.read("resources/panda.xml").decode() == mjcf("panda")
+    assert {"binaries/x86_64-linux/panda_mujoco.so", "binaries/x86_64-linux/libmujoco.so.4.1.0"} <= names
+
+
+def test_arm2r_static_contact_force_is_stiffness_times_depth(mujoco_fmus):
+    """Link 2 held 5.5 cm deep in the paper's circle (K_c 50 N/m): MuJoCo's force is K_c times the depth
+    to 0.5 %, as the native plant's, at the same point on the link. The bound: mujoco.c's contact_solref
+    gives K_c depth R / (A + R) with R / A = (1 - d) w / (d A) ~ 1 / (1e-4 * 20) here (A, the true
+    inverse mass at link 2's outer part, is ~20 times invweight0), i.e. 0.2 % low."""
+    q = (1.2, 0.0)
+    circle = {"obstacle[1].center_x": 0.4, "obstacle[1].center_y": 0.0, "obstacle[1].radius": 0.2,
+              "obstacle[1].stiffness": 50.0}
+    names = ["contact.force", "contact.link", "contact.x", "contact.y", "tau_contact[1]", "tau_contact[2]"]
+    got = {}
+    for engine, path in (("mujoco", mujoco_fmus["arm2r", "3.0"]), ("native", build_fmu("3.0", robot="arm2r"))):
+        with PlantFMU(path) as plant:
+            plant.setup(starts(q) | circle)
+            got[engine] = dict(zip(names, plant.get(names), strict=True))
+    u = np.array([np.sin(q[0]), -np.cos(q[0])])  # link 2 continues link 1: the ray from the base
+    depth = 0.2 - abs(u[0] * 0.0 - u[1] * 0.4) + LINK_RADIUS["planar"]  # circle's centre (0.4, 0) off the ray
+    assert got["mujoco"]["contact.link"] == got["native"]["contact.link"] == 2
+    assert got["mujoco"]["contact.force"] == pytest.approx(50.0 * depth, rel=5e-3)
+    for name in names[2:]:
+        assert got["mujoco"][name] == pytest.approx(got["native"][name], rel=2e-3, abs=2e-4)
+
+
+# ---- the 7-joint arm against Pinocchio ------------------------------------------------------------
+
+PANDA_Q0 = np.random.default_rng(7).uniform(-1.0, 1.0, 7)
+
+
+@pytest.mark.slow
+def test_panda_free_motion_matches_pinocchio_aba(mujoco_fmus):
+    model, data = pinocchio_model(load_robot("panda"))
+    zero = np.zeros(7)
+
+    def f(_, x):
+        return np.concatenate([x[7:], pin.aba(model, data, x[:7], x[7:], zero)])
+
+    ref = solve_ivp(f, (0.0, 1.0), np.concatenate([PANDA_Q0, zero]), rtol=1e-11, atol=1e-12,
+                    t_eval=np.arange(1, 1001) * 1e-3)
+    ours = trajectory(mujoco_fmus["panda", "3.0"], starts(PANDA_Q0), 7, 1000)
+    assert np.max(np.abs(ours[-1] - PANDA_Q0)) > 0.3  # it falls
+    assert np.max(np.abs(ours - ref.y[:7].T)) < 1e-4
+
+
+def test_panda_holds_still_under_gravity_torque(mujoco_fmus):
+    model, data = pinocchio_model(load_robot("panda"))
+    g = pin.computeGeneralizedGravity(model, data, PANDA_Q0).copy()
+    ours = trajectory(mujoco_fmus["panda", "2.0"], starts(PANDA_Q0), 7, 1000, tau=g)
+    assert np.max(np.abs(g)) > 5  # a real load
+    assert np.max(np.abs(ours - PANDA_Q0)) < 1e-8
+
+
+def _segments(model, data, q, params):
+    """World endpoints of each link's capsule axis: its joint and the next joint (or the tip)."""
+    pin.forwardKinematics(model, data, q)
+    pin.updateFramePlacements(model, data)
+    frames = [link.name for link in params.links] + [params.tip]
+    points = [data.oMf[model.getFrameId(name)].translation.copy() for name in frames]
+    return list(zip(points[:-1], points[1:], strict=True))
+
+
+def _distance(p, a, b):
+    t = np.clip(np.dot(p - a, b - a) / max(np.dot(b - a, b - a), 1e-300), 0.0, 1.0)
+    return np.linalg.norm(p - (a + t * (b - a)))
+
+
+@pytest.mark.parametrize("link", [2, 4, 7])
+def test_panda_contact_is_isolated_and_its_torque_is_the_pinocchio_jacobian(mujoco_fmus, link):
+    """A sphere pressed 5 mm into link ``link``'s capsule, clear of the others: contact.link is that link
+    and tau_contact is J_c^T n F with Pinocchio's Jacobian of the reported contact point, n from the
+    sphere's centre to it. Both sides are exact rigid-body kinematics of one point and one force (no
+    friction), so they agree to rounding (1e-9 relative). Held against gravity (tau = g(q)), the force is
+    K_c depth to 1 %: the share A / (A + R) of mujoco.c's contact_solref is d A / w, seen up to 0.7 %
+    (link 2, near the shoulder, whose true inverse mass A at the point is ~70 times invweight0 w)."""
+    params = load_robot("panda")
+    model, data = pinocchio_model(params)
+    segments = _segments(model, data, PANDA_Q0, params)
+    a, b = segments[link - 1]
+    mid, axis = (a + b) / 2, (b - a) / np.linalg.norm(b - a)
+    radius, depth, stiffness = 0.05, 0.005, 2000.0
+    centre = None
+    for angle in np.linspace(0, 2 * np.pi, 24, endpoint=False):  # a side of the link clear of the others
+        side = np.cross(axis, [np.cos(angle), np.sin(angle), 0.3])
+        c = mid + side / np.linalg.norm(side) * (radius + LINK_RADIUS["spatial"] - depth)
+        if all(_distance(c, *s) > radius + LINK_RADIUS["spatial"] + 0.01 for j, s in enumerate(segments, 1)
+               if j != link) and np.linalg.norm(c) > radius + 0.01:
+            centre = c
+            break
+    assert centre is not None, f"no clear side of link {link}"
+    obstacle = {"obstacle[1].center_x": centre[0], "obstacle[1].center_y": centre[1],
+                "obstacle[1].center_z": centre[2], "obstacle[1].radius": radius,
+                "obstacle[1].stiffness": stiffness}
+    names = ["contact.link", "contact.force", "contact.x", "contact.y", "contact.z",
+             *(f"tau_contact[{i}]" for i in range(1, 8))]
+    g = pin.computeGeneralizedGravity(model, data, PANDA_Q0)
+    with PlantFMU(mujoco_fmus["panda", "3.0"]) as plant:  # held against gravity: nothing else loads the contact
+        plant.setup(starts(PANDA_Q0) | obstacle | {f"tau[{i}]": float(g[i - 1]) for i in range(1, 8)})
+        got = dict(zip(names, plant.get(names), strict=True))
+    assert got["contact.link"] == link
+    assert got["contact.force"] == pytest.approx(stiffness * depth, rel=1e-2)
+    point = np.array([got["contact.x"], got["contact.y"], got["contact.z"]])
+    normal = (point - centre) / np.linalg.norm(point - centre)
+    joint = model.frames[model.getFrameId(params.links[link - 1].name)].parentJoint
+    pin.computeJointJacobians(model, data, PANDA_Q0)
+    J = pin.getJointJacobian(model, data, joint, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+    J_point = J[:3] - pin.skew(point - data.oMi[joint].translation) @ J[3:]  # the point on link's body
+    expected = J_point.T @ (got["contact.force"] * normal)
+    tau = np.array([got[f"tau_contact[{i}]"] for i in range(1, 8)])
+    np.testing.assert_allclose(tau, expected, rtol=1e-9, atol=1e-9 * np.max(np.abs(expected)))
