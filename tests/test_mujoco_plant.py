@@ -12,6 +12,10 @@
 
 from __future__ import annotations
 
+import itertools
+import zipfile
+
+import mujoco
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -83,8 +87,6 @@ def test_panda_mjcf_keeps_the_urdf_inertias_and_joint_order():
         body = m.body(link.name)
         assert body.mass[0] == pytest.approx(link.mass, rel=1e-12)
         R = np.zeros(9)
-        import mujoco
-
         mujoco.mju_quat2Mat(R, body.iquat)
         R = R.reshape(3, 3)
         full = R @ np.diag(body.inertia) @ R.T  # MuJoCo keeps the principal axes: the same tensor
@@ -95,8 +97,6 @@ def test_panda_mjcf_keeps_the_urdf_inertias_and_joint_order():
 
 
 def test_the_fmu_carries_the_mjcf_and_mujoco(mujoco_fmus):
-    import zipfile
-
     with zipfile.ZipFile(mujoco_fmus["panda", "3.0"]) as zf:
         names = set(zf.namelist())
         assert zf.read("resources/panda.xml").decode() == mjcf("panda")
@@ -159,7 +159,7 @@ def _segments(model, data, q, params):
     pin.updateFramePlacements(model, data)
     frames = [link.name for link in params.links] + [params.tip]
     points = [data.oMf[model.getFrameId(name)].translation.copy() for name in frames]
-    return list(zip(points[:-1], points[1:], strict=True))
+    return list(itertools.pairwise(points))
 
 
 def _distance(p, a, b):
