@@ -11,10 +11,11 @@
  *
  * A doStep runs mj_step as often as the communication step needs (the last one shorter) and
  * one mj_forward at the end, so the outputs (contacts, J^T F) belong to the state at t + h.
- * MuJoCo's warning counters are read after every mj_step: a bad qpos/qvel/qacc (MuJoCo would
- * reset the data silently) or a non-finite state is an error, others are logged as warnings.
- * MuJoCo's global error handler is not touched (it belongs to the process; bad parameters are
- * refused here before MuJoCo sees them). The chain is found by name (PLANT_BODIES, PLANT_JOINTS,
+ * MuJoCo's warning counters are read after every mj_step: a bad qpos/qvel/qacc (MuJoCo's
+ * automatic reset is disabled) or a non-finite state is an error, others are logged as FMI
+ * warnings. MuJoCo's global error and warning handlers are not touched (they belong to the
+ * process, which may hold other MuJoCo users; bad parameters are refused here before MuJoCo
+ * sees them, and its own printing is kept quiet by the counters: quiet). The chain is found by name (PLANT_BODIES, PLANT_JOINTS,
  * PLANT_GEOMS of plant_variables.h), so nothing of the robot is typed here. */
 #include "model.h"
 
@@ -285,6 +286,14 @@ static void free_model(Engine *e) {
     e->m = NULL;
 }
 
+/* MuJoCo prints a warning (to stdout and MUJOCO_LOG.TXT in the working folder) the first time
+ * its counter leaves 0, through a handler global to the process: the counters start at 1, and
+ * the FMU logs every increment instead (healthy). */
+static void quiet(Engine *e) {
+    int w;
+    for (w = 0; w < mjNWARNING; w++) e->d->warning[w].number = e->warnings[w] = 1;
+}
+
 /* Compile the MJCF with the parameters of p->v into a fresh mjModel and mjData. */
 static PlantStatus compile(Plant *p) {
     Engine *e = ENGINE(p);
@@ -296,6 +305,7 @@ static PlantStatus compile(Plant *p) {
     spec->option.timestep = p->v.integration_step;
     spec->option.integrator = (int)p->v.integrator;
     spec->option.enableflags |= mjENBL_ENERGY;
+    spec->option.disableflags |= mjDSBL_AUTORESET; /* a bad state stays, to be reported, not reset to qpos0 */
     spec->option.gravity[0] = spec->option.gravity[1] = spec->option.gravity[2] = 0;
     spec->option.gravity[PLANT_PLANAR ? 1 : 2] = -p->v.g0;
     ok = set_links(p, spec) && set_joints(p, spec) && set_obstacles(p, spec);
@@ -327,7 +337,7 @@ static PlantStatus compile(Plant *p) {
         return PLANT_ERROR;
     }
     set_pairs(p);
-    memset(e->warnings, 0, sizeof e->warnings);
+    quiet(e);
     e->compiled_for = p->v;
     return PLANT_OK;
 }
@@ -451,6 +461,7 @@ PlantStatus engine_start(Plant *p) {
     int i;
     if (!check_engine_parameters(p) || compile(p) != PLANT_OK) return PLANT_ERROR;
     mj_resetData(e->m, e->d);
+    quiet(e);
     for (i = 0; i < N; i++) {
         e->d->qpos[e->qpos[i]] = p->v.q_start[i];
         e->d->qvel[e->dof[i]] = p->v.dq_start[i];
