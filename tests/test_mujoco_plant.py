@@ -130,7 +130,6 @@ def test_arm2r_static_contact_force_is_stiffness_times_depth(mujoco_fmus):
 PANDA_Q0 = np.random.default_rng(7).uniform(-1.0, 1.0, 7)
 
 
-@pytest.mark.slow
 def test_panda_free_motion_matches_pinocchio_aba(mujoco_fmus):
     model, data = pinocchio_model(load_robot("panda"))
     zero = np.zeros(7)
@@ -210,3 +209,48 @@ def test_panda_contact_is_isolated_and_its_torque_is_the_pinocchio_jacobian(mujo
     expected = J_point.T @ (got["contact.force"] * normal)
     tau = np.array([got[f"tau_contact[{i}]"] for i in range(1, 8)])
     np.testing.assert_allclose(tau, expected, rtol=1e-9, atol=1e-9 * np.max(np.abs(expected)))
+
+
+# ---- the friction and payload parameters (plant.friction_viscous, plant.friction_coulomb, plant.payload) --
+
+def test_joint_damping_is_viscous_friction(mujoco_fmus):
+    """damping[i] b_i: the swing equals Pinocchio's forward dynamics under tau = -b dq (solve_ivp)."""
+    b = np.array([0.004, 0.002])  # N m s/rad
+    model, data = pinocchio_model(load_robot("arm2r"))
+
+    def f(_, x):
+        return np.concatenate([x[2:], pin.aba(model, data, x[:2], x[2:], -b * x[2:])])
+
+    q0 = np.array([-0.5, 0.3])
+    ref = solve_ivp(f, (0.0, 2.0), np.concatenate([q0, [0.0, 0.0]]), rtol=1e-11, atol=1e-12,
+                    t_eval=np.arange(1, 2001) * 1e-3)
+    ours = trajectory(mujoco_fmus["arm2r", "3.0"], starts(q0) | {"damping[1]": b[0], "damping[2]": b[1]}, 2, 2000)
+    free = trajectory(mujoco_fmus["arm2r", "3.0"], starts(q0), 2, 2000)
+    assert np.max(np.abs(ours - free)) > 1e-2  # the damping matters
+    assert np.max(np.abs(ours - ref.y[:2].T)) < 1e-5
+
+
+def test_frictionloss_holds_the_arm_below_its_breakaway_torque(mujoco_fmus):
+    """frictionloss[i] (Coulomb, N m) above the gravity torque at q0: the arm stays (MuJoCo's friction is a
+    soft constraint, so it creeps: less than 1 mrad in 1 s); without it the arm falls."""
+    q0 = (0.6, 0.4)
+    model, data = pinocchio_model(load_robot("arm2r"))
+    g = pin.computeGeneralizedGravity(model, data, np.array(q0))
+    held = trajectory(mujoco_fmus["arm2r", "2.0"], starts(q0) | {f"frictionloss[{i}]": 1.5 * abs(g[i - 1])
+                                                                  for i in (1, 2)}, 2, 1000)
+    free = trajectory(mujoco_fmus["arm2r", "2.0"], starts(q0), 2, 1000)
+    assert np.max(np.abs(held - q0)) < 1e-3 < 0.1 < np.max(np.abs(free - q0))
+
+
+def test_payload_is_a_point_mass_at_the_tip(mujoco_fmus):
+    """payload p kg at the tip equals the native plant with link 2's m, h, I of the combined body."""
+    p, link = 0.05, load_robot("arm2r").links[1]
+    m2 = link.m + p
+    h2 = (link.m * link.h + p * link.l) / m2
+    I2 = link.I + link.m * (link.h - h2) ** 2 + p * (link.l - h2) ** 2
+    q0 = starts((-0.5, 0.3))
+    ours = trajectory(mujoco_fmus["arm2r", "3.0"], q0 | {"payload": p}, 2, 2000)
+    native = trajectory(build_fmu("3.0", robot="arm2r"), q0 | {"m[2]": m2, "h[2]": h2, "I[2]": I2}, 2, 2000)
+    unloaded = trajectory(mujoco_fmus["arm2r", "3.0"], q0, 2, 2000)
+    assert np.max(np.abs(ours - unloaded)) > 1e-2
+    assert np.max(np.abs(ours - native)) < 1e-5

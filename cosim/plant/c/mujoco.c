@@ -286,6 +286,14 @@ static void free_model(Engine *e) {
     e->m = NULL;
 }
 
+/* frictionloss is MuJoCo's dry-friction constraint; its default impedance (0.9) lets a joint
+ * held below breakaway creep at R f / b (~0.1 rad/s on the paper's light arm): near-rigid
+ * instead (d = 0.9999, MuJoCo's largest), so a held joint creeps ~1000 times slower. */
+static void stiff_friction(Engine *e) {
+    int i;
+    for (i = 0; i < e->m->nv; i++) e->m->dof_solimp[mjNIMP * i] = e->m->dof_solimp[mjNIMP * i + 1] = 0.9999;
+}
+
 /* MuJoCo prints a warning (to stdout and MUJOCO_LOG.TXT in the working folder) the first time
  * its counter leaves 0, through a handler global to the process: the counters start at 1, and
  * the FMU logs every increment instead (healthy). */
@@ -337,6 +345,7 @@ static PlantStatus compile(Plant *p) {
         return PLANT_ERROR;
     }
     set_pairs(p);
+    stiff_friction(e);
     quiet(e);
     e->compiled_for = p->v;
     return PLANT_OK;
