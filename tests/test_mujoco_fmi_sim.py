@@ -1,4 +1,4 @@
-"""The MuJoCo plant FMUs under an independent FMI master: fmi-sim against fmpy, as :mod:`test_fmi_sim` for the native plant.
+"""The MuJoCo plant FMUs under an independent FMI master: fmi-sim against fmpy (as :mod:`test_fmi_sim`).
 
 The paper's scenario (its circle, encoders and K_c) on the MuJoCo FMU of arm2r, both FMI
 versions: a torque recorded from the closed loop through the MuJoCo plant (the arm strikes the
