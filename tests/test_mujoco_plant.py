@@ -13,6 +13,7 @@
 from __future__ import annotations
 
 import itertools
+import json
 import zipfile
 
 import mujoco
@@ -23,6 +24,7 @@ from pinocchio_oracle import pinocchio_model
 from scipy.integrate import solve_ivp
 
 from codegen.robot_file import load_robot
+from cosim.cli import main as cli_main
 from cosim.plant import mujoco_build
 from cosim.plant.build import build_fmu
 from cosim.plant.fmu import PlantFMU
@@ -254,3 +256,21 @@ def test_payload_is_a_point_mass_at_the_tip(mujoco_fmus):
     unloaded = trajectory(mujoco_fmus["arm2r", "3.0"], q0, 2, 2000)
     assert np.max(np.abs(ours - unloaded)) > 1e-2
     assert np.max(np.abs(ours - native)) < 1e-5
+
+
+# ---- the paper's experiment through the MuJoCo plant -------------------------------------------------
+
+@pytest.mark.slow
+@pytest.mark.cosim
+def test_paper_run_through_mujoco_detects_isolates_and_holds_as_the_native_run(mujoco_fmus, tmp_path):
+    """`cosim run paper --plant <arm2r MuJoCo FMU>`, the master unchanged: detection within 10 ms of the
+    native run's, link 2 isolated, the hybrid phase's mean force within 10 % of f_d (12 s of the 40: the
+    switch is at ~3.1 s, the hybrid phase then covers most of a period of s_d)."""
+    summaries = {}
+    for engine, plant in (("native", []), ("mujoco", ["--plant", str(mujoco_fmus["arm2r", "3.0"])])):
+        assert cli_main(["run", "paper", "--stop-time", "12", "--out", str(tmp_path / engine), *plant]) == 0
+        summaries[engine] = json.loads((tmp_path / engine / "summary.json").read_text())
+    native, ours = summaries["native"], summaries["mujoco"]
+    assert abs(ours["t_detect"] - native["t_detect"]) < 0.01
+    assert ours["isolated_link"] == ours["true_link"] == 2
+    assert ours["hybrid"]["f_mean"] == pytest.approx(0.1, rel=0.1)
