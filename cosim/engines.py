@@ -12,6 +12,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from codegen.robot_file import bundled_robots
+
 __all__ = ["DEFAULT_ENGINE", "ENGINES", "build_hint", "plant_fmu"]
 
 ENGINES = ("native", "mujoco")
@@ -20,14 +22,12 @@ DEFAULT_ENGINE = "native"
 
 def plant_fmu(robot: str, engine: str = DEFAULT_ENGINE, fmi_version: str = "3.0", sanitize: bool | None = None) -> Path:
     """Where ``make fmu ROBOT=<robot> [ENGINE=mujoco]`` writes the plant FMU of ``fmi_version`` (3.0 or 2.0)."""
-    from .plant.build import fmu_path
+    from .plant import build, mujoco_build
 
-    if engine not in ENGINES:
+    paths = {"native": build.fmu_path, "mujoco": mujoco_build.fmu_path}
+    if engine not in paths:
         raise ValueError(f"engine must be one of {', '.join(ENGINES)}, got {engine!r}")
-    native = fmu_path(fmi_version, sanitize, robot)
-    if engine == DEFAULT_ENGINE:
-        return native
-    return native.parent / engine / native.name.replace("_plant.fmu", f"_{engine}.fmu")
+    return paths[engine](fmi_version, sanitize, robot)
 
 
 def build_hint(path: Path) -> str:
@@ -35,6 +35,8 @@ def build_hint(path: Path) -> str:
     for engine in ENGINES:
         suffix = "_plant.fmu" if engine == DEFAULT_ENGINE else f"_{engine}.fmu"
         robot = path.name.removesuffix(suffix)
-        if path.name.endswith(suffix) and any(path == plant_fmu(robot, engine, v) for v in ("3.0", "2.0")):
+        if not path.name.endswith(suffix) or robot not in bundled_robots():
+            continue
+        if any(path == plant_fmu(robot, engine, version) for version in ("3.0", "2.0")):
             return f"make fmu ROBOT={robot}" + ("" if engine == DEFAULT_ENGINE else f" ENGINE={engine}")
     return ""

@@ -163,11 +163,11 @@ class Scenario:
         return self.controller.Ts
 
 
-def _plant_parameters(robot: ArmParameters | SpatialParameters, plant: dict, obstacles: list[dict],
-                      engine: str) -> dict:
-    """FMU parameters; the native plant takes a planar arm's numbers, MuJoCo's model is built from the robot file."""
+def _plant_parameters(robot: ArmParameters | SpatialParameters, plant: dict, obstacles: list[dict]) -> dict:
+    """FMU parameters, named as the native plant's: a planar arm's numbers (both engines take them), a spatial
+    arm's come with the MuJoCo plant's model (built from the robot file); a 3-D centre sets ``center_z``."""
     out = {}
-    if engine == DEFAULT_ENGINE:
+    if isinstance(robot, ArmParameters):
         for i, link in enumerate(robot.links, start=1):
             out.update({f"m[{i}]": link.m, f"l[{i}]": link.l, f"I[{i}]": link.I, f"h[{i}]": link.h})
         out["g0"] = robot.g0
@@ -311,7 +311,7 @@ def from_mapping(data: dict, source: str | None = None) -> Scenario:
                             f"library: {exc}", source) from None
     return Scenario(
         name=data["name"], source=source or "<mapping>", stop_time=float(data["stop_time"]), robot=robot,
-        plant_parameters=_plant_parameters(robot, plant, obstacles, default(data, "plant.engine")),
+        plant_parameters=_plant_parameters(robot, plant, obstacles),
         controller=controller, obstacles=obstacles, torque_noise=float(default(data, "plant.torque_noise")),
         seed=int(default(data, "seed")), raw=data, engine=default(data, "plant.engine"),
     )

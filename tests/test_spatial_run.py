@@ -110,7 +110,7 @@ def test_missing_mujoco_plant_names_its_make_target(tmp_path, capsys):
     paper["plant"]["engine"] = "mujoco"
     paper["robot"] = str(SCENARIOS_DIR.parent.parent / "codegen" / "robots" / "arm2r.toml")
     scenario = from_mapping(paper, "x.toml")
-    assert scenario.engine == "mujoco" and "m[1]" not in scenario.plant_parameters  # MuJoCo's model is the file's
+    assert scenario.engine == "mujoco"
     fmu = plant_fmu("arm2r", "mujoco")
     assert fmu.name == "arm2r_mujoco.fmu" and fmu != plant_fmu("arm2r")
     if fmu.exists():
