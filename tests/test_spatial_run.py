@@ -104,17 +104,16 @@ def test_planar_scenario_with_a_3d_centre_is_refused(tmp_path, capsys):
     assert "plant.obstacles[0].center" in err and "give 2" in err
 
 
-def test_missing_mujoco_plant_names_its_make_target(tmp_path, capsys):
+def test_missing_mujoco_plant_names_its_make_target(tmp_path, capsys, monkeypatch):
     """The engine key picks the MuJoCo FMU of the scenario's robot; absent, the error says how to build it."""
+    monkeypatch.setattr("cosim.plant.mujoco_build.ROOT", tmp_path)  # a checkout where it is not built
     paper = tomllib.loads((SCENARIOS_DIR / "paper.toml").read_text())
     paper["plant"]["engine"] = "mujoco"
     paper["robot"] = str(SCENARIOS_DIR.parent.parent / "codegen" / "robots" / "arm2r.toml")
     scenario = from_mapping(paper, "x.toml")
     assert scenario.engine == "mujoco"
     fmu = plant_fmu("arm2r", "mujoco")
-    assert fmu.name == "arm2r_mujoco.fmu" and fmu != plant_fmu("arm2r")
-    if fmu.exists():
-        pytest.skip("the MuJoCo FMU is built")
+    assert fmu.name == "arm2r_mujoco.fmu" and fmu != plant_fmu("arm2r") and not fmu.exists()
     path = _write(tmp_path, paper)
     assert main(["run", path, "--out", str(tmp_path / "out")]) == 2
     err = capsys.readouterr().err
@@ -189,3 +188,90 @@ def test_spatial_summary_and_figures(scenario, tmp_path):
     assert "fig8_contact_angle.png" not in names and {"fig2_stroboscopic.png", "fig7_normal_force.png"} <= set(names)
     ends = chain_points(scenario.robot, data["state.q"][[0, -1]])[:, -1]  # the tip moved between start and strike
     assert np.linalg.norm(ends[1] - ends[0]) > 0.05
+
+
+# --- co-simulations against the MuJoCo plant ------------------------------------------------------
+
+def _mujoco_or_skip(robot: str):
+    fmu = plant_fmu(robot, "mujoco")
+    if not fmu.exists():
+        pytest.skip(f"{fmu} not built: make fmu ROBOT={robot} ENGINE=mujoco")
+    return fmu
+
+
+#: Struck link -> (change of q_d from q_start or None for the scenario's own, strike fraction of the path,
+#: sphere radius m, controller keys). Link 3 (the elbow offset) is struck by a sweep of joint 1, which
+#: gives its own joint a moment arm; it needs a faster approach and a lower threshold to see r_3.
+STRIKES = {
+    2: (None, 0.85, 0.03, {}),
+    3: ([-0.8, 0, 0, 0, 0, 0, 0], 0.7, 0.02, {"threshold": 0.2, "free_motion.omega": 4.0}),
+    4: (None, 0.85, 0.03, {}),
+}
+LINK_RADIUS = 0.04  # m: the MuJoCo plant's link capsules (cosim.plant.mjcf)
+
+
+def _strike_scenario(link: int):
+    """panda_contact with the sphere placed on ``link`` by :func:`cosim.strike.sphere_on_path`, detection only."""
+    change, fraction, radius, keys = STRIKES[link]
+    data = copy.deepcopy(BASE)
+    robot = from_mapping(BASE, str(PANDA_CONTACT)).robot
+    q_start = np.array(data["plant"]["q_start"])
+    if change is not None:
+        data["controller"]["free_motion"]["q_d"] = (q_start + np.array(change)).tolist()
+    middle = 0.5 * np.array(structs(ROBOT).sizes.contact_point).reshape(robot.n, 3)[link - 1]
+    strike = sphere_on_path(robot, q_start, data["controller"]["free_motion"]["q_d"], link, middle, radius, fraction,
+                            LINK_RADIUS)
+    data["plant"]["obstacles"][0].update(center=strike.center.tolist(), radius=radius)
+    data["controller"]["contact_point"] = {"link": link, "offset": strike.offset.tolist()}
+    data["controller"]["switch"]["enabled"] = False
+    for key, value in keys.items():
+        node = data["controller"]
+        *path, last = key.split(".")
+        for part in path:
+            node = node[part]
+        node[last] = value
+    return from_mapping(data, str(PANDA_CONTACT))
+
+
+@pytest.mark.cosim
+@pytest.mark.parametrize("link", sorted(STRIKES))
+def test_contact_on_three_links_is_detected_and_isolated(scenario, link):
+    """The plant (MuJoCo, unknown to the controller) reports link ``link`` struck first; the compiled controller
+    detects it within 0.1 s without a false alarm and eq. (8) names the same link; r beyond it stays at noise."""
+    from cosim.master import simulate
+
+    _mujoco_or_skip(ROBOT)
+    sc = _strike_scenario(link)
+    data, _ = simulate(sc, stop_time=2.5)
+    summary = summarize(data, sc.robot, sc.controller.v_threshold, None, min(sc.controller.K))
+    active = data["contact.active"].astype(bool)
+    assert active.any() and data["contact.link"][active][0] == link  # the chosen link is struck first
+    assert summary["false_alarms"] == 0
+    assert 0 <= summary["detection_delay"] < 0.1
+    assert summary["isolated_link"] == link
+    distal = np.abs(data["residual.r"][active][:, link:])
+    assert distal.size == 0 or distal.max() < sc.controller.threshold
+
+
+@pytest.mark.cosim
+def test_paper_through_the_mujoco_plant_matches_the_native_run():
+    """plant.engine = "mujoco" runs the paper's experiment against MuJoCo: detection within 10 ms of the native
+    plant's, link 2 isolated, and the hybrid phase holds mean f within 10 % of f_d."""
+    from cosim.master import simulate
+
+    _mujoco_or_skip("arm2r")
+    paper = tomllib.loads((SCENARIOS_DIR / "paper.toml").read_text())
+    paper["robot"] = str(SCENARIOS_DIR.parent.parent / "codegen" / "robots" / "arm2r.toml")
+    runs = {}
+    for engine in ("native", "mujoco"):
+        paper["plant"]["engine"] = engine
+        sc = from_mapping(paper, str(SCENARIOS_DIR / "paper.toml"))
+        data, info = simulate(sc, stop_time=12.0)
+        assert info.plant == str(plant_fmu("arm2r", engine))
+        runs[engine] = summarize(data, sc.robot, sc.controller.v_threshold, None, min(sc.controller.K))
+    native, mujoco = runs["native"], runs["mujoco"]
+    assert abs(mujoco["t_detect"] - native["t_detect"]) <= 0.010
+    assert mujoco["isolated_link"] == mujoco["true_link"] == 2
+    hybrid = mujoco["hybrid"]
+    assert hybrid is not None and abs(hybrid["f_mean"] - hybrid["f_d"]) <= 0.1 * hybrid["f_d"]
+    assert hybrid["contact_lost_fraction"] == 0.0
