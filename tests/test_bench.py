@@ -36,6 +36,11 @@ def test_quick_bench_runs_and_numbers_are_sane(tmp_path):
     assert r["machine"]["cpus"] >= 1 and r["machine"]["cpu_model"]
     table = render_table(r)
     assert "real time" in table and "controller step in C" in table
+    cases = {(c["scenario"], c["engine"]): c for c in r["engines"]["cases"]}
+    assert set(cases) == {("paper", "native"), ("paper", "mujoco"), ("panda_contact", "mujoco")}
+    for case in cases.values():
+        assert case["plant"]["c_doStep_ns"] > 0 and math.isfinite(case["realtime_factor"]) and case["run_wall_s"] > 0
+    assert cases["panda_contact", "mujoco"]["joints"] == 7 and "mujoco plant" in table
 
 
 @pytest.mark.parametrize("fmi", ["3.0", "2.0"])

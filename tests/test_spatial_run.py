@@ -275,3 +275,14 @@ def test_paper_through_the_mujoco_plant_matches_the_native_run():
     hybrid = mujoco["hybrid"]
     assert hybrid is not None and abs(hybrid["f_mean"] - hybrid["f_d"]) <= 0.1 * hybrid["f_d"]
     assert hybrid["contact_lost_fraction"] == 0.0
+
+
+def test_campaign_on_panda_contact_keys_the_mujoco_plant(tmp_path):
+    """A campaign based on panda_contact (or on any scenario with plant.engine) checks and keys that engine's FMU."""
+    from cosim.campaign.campaign_file import load_campaign
+    from cosim.campaign.keys import campaign_key
+
+    path = tmp_path / "c.toml"
+    path.write_text(f'name = "c"\nbase = "{PANDA_CONTACT}"\nstop_time = 1.0\nrepeats = 1\n[cases.none]\n')
+    key = campaign_key(load_campaign(path))
+    assert key["builds"]["plant_fmu"] == str(plant_fmu(ROBOT, "mujoco"))

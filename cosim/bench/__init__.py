@@ -51,6 +51,7 @@ def run_bench(quick: bool = False, out: Path | None = None) -> int:
     from ..master import simulate
     from ..scenario import load_scenario
     from .controller import bench_controller, bench_robot_steps
+    from .engines import bench_engines
     from .plant import bench_plant
     from .runs import bench_runs
     from .timing import machine
@@ -71,13 +72,15 @@ def run_bench(quick: bool = False, out: Path | None = None) -> int:
         plant = bench_plant(scenario, data, work, quick)
         print("whole runs ...", file=sys.stderr, flush=True)
         runs = bench_runs(scenario, quick)
+        print("MuJoCo plant beside the native one ...", file=sys.stderr, flush=True)
+        engines = bench_engines(work, quick)
     except (FileNotFoundError, OSError, RuntimeError) as exc:
         print(f"error: benchmark failed: {exc}", file=sys.stderr)
         return 1
     results = {
         "generated": _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%d %H:%M UTC"), "quick": quick,
         "machine": machine(), "targets": TARGETS,
-        "controller": ctl, "robots": robots, "plant": plant, "runs": runs,
+        "controller": ctl, "robots": robots, "plant": plant, "runs": runs, "engines": engines,
         "per_step": _overheads(ctl, plant, runs),
     }
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -118,6 +121,21 @@ def _t(ns: float) -> str:
 
 def _met(ok: bool) -> str:
     return "met" if ok else "**missed**"
+
+
+def _engine_rows(e: dict | None) -> list[str]:
+    """Rows of the MuJoCo plant beside the native one (:mod:`cosim.bench.engines`); none in older results."""
+    if not e:
+        return []
+    rows = []
+    for c in e["cases"]:
+        p = c["plant"]
+        rows += [f"| plant doStep 1 ms, `{c['scenario']}` ({c['joints']} joints) on the {c['engine']} plant, from C | "
+                 f"{_t(p['c_doStep_ns'])} | {c['doStep_ratio']:.1f}× native `paper` | |",
+                 f"| `{c['scenario']}` run on the {c['engine']} plant ({e['simulated_s']:.0f} s simulated), C loop, no "
+                 f"logging | {c['run_wall_s']:.2f} s | **{c['realtime_factor']:.1f}× real time**, "
+                 f"{c['run_ratio']:.1f}× native `paper`'s wall time | |"]
+    return rows
 
 
 def render_table(r: dict) -> str:
@@ -173,6 +191,7 @@ def render_table(r: dict) -> str:
         lines.append(f"| same, the former path (Python loop, `add_message` per message), {label} | "
                      f"{x['wall_s']:.2f} s | "
                      f"{x['realtime_factor']:.0f}× real time; now {x['wall_s'] / now['wall_s']:.1f}× faster | |")
+    lines += _engine_rows(r.get("engines"))
     b = w["batch"]
     lines.append(f"| batch of {b['runs']} runs in one process, per run | {b['s_per_run_no_log']:.2f} s no log, "
                  f"{b['s_per_run_full_log']:.2f} s full log | {b['realtime_factor_no_log']:.0f}× / "

@@ -35,7 +35,7 @@ def _harness(work: Path) -> Path:
 
 
 def bench_plant(scenario, data, work: Path, quick: bool) -> dict:
-    fmu = default_plant("3.0", scenario.robot.name)
+    fmu = default_plant("3.0", scenario.robot.name, scenario.engine)
     joints = scenario.robot.n
     md = read_model_description(str(fmu))
     by_name = {v.name: v for v in md.modelVariables}
