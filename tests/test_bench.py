@@ -40,7 +40,8 @@ def test_quick_bench_runs_and_numbers_are_sane(tmp_path):
     assert set(cases) == {("paper", "native"), ("paper", "mujoco"), ("panda_contact", "mujoco")}
     for case in cases.values():
         assert case["plant"]["c_doStep_ns"] > 0 and math.isfinite(case["realtime_factor"]) and case["run_wall_s"] > 0
-    assert cases["panda_contact", "mujoco"]["joints"] == 7 and "mujoco plant" in table
+    assert cases["panda_contact", "mujoco"]["joints"] == load_scenario("panda_contact").robot.n
+    assert "mujoco plant" in table
 
 
 @pytest.mark.parametrize("fmi", ["3.0", "2.0"])

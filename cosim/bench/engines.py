@@ -1,8 +1,8 @@
 """Benchmark of the MuJoCo plant beside the native one: its doStep cost and the real-time factor of whole runs.
 
-Three runs, each measured in this process one after the other: the ``paper`` scenario on the
-native plant and on the MuJoCo plant (the same arm, the same 1 ms step), and ``panda_contact``
-(the 7-joint arm, MuJoCo only: the native plant models planar arms). For each, the plant step is
+Runs measured in this process one after the other: the ``paper`` scenario on the native plant
+and on the MuJoCo plant (the same arm, the same 1 ms step), and every bundled scenario of a
+spatial arm (MuJoCo only: the native plant models planar arms). For each, the plant step is
 timed by :func:`cosim.bench.plant.bench_plant` (the recorded torques of the run replayed from C,
 fmpy and :class:`~cosim.plant.fmu.PlantFMU`) and the run by the C loop without logging, so the
 ratios to the native ``paper`` run are what to read on a shared machine.
@@ -14,15 +14,21 @@ import copy
 import sys
 from pathlib import Path
 
+from symbolic.parameters import ArmParameters
+
 from ..master import simulate
-from ..scenario import from_mapping, load_scenario
+from ..scenario import SCENARIOS_DIR, from_mapping, load_scenario
 from .plant import bench_plant
 from .timing import median
 
-__all__ = ["CASES", "bench_engines"]
+__all__ = ["bench_engines", "cases"]
 
-#: (scenario, engine) pairs measured, the first one the reference of the ratios.
-CASES = (("paper", "native"), ("paper", "mujoco"), ("panda_contact", "mujoco"))
+
+def cases() -> list[tuple[str, str]]:
+    """(scenario, engine) pairs measured, the first one the reference of the ratios."""
+    spatial = [path.stem for path in sorted(SCENARIOS_DIR.glob("*.toml"))
+               if not isinstance(load_scenario(path).robot, ArmParameters)]
+    return [("paper", "native"), ("paper", "mujoco"), *((name, "mujoco") for name in spatial)]
 
 
 def _scenario(name: str, engine: str):
@@ -41,10 +47,10 @@ def _run_wall(scenario, stop: float, repeats: int) -> tuple[float, object]:
 
 
 def bench_engines(work: Path, quick: bool) -> dict:
-    """Plant step and run real-time factor of every :data:`CASES` entry; ratios to the first."""
+    """Plant step and run real-time factor of every :func:`cases` entry; ratios to the first."""
     stop, repeats = (5.0, 1) if quick else (15.0, 3)
     out = {"simulated_s": stop, "cases": []}
-    for name, engine in CASES:
+    for name, engine in cases():
         print(f"  {name} on the {engine} plant ...", file=sys.stderr, flush=True)
         scenario = _scenario(name, engine)
         wall, data = _run_wall(scenario, stop, repeats)
