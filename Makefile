@@ -52,7 +52,8 @@ test: codegen fmu
 bench: codegen fmu
 	$(VENV)/bin/cosim bench
 
-# ASan/UBSan builds of the controller library and the plant FMU, then the C-facing tests
+# ASan/UBSan builds of the controller library and the plant FMUs (MuJoCo's: our code instrumented,
+# libmujoco as shipped), then the C-facing tests
 # against them (SENSORLESS_SANITIZE=1 makes them the default paths): the library and FMU
 # tests, the fuzzers, the C closed loop with LeakSanitizer, and the paper run through the
 # Python master. Python gets the ASan runtime preloaded (libstdc++ too, for C++ exceptions
@@ -60,13 +61,14 @@ bench: codegen fmu
 # in the C closed loop, not in the interpreter (whose own would drown them).
 SANITIZE_TESTS := tests/test_controller_library.py tests/test_plant_fmu.py tests/test_fuzz_controller.py \
                   tests/test_fuzz_fmu.py tests/test_memcheck.py tests/test_controller_recovery.py \
-                  tests/test_plant_fmu_instances.py
+                  tests/test_plant_fmu_instances.py tests/test_mujoco_fmu.py
 SANITIZE_ENV = SENSORLESS_SANITIZE=1 PYTHONMALLOC=malloc ASAN_OPTIONS=detect_leaks=0 \
                UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1 \
                LD_PRELOAD="$$($(CC) -print-file-name=libasan.so) $$($(CC) -print-file-name=libstdc++.so)"
 sanitize: generate
 	$(VPY) -m codegen.build --sanitize
 	$(VPY) -m cosim.plant.build --sanitize
+	$(VPY) -m cosim.plant.build --sanitize --engine mujoco --robot arm2r --robot panda
 	$(SANITIZE_ENV) $(VPY) -m pytest -p no:cacheprovider $(SANITIZE_TESTS)
 	rm -rf build/sanitize/paper-run
 	$(SANITIZE_ENV) $(VENV)/bin/cosim run paper --plant build/sanitize/fmus/arm2r_plant.fmu --out build/sanitize/paper-run
