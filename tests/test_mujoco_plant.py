@@ -274,3 +274,26 @@ def test_paper_run_through_mujoco_detects_isolates_and_holds_as_the_native_run(m
     assert abs(ours["t_detect"] - native["t_detect"]) < 0.01
     assert ours["isolated_link"] == ours["true_link"] == 2
     assert ours["hybrid"]["f_mean"] == pytest.approx(0.1, rel=0.1)
+
+
+@pytest.mark.parametrize("shape", ["capsule", "box"])
+def test_capsule_and_box_obstacles_push_the_link_as_a_spring(mujoco_fmus, shape):
+    """The arm straight along +x (q = (pi/2, 0)); from above, a capsule's side (axis along z) or a box's
+    edge (turned 45 degrees about z) presses 4 mm into link 2 at x = 0.4 m: one contact, force K_c depth
+    to 0.5 % (as the sphere's), tau_contact the planar moments -x_c F and -(x_c - l_1) F."""
+    depth, stiffness, link1 = 0.004, 100.0, load_robot("arm2r").links[0].l
+    reach = 0.05 if shape == "capsule" else 0.05 * np.sqrt(2)  # centre to the lowest point
+    obstacle = {"obstacle[1].shape": 1 if shape == "capsule" else 2, "obstacle[1].center_x": 0.4,
+                "obstacle[1].center_y": reach + LINK_RADIUS["planar"] - depth, "obstacle[1].stiffness": stiffness}
+    if shape == "capsule":
+        obstacle |= {"obstacle[1].radius": 0.05, "obstacle[1].half_size_z": 0.1}
+    else:
+        obstacle |= {"obstacle[1].half_size_x": 0.05, "obstacle[1].half_size_y": 0.05,
+                     "obstacle[1].half_size_z": 0.1, "obstacle[1].rotation_z": np.pi / 4}
+    names = ["contact.link", "contact.force", "contact.x", "tau_contact[1]", "tau_contact[2]"]
+    with PlantFMU(mujoco_fmus["arm2r", "3.0"]) as plant:
+        plant.setup(starts((np.pi / 2, 0.0)) | obstacle)
+        link, force, x, tau1, tau2 = plant.get(names)
+    assert link == 2 and x == pytest.approx(0.4, abs=1e-6)
+    assert force == pytest.approx(stiffness * depth, rel=5e-3)
+    assert (tau1, tau2) == pytest.approx((-0.4 * force, -(0.4 - link1) * force), rel=1e-9)
