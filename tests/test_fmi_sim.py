@@ -123,11 +123,16 @@ def run_fmpy(fmu: Path, t: np.ndarray, tau: np.ndarray, parameters: dict, h: flo
 @pytest.mark.parametrize(("robot", "version"), CASES)
 def test_replay_of_a_recorded_closed_loop(robot, version, tmp_path):
     scenario = scenario_of(robot)
-    n, h = scenario.robot.n, scenario.sample_time
     data, _ = simulate(scenario, stop_time=REPLAY_TIME, loop="python")
     assert np.any(data["contact.active"]), "the recorded run never touches the obstacle"
-    fmu = build_fmu(version, robot=robot)
-    ours = run_fmi_sim(fmu, data["t"], data["command.tau"], scenario.plant_parameters, h, tmp_path)
+    assert_replay_identical(build_fmu(version, robot=robot), scenario, data, tmp_path)
+
+
+def assert_replay_identical(fmu: Path, scenario, data, workdir: Path) -> None:
+    """The recorded torque of ``data`` replayed open loop through ``fmu`` under fmi-sim and fmpy: every
+    output bit for bit the same in both and the same as the closed loop logged."""
+    n, h = scenario.robot.n, scenario.sample_time
+    ours = run_fmi_sim(fmu, data["t"], data["command.tau"], scenario.plant_parameters, h, workdir)
     theirs = run_fmpy(fmu, data["t"], data["command.tau"], scenario.plant_parameters, h, list(ours)[1:])
     assert np.array_equal(ours["time"], data["t"])
     columns = verify_outputs(n) | {name: ("state.q_meas", i) for i, name in enumerate(required_outputs(n))}

@@ -12,9 +12,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from test_fmi_sim import FMI_SIM, REPLAY_TIME, run_fmi_sim, run_fmpy, scenario_of
+from test_fmi_sim import FMI_SIM, REPLAY_TIME, assert_replay_identical, scenario_of
 
-from cosim.master import required_outputs, simulate, verify_outputs
+from cosim.master import simulate
 from cosim.plant import mujoco_build
 
 pytestmark = [
@@ -27,16 +27,7 @@ pytestmark = [
 @pytest.mark.parametrize("version", ["3.0", "2.0"])
 def test_mujoco_replay_is_identical_under_fmi_sim_and_fmpy(version, tmp_path):
     scenario = scenario_of("arm2r")
-    n, h = scenario.robot.n, scenario.sample_time
     fmu = mujoco_build.build_fmu(version, robot="arm2r")
     data, _ = simulate(scenario, plant_path=fmu, stop_time=REPLAY_TIME, loop="python")
     assert np.any(data["contact.active"]), "the recorded run never touches the obstacle"
-    ours = run_fmi_sim(fmu, data["t"], data["command.tau"], scenario.plant_parameters, h, tmp_path)
-    theirs = run_fmpy(fmu, data["t"], data["command.tau"], scenario.plant_parameters, h, list(ours)[1:])
-    columns = verify_outputs(n) | {name: ("state.q_meas", i) for i, name in enumerate(required_outputs(n))}
-    assert set(columns) < set(ours)
-    for name, (column, index) in columns.items():
-        logged = data[column] if index is None else data[column][:, index]
-        assert np.array_equal(ours[name], logged.astype(float)), f"{name}: fmi-sim differs from the closed loop"
-    for name in ours:
-        assert np.array_equal(ours[name], theirs[name]), f"{name}: fmi-sim differs from fmpy"
+    assert_replay_identical(fmu, scenario, data, tmp_path)

@@ -24,7 +24,7 @@ from symbolic.parameters import FIELDS as LINK_FIELDS
 from symbolic.parameters import ArmParameters
 
 from .mjcf import LINK_RADIUS, MAX_OBSTACLES
-from .variables import _LINK, Variable, table
+from .variables import _LINK, Variable, output_rows, table
 
 __all__ = ["INTEGRATORS", "SHAPES", "variables"]
 
@@ -99,19 +99,4 @@ def variables(robot: str) -> tuple[Variable, ...]:
                "link_radius": LINK_RADIUS["planar" if planar else "spatial"],
                "integration_step": DEFAULTS["plant.integration_step"], "integrator": 1}
     vector("tau", "N.m", "commanded torque of joint {i}", "input", "finite", start=0.0)
-    vector("q_meas", "rad", "encoder reading of joint {i}: round(q/res)*res")
-    vector("q", "rad", "true angle of joint {i}")
-    vector("dq", "rad/s", "true velocity of joint {i}")
-    vector("tau_contact", "N.m", "true contact torque J_c^T F_c on joint {i} (all contacts)")
-    rows += [
-        ("contact.active", "Boolean", "output", "", "a link touches an obstacle", "none"),
-        ("contact.link", "Integer", "output", "", "link in contact (0: none); the largest force if several", "none"),
-        ("contact.force", "Real", "output", "N", "normal contact force magnitude", "none"),
-        ("contact.x", "Real", "output", "m", "x of the contact point", "none"),
-        ("contact.y", "Real", "output", "m", "y of the contact point", "none"),
-        ("contact.z", "Real", "output", "m", "z of the contact point", "none"),
-        ("contact.angle", "Real", "output", "rad", "atan2 of the contact point about the obstacle centre (x-y)",
-         "none"),
-        ("energy", "Real", "output", "J", "kinetic plus potential energy of the arm (MuJoCo's)", "none"),
-    ]
-    return table(rows, starts)
+    return table(rows + output_rows(n, "xyz"), starts)

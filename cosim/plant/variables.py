@@ -24,7 +24,8 @@ from cosim.scenario import MAX_OBSTACLES
 from symbolic.contact import OBSTACLE_FIELDS
 from symbolic.parameters import FIELDS as LINK_FIELDS
 
-__all__ = ["OBSTACLE_UNITS", "RULES", "Variable", "by_name", "n_joints", "n_obstacles", "table", "variables"]
+__all__ = ["OBSTACLE_UNITS", "RULES", "Variable", "by_name", "n_joints", "n_obstacles", "output_rows", "table",
+           "variables"]
 
 #: Validity rules: C enumerator (``model.c`` checks it and words the message), modelDescription ``min``.
 RULES = {
@@ -142,20 +143,27 @@ def variables(robot: str = DEFAULT_ROBOT) -> tuple[Variable, ...]:
     rows.append(("integration_step", "Real", "parameter", "s", "fixed RK4 step inside doStep", "positive"))
     vector("tau", "N.m", "commanded torque of joint {i}", "input", "finite")
     starts |= {f"tau[{i}]": 0.0 for i in range(1, n + 1)}
-    vector("q_meas", "rad", "encoder reading of joint {i}: round(q/res)*res")
-    vector("q", "rad", "true angle of joint {i}")
-    vector("dq", "rad/s", "true velocity of joint {i}")
-    vector("tau_contact", "N.m", "true contact torque J_c^T F_c on joint {i}")
+    return table(rows + output_rows(n), starts)
+
+
+def output_rows(n: int, axes: str = "xy") -> list[tuple]:
+    """The output rows of a plant FMU of ``n`` joints, either engine (the master's contract), in
+    value-reference order: encoder readings, states, contact torque, the contact (its point along
+    ``axes``), the energy."""
+    vectors = (("q_meas", "rad", "encoder reading of joint {i}: round(q/res)*res"),
+               ("q", "rad", "true angle of joint {i}"), ("dq", "rad/s", "true velocity of joint {i}"),
+               ("tau_contact", "N.m", "true contact torque J_c^T F_c on joint {i}"))
+    rows = [(f"{name}[{i}]", "Real", "output", unit, description.format(i=i), "none")
+            for name, unit, description in vectors for i in range(1, n + 1)]
     rows += [
         ("contact.active", "Boolean", "output", "", "a link touches an obstacle", "none"),
         ("contact.link", "Integer", "output", "", "link in contact (0: none); the largest force if several", "none"),
         ("contact.force", "Real", "output", "N", "normal contact force magnitude", "none"),
-        ("contact.x", "Real", "output", "m", "x of the contact point", "none"),
-        ("contact.y", "Real", "output", "m", "y of the contact point", "none"),
+        *((f"contact.{a}", "Real", "output", "m", f"{a} of the contact point", "none") for a in axes),
         ("contact.angle", "Real", "output", "rad", "atan2 of the contact point about the obstacle centre", "none"),
         ("energy", "Real", "output", "J", "kinetic plus potential energy of the arm", "none"),
     ]
-    return table(rows, starts)
+    return rows
 
 
 def table(rows: list[tuple], starts: dict) -> tuple[Variable, ...]:
