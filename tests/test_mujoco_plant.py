@@ -13,7 +13,6 @@
 from __future__ import annotations
 
 import itertools
-import json
 import zipfile
 
 import mujoco
@@ -24,11 +23,13 @@ from pinocchio_oracle import pinocchio_model
 from scipy.integrate import solve_ivp
 
 from codegen.robot_file import load_robot
-from cosim.cli import main as cli_main
+from cosim.master import simulate
 from cosim.plant import mujoco_build
 from cosim.plant.build import build_fmu
 from cosim.plant.fmu import PlantFMU
 from cosim.plant.mjcf import LINK_RADIUS, compile_model, mjcf
+from cosim.scenario import load_scenario
+from cosim.summary import summarize
 
 pytestmark = [pytest.mark.compiler]
 
@@ -262,14 +263,15 @@ def test_payload_is_a_point_mass_at_the_tip(mujoco_fmus):
 
 @pytest.mark.slow
 @pytest.mark.cosim
-def test_paper_run_through_mujoco_detects_isolates_and_holds_as_the_native_run(mujoco_fmus, tmp_path):
-    """`cosim run paper --plant <arm2r MuJoCo FMU>`, the master unchanged: detection within 10 ms of the
-    native run's, link 2 isolated, the hybrid phase's mean force within 10 % of f_d (12 s of the 40: the
-    switch is at ~3.1 s, the hybrid phase then covers most of a period of s_d)."""
+def test_paper_run_through_mujoco_detects_isolates_and_holds_as_the_native_run(mujoco_fmus):
+    """The paper's scenario through the master unchanged (what `cosim run paper --plant <arm2r MuJoCo FMU>`
+    runs, without its files): detection within 10 ms of the native run's, link 2 isolated, the hybrid
+    phase's mean force within 10 % of f_d (12 s of the 40: the switch is at ~3.1 s)."""
+    scenario = load_scenario("paper")
     summaries = {}
-    for engine, plant in (("native", []), ("mujoco", ["--plant", str(mujoco_fmus["arm2r", "3.0"])])):
-        assert cli_main(["run", "paper", "--stop-time", "12", "--out", str(tmp_path / engine), *plant]) == 0
-        summaries[engine] = json.loads((tmp_path / engine / "summary.json").read_text())
+    for engine, plant in (("native", None), ("mujoco", mujoco_fmus["arm2r", "3.0"])):
+        data, _ = simulate(scenario, plant_path=plant, stop_time=12.0)
+        summaries[engine] = summarize(data, scenario.robot, scenario.controller.v_threshold)
     native, ours = summaries["native"], summaries["mujoco"]
     assert abs(ours["t_detect"] - native["t_detect"]) < 0.01
     assert ours["isolated_link"] == ours["true_link"] == 2

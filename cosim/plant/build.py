@@ -116,11 +116,13 @@ def build_fmu(fmi_version: str = "3.0", sanitize: bool | None = None, cc: str | 
 
 def package(output: Path, objects: Path, ident: str, fmi_version: str, sources: list[Path], includes: list[Path],
             flags: list[str], members: dict[str, bytes], sanitize: bool, cc: str | None, force: bool,
-            libraries: tuple[str, ...] = (), binaries: dict[str, bytes] | None = None) -> Path:
+            libraries: tuple[str, ...] = (), binaries: dict[str, bytes] | None = None,
+            headers: tuple[Path, ...] = ()) -> Path:
     """Compile ``sources`` into ``<ident>.so`` (in ``objects``) and zip it with ``members`` (name ->
     bytes) and further ``binaries`` (file name -> bytes, beside the library) into ``output``.
 
-    Skipped when the inputs (compiler, flags, members, binaries, sources) are those of the last build.
+    Skipped when the inputs (compiler, flags, members, binaries, sources and the ``headers`` the
+    sources include but the FMU does not carry) are those of the last build.
     """
     flags = ["-isystem", str(FMI_HEADERS), *flags, *([*SANITIZE, "-g"] if sanitize else [])]
     cc = cc or os.environ.get("CC", "cc")
@@ -128,7 +130,7 @@ def package(output: Path, objects: Path, ident: str, fmi_version: str, sources: 
     digest = hashlib.sha256()
     for part in [cc, *flags, *libraries]:
         digest.update(part.encode() + b"\0")
-    for name, data in sorted((members | binaries).items()) + [(str(src), src.read_bytes()) for src in sources]:
+    for name, data in sorted((members | binaries).items()) + [(str(f), f.read_bytes()) for f in (*sources, *headers)]:
         digest.update(name.encode() + b"\0" + data + b"\0")
     stamp = objects / "inputs.sha256"
     if not force and output.exists() and stamp.exists() and stamp.read_text() == digest.hexdigest():

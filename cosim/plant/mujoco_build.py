@@ -154,7 +154,8 @@ def build_fmu(fmi_version: str = "3.0", sanitize: bool | None = None, cc: str | 
     sources = [CSRC / name for name in (*SOURCES, _GLUE[fmi_version])]
     return package(fmu_path(fmi_version, sanitize, robot), work / f"fmi{fmi_version[0]}", ident, fmi_version,
                    sources, [CSRC, include], ["-isystem", str(include_mujoco)], members, sanitize, cc, force,
-                   libraries=(str(library), "-Wl,-rpath,$ORIGIN"), binaries={library.name: library.read_bytes()})
+                   libraries=(str(library), "-Wl,-rpath,$ORIGIN"), binaries={library.name: library.read_bytes()},
+                   headers=(header, CSRC / "model.h"))
 
 
 def build_all(sanitize: bool | None = None, cc: str | None = None, force: bool = False,
