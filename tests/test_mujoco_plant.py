@@ -62,11 +62,14 @@ def starts(q0, dq0=None) -> dict:
 
 # ---- the paper's arm ----------------------------------------------------------------------------
 
-@pytest.mark.parametrize("version", ["3.0", "2.0"])
-def test_arm2r_free_swing_equals_the_native_plant(mujoco_fmus, version):
-    parameters = starts((-0.5, 0.3))
-    ours = trajectory(mujoco_fmus["arm2r", version], parameters, 2, 2000)
-    native = trajectory(build_fmu("3.0", robot="arm2r"), parameters, 2, 2000)
+@pytest.mark.parametrize(("robot", "version", "q0"), [("arm2r", "3.0", (-0.5, 0.3)), ("arm2r", "2.0", (-0.5, 0.3)),
+                                                     ("arm3r", "3.0", (-0.5, 0.3, 0.2))])
+def test_free_swing_equals_the_native_plant(mujoco_fmus, robot, version, q0):
+    """2 s from rest at q0, tau = 0 (the paper's arm: q0 = (-0.5, 0.3)): both plants to 1e-5 rad."""
+    fmu = mujoco_fmus.get((robot, version)) or mujoco_build.build_fmu(version, robot=robot)
+    n = len(q0)
+    ours = trajectory(fmu, starts(q0), n, 2000)
+    native = trajectory(build_fmu("3.0", robot=robot), starts(q0), n, 2000)
     assert np.ptp(native[:, 1]) > 0.5  # it does swing
     assert np.max(np.abs(ours - native)) < 1e-5
 
