@@ -207,12 +207,14 @@ STRIKES = {
     3: ([-0.8, 0, 0, 0, 0, 0, 0], 0.7, 0.02, {"threshold": 0.2, "free_motion.omega": 4.0}),
     4: (None, 0.85, 0.03, {}),
 }
+#: The last link: its capsule is coaxial with its joint, so a frictionless contact's normal meets that axis.
+LAST = (None, 0.85, 0.03, {})
 LINK_RADIUS = 0.04  # m: the MuJoCo plant's link capsules (cosim.plant.mjcf)
 
 
 def _strike_scenario(link: int):
     """panda_contact with the sphere placed on ``link`` by :func:`cosim.strike.sphere_on_path`, detection only."""
-    change, fraction, radius, keys = STRIKES[link]
+    change, fraction, radius, keys = STRIKES.get(link, LAST)
     data = copy.deepcopy(BASE)
     robot = from_mapping(BASE, str(PANDA_CONTACT)).robot
     q_start = np.array(data["plant"]["q_start"])
@@ -251,6 +253,25 @@ def test_contact_on_three_links_is_detected_and_isolated(scenario, link):
     assert summary["isolated_link"] == link
     distal = np.abs(data["residual.r"][active][:, link:])
     assert distal.size == 0 or distal.max() < sc.controller.threshold
+
+
+@pytest.mark.cosim
+def test_contact_through_the_last_joint_axis_is_attributed_to_the_link_before(scenario):
+    """Eq. (8)'s limit, measured: the plant's own J_c^T F has no component on the last joint (the normal of a
+    frictionless contact on its coaxial capsule passes through the joint axis), so the residual cannot name
+    the last link and the most distal one it sees is the one before."""
+    from cosim.master import simulate
+
+    _mujoco_or_skip(ROBOT)
+    n = scenario.robot.n
+    sc = _strike_scenario(n)
+    data, _ = simulate(sc, stop_time=2.5)
+    active = data["contact.active"].astype(bool)
+    assert data["contact.link"][active][0] == n
+    tau_c = np.abs(data["contact.tau_contact"][active])
+    assert tau_c[:, n - 1].max() < 1e-9 * tau_c.max()
+    summary = summarize(data, sc.robot, sc.controller.v_threshold, None, min(sc.controller.K))
+    assert summary["isolated_link"] == n - 1
 
 
 @pytest.mark.cosim
