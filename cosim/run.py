@@ -200,17 +200,15 @@ def scenario_metadata(scenario: Scenario, stop_time: float | None) -> dict[str, 
 
 
 def scene_topics(scenario: Scenario) -> list:
-    """The 3D topics of a run (Foxglove's own schemas): the arm, obstacles and contact forces.
-
-    A planar arm's only: its scene draws links as boxes in the arm's plane and the estimate in
-    link-plane terms (distance, normal and tangential force). A spatial arm's log has no 3D
-    topics (an empty list); its JSON topics carry the joint angles and the Cartesian estimate.
-    """
+    """The 3D topics of a run (Foxglove's own schemas): the arm, obstacles and contact forces, drawn in the
+    plane of a planar arm (:mod:`cosim.foxglove_scene`) or in space (:mod:`cosim.foxglove_spatial`)."""
     from .foxglove_scene import SceneTopics
+    from .foxglove_spatial import SpatialSceneTopics
 
-    if not isinstance(scenario.robot, ArmParameters):
-        return []
-    return [SceneTopics(scenario.robot, scenario.obstacles, scenario.sample_time)]
+    if isinstance(scenario.robot, ArmParameters):
+        return [SceneTopics(scenario.robot, scenario.obstacles, scenario.sample_time)]
+    points = scenario.controller.to_struct().contact_point
+    return [SpatialSceneTopics(scenario.robot, scenario.obstacles, scenario.sample_time, list(points))]
 
 
 def run_scenario(scenario: Scenario, out_dir: Path, plant: Path | None = None, stop_time: float | None = None,

@@ -3,7 +3,8 @@
 The points come from the same symbolic model the controller is generated from
 (:class:`symbolic.spatial.SpatialArm`, adam-robotics over the robot's URDF), as CasADi
 functions evaluated for many rows at once with ``map``: the chain's points (the root, the
-origin of every link frame, the tip) and a point given in a link's frame. The functions of
+origin of every link frame, the tip), the orientation of every link frame, and a point given in
+a link's frame. The functions of
 a robot are built once per process (building the model costs about a second).
 """
 
@@ -16,11 +17,11 @@ import numpy as np
 
 from symbolic.spatial_parameters import SpatialParameters
 
-__all__ = ["chain_points", "link_point"]
+__all__ = ["chain_points", "link_point", "link_rotations"]
 
 
 @functools.cache
-def _functions(params: SpatialParameters) -> tuple[ca.Function, ca.Function]:
+def _functions(params: SpatialParameters) -> tuple[ca.Function, ca.Function, ca.Function]:
     from symbolic.spatial import SpatialArm
 
     arm = SpatialArm(params)
@@ -30,7 +31,9 @@ def _functions(params: SpatialParameters) -> tuple[ca.Function, ca.Function]:
     chain = ca.Function("chain", [arm.q], [ca.substitute(ca.horzcat(ca.SX.zeros(3), *frames, tip), arm.theta, theta)])
     k, offset = ca.SX.sym("k"), ca.SX.sym("offset", 3)
     point = sum((k == j) * arm.point(j, offset) for j in range(1, arm.n + 1))
-    return chain, ca.Function("point", [arm.q, k, offset], [ca.substitute(point, arm.theta, theta)])
+    rotations = ca.horzcat(*[arm.frame(j)[:3, :3] for j in range(1, arm.n + 1)])  # 3 x 3n
+    return (chain, ca.Function("point", [arm.q, k, offset], [ca.substitute(point, arm.theta, theta)]),
+            ca.Function("rotations", [arm.q], [ca.substitute(rotations, arm.theta, theta)]))
 
 
 def chain_points(params: SpatialParameters, q) -> np.ndarray:
@@ -63,3 +66,13 @@ def link_point(params: SpatialParameters, q, link, offset) -> np.ndarray:
     out[link == 0] = np.nan
     return out
 
+
+
+def link_rotations(params: SpatialParameters, q) -> np.ndarray:
+    """Rotation of every link frame in the root frame for rows of ``q`` (rad): shape (rows, n, 3, 3)."""
+    q = np.atleast_2d(np.asarray(q, dtype=float))
+    rows, n = q.shape
+    if rows == 0:
+        return np.zeros((0, n, 3, 3))
+    out = np.array(_functions(params)[2].map(rows)(q.T))  # 3 x rows (3 n), each 3 x 3 block column-major
+    return out.reshape(3, rows, n, 3).transpose(1, 2, 0, 3)

@@ -307,3 +307,44 @@ def test_campaign_on_panda_contact_keys_the_mujoco_plant(tmp_path):
     path.write_text(f'name = "c"\nbase = "{PANDA_CONTACT}"\nstop_time = 1.0\nrepeats = 1\n[cases.none]\n')
     key = campaign_key(load_campaign(path))
     assert key["builds"]["plant_fmu"] == str(plant_fmu(ROBOT, "mujoco"))
+
+
+@pytest.mark.cosim
+def test_spatial_log_has_3d_frames_at_pinocchios_placements(scenario, tmp_path):
+    """A spatial run's log carries the Foxglove 3D topics; every logged world -> link<k> transform is the link
+    frame Pinocchio places at the logged joint angles, and the true contact arrow is the plant's force."""
+    from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
+    from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
+    from mcap.reader import make_reader
+
+    from cosim.foxglove_scene import ARROW_M_PER_N
+    from cosim.mcap_log import read_run
+    from cosim.run import run_scenario
+
+    _mujoco_or_skip(ROBOT)
+    run_scenario(scenario, tmp_path / "run", stop_time=1.5)
+    data, _ = read_run(tmp_path / "run" / "run.mcap")
+    model, pdata = pinocchio_model(scenario.robot)
+    checked, arrows = 0, 0
+    with (tmp_path / "run" / "run.mcap").open("rb") as f:
+        for _, channel, message in make_reader(f).iter_messages(topics=["/tf/true", "/scene/contact"]):
+            row = int(round(message.log_time * 1e-9 / scenario.sample_time))
+            if channel.topic == "/scene/contact":
+                scene = SceneUpdate()
+                scene.ParseFromString(message.data)
+                for arrow in scene.entities[0].arrows:
+                    arrows += 1
+                    length = arrow.shaft_length + arrow.head_length
+                    assert length == pytest.approx(ARROW_M_PER_N * data["contact.force"][row], rel=1e-9)
+                continue
+            tf = FrameTransforms()
+            tf.ParseFromString(message.data)
+            pin.framesForwardKinematics(model, pdata, data["state.q"][row])
+            for k, transform in enumerate(tf.transforms, start=1):
+                placement = pdata.oMf[model.getFrameId(scenario.robot.link_names[k - 1])]
+                t, r = transform.translation, transform.rotation
+                np.testing.assert_allclose([t.x, t.y, t.z], placement.translation, atol=1e-9)
+                quat = pin.Quaternion(placement.rotation)
+                assert abs(abs(quat.x * r.x + quat.y * r.y + quat.z * r.z + quat.w * r.w) - 1) < 1e-9
+            checked += 1
+    assert checked == 76 and arrows > 0  # 50 Hz over 1.5 s, and the contact began at 1.12 s
