@@ -114,7 +114,8 @@ class SpatialSceneTopics(planar.SceneTopics):
             sec, nanos = divmod(ns, 1_000_000_000)
             for topic, key, frames in (("/tf/true", "state.q", self._tf_true),
                                        ("/tf/measured", "state.q_meas", self._tf_measured)):
-                payloads[topic].append(self._transforms(frames, sec, nanos, zip(*(p[i] for p in poses[key]))))
+                origins, quats = poses[key]
+                payloads[topic].append(self._transforms(frames, sec, nanos, zip(origins[i], quats[i], strict=True)))
             payloads["/scene/contact"].append(self._scene(self._contact, sec, nanos, arrows_true[i], arrows_est[i]))
             if row % self.bodies_stride == 0:
                 payloads["/scene/bodies"].append(self._scene(self._bodies, sec, nanos))

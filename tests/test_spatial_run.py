@@ -328,7 +328,7 @@ def test_spatial_log_has_3d_frames_at_pinocchios_placements(scenario, tmp_path):
     checked, arrows = 0, 0
     with (tmp_path / "run" / "run.mcap").open("rb") as f:
         for _, channel, message in make_reader(f).iter_messages(topics=["/tf/true", "/scene/contact"]):
-            row = int(round(message.log_time * 1e-9 / scenario.sample_time))
+            row = round(message.log_time * 1e-9 / scenario.sample_time)
             if channel.topic == "/scene/contact":
                 scene = SceneUpdate()
                 scene.ParseFromString(message.data)
