@@ -207,12 +207,14 @@ STRIKES = {
     3: ([-0.8, 0, 0, 0, 0, 0, 0], 0.7, 0.02, {"threshold": 0.2, "free_motion.omega": 4.0}),
     4: (None, 0.85, 0.03, {}),
 }
+#: The last link: its capsule is coaxial with its joint, so a frictionless contact's normal meets that axis.
+LAST = (None, 0.85, 0.03, {})
 LINK_RADIUS = 0.04  # m: the MuJoCo plant's link capsules (cosim.plant.mjcf)
 
 
 def _strike_scenario(link: int):
     """panda_contact with the sphere placed on ``link`` by :func:`cosim.strike.sphere_on_path`, detection only."""
-    change, fraction, radius, keys = STRIKES[link]
+    change, fraction, radius, keys = STRIKES.get(link, LAST)
     data = copy.deepcopy(BASE)
     robot = from_mapping(BASE, str(PANDA_CONTACT)).robot
     q_start = np.array(data["plant"]["q_start"])
@@ -254,6 +256,25 @@ def test_contact_on_three_links_is_detected_and_isolated(scenario, link):
 
 
 @pytest.mark.cosim
+def test_contact_through_the_last_joint_axis_is_attributed_to_the_link_before(scenario):
+    """Eq. (8)'s limit, measured: the plant's own J_c^T F has no component on the last joint (the normal of a
+    frictionless contact on its coaxial capsule passes through the joint axis), so the residual cannot name
+    the last link and the most distal one it sees is the one before."""
+    from cosim.master import simulate
+
+    _mujoco_or_skip(ROBOT)
+    n = scenario.robot.n
+    sc = _strike_scenario(n)
+    data, _ = simulate(sc, stop_time=2.5)
+    active = data["contact.active"].astype(bool)
+    assert data["contact.link"][active][0] == n
+    tau_c = np.abs(data["contact.tau_contact"][active])
+    assert tau_c[:, n - 1].max() < 1e-9 * tau_c.max()
+    summary = summarize(data, sc.robot, sc.controller.v_threshold, None, min(sc.controller.K))
+    assert summary["isolated_link"] == n - 1
+
+
+@pytest.mark.cosim
 def test_paper_through_the_mujoco_plant_matches_the_native_run():
     """plant.engine = "mujoco" runs the paper's experiment against MuJoCo: detection within 10 ms of the native
     plant's, link 2 isolated, and the hybrid phase holds mean f within 10 % of f_d."""
@@ -286,3 +307,44 @@ def test_campaign_on_panda_contact_keys_the_mujoco_plant(tmp_path):
     path.write_text(f'name = "c"\nbase = "{PANDA_CONTACT}"\nstop_time = 1.0\nrepeats = 1\n[cases.none]\n')
     key = campaign_key(load_campaign(path))
     assert key["builds"]["plant_fmu"] == str(plant_fmu(ROBOT, "mujoco"))
+
+
+@pytest.mark.cosim
+def test_spatial_log_has_3d_frames_at_pinocchios_placements(scenario, tmp_path):
+    """A spatial run's log carries the Foxglove 3D topics; every logged world -> link<k> transform is the link
+    frame Pinocchio places at the logged joint angles, and the true contact arrow is the plant's force."""
+    from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
+    from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
+    from mcap.reader import make_reader
+
+    from cosim.foxglove_scene import ARROW_M_PER_N
+    from cosim.mcap_log import read_run
+    from cosim.run import run_scenario
+
+    _mujoco_or_skip(ROBOT)
+    run_scenario(scenario, tmp_path / "run", stop_time=1.5)
+    data, _ = read_run(tmp_path / "run" / "run.mcap")
+    model, pdata = pinocchio_model(scenario.robot)
+    checked, arrows = 0, 0
+    with (tmp_path / "run" / "run.mcap").open("rb") as f:
+        for _, channel, message in make_reader(f).iter_messages(topics=["/tf/true", "/scene/contact"]):
+            row = round(message.log_time * 1e-9 / scenario.sample_time)
+            if channel.topic == "/scene/contact":
+                scene = SceneUpdate()
+                scene.ParseFromString(message.data)
+                for arrow in scene.entities[0].arrows:
+                    arrows += 1
+                    length = arrow.shaft_length + arrow.head_length
+                    assert length == pytest.approx(ARROW_M_PER_N * data["contact.force"][row], rel=1e-9)
+                continue
+            tf = FrameTransforms()
+            tf.ParseFromString(message.data)
+            pin.framesForwardKinematics(model, pdata, data["state.q"][row])
+            for k, transform in enumerate(tf.transforms, start=1):
+                placement = pdata.oMf[model.getFrameId(scenario.robot.link_names[k - 1])]
+                t, r = transform.translation, transform.rotation
+                np.testing.assert_allclose([t.x, t.y, t.z], placement.translation, atol=1e-9)
+                quat = pin.Quaternion(placement.rotation)
+                assert abs(abs(quat.x * r.x + quat.y * r.y + quat.z * r.z + quat.w * r.w) - 1) < 1e-9
+            checked += 1
+    assert checked == 76 and arrows > 0  # 50 Hz over 1.5 s, and the contact began at 1.12 s
