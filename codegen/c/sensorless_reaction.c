@@ -89,28 +89,6 @@ static casadi_real debiased_norm2(const sensorless_state *s) {
     return acc;
 }
 
-int sensorless_reaction_release(sensorless_state *s, casadi_real h) {
-    const sensorless_reaction_params *rp = &s->p.reaction;
-    sensorless_reaction_state *rs = &s->reaction;
-    int i;
-    if (!rs->active) return 0;
-    rs->since += h;
-    if (rp->strategy == SENSORLESS_REACT_RETRACT && rs->since < rp->retract_time) return 0;
-    if (debiased_norm2(s) < rp->release_threshold * rp->release_threshold) {
-        rs->quiet += h;
-        for (i = 0; i < N; i++) rs->quiet_sum[i] += h * s->r[i];
-    } else {
-        rs->quiet = R(0);
-        memset(rs->quiet_sum, 0, sizeof rs->quiet_sum);
-    }
-    if (rs->quiet < rp->release_dwell - R(0.5) * s->p.Ts) return 0;
-    for (i = 0; i < N; i++) rs->bias[i] = rs->quiet > R(0) ? rs->quiet_sum[i] / rs->quiet : s->r[i];
-    rs->active = 0;
-    rs->held = rp->strategy != SENSORLESS_REACT_NONE && rp->after_release == SENSORLESS_AFTER_HOLD;
-    memcpy(rs->q_ref, s->q_hat, sizeof rs->q_ref);
-    return 1;
-}
-
 int sensorless_reaction_commands(const sensorless_state *s) {
     return s->reaction.active && s->p.reaction.strategy != SENSORLESS_REACT_NONE;
 }
@@ -134,26 +112,61 @@ static const casadi_real *path_entry(const sensorless_state *s, int k) {
     return s->history.q[slot < 0 ? slot + SENSORLESS_HISTORY : slot];
 }
 
-/* The reversed path at tau' = min(since, retract_time) after the detection and its velocity. */
+/* q_d = a + w (b - a) and, while moving, dq_d = (b - a) / span. */
+static void between(const casadi_real *a, const casadi_real *b, casadi_real w, casadi_real span, int moving,
+                    casadi_real *q_d, casadi_real *dq_d) {
+    int i;
+    for (i = 0; i < N; i++) {
+        q_d[i] = a[i] + w * (b[i] - a[i]);
+        dq_d[i] = moving ? (b[i] - a[i]) / span : R(0);
+    }
+}
+
+/* The reversed path at tau' = min(since, retract_time) after the detection and its velocity. The
+ * path runs from q_ref (q_hat at the detection) to the newest entry, lag = (skip + 1) Ts older
+ * (the samples since it was recorded), then back through the ring one period per entry. */
 static void retract_reference(const sensorless_state *s, casadi_real *q_d, casadi_real *dq_d) {
     const sensorless_reaction_state *rs = &s->reaction;
-    casadi_real period = R(stride(&s->p)) * s->p.Ts;
+    casadi_real period = R(stride(&s->p)) * s->p.Ts, lag = R(rs->skip + 1) * s->p.Ts;
     int moving = rs->since < s->p.reaction.retract_time;
-    casadi_real x = (moving ? rs->since : s->p.reaction.retract_time) / period;
-    int k = (int)x, i;
-    memset(dq_d, 0, N * sizeof *dq_d);
+    casadi_real back = moving ? rs->since : s->p.reaction.retract_time, x = (back - lag) / period;
+    int k = x > R(0) ? (int)x : 0;
     if (rs->count == 0) {
-        memcpy(q_d, rs->q_ref, N * sizeof *q_d);
+        between(rs->q_ref, rs->q_ref, R(0), period, 0, q_d, dq_d);
+    } else if (back < lag) {
+        between(rs->q_ref, path_entry(s, 0), back / lag, lag, moving, q_d, dq_d);
     } else if (k + 1 >= rs->count) {
-        memcpy(q_d, path_entry(s, rs->count - 1), N * sizeof *q_d);
+        between(path_entry(s, rs->count - 1), path_entry(s, rs->count - 1), R(0), period, 0, q_d, dq_d);
     } else {
-        const casadi_real *a = path_entry(s, k), *b = path_entry(s, k + 1);
-        casadi_real w = x - R(k);
-        for (i = 0; i < N; i++) {
-            q_d[i] = a[i] + w * (b[i] - a[i]);
-            if (moving) dq_d[i] = (b[i] - a[i]) / period;
-        }
+        between(path_entry(s, k), path_entry(s, k + 1), x - R(k), period, moving, q_d, dq_d);
     }
+}
+
+int sensorless_reaction_release(sensorless_state *s, casadi_real h) {
+    const sensorless_reaction_params *rp = &s->p.reaction;
+    sensorless_reaction_state *rs = &s->reaction;
+    int i;
+    if (!rs->active) return 0;
+    rs->since += h;
+    if (rp->strategy == SENSORLESS_REACT_RETRACT && rs->since < rp->retract_time) return 0;
+    if (debiased_norm2(s) < rp->release_threshold * rp->release_threshold) {
+        rs->quiet += h;
+        for (i = 0; i < N; i++) rs->quiet_sum[i] += h * s->r[i];
+    } else {
+        rs->quiet = R(0);
+        memset(rs->quiet_sum, 0, sizeof rs->quiet_sum);
+    }
+    if (rs->quiet < rp->release_dwell - R(0.5) * s->p.Ts) return 0;
+    for (i = 0; i < N; i++) rs->bias[i] = rs->quiet > R(0) ? rs->quiet_sum[i] / rs->quiet : s->r[i];
+    rs->active = 0;
+    rs->held = rp->strategy != SENSORLESS_REACT_NONE && rp->after_release == SENSORLESS_AFTER_HOLD;
+    if (rp->strategy == SENSORLESS_REACT_RETRACT) { /* hold where the retraction was sent, not where it lags */
+        casadi_real dq_d[N];
+        retract_reference(s, rs->q_ref, dq_d);
+    } else {
+        memcpy(rs->q_ref, s->q_hat, sizeof rs->q_ref);
+    }
+    return 1;
 }
 
 int sensorless_reaction_torque(sensorless_state *s, casadi_real h, const casadi_real *q, casadi_real *tau) {

@@ -22,9 +22,9 @@
  *              path P executed before the detection, run backwards at the speed it was run
  *              (the retraction along the executed path of Haddadin, De Luca & Albu-Schaeffer,
  *              T-RO 2017), then held at its end; P is kept in a ring of SENSORLESS_HISTORY
- *              samples of q_hat spaced retract_time / (SENSORLESS_HISTORY - 1) (or one sample
- *              time), linearly interpolated; a run younger than retract_time retracts to its
- *              start
+ *              samples of q_hat spaced by whole samples, at least retract_time /
+ *              (SENSORLESS_HISTORY - 1), linearly interpolated between them and the estimate at
+ *              the detection; a run younger than retract_time retracts to its start
  *
  * Release (every strategy but the paper's hybrid): once ||r - bias|| stays below
  * release_threshold for release_dwell (for RETRACT: counted from the end of the retraction),
@@ -32,7 +32,8 @@
  * detection test from then on, so a lingering offset does not re-trigger; the mean, not the last
  * sample, so that one encoder count's spike is not latched as an offset), the supervisor returns to FREE and detects
  * again, and the free motion targets q_d (RESUME, and always for NONE, which never left the
- * task) or q_hat at the release (HOLD).
+ * task) or q_hat at the release (HOLD; after RETRACT the retraction's end point, where the
+ * arm was sent, not where the computed torque still lags).
  */
 #ifndef SENSORLESS_REACTION_H
 #define SENSORLESS_REACTION_H

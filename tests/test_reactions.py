@@ -1,0 +1,219 @@
+"""The reactions to a detected collision in co-simulation: each strategy against a bound derived here.
+
+Every run is the paper's arm (Sect. V) with one obstacle, the real plant FMU and the compiled
+controller library. The bounds come from the physics of the contact (a spring of stiffness
+``K_c`` against the arm's effective mass along the contact normal, from Pinocchio's mass
+matrix) and from the computed-torque error dynamics, never from a run of the strategy itself;
+each test also runs a strategy that must break its bound (``none`` keeps pushing), so the bound
+can fail.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pinocchio as pin
+import pytest
+from pinocchio_oracle import pinocchio_model
+
+from codegen.binding import Controller, ControllerError
+from codegen.robot_file import read_toml
+from cosim.cli import main
+from cosim.master import simulate
+from cosim.reaction_measures import clearance, reaction_summary
+from cosim.scenario import ScenarioError, from_mapping, scenario_path
+from cosim.summary import joint_positions
+
+#: The link-1 case of cosim/campaigns/reactions.toml: a damped circle near the base.
+LINK1_OBSTACLE = {"center": [0.085, -0.05], "radius": 0.03, "stiffness": 300.0, "damping": 1.0}
+
+
+def _scenario(reaction: str, stop_time: float, obstacle: dict | None = None, omega: float | None = None, **tables):
+    data = read_toml(scenario_path("paper"))
+    data["stop_time"] = stop_time
+    if obstacle is not None:
+        data["plant"]["obstacles"] = [obstacle]
+    c = data["controller"]
+    c["reaction"] = reaction
+    if omega is not None:
+        c["free_motion"]["omega"] = omega
+    c.update(tables)
+    return from_mapping(data)
+
+
+def _run(scenario):
+    data, _ = simulate(scenario)
+    return data, reaction_summary(data, scenario)
+
+
+def _effective_mass(robot, q, link: int, point, center) -> float:
+    """Mass (kg) the contact normal sees: 1 / (n^T J M^-1 J^T n) at the contact point ``point`` (m) on
+    ``link``, the normal n pointing from the obstacle's ``center`` to it (Pinocchio's mass matrix)."""
+    model, pdata = pinocchio_model(robot)
+    M = pin.crba(model, pdata, np.asarray(q, float))
+    M = np.triu(M) + np.triu(M, 1).T
+    joints = joint_positions(robot, q)[0]
+    J = np.zeros((2, robot.n))
+    for i in range(link):  # planar revolute joint i moves the point along z x (p - joint_i)
+        rel = point - joints[i]
+        J[:, i] = [-rel[1], rel[0]]
+    n = (point - np.asarray(center, float)) / np.linalg.norm(point - np.asarray(center, float))
+    return float(1.0 / (n @ J @ np.linalg.solve(M, J.T) @ n))
+
+
+def _contact_end_after(data, t0: float) -> float:
+    """First time at or after ``t0`` (s) from which the plant reports no contact to the end (inf: never)."""
+    t, active = data["t"], data["contact.active"].astype(bool)
+    last = np.flatnonzero(active)
+    if last.size and last[-1] + 1 >= t.size:
+        return math.inf
+    return max(t0, float(t[last[-1] + 1])) if last.size else t0
+
+
+def test_stop_comes_to_rest_with_the_force_bounded_by_detection_plus_the_stopping_transient():
+    """``stop`` holds q_d := q_hat(t_detect) by computed torque with gravity compensated: from the
+    detection on, the controller's spring is centred where the arm is (to an encoder count) and its
+    damper only takes energy out, so the obstacle's spring can store at most the arm's kinetic energy
+    at the detection, T = dq^T M dq / 2 (Pinocchio's M): the penetration grows by at most
+    sqrt(2 T / K_c), the spring force by sqrt(2 T K_c), and the normal speed stays under
+    sqrt(2 T / m) (m: the effective mass along the normal), so
+    F <= F(t_detect) + sqrt(2 T K_c) + D_c sqrt(2 T / m).
+    The stopping transient is real (the force rises after the detection) and the arm then rests out
+    of contact, while ``none`` is still pressing on the obstacle at the end."""
+    sc = _scenario("stop", 3.0, LINK1_OBSTACLE, 6.5)
+    data, m = _run(sc)
+    k = int(np.flatnonzero(data["command.mode"] >= 1)[0])
+    model, pdata = pinocchio_model(sc.robot)
+    M = pin.crba(model, pdata, data["state.q"][k])
+    dq = data["state.dq"][k]
+    T = 0.5 * dq @ (np.triu(M) + np.triu(M, 1).T) @ dq
+    point = np.array([data["contact.x"][k], data["contact.y"][k]])
+    mass = _effective_mass(sc.robot, data["state.q"][k], int(data["contact.link"][k]), point,
+                           LINK1_OBSTACLE["center"])
+    K_c, D_c = LINK1_OBSTACLE["stiffness"], LINK1_OBSTACLE["damping"]
+    bound = m["force_at_detection"] + math.sqrt(2 * T * K_c) + D_c * math.sqrt(2 * T / mass)
+    assert m["force_at_detection"] < m["peak_force_after_detection"] <= bound, (m, bound)
+    assert m["time_to_rest"] is not None and np.linalg.norm(data["state.dq"][-1]) < sc.controller.v_threshold
+    assert not data["contact.active"][-1]
+    pushing, _ = _run(_scenario("none", 3.0, LINK1_OBSTACLE, 6.5))
+    assert pushing["contact.active"][-1] and pushing["contact.force"][-1] > 0.1
+
+
+@pytest.mark.parametrize("reaction, K_R", [("reflex", 1.0), ("admittance", 5.0)])
+def test_reflex_and_admittance_end_the_contact_within_the_time_derived_from_K_R(reaction, K_R):
+    """Along the contact normal the arm is a mass m (Pinocchio, at the detection) on the obstacle's
+    spring K_c. ``reflex`` (tau = g + K_R r, r ~ tau_c) takes away the computed torque's push and adds
+    K_R times the contact torque: the restoring stiffness is (1 + K_R) K_c, and a mass on a spring
+    leaves it within half a period, pi sqrt(m / ((1 + K_R) K_c)), from any state. ``admittance`` moves
+    its reference away at K_R r and computed torque tracks it, pulling out of the obstacle: at worst
+    (K_R -> 0, the reference held) the contact's own half period pi sqrt(m / K_c). The residual
+    reaches the contact torque with a lag of about one time constant 1/K of eq. (7), added to both.
+    ``none`` keeps pressing and must not end the contact in that time."""
+    obstacle = dict(read_toml(scenario_path("paper"))["plant"]["obstacles"][0])
+    sc = _scenario(reaction, 2.0, None, **{reaction: {"K_R": [K_R, K_R]}})
+    data, m = _run(sc)
+    k = int(np.flatnonzero(data["command.mode"] >= 1)[0])
+    link = int(data["contact.link"][k])
+    point = np.array([data["contact.x"][k], data["contact.y"][k]])
+    mass = _effective_mass(sc.robot, data["state.q"][k], link, point, obstacle["center"])
+    stiffness = obstacle["stiffness"] * ((1.0 + K_R) if reaction == "reflex" else 1.0)
+    allowed = math.pi * math.sqrt(mass / stiffness) + 1.0 / min(sc.controller.K)
+    assert _contact_end_after(data, m["t_detect"]) - m["t_detect"] <= allowed, (mass, allowed)
+    none, _ = _run(_scenario("none", 2.0))
+    assert _contact_end_after(none, m["t_detect"]) - m["t_detect"] > allowed
+
+
+def test_retract_moves_back_along_the_path_by_the_commanded_time():
+    """``retract`` with time T ends, once computed torque has settled, where the arm was T before the
+    detection (the plant's true position then), within two encoder counts; the clearance to the
+    obstacle is then that position's, so the arm has moved away by their difference."""
+    T = 0.25
+    sc = _scenario("retract", 5.0, retract={"time": T})
+    data, m = _run(sc)
+    t = data["t"]
+    k_back = int(np.argmin(np.abs(t - (m["t_detect"] - T))))
+    target = data["state.q"][k_back]
+    quantum = np.asarray(read_toml(scenario_path("paper"))["plant"]["encoder_resolution"])
+    assert np.all(np.abs(data["state.q"][-1] - target) <= 2 * quantum), (data["state.q"][-1], target)
+    gaps = clearance(sc.robot, np.vstack([data["state.q"][-1], target]), sc.obstacles, np.array([t[-1]] * 2))
+    assert gaps[0] == pytest.approx(gaps[1], abs=2e-3) and m["moved_away"] > 0.02
+
+
+@pytest.mark.parametrize("after, reaches", [("resume", True), ("hold", False)])
+def test_after_the_release_resume_reaches_the_target_and_hold_stays(after, reaches):
+    """An obstacle that vanishes at 1.5 s (``t_end``): ``stop`` then ``resume`` reaches the task target
+    q_d = (pi/2, 0) within five encoder counts by the end; ``hold`` stays where the contact ended."""
+    obstacle = dict(read_toml(scenario_path("paper"))["plant"]["obstacles"][0], t_end=1.5, damping=0.5)
+    sc = _scenario("stop", 8.0, obstacle, after_release=after)
+    data, m = _run(sc)
+    assert m["t_release"] is not None
+    error = np.abs(data["state.q"][-1] - np.array(sc.controller.q_d))
+    quantum = np.asarray(read_toml(scenario_path("paper"))["plant"]["encoder_resolution"])
+    assert np.all(error <= 5 * quantum) == reaches, error
+
+
+def test_a_contact_below_the_collision_level_starts_no_reaction():
+    """A feather-light obstacle (K_c = 0.5 N/m) touches link 2 but the residual stays under the
+    collision threshold: no reaction starts, and ``stop`` commands exactly what ``none`` does."""
+    obstacle = dict(read_toml(scenario_path("paper"))["plant"]["obstacles"][0], stiffness=0.5)
+    light, _ = _run(_scenario("stop", 3.0, obstacle))
+    plain, _ = _run(_scenario("none", 3.0, obstacle))
+    assert light["contact.active"].any() and np.all(light["command.mode"] == 0)
+    assert np.array_equal(light["command.tau"], plain["command.tau"])
+
+
+def test_explicit_hybrid_is_the_paper_default_bit_for_bit():
+    """``controller.reaction = "hybrid"`` is what the paper's scenario runs without the key."""
+    data = read_toml(scenario_path("paper"))
+    default, _ = simulate(from_mapping(data), stop_time=4.0)
+    data["controller"]["reaction"] = "hybrid"
+    explicit, _ = simulate(from_mapping(data), stop_time=4.0)
+    assert np.any(default["command.mode"] == 2)
+    assert np.array_equal(default["command.tau"], explicit["command.tau"])
+
+
+def _with_controller_keys(text: str, edit: dict) -> str:
+    """The scenario TOML ``text`` with ``edit``'s values under [controller] and its tables after it."""
+    values = "".join(f"{k} = {json.dumps(v)}\n" for k, v in edit.items() if not isinstance(v, dict))
+    tables = "".join(f"\n[controller.{k}]\n" + "".join(f"{a} = {json.dumps(b)}\n" for a, b in v.items())
+                     for k, v in edit.items() if isinstance(v, dict))
+    return text.replace("[controller]\n", "[controller]\n" + values, 1) + tables
+
+
+@pytest.mark.parametrize("edit, key", [
+    ({"reaction": "reflex", "reflex": {"K_R": [-1.0, 1.0]}}, "controller.reflex.K_R[0]"),
+    ({"reaction": "retract", "retract": {"time": 0.0}}, "controller.retract.time"),
+    ({"reaction": "retract"}, "controller.retract"),
+    ({"reaction": "admittance", "admittance": {"K_R": [1.0]}}, "controller.admittance.K_R"),
+    ({"reaction": "stop", "release": {"threshold": 0.5}}, "controller.release.threshold"),
+    ({"reaction": "sideways"}, "controller.reaction"),
+])
+def test_bad_reaction_parameters_name_the_key_and_exit_2(tmp_path, capsys, edit, key):
+    data = read_toml(scenario_path("paper"))
+    data["controller"].update(edit)
+    with pytest.raises(ScenarioError) as err:
+        from_mapping(data, "bad.toml")
+    assert key in str(err.value) and "bad.toml" in str(err.value)
+    path = tmp_path / "bad.toml"
+    path.write_text(_with_controller_keys(scenario_path("paper").read_text(), edit))
+    assert main(["run", str(path), "--out", str(tmp_path / "out")]) == 2
+    assert key in capsys.readouterr().err
+    assert not (tmp_path / "out").exists() or not any((tmp_path / "out").iterdir())
+
+
+@pytest.mark.parametrize("field, value, text", [
+    ("K_R", [-0.5, 0.0], "reaction.K_R must be >= 0"),
+    ("retract_time", 0.0, "reaction.retract_time must be > 0"),
+    ("release_threshold", 1.0, "reaction.release_threshold must be > 0 and <= threshold"),
+])
+def test_the_library_refuses_bad_reaction_parameters(field, value, text):
+    """The C layer checks the same rules for users without scenarios (ERR_PARAM, naming the field)."""
+    import dataclasses
+
+    config = _scenario("none", 1.0).controller
+    reaction = dataclasses.replace(config.reaction, **{"strategy": "retract", "retract_time": 0.2, field: value})
+    with pytest.raises(ControllerError) as err:
+        Controller(dataclasses.replace(config, reaction=reaction))
+    assert err.value.status == 2 and text in str(err.value)
