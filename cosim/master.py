@@ -102,7 +102,7 @@ def _bind(plant: PlantFMU, n: int):
 
 
 def simulate(scenario: Scenario, plant_path: Path | None = None, stop_time: float | None = None,
-             sink=None, progress=None, loop: str = "auto") -> tuple[RunData, RunInfo]:
+             sink=None, progress=None, loop: str = "auto", plant: PlantFMU | None = None) -> tuple[RunData, RunInfo]:
     """Run one co-simulation of ``scenario``.
 
     Parameters
@@ -120,6 +120,10 @@ def simulate(scenario: Scenario, plant_path: Path | None = None, stop_time: floa
         Where the per-step loop runs: ``"c"`` in :mod:`cosim.kernel` (the same FMI and
         controller calls without Python in between), ``"python"`` here; ``"auto"`` takes C
         when the kernel can be built. Both give identical rows.
+    plant : PlantFMU, optional
+        An open instance of the plant FMU to run instead of opening ``plant_path``: it is reset
+        (FMI reset: back to its start values) and set up afresh, and left open (a campaign worker
+        keeps one for all its runs, :mod:`cosim.campaign.worker`).
 
     Raises
     ------
@@ -130,7 +134,9 @@ def simulate(scenario: Scenario, plant_path: Path | None = None, stop_time: floa
     stop = scenario.stop_time if stop_time is None else stop_time
     steps = round(stop / Ts)
     n = scenario.robot.n
-    plant = PlantFMU(plant_path or default_plant(robot=scenario.robot.name))
+    own = plant is None
+    if own:
+        plant = PlantFMU(plant_path or default_plant(robot=scenario.robot.name))
     outputs, absent = _bind(plant, n)
     plant.setup(scenario.plant_parameters, start_time=0.0)
     plant.select(inputs=list(required_inputs(n)), outputs=outputs)
@@ -207,7 +213,8 @@ def simulate(scenario: Scenario, plant_path: Path | None = None, stop_time: floa
                         progress(t + Ts)
     finally:
         flush()
-        plant.close()
+        if own:
+            plant.close()
     wall = time.perf_counter() - start
     info = RunInfo(wall, rows, str(plant.path), plant.fmi_version, absent, degenerate)
     return data, info

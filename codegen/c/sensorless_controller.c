@@ -61,7 +61,7 @@ static int eval(casadi_fn fn, const casadi_real **arg, casadi_real **res) {
 /* The contact model of the fused step's estimate: the planar internal one where the robot has it. */
 #define FUSED_MODEL (SENSORLESS_HAS_IDENTIFY_INTERNAL ? 0 : 1)
 typedef struct {
-    casadi_real integral[N], r[N], link, tau_free[N], tau_hybrid[N], s[N], f, xi[N];
+    casadi_real integral[N], r[N], link, tau_free[N], tau_hybrid[N], s[N], f, xi[N], s_d[N];
     casadi_real estimate[SENSORLESS_IDENT_SIZE];  /* of the robot's first contact model (FUSED_MODEL) */
     int hybrid; /* the hybrid law's outputs hold: the step began in HYBRID (same xi, same s_d) */
 } fused_results;
@@ -209,13 +209,14 @@ static int evaluate_fused(const sensorless_state *s, double t, casadi_real h, co
 #else
     static const casadi_real zero[N];
     const sensorless_params *p = &s->p;
-    casadi_real s_d[N] = {0}, ds_d[N] = {0};
+    casadi_real ds_d[N] = {0};
     const casadi_real *arg[SENSORLESS_STEP_SZ_ARG] = {0};
     casadi_real *res[SENSORLESS_STEP_SZ_RES] = {0};
     casadi_int iw[SENSORLESS_STEP_SZ_IW > 0 ? SENSORLESS_STEP_SZ_IW : 1];
     casadi_real w[SENSORLESS_STEP_SZ_W > 0 ? SENSORLESS_STEP_SZ_W : 1];
     f->hybrid = s->mode == SENSORLESS_HYBRID;
-    if (f->hybrid) desired_s(p, (casadi_real)(t - s->t_switch), s_d, ds_d); /* exact in double */
+    memset(f->s_d, 0, sizeof f->s_d);
+    if (f->hybrid) desired_s(p, (casadi_real)(t - s->t_switch), f->s_d, ds_d); /* exact in double */
     arg[SENSORLESS_STEP_IN(q)] = q;
     arg[SENSORLESS_STEP_IN(v)] = s->v_hat;
     arg[SENSORLESS_STEP_IN(tau_prev)] = s->tau;
@@ -230,7 +231,7 @@ static int evaluate_fused(const sensorless_state *s, double t, casadi_real h, co
     arg[SENSORLESS_STEP_IN(ddq_d)] = zero;
     arg[SENSORLESS_STEP_IN(Kp)] = p->Kp;
     arg[SENSORLESS_STEP_IN(Kd)] = p->Kd;
-    arg[SENSORLESS_STEP_IN(s_d)] = s_d;
+    arg[SENSORLESS_STEP_IN(s_d)] = f->s_d;
     arg[SENSORLESS_STEP_IN(ds_d)] = ds_d;
     arg[SENSORLESS_STEP_IN(f_d)] = &p->f_d;
     arg[SENSORLESS_STEP_IN(xi)] = s->xi;
@@ -325,14 +326,15 @@ static int hybrid_torque(sensorless_state *s, double t, casadi_real h, const cas
     const casadi_real *arg[10] = {q, s->v_hat, s->r, s_d, ds_d, &p->f_d, s->xi, p->gains, &h, p->theta};
     casadi_real *res[4] = {tau, sv, &out->f, xi};
     int i;
-    desired_s(p, (casadi_real)(t - s->t_switch), s_d, ds_d); /* exact in double */
     if (f && f->hybrid) {
+        memcpy(s_d, f->s_d, sizeof s_d);
         memcpy(tau, f->tau_hybrid, sizeof f->tau_hybrid);
         memcpy(sv, f->s, sizeof sv);
         memcpy(xi, f->xi, sizeof xi);
         out->f = f->f;
-    } else if (eval(SENSORLESS_LAW(hybrid_torque), arg, res)) {
-        return 1;
+    } else {
+        desired_s(p, (casadi_real)(t - s->t_switch), s_d, ds_d); /* exact in double */
+        if (eval(SENSORLESS_LAW(hybrid_torque), arg, res)) return 1;
     }
     /* A non-finite law here is the tangent basis T of eq. (12) at its one singular direction
      * (r_hat = e_n for n > 2: no smooth basis covers the whole sphere), reported to the caller,

@@ -1,7 +1,9 @@
 """One campaign run in a worker process: co-simulate, summarise, extract the detection features.
 
 :func:`run_one` is what the Dask workers execute: the real plant FMU and controller library
-(loaded by the worker process itself), :func:`cosim.summary.summarize` for the run's figures,
+(loaded by the worker process itself, once: the controller library is cached by its binding and
+the plant FMU is opened at the first run and reset for each later one, :func:`worker_plant`),
+:func:`cosim.summary.summarize` for the run's figures,
 and the two residual peaks that let any threshold be judged offline without re-running:
 ``r_peak_free``, the largest ``max_i |r_i|`` before the first contact (the whole run if
 there is none), and ``r_peak_contact``, the largest one in the :data:`CONTACT_WINDOW` after
@@ -11,19 +13,46 @@ it. At threshold θ the run alarms falsely iff ``r_peak_free > θ`` and detects 
 
 from __future__ import annotations
 
+import threading
+
 import numpy as np
 
-from ..master import simulate
+from ..master import default_plant, simulate
+from ..plant.fmu import PlantFMU
 from ..scenario import from_mapping
 from ..summary import summarize
 
-__all__ = ["CONTACT_WINDOW", "RESULT_FIELDS", "residual_peaks", "run_one"]
+__all__ = ["CONTACT_WINDOW", "RESULT_FIELDS", "residual_peaks", "run_one", "worker_plant"]
 
 #: Time after the first contact within which a detection counts for the offline sweep, s.
 CONTACT_WINDOW = 0.1
 #: The per-run figures :func:`run_one` returns besides the summary (times in s, torques in N m).
 RESULT_FIELDS = ("t_first_contact", "true_link", "t_detect", "detection_delay", "isolated_link", "false_alarms",
                  "r_peak_free", "r_peak_contact", "wall_time_s")
+
+
+#: The plant FMU instances of this worker process, by FMU path and thread (a worker with several
+#: threads runs several runs at once): opened once, reset for every run.
+_PLANTS: dict[tuple[str, int], PlantFMU] = {}
+
+
+def _key(robot: str) -> tuple[str, int]:
+    return str(default_plant(robot=robot)), threading.get_ident()
+
+
+def worker_plant(robot: str) -> PlantFMU:
+    """This thread's open instance of ``robot``'s bundled plant FMU (opened at the first call)."""
+    key = _key(robot)
+    if key not in _PLANTS:
+        _PLANTS[key] = PlantFMU(key[0])
+    return _PLANTS[key]
+
+
+def _drop_plant(robot: str) -> None:
+    """Close and forget the instance after a failed run: the next run opens a fresh one."""
+    plant = _PLANTS.pop(_key(robot), None)
+    if plant is not None:
+        plant.close()
 
 
 def residual_peaks(t: np.ndarray, r: np.ndarray, contact: np.ndarray, window: float = CONTACT_WINDOW):
@@ -69,7 +98,11 @@ def run_one(spec: dict) -> dict:
         When the plant or the controller fails (the driver retries once, then records it).
     """
     scenario = from_mapping(spec["scenario"], spec["run_id"])
-    data, info = simulate(scenario)
+    try:
+        data, info = simulate(scenario, plant=worker_plant(scenario.robot.name))
+    except RuntimeError:  # SimulationError, PlantError
+        _drop_plant(scenario.robot.name)
+        raise
     summary = summarize(data, scenario.robot, scenario.controller.v_threshold, info.wall_time_s)
     free, contact = residual_peaks(data["t"], data["residual.r"], data["contact.active"].astype(bool))
     result = {k: summary[k] for k in RESULT_FIELDS if k in summary}
