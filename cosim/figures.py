@@ -16,6 +16,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
+from .decimate import envelope
 from .summary import joint_positions
 
 __all__ = ["FIGURES", "write_figures"]
@@ -25,11 +26,16 @@ _BLUE, _RED = "tab:blue", "tab:red"
 _JOINT_COLORS = (_BLUE, _RED, "tab:green", "tab:purple", "tab:orange", "tab:brown", "tab:pink", "tab:olive")
 
 
+def _line(ax, t, y, **style) -> None:
+    """``y`` over ``t`` as a line, reduced to the figure's resolution (:func:`cosim.decimate.envelope`)."""
+    ax.plot(*envelope(t, y), **style)
+
+
 def _per_joint(ax, t, values, symbol: str, **style) -> None:
     """One line per joint (column of ``values``), labelled ``symbol_i``."""
     for i in range(values.shape[1]):
-        ax.plot(t, values[:, i], color=_JOINT_COLORS[i % len(_JOINT_COLORS)], lw=0.8, label=f"${symbol}_{i + 1}$",
-                **style)
+        _line(ax, t, values[:, i], color=_JOINT_COLORS[i % len(_JOINT_COLORS)], lw=0.8, label=f"${symbol}_{i + 1}$",
+              **style)
 
 
 def _axes(title: str, ylabel: str, size=(7.0, 3.4)):
@@ -61,11 +67,11 @@ def fig2_stroboscopic(data, summary, robot, obstacles):
             continue
         rows = np.searchsorted(t, times).clip(0, len(t) - 1)
         pts = joint_positions(robot, data["state.q"][rows])
-        for k, row in enumerate(rows):
+        for k in range(len(rows)):
             ax.plot(pts[k, :, 0], pts[k, :, 1], "-o", color=color, lw=1.0, ms=2.5, alpha=0.55,
                     label=label if k == 0 else None)
-            if data["contact.active"][row]:
-                ax.plot(data["contact.x"][row], data["contact.y"][row], "*", color="k", ms=8)
+        touching = rows[data["contact.active"][rows].astype(bool)]
+        ax.plot(data["contact.x"][touching], data["contact.y"][touching], "*", color="k", ms=8, ls="none")
     ax.plot([], [], "*", color="k", label="contact point")
     ax.set_aspect("equal")
     ax.set_xlabel("x [m]")
@@ -93,9 +99,9 @@ def fig4_joint_velocities(data, summary, *_):
     fig, ax = _axes("Fig. 4 - joint velocities", "dq [rad/s]")
     for i in range(data.joints):
         color = _JOINT_COLORS[i % len(_JOINT_COLORS)]
-        ax.plot(data["t"], data["state.dq"][:, i], color=color, lw=0.9, label=f"$\\dot q_{i + 1}$ true")
-        ax.plot(data["t"], data["command.dq_est"][:, i], color=color, lw=0.6, ls="--", alpha=0.7,
-                label=f"$\\dot q_{i + 1}$ estimated")
+        _line(ax, data["t"], data["state.dq"][:, i], color=color, lw=0.9, label=f"$\\dot q_{i + 1}$ true")
+        _line(ax, data["t"], data["command.dq_est"][:, i], color=color, lw=0.6, ls="--", alpha=0.7,
+              label=f"$\\dot q_{i + 1}$ estimated")
     _phases(ax, summary)
     ax.legend(fontsize=8, ncol=3)
     return fig
@@ -108,10 +114,10 @@ def _hybrid_axes(data, summary, title, ylabel, actual, desired):
     many = actual.shape[1] > 1
     for i in range(actual.shape[1]):
         tag = f" {i + 1}" if many else ""
-        ax.plot(data["t"], actual[:, i], color=_JOINT_COLORS[2 * i % len(_JOINT_COLORS)], lw=0.8,
-                label=f"actual{tag}")
-        ax.plot(data["t"][hyb], desired[hyb, i], color=_JOINT_COLORS[(2 * i + 1) % len(_JOINT_COLORS)], ls="--",
-                lw=1.2, label=f"desired{tag}")
+        _line(ax, data["t"], actual[:, i], color=_JOINT_COLORS[2 * i % len(_JOINT_COLORS)], lw=0.8,
+              label=f"actual{tag}")
+        _line(ax, data["t"][hyb], desired[hyb, i], color=_JOINT_COLORS[(2 * i + 1) % len(_JOINT_COLORS)], ls="--",
+              lw=1.2, label=f"desired{tag}")
     _phases(ax, summary)
     ax.legend(fontsize=8, ncol=2)
     return fig, ax
@@ -134,7 +140,7 @@ def fig6_s(data, summary, *_):
 def fig7_normal_force(data, summary, *_):
     """Fig. 7: the true Cartesian normal force at the contact (unknown to the controller)."""
     fig, ax = _axes("Fig. 7 - Cartesian normal force at the contact (plant)", "F [N]")
-    ax.plot(data["t"], data["contact.force"], color=_BLUE, lw=0.8)
+    _line(ax, data["t"], data["contact.force"], color=_BLUE, lw=0.8)
     _phases(ax, summary)
     return fig
 
@@ -143,7 +149,7 @@ def fig8_contact_angle(data, summary, *_):
     """Fig. 8: angular position of the contact point on the obstacle contour."""
     fig, ax = _axes("Fig. 8 - contact point angle on the obstacle contour", "angle [deg]")
     angle = np.where(data["contact.active"].astype(bool), np.degrees(data["contact.angle"]), np.nan)
-    ax.plot(data["t"], angle, color=_BLUE, lw=0.9)
+    _line(ax, data["t"], angle, color=_BLUE, lw=0.9)
     _phases(ax, summary)
     return fig
 

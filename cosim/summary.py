@@ -16,6 +16,7 @@ import numpy as np
 
 from symbolic.arm import PlanarArm
 from symbolic.parameters import ArmParameters
+from symbolic.vectorized import evaluate
 
 __all__ = ["FALSE_ALARM_MEMORY", "HYBRID_SETTLE", "joint_positions", "summarize", "true_contact_distance"]
 
@@ -39,15 +40,15 @@ def _joints_function(n: int) -> ca.Function:
 def joint_positions(robot: ArmParameters, q: np.ndarray) -> np.ndarray:
     """Joint positions (m) for rows of ``q``: shape (rows, n + 1, 2), base first.
 
-    The symbolic model's kinematics (:meth:`symbolic.PlanarArm.joint`), evaluated for all rows at
-    once with CasADi's ``map``.
+    The symbolic model's kinematics (:meth:`symbolic.PlanarArm.joint`), its CasADi algorithm run
+    over all rows at once (:func:`symbolic.vectorized.evaluate`).
     """
     q = np.atleast_2d(np.asarray(q, dtype=float))
     rows, n = q.shape
     if rows == 0:
         return np.zeros((0, n + 1, 2))
-    out = np.array(_joints_function(n).map(rows)(q.T, np.array(robot.vector())))  # 2 x rows (n+1)
-    return out.reshape(2, rows, n + 1).transpose(1, 2, 0)
+    out = evaluate(_joints_function(n), q.T, np.array(robot.vector()))[0]  # (2 (n+1)) x rows, column-major
+    return out.reshape(n + 1, 2, rows).transpose(2, 0, 1)
 
 
 def true_contact_distance(robot: ArmParameters, data) -> np.ndarray:
