@@ -6,9 +6,12 @@ the absolute times (the machines are shared and noisy; ratios drift less). Resul
 that file by :func:`render_table`. ``quick=True`` is the smoke run of CI: fewer steps and
 repeats, a 5 s run, written under ``build/bench/`` so the committed results stay.
 
-Targets, stated beside what is reached, so that a campaign of a thousand runs takes
-minutes rather than hours: a controller step <= 200 ns in C and >= 100x faster than
-CasADi's evaluation from Python; the ``paper`` run with full logging >= 100x real time.
+Targets, stated beside what is reached (:data:`TARGETS`), so that thousands of co-simulations take
+minutes: the fused controller step <= 0.6 of the former four-function step measured in the same
+run, and its fast-math build <= 100 ns; the plant's doStep <= 0.15 of the former 1e-4 s substep's;
+the ``paper`` run >= 300x real time with full logging and >= 500x without; ``cosim run paper
+--stop-time 200`` from prompt to prompt >= 100x real time; a campaign of 2 s runs >= 100 runs/s
+on 2 workers.
 """
 
 from __future__ import annotations
@@ -22,7 +25,9 @@ from codegen.build import ROOT
 
 __all__ = ["TARGETS", "render_table", "run_bench"]
 
-TARGETS = {"controller_c_ns": 200.0, "casadi_over_c": 100.0, "full_log_realtime_factor": 100.0}
+TARGETS = {"controller_c_ns": 200.0, "casadi_over_c": 100.0, "fused_over_four_function": 0.6,
+           "fast_math_ns": 100.0, "plant_over_former_substep": 0.15, "full_log_realtime_factor": 300.0,
+           "no_log_realtime_factor": 500.0, "prompt_to_prompt_realtime_factor": 100.0, "campaign_runs_per_s": 100.0}
 RESULTS = ROOT / "bench" / "results.json"
 TABLE = ROOT / "bench" / "README-table.md"
 
@@ -54,6 +59,7 @@ def run_bench(quick: bool = False, out: Path | None = None) -> int:
     from .plant import bench_plant
     from .runs import bench_runs
     from .timing import machine
+    from .user import bench_user
 
     work = ROOT / "build" / "bench"
     work.mkdir(parents=True, exist_ok=True)
@@ -71,13 +77,15 @@ def run_bench(quick: bool = False, out: Path | None = None) -> int:
         plant = bench_plant(scenario, data, work, quick)
         print("whole runs ...", file=sys.stderr, flush=True)
         runs = bench_runs(scenario, quick)
+        print("what the user waits for (cosim run, cosim campaign) ...", file=sys.stderr, flush=True)
+        user = bench_user(quick)
     except (FileNotFoundError, OSError, RuntimeError) as exc:
         print(f"error: benchmark failed: {exc}", file=sys.stderr)
         return 1
     results = {
         "generated": _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%d %H:%M UTC"), "quick": quick,
         "machine": machine(), "targets": TARGETS,
-        "controller": ctl, "robots": robots, "plant": plant, "runs": runs,
+        "controller": ctl, "robots": robots, "plant": plant, "runs": runs, "user": user,
         "per_step": _overheads(ctl, plant, runs),
     }
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -144,16 +152,37 @@ def render_table(r: dict) -> str:
         f"{fl['transcendental']} sin/cos/sqrt/exp | lower bound ≈ "
         + (f"{_t(c['lower_bound_ns'])} ({c['c_ns_per_step'] / c['lower_bound_ns']:.1f}× above)"
            if c.get("lower_bound_ns") else "n/a") + " | |",
-        f"| same, if the four functions were generated as one (CSE across them) | "
+        f"| same, as generated now: the observer and the fused step (CSE across the laws) | "
         f"{c['flops_fused_step']['arithmetic']} + {c['flops_fused_step']['transcendental']} | lower bound ≈ "
         + (_t(c["lower_bound_fused_ns"]) if c.get("lower_bound_fused_ns") else "n/a") + " | |",
     ]
-    lines += [f"| controller step in C, robot `{name}` ({x['joints']} joints, hybrid mode, arm held still) | "
-              f"{_t(x['c_ns_per_step'])} | {x['c_ns_per_step'] / c['c_ns_per_step']:.1f}× `{r['runs']['scenario']}`'s "
-              f"robot | |" for name, x in r.get("robots", {}).items()]
+    v = c["c_variants"]
+    fast_ok = v["fused_fast_math"]["ns_per_step"] <= tg["fast_math_ns"]
+    fused_ok = v["fused"]["ratio_to_four_function"] <= tg["fused_over_four_function"]
     lines += [
+        f"| former four-function step (every law its own generated function), same run | "
+        f"{_t(v['four_function']['ns_per_step'])} | 1 | |",
+        f"| fused step (`<robot>_step`: residual, eq. (8), laws, identification as one function; θ an input) | "
+        f"{_t(v['fused']['ns_per_step'])} | {v['fused']['ratio_to_four_function']:.2f} | ≤ "
+        f"{tg['fused_over_four_function']}: {_met(fused_ok)} |",
+        f"| fused step, its generated file alone with `-O3 -march=native -ffast-math` (outputs within 1e-12 of "
+        f"the strict build: tests/test_fused_step.py) | {_t(v['fused_fast_math']['ns_per_step'])} | "
+        f"{v['fused_fast_math']['ratio_to_four_function']:.2f} | ≤ {tg['fast_math_ns']:.0f} ns: {_met(fast_ok)} |",
+    ]
+    for name, x in r.get("robots", {}).items():
+        xf, xs, xm = (x["variants"][k] for k in ("fused", "four_function", "fused_fast_math"))
+        lines.append(f"| controller step in C, robot `{name}` ({x['joints']} joints, hybrid mode, arm held still): "
+                     f"four-function / fused / fused fast-math | {_t(xs['ns_per_step'])} / "
+                     f"{_t(xf['ns_per_step'])} / {_t(xm['ns_per_step'])} | 1 / "
+                     f"{xf['ratio_to_four_function']:.2f} / {xm['ratio_to_four_function']:.2f} | |")
+    lines.append("| plant step of the 7-joint arm (`panda`) | — | — | no plant: the MuJoCo plant FMU is not on main |")
+    plant_ok = p["ratio_doStep_to_former_substep"] <= tg["plant_over_former_substep"]
+    lines += [
+        f"| plant `doStep` 1 ms with the former substep {p['former_substep_s']:g} s (10 RK4 substeps), same run | "
+        f"{_t(p['c_doStep_former_substep_ns'])} | 1 | |",
         f"| plant FMU step from C (set τ + `fmi3DoStep` 1 ms = {round(p['Ts_s'] / p['substep_s'])} RK4 substeps "
-        f"+ get {p['outputs_per_get']} outputs) | {_t(p['c_ns_per_step'])} (doStep {_t(p['c_doStep_ns'])}) | 1 | |",
+        f"+ get {p['outputs_per_get']} outputs) | {_t(p['c_ns_per_step'])} (doStep {_t(p['c_doStep_ns'])}) | "
+        f"doStep {p['ratio_doStep_to_former_substep']:.3f} | ≤ {tg['plant_over_former_substep']}: {_met(plant_ok)} |",
         f"| same, fmpy's `setFloat64` + `doStep` + `getFloat64` | {_t(p['fmpy_ns_per_step'])} | "
         f"{p['ratio_fmpy_to_c']:.1f}× C | |",
         f"| same, `PlantFMU.step` + `.read` (the Python loop's calls) | {_t(p['plantfmu_ns_per_step'])} | "
@@ -161,10 +190,8 @@ def render_table(r: dict) -> str:
     ]
     for key, label in (("no_log", "no logging"), ("full_log", "full 1 kHz MCAP logging")):
         x = w[key]
-        target = ""
-        if key == "full_log":
-            target = f"≥ {tg['full_log_realtime_factor']:.0f}× real time: " \
-                     f"{_met(x['realtime_factor'] >= tg['full_log_realtime_factor'])}"
+        goal = tg[f"{key}_realtime_factor"]
+        target = f"≥ {goal:.0f}× real time: {_met(x['realtime_factor'] >= goal)}"
         lines.append(f"| `{w['scenario']}` run ({w['simulated_s']:.0f} s simulated), C loop, {label} | "
                      f"{x['wall_s']:.2f} s | **{x['realtime_factor']:.0f}× real time** | {target} |")
     for key, label in (("before_no_log", "no logging"), ("before_full_log", "full logging")):
@@ -173,6 +200,18 @@ def render_table(r: dict) -> str:
         lines.append(f"| same, the former path (Python loop, `add_message` per message), {label} | "
                      f"{x['wall_s']:.2f} s | "
                      f"{x['realtime_factor']:.0f}× real time; now {x['wall_s'] / now['wall_s']:.1f}× faster | |")
+    u = r.get("user")
+    if u:
+        ur, uc = u["run"], u["campaign"]
+        lines += [
+            f"| `{ur['command']}` from prompt to prompt (start-up, run, summary, figures, report) | "
+            f"{ur['wall_s']:.1f} s | **{ur['realtime_factor']:.0f}× real time** | ≥ "
+            f"{tg['prompt_to_prompt_realtime_factor']:.0f}×: "
+            f"{_met(ur['realtime_factor'] >= tg['prompt_to_prompt_realtime_factor'])} |",
+            f"| `{uc['command']}`: {uc['runs']} runs of 2 s, cluster start to statistics | {uc['wall_s']:.1f} s | "
+            f"**{uc['runs_per_s']:.0f} runs/s** | ≥ {tg['campaign_runs_per_s']:.0f} runs/s: "
+            f"{_met(uc['runs_per_s'] >= tg['campaign_runs_per_s'])} |",
+        ]
     b = w["batch"]
     lines.append(f"| batch of {b['runs']} runs in one process, per run | {b['s_per_run_no_log']:.2f} s no log, "
                  f"{b['s_per_run_full_log']:.2f} s full log | {b['realtime_factor_no_log']:.0f}× / "

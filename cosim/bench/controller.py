@@ -7,7 +7,9 @@ same state in four ways, and their torques are checked against each other before
 so the comparison is of equal work:
 
 * C: ``sensorless_step`` of the controller sources built into a harness
-  (``cosim/bench/c/controller_bench.c``, same flags as the library), >= 1e6 steps a repeat;
+  (``cosim/bench/c/controller_bench.c``, same flags as the library), >= 1e6 steps a repeat, in
+  three builds side by side (:data:`STEP_VARIANTS`): the former four-function step, the fused
+  step (the default), and the fused step's generated file with ``-march=native -ffast-math``;
 * CasADi: the same sequence of ``casadi.Function`` calls of :func:`symbolic.functions.build`
   from Python, with the supervisor in Python;
 * numpy: the 2R laws written out in closed form (:class:`NumpyController`);
@@ -27,13 +29,13 @@ import numpy as np
 
 from codegen.binding import Controller, ControllerConfig, Mode
 from codegen.build import GENERATED, ROOT, STEP_FLAGS, VARIANTS, WARNINGS, controller_sources, robot_define
+from codegen.generate import fused_step
 from codegen.robot_file import bundled_robots, load_robot
 from symbolic.laws import observer_gains
 
 from .timing import cpu_mhz, median, run_tool, time_per_call
 
-__all__ = ["CasadiController", "NumpyController", "bench_controller", "bench_robot_steps", "flop_count",
-           "fused_step"]
+__all__ = ["CasadiController", "NumpyController", "bench_controller", "bench_robot_steps", "flop_count"]
 
 HERE = Path(__file__).resolve().parent
 #: Replayed window: 1000 steps from this sample of the paper run (the HYBRID phase starts near 3.1 s).
@@ -57,24 +59,6 @@ def flop_count(functions: list[ca.Function]) -> dict:
             else:
                 arith += 1
     return {"arithmetic": arith, "transcendental": trans, "total": arith + trans}
-
-
-def fused_step(laws: dict[str, ca.Function]) -> ca.Function:
-    """The four per-step functions composed into one with CSE: what one generated step function would compute.
-
-    Not used by the controller; its operation count shows what sharing sin/cos and M(q)
-    across the residual, hybrid law and identification (all at ``q_meas``) would save.
-    """
-    sx = ca.SX.sym
-    q, qh, vh, tau, r, integ, xi, K = (sx(n, 2) for n in ("q", "q_hat", "v_hat", "tau", "r", "integral", "xi", "K"))
-    om, Ts, thr, fd, sd, dsd, th, gains = (sx("omega"), sx("Ts"), sx("threshold"), sx("f_d"), sx("s_d"), sx("ds_d"),
-                                           sx("theta", 9), sx("gains", 4))
-    qn, vn = laws["velocity_observer"](q, qh, vh, tau, r, om, Ts, th)
-    integ2, r2 = laws["residual_step"](q, vn, tau, r, integ, K, Ts, th)
-    tau2, s, f, xi2 = laws["hybrid_torque"](q, vn, r2, sd, dsd, fd, xi, gains, Ts, th)
-    est = laws["identify_internal"](q, r2, thr, th)
-    return ca.Function("fused_step", [q, qh, vh, tau, r, integ, xi, K, om, Ts, thr, fd, sd, dsd, th, gains],
-                       [qn, vn, integ2, r2, tau2, s, f, xi2, est], {"cse": True})
 
 
 # ---- the step in CasADi, from Python ---------------------------------------------------------
@@ -223,7 +207,8 @@ def _time_harness(work: Path, robot: str, snap: bytes, qw: np.ndarray, t0: float
     exes = {name: _build_harness(work, robot, v) for name, v in STEP_VARIANTS.items()}
     inp = work / f"{robot}_controller_window.bin"
     inp.write_bytes(struct.pack("<id", len(qw), t0) + snap + np.ascontiguousarray(qw).astype("<f8").tobytes())
-    steps, repeats = (200_000, 3) if quick else (1_000_000, 7)
+    steps, repeats = (100_000, 5) if quick else (400_000, 15)
+    steps = max(20_000, steps * 4 // qw.shape[1] ** 2)  # about the same time per repeat for every robot
     rounds = [{name: json.loads(run_tool([exe, inp, steps, 1])) for name, exe in exes.items()} for _ in range(repeats)]
     out = {}
     for name in exes:
@@ -342,7 +327,8 @@ def bench_controller(scenario, data, work: Path, quick: bool) -> dict:
             ctl.step(t0 + j * Ts, qw_lists[j])
 
     ct_ns = time_per_call(ctypes_loop, WINDOW, reps * 4)
-    flops, fused = flop_count(per_step), flop_count([fused_step(laws)])
+    # as generated: the observer (at q_hat, v_hat: nothing in common with the rest) and the fused step
+    flops, fused = flop_count(per_step), flop_count([laws["velocity_observer"], fused_step(list(laws.values()), robot)])
     mhz = cpu_mhz()
 
     def bound_ns(ops):  # scalar code: 2 arithmetic operations per cycle, ~20 cycles per libm call
