@@ -48,14 +48,15 @@ class RobotSizes:
     ----------
     name : str
         Robot name, the prefix of its generated symbols.
-    n, theta_size, ident_size : int
-        Joints, length of the model vector ``theta``, length of the contact estimate.
+    n, theta_size, ident_size, friction_size : int
+        Joints, length of the model vector ``theta``, of the contact estimate, of the friction vector.
     """
 
     name: str
     n: int
     theta_size: int
     ident_size: int
+    friction_size: int
 
     @classmethod
     def read(cls, robot: str, folder: Path = GENERATED) -> RobotSizes:
@@ -64,7 +65,7 @@ class RobotSizes:
         if not path.exists():
             raise FileNotFoundError(f"{path} not generated: run `make codegen ROBOT={robot}`")
         defines = {m[1]: int(m[2]) for m in re.finditer(rf"#define {robot.upper()}_(\w+) (\d+)\b", path.read_text())}
-        return cls(robot, defines["N"], defines["THETA_SIZE"], defines["IDENT_SIZE"])
+        return cls(robot, defines["N"], defines["THETA_SIZE"], defines["IDENT_SIZE"], defines["FRICTION_SIZE"])
 
 
 class Mode:
@@ -107,10 +108,12 @@ def _structs(robot: str) -> Structs:
     sz = RobotSizes.read(robot)
     N = sz.n
     params = type("Params", (C.Structure,), {"_fields_": [
-        ("theta", Real * sz.theta_size), ("Ts", Real), ("K", Real * N), ("threshold", Real), ("q_d", Real * N),
+        ("theta", Real * sz.theta_size), ("Ts", Real), ("K", Real * N), ("threshold", Real * N), ("q_d", Real * N),
         ("Kp", Real * N), ("Kd", Real * N), ("v_threshold", Real), ("dwell", Real), ("f_d", Real),
         ("s_amplitude", Real), ("s_frequency", Real), ("gains", Real * 4), ("observer_omega", Real), ("v_max", Real),
         ("estimator", C.c_int), ("contact_model", C.c_int), ("enable_hybrid", C.c_int), ("max_missed", C.c_int),
+        ("friction", Real * sz.friction_size), ("threshold_velocity", Real * N), ("threshold_torque", Real * N),
+        ("contact_fraction", Real), ("threshold_mode", C.c_int),
     ]})
     state = type("State", (C.Structure,), {"_fields_": [("p", params)] + [
         (k, Real * N) for k in ("q_hat", "v_hat", "integral", "r", "tau", "xi", "q_last")] + [
@@ -119,8 +122,8 @@ def _structs(robot: str) -> Structs:
     output = type("Output", (_OutputBase,), {
         "__doc__": "One sample's outputs (sensorless_output); arrays are ctypes arrays, see ``as_dict``.",
         "_fields_": [(k, Real * N) for k in ("tau", "r", "dq_est", "s", "s_d")] + [
-            ("f", Real), ("f_d", Real), ("estimate", Real * sz.ident_size), ("mode", C.c_int),
-            ("detected_link", C.c_int)]})
+            ("f", Real), ("f_d", Real), ("estimate", Real * sz.ident_size), ("threshold", Real * N),
+            ("mode", C.c_int), ("detected_link", C.c_int), ("contact", C.c_int)]})
     return Structs(sz, params, state, output)
 
 
@@ -135,6 +138,13 @@ class ControllerConfig:
     ``max_missed`` is how many missed or rejected samples in a row the controller bridges
     (integrating over the elapsed time). The defaults here are the only ones: scenarios
     that do not set them use these.
+
+    Robust detection: ``threshold`` (N m) is the collision threshold theta_0 of every joint
+    unless ``thresholds`` gives one per joint; ``friction`` is the model's ``[b_i, c_i, v_s]``
+    (None: no friction); ``threshold_mode`` ``"dynamic"`` makes the threshold grow as
+    ``theta_0,i + a_i |v_i| + b_i |tau_i - g_i(q)|`` with ``threshold_velocity`` (a, N m s/rad)
+    and ``threshold_torque`` (b); the output's ``contact`` flag is set above
+    ``contact_fraction`` times the collision threshold.
     """
 
     theta: list[float]
@@ -157,19 +167,42 @@ class ControllerConfig:
     v_max: float = 50.0
     max_missed: int = 3
     robot: str = DEFAULT_ROBOT
+    thresholds: list[float] | None = None
+    friction: list[float] | None = None
+    threshold_mode: str = "fixed"
+    threshold_velocity: list[float] | None = None
+    threshold_torque: list[float] | None = None
+    contact_fraction: float = 0.5
+
+    #: threshold_mode names as scenarios spell them, and their C values.
+    THRESHOLD_MODES: ClassVar[dict[str, int]] = {"fixed": 0, "dynamic": 1}
+
+    def _struct_value(self, name: str, n: int, friction_size: int):
+        """The value of the C field ``name``: names mapped to codes, absent vectors to their neutral value."""
+        value = getattr(self, name, None)
+        if name == "threshold":
+            return self.thresholds if self.thresholds is not None else [self.threshold] * n
+        if name == "friction" and value is None:
+            return [0.0] * (friction_size - 1) + [1.0]  # no friction; v_s = 1 rad/s keeps the law defined
+        if name in ("threshold_velocity", "threshold_torque") and value is None:
+            return [0.0] * n
+        if name == "threshold_mode":
+            return self.THRESHOLD_MODES[value]
+        if name == "estimator":
+            return Estimator.BY_NAME[value]
+        if name == "contact_model":
+            return {"internal": 0, "tip": 1}[value]
+        if name == "enable_hybrid":
+            return int(bool(value))
+        return value
 
     def to_struct(self):
         """The C ``sensorless_params`` of :attr:`robot`."""
-        params = structs(self.robot).Params
+        st = structs(self.robot)
+        params = st.Params
         p = params()
         for name, _ in params._fields_:
-            value = getattr(self, name)
-            if name == "estimator":
-                value = Estimator.BY_NAME[value]
-            elif name == "contact_model":
-                value = {"internal": 0, "tip": 1}[value]
-            elif name == "enable_hybrid":
-                value = int(bool(value))
+            value = self._struct_value(name, st.sizes.n, st.sizes.friction_size)
             if isinstance(value, (list, tuple, np.ndarray)):
                 target = getattr(p, name)
                 if len(value) != len(target):

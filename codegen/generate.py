@@ -30,6 +30,7 @@ from pathlib import Path
 
 import casadi as ca
 
+from symbolic.friction import FRICTION_LAYOUT, friction_size
 from symbolic.functions import build
 from symbolic.parameters import ArmParameters, ParameterError
 
@@ -70,6 +71,7 @@ def _sizes_header(params: ArmParameters, laws: list[ca.Function], prefix: str) -
         f"#define {up}_THETA_POSITIVE_INDEX {{{', '.join(map(str, params.theta_positive))}}}"
         " /* entries of theta that must be > 0 */",
         f"#define {up}_IDENT_SIZE {ident} /* link, distance, force_normal, force_tangential, moment, identifiable */",
+        f"#define {up}_FRICTION_SIZE {friction_size(params.n)} /* {FRICTION_LAYOUT} */",
         *(f"#define {up}_SZ_{k.upper()} {v}" for k, v in sizes.items()),
         f"/* Default parameters of {prefix}, from its robot file: {params.theta_units}. */",
         f"#define {up}_THETA_DEFAULT {{{theta}}}",
@@ -80,7 +82,7 @@ def _sizes_header(params: ArmParameters, laws: list[ca.Function], prefix: str) -
 
 
 #: What the controller layer needs of a robot, in its own generic names.
-_ROBOT_ALIASES = ("N", "THETA_SIZE", "THETA_POSITIVE_INDEX", "IDENT_SIZE", "SZ_IW", "SZ_W")
+_ROBOT_ALIASES = ("N", "THETA_SIZE", "THETA_POSITIVE_INDEX", "IDENT_SIZE", "FRICTION_SIZE", "SZ_IW", "SZ_W")
 
 
 def _robot_header(prefix: str, laws: list[ca.Function]) -> str:

@@ -79,10 +79,16 @@ def fig2_stroboscopic(data, summary, robot, obstacles):
 def fig3_residuals(data, summary, *_):
     """Fig. 3: residuals with the threshold and the phase lines."""
     fig, ax = _axes("Fig. 3 - residuals r (eq. 5)", "r [N m]")
-    r, thr = data["residual.r"], data["residual.threshold"][0]
+    r, thr = data["residual.r"], data["residual.threshold"]
     _per_joint(ax, data["t"], r, "r")
-    ax.axhline(thr, color="0.5", ls=":", lw=0.8, label=f"threshold ±{thr:g}")
-    ax.axhline(-thr, color="0.5", ls=":", lw=0.8)
+    if np.ptp(thr) == 0:  # one fixed threshold for every joint, as in the paper
+        ax.axhline(thr[0, 0], color="0.5", ls=":", lw=0.8, label=f"threshold ±{thr[0, 0]:g}")
+        ax.axhline(-thr[0, 0], color="0.5", ls=":", lw=0.8)
+    else:
+        for i in range(data.joints):
+            color = _JOINT_COLORS[i % len(_JOINT_COLORS)]
+            ax.plot(data["t"], thr[:, i], color=color, ls=":", lw=0.8, label=f"threshold ±θ_{i + 1}(t)")
+            ax.plot(data["t"], -thr[:, i], color=color, ls=":", lw=0.8)
     _phases(ax, summary)
     ax.legend(fontsize=8, ncol=3)
     return fig

@@ -137,7 +137,6 @@ def simulate(scenario: Scenario, plant_path: Path | None = None, stop_time: floa
     controller = Controller(scenario.controller)
     data = RunData.allocate(steps + 1, n)
     data["t"][:] = np.arange(steps + 1) * Ts
-    data["residual.threshold"][:] = scenario.controller.threshold
     raw_plant = np.zeros((steps + 1, len(outputs)))
     output_type = controller.structs.Output
     raw_ctl = np.zeros(steps + 1, dtype=np.dtype(output_type))
@@ -248,6 +247,7 @@ def _materialize(data: RunData, raw_plant, raw_ctl, cols, a: int, b: int) -> Non
     data["command.s"][a:b] = c["s"][:, 0] if m == 1 else c["s"][:, :m]
     data["command.s_d"][a:b] = c["s_d"][:, 0] if m == 1 else c["s_d"][:, :m]
     data["residual.r"][a:b] = c["r"]
+    data["residual.threshold"][a:b] = c["threshold"]
     est = c["estimate"]
     data["estimate.link"][a:b] = est[:, 0].astype(np.int32)
     for j, name in enumerate(("distance", "force_normal", "force_tangential", "moment"), start=1):

@@ -58,7 +58,7 @@ TOPICS = (
     )),
     Topic("/controller/residual", "residual", "Generalized-momentum residual, eq. (5)", (
         ("r", "number", JOINTS, "N.m", "residual"),
-        ("threshold", "number", 1, "N.m", "detection threshold"),
+        ("threshold", "number", JOINTS, "N.m", "collision threshold of each joint at this sample"),
     )),
     Topic("/controller/command", "command", "Controller output and supervisor state", (
         ("tau", "number", JOINTS, "N.m", "commanded joint torque"),

@@ -68,7 +68,7 @@ FALSE_ALARM_MEMORY = 5.0
 
 
 def _false_alarms(data, K: float) -> int:
-    alarm = np.max(np.abs(data["residual.r"]), axis=1) > data["residual.threshold"]
+    alarm = np.any(np.abs(data["residual.r"]) > data["residual.threshold"], axis=1)
     rising = np.flatnonzero(alarm & ~np.concatenate([[False], alarm[:-1]]))
     t, active = data["t"], data["contact.active"].astype(bool)
     contact_times = t[active]

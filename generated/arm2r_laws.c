@@ -37,6 +37,8 @@ extern "C" {
 #define casadi_f5 CASADI_PREFIX(f5)
 #define casadi_f6 CASADI_PREFIX(f6)
 #define casadi_f7 CASADI_PREFIX(f7)
+#define casadi_f8 CASADI_PREFIX(f8)
+#define casadi_f9 CASADI_PREFIX(f9)
 #define casadi_fabs CASADI_PREFIX(fabs)
 #define casadi_fmax CASADI_PREFIX(fmax)
 #define casadi_s0 CASADI_PREFIX(s0)
@@ -44,6 +46,7 @@ extern "C" {
 #define casadi_s2 CASADI_PREFIX(s2)
 #define casadi_s3 CASADI_PREFIX(s3)
 #define casadi_s4 CASADI_PREFIX(s4)
+#define casadi_s5 CASADI_PREFIX(s5)
 #define casadi_sq CASADI_PREFIX(sq)
 
 /* Symbol visibility in DLLs */
@@ -93,8 +96,9 @@ CASADI_SYMBOL_EXPORT int arm2r_laws_casadi_real_size(void) { return (int) sizeof
 static const casadi_int casadi_s0[3] = {2, 1, 1};
 static const casadi_int casadi_s1[3] = {1, 1, 1};
 static const casadi_int casadi_s2[3] = {9, 1, 1};
-static const casadi_int casadi_s3[3] = {4, 1, 1};
-static const casadi_int casadi_s4[3] = {6, 1, 1};
+static const casadi_int casadi_s3[3] = {5, 1, 1};
+static const casadi_int casadi_s4[3] = {4, 1, 1};
+static const casadi_int casadi_s5[3] = {6, 1, 1};
 
 /* arm2r_velocity_observer:(q_meas[2],q_hat[2],v_hat[2],tau[2],r[2],omega,Ts,theta[9])->(q_hat_next[2],v_hat_next[2]) */
 static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
@@ -796,24 +800,25 @@ CASADI_SYMBOL_EXPORT int arm2r_residual_step_work_bytes(casadi_int *sz_arg, casa
   return 0;
 }
 
-/* arm2r_isolated_link:(r[2],threshold)->(link) */
+/* arm2r_isolated_link:(r[2],threshold[2])->(link) */
 static int casadi_f2(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a0, a1, a2, a3;
-  a0=arg[1]? arg[1][0] : 0;
+  a0=arg[1]? arg[1][1] : 0;
   a1=arg[0]? arg[0][1] : 0;
   a1=casadi_fabs(a1);
-  a1=(a0<a1);
-  a2=2.;
-  a2=(a1?a2:0);
-  a1=(!a1);
+  a0=(a0<a1);
+  a1=2.;
+  a1=(a0?a1:0);
+  a0=(!a0);
+  a2=arg[1]? arg[1][0] : 0;
   a3=arg[0]? arg[0][0] : 0;
   a3=casadi_fabs(a3);
-  a0=(a0<a3);
+  a2=(a2<a3);
   a3=1.;
-  a0=(a0?a3:0);
-  a1=(a1?a0:0);
-  a2=(a2+a1);
-  if (res[0]!=0) res[0][0]=a2;
+  a2=(a2?a3:0);
+  a0=(a0?a2:0);
+  a1=(a1+a0);
+  if (res[0]!=0) res[0][0]=a1;
   return 0;
 }
 
@@ -862,7 +867,7 @@ CASADI_SYMBOL_EXPORT const char* arm2r_isolated_link_name_out(casadi_int i) {
 CASADI_SYMBOL_EXPORT const casadi_int* arm2r_isolated_link_sparsity_in(casadi_int i) {
   switch (i) {
     case 0: return casadi_s0;
-    case 1: return casadi_s1;
+    case 1: return casadi_s0;
     default: return 0;
   }
 }
@@ -890,8 +895,242 @@ CASADI_SYMBOL_EXPORT int arm2r_isolated_link_work_bytes(casadi_int *sz_arg, casa
   return 0;
 }
 
-/* arm2r_momentum_theta:(q[2],v[2],theta[9])->(p[2]) */
+/* arm2r_friction:(dq[2],friction[5])->(tau_f[2]) */
 static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real a0, a1, a2, a3;
+  a0=arg[1]? arg[1][0] : 0;
+  a1=arg[0]? arg[0][0] : 0;
+  a0=(a0*a1);
+  a2=arg[1]? arg[1][2] : 0;
+  a3=arg[1]? arg[1][4] : 0;
+  a1=(a1/a3);
+  a1=tanh(a1);
+  a2=(a2*a1);
+  a0=(a0+a2);
+  if (res[0]!=0) res[0][0]=a0;
+  a0=arg[1]? arg[1][1] : 0;
+  a2=arg[0]? arg[0][1] : 0;
+  a0=(a0*a2);
+  a1=arg[1]? arg[1][3] : 0;
+  a2=(a2/a3);
+  a2=tanh(a2);
+  a1=(a1*a2);
+  a0=(a0+a1);
+  if (res[0]!=0) res[0][1]=a0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int arm2r_friction(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f3(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int arm2r_friction_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void arm2r_friction_release(int mem) {
+}
+
+CASADI_SYMBOL_EXPORT void arm2r_friction_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void arm2r_friction_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int arm2r_friction_n_in(void) { return 2;}
+
+CASADI_SYMBOL_EXPORT casadi_int arm2r_friction_n_out(void) { return 1;}
+
+CASADI_SYMBOL_EXPORT casadi_real arm2r_friction_default_in(casadi_int i) {
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* arm2r_friction_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "dq";
+    case 1: return "friction";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* arm2r_friction_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "tau_f";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* arm2r_friction_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s0;
+    case 1: return casadi_s3;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* arm2r_friction_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s0;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int arm2r_friction_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 2;
+  if (sz_res) *sz_res = 1;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int arm2r_friction_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 2*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 1*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* arm2r_threshold:(q[2],v[2],tau[2],theta[9],threshold0[2],coef_velocity[2],coef_torque[2])->(threshold[2]) */
+static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real a0, a1, a2, a3, a4, a5, a6, a7, a8;
+  a0=arg[4]? arg[4][0] : 0;
+  a1=arg[5]? arg[5][0] : 0;
+  a2=arg[1]? arg[1][0] : 0;
+  a2=casadi_fabs(a2);
+  a1=(a1*a2);
+  a0=(a0+a1);
+  a1=arg[6]? arg[6][0] : 0;
+  a2=arg[2]? arg[2][0] : 0;
+  a3=arg[0]? arg[0][0] : 0;
+  a4=arg[0]? arg[0][1] : 0;
+  a4=(a3+a4);
+  a4=sin(a4);
+  a5=arg[3]? arg[3][7] : 0;
+  a6=arg[3]? arg[3][1] : 0;
+  a7=arg[3]? arg[3][8] : 0;
+  a6=(a6*a7);
+  a5=(a5*a6);
+  a4=(a4*a5);
+  a3=sin(a3);
+  a5=arg[3]? arg[3][2] : 0;
+  a5=(a5*a6);
+  a5=(a3*a5);
+  a5=(a4+a5);
+  a6=arg[3]? arg[3][6] : 0;
+  a8=arg[3]? arg[3][0] : 0;
+  a8=(a8*a7);
+  a6=(a6*a8);
+  a3=(a3*a6);
+  a5=(a5+a3);
+  a2=(a2-a5);
+  a2=casadi_fabs(a2);
+  a1=(a1*a2);
+  a0=(a0+a1);
+  if (res[0]!=0) res[0][0]=a0;
+  a0=arg[4]? arg[4][1] : 0;
+  a1=arg[5]? arg[5][1] : 0;
+  a2=arg[1]? arg[1][1] : 0;
+  a2=casadi_fabs(a2);
+  a1=(a1*a2);
+  a0=(a0+a1);
+  a1=arg[6]? arg[6][1] : 0;
+  a2=arg[2]? arg[2][1] : 0;
+  a2=(a2-a4);
+  a2=casadi_fabs(a2);
+  a1=(a1*a2);
+  a0=(a0+a1);
+  if (res[0]!=0) res[0][1]=a0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int arm2r_threshold(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f4(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int arm2r_threshold_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void arm2r_threshold_release(int mem) {
+}
+
+CASADI_SYMBOL_EXPORT void arm2r_threshold_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void arm2r_threshold_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int arm2r_threshold_n_in(void) { return 7;}
+
+CASADI_SYMBOL_EXPORT casadi_int arm2r_threshold_n_out(void) { return 1;}
+
+CASADI_SYMBOL_EXPORT casadi_real arm2r_threshold_default_in(casadi_int i) {
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* arm2r_threshold_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "q";
+    case 1: return "v";
+    case 2: return "tau";
+    case 3: return "theta";
+    case 4: return "threshold0";
+    case 5: return "coef_velocity";
+    case 6: return "coef_torque";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* arm2r_threshold_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "threshold";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* arm2r_threshold_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s0;
+    case 1: return casadi_s0;
+    case 2: return casadi_s0;
+    case 3: return casadi_s2;
+    case 4: return casadi_s0;
+    case 5: return casadi_s0;
+    case 6: return casadi_s0;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* arm2r_threshold_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s0;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int arm2r_threshold_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 7;
+  if (sz_res) *sz_res = 1;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int arm2r_threshold_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 7*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 1*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* arm2r_momentum_theta:(q[2],v[2],theta[9])->(p[2]) */
+static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13;
   a00=arg[2]? arg[2][5] : 0;
@@ -978,7 +1217,7 @@ static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int arm2r_momentum_theta(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f3(arg, res, iw, w, mem);
+  return casadi_f5(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int arm2r_momentum_theta_checkout(void) {
@@ -1053,7 +1292,7 @@ CASADI_SYMBOL_EXPORT int arm2r_momentum_theta_work_bytes(casadi_int *sz_arg, cas
 }
 
 /* arm2r_computed_torque:(q[2],v[2],q_d[2],dq_d[2],ddq_d[2],Kp[2],Kd[2],theta[9])->(tau[2]) */
-static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f6(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
@@ -1348,7 +1587,7 @@ static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int arm2r_computed_torque(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f4(arg, res, iw, w, mem);
+  return casadi_f6(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int arm2r_computed_torque_checkout(void) {
@@ -1433,7 +1672,7 @@ CASADI_SYMBOL_EXPORT int arm2r_computed_torque_work_bytes(casadi_int *sz_arg, ca
 }
 
 /* arm2r_hybrid_torque:(q[2],v[2],r[2],s_d,ds_d,f_d,xi[2],gains[4],Ts,theta[9])->(tau[2],s,f,xi_next[2]) */
-static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f7(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
@@ -1758,7 +1997,7 @@ static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int arm2r_hybrid_torque(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f5(arg, res, iw, w, mem);
+  return casadi_f7(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int arm2r_hybrid_torque_checkout(void) {
@@ -1819,7 +2058,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* arm2r_hybrid_torque_sparsity_in(casadi_in
     case 4: return casadi_s1;
     case 5: return casadi_s1;
     case 6: return casadi_s0;
-    case 7: return casadi_s3;
+    case 7: return casadi_s4;
     case 8: return casadi_s1;
     case 9: return casadi_s2;
     default: return 0;
@@ -1852,38 +2091,39 @@ CASADI_SYMBOL_EXPORT int arm2r_hybrid_torque_work_bytes(casadi_int *sz_arg, casa
   return 0;
 }
 
-/* arm2r_identify_internal:(q[2],r[2],threshold,theta[9])->(estimate[6]) */
-static int casadi_f6(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+/* arm2r_identify_internal:(q[2],r[2],threshold[2],theta[9])->(estimate[6]) */
+static int casadi_f8(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19;
-  a00=arg[2]? arg[2][0] : 0;
+  a00=arg[2]? arg[2][1] : 0;
   a01=arg[1]? arg[1][1] : 0;
   a02=casadi_fabs(a01);
-  a02=(a00<a02);
-  a03=2.;
-  a04=(a02?a03:0);
-  a02=(!a02);
+  a00=(a00<a02);
+  a02=2.;
+  a03=(a00?a02:0);
+  a00=(!a00);
+  a04=arg[2]? arg[2][0] : 0;
   a05=arg[1]? arg[1][0] : 0;
   a06=casadi_fabs(a05);
-  a00=(a00<a06);
+  a04=(a04<a06);
   a06=1.;
-  a00=(a00?a06:0);
-  a02=(a02?a00:0);
-  a04=(a04+a02);
-  if (res[0]!=0) res[0][0]=a04;
-  a02=(a04==a03);
-  a00=arg[3]? arg[3][2] : 0;
+  a04=(a04?a06:0);
+  a00=(a00?a04:0);
+  a03=(a03+a00);
+  if (res[0]!=0) res[0][0]=a03;
+  a00=(a03==a02);
+  a04=arg[3]? arg[3][2] : 0;
   a07=arg[0]? arg[0][0] : 0;
   a08=cos(a07);
-  a08=(a00*a08);
+  a08=(a04*a08);
   a09=arg[0]? arg[0][1] : 0;
   a09=(a07+a09);
   a10=cos(a09);
   a11=(a08*a10);
   a07=sin(a07);
-  a00=(a00*a07);
+  a04=(a04*a07);
   a09=sin(a09);
-  a07=(a00*a09);
+  a07=(a04*a09);
   a11=(a11+a07);
   a07=casadi_sq(a11);
   a12=2.0000000000000000e-02;
@@ -1893,14 +2133,14 @@ static int casadi_f6(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a14=5.0000000000000000e-01;
   a08=(a08+a10);
   a08=(a08*a10);
-  a00=(a00+a09);
-  a00=(a00*a09);
-  a08=(a08+a00);
+  a04=(a04+a09);
+  a04=(a04*a09);
+  a08=(a08+a04);
   a08=(a08-a11);
-  a00=casadi_sq(a08);
-  a00=(a00+a06);
+  a04=casadi_sq(a08);
+  a04=(a04+a06);
   a09=casadi_sq(a13);
-  a09=(a00*a09);
+  a09=(a04*a09);
   a10=(a07+a09);
   a15=casadi_sq(a10);
   a16=4.;
@@ -1921,8 +2161,8 @@ static int casadi_f6(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a12=(a12<a14);
   a14=(a06-a12);
   a07=(a07+a14);
-  a00=(a00+a14);
-  a14=(a07*a00);
+  a04=(a04+a14);
+  a14=(a07*a04);
   a10=casadi_sq(a17);
   a14=(a14-a10);
   a07=(a07/a14);
@@ -1933,41 +2173,41 @@ static int casadi_f6(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a11=(a11*a05);
   a19=(a19*a11);
   a07=(a07-a19);
-  a00=(a00/a14);
-  a00=(a00*a11);
+  a04=(a04/a14);
+  a04=(a04*a11);
   a17=(a17/a14);
   a17=(a17*a08);
-  a00=(a00-a17);
-  a17=casadi_fabs(a00);
+  a04=(a04-a17);
+  a17=casadi_fabs(a04);
   a17=(a16<a17);
-  a08=(a17?a00:0);
+  a08=(a17?a04:0);
   a17=(!a17);
   a17=(a17?a06:0);
   a08=(a08+a17);
   a07=(a07/a08);
-  a07=(a02?a07:0);
-  a08=(!a02);
-  a04=(a04==a06);
-  a03=(a05/a03);
-  a03=(a04?a03:0);
-  a03=(a08?a03:0);
-  a07=(a07+a03);
+  a07=(a00?a07:0);
+  a08=(!a00);
+  a03=(a03==a06);
+  a02=(a05/a02);
+  a02=(a03?a02:0);
+  a02=(a08?a02:0);
+  a07=(a07+a02);
   if (res[0]!=0) res[0][1]=a07;
-  a00=(a02?a00:0);
-  if (res[0]!=0) res[0][2]=a00;
+  a04=(a00?a04:0);
+  if (res[0]!=0) res[0][2]=a04;
   if (res[0]!=0) res[0][3]=a16;
-  a01=(a02?a01:0);
-  a04=(a04?a05:0);
-  a08=(a08?a04:0);
+  a01=(a00?a01:0);
+  a03=(a03?a05:0);
+  a08=(a08?a03:0);
   a01=(a01+a08);
   if (res[0]!=0) res[0][4]=a01;
-  a02=(a02?a12:0);
-  if (res[0]!=0) res[0][5]=a02;
+  a00=(a00?a12:0);
+  if (res[0]!=0) res[0][5]=a00;
   return 0;
 }
 
 CASADI_SYMBOL_EXPORT int arm2r_identify_internal(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f6(arg, res, iw, w, mem);
+  return casadi_f8(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int arm2r_identify_internal_checkout(void) {
@@ -2014,7 +2254,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* arm2r_identify_internal_sparsity_in(casad
   switch (i) {
     case 0: return casadi_s0;
     case 1: return casadi_s0;
-    case 2: return casadi_s1;
+    case 2: return casadi_s0;
     case 3: return casadi_s2;
     default: return 0;
   }
@@ -2022,7 +2262,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* arm2r_identify_internal_sparsity_in(casad
 
 CASADI_SYMBOL_EXPORT const casadi_int* arm2r_identify_internal_sparsity_out(casadi_int i) {
   switch (i) {
-    case 0: return casadi_s4;
+    case 0: return casadi_s5;
     default: return 0;
   }
 }
@@ -2043,49 +2283,50 @@ CASADI_SYMBOL_EXPORT int arm2r_identify_internal_work_bytes(casadi_int *sz_arg, 
   return 0;
 }
 
-/* arm2r_identify_tip:(q[2],r[2],threshold,theta[9])->(estimate[6]) */
-static int casadi_f7(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+/* arm2r_identify_tip:(q[2],r[2],threshold[2],theta[9])->(estimate[6]) */
+static int casadi_f9(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24;
-  a00=arg[2]? arg[2][0] : 0;
+  a00=arg[2]? arg[2][1] : 0;
   a01=arg[1]? arg[1][1] : 0;
   a02=casadi_fabs(a01);
-  a02=(a00<a02);
-  a03=2.;
-  a04=(a02?a03:0);
-  a02=(!a02);
+  a00=(a00<a02);
+  a02=2.;
+  a03=(a00?a02:0);
+  a00=(!a00);
+  a04=arg[2]? arg[2][0] : 0;
   a05=arg[1]? arg[1][0] : 0;
   a06=casadi_fabs(a05);
-  a00=(a00<a06);
+  a04=(a04<a06);
   a06=1.;
-  a00=(a00?a06:0);
-  a02=(a02?a00:0);
-  a04=(a04+a02);
-  if (res[0]!=0) res[0][0]=a04;
-  a03=(a04==a03);
-  a02=arg[3]? arg[3][3] : 0;
-  a00=(a03?a02:0);
-  a07=(!a03);
-  a04=(a04==a06);
+  a04=(a04?a06:0);
+  a00=(a00?a04:0);
+  a03=(a03+a00);
+  if (res[0]!=0) res[0][0]=a03;
+  a02=(a03==a02);
+  a00=arg[3]? arg[3][3] : 0;
+  a04=(a02?a00:0);
+  a07=(!a02);
+  a03=(a03==a06);
   a08=arg[3]? arg[3][2] : 0;
-  a09=(a04?a08:0);
+  a09=(a03?a08:0);
   a09=(a07?a09:0);
-  a00=(a00+a09);
-  if (res[0]!=0) res[0][1]=a00;
-  a00=arg[0]? arg[0][0] : 0;
-  a09=cos(a00);
+  a04=(a04+a09);
+  if (res[0]!=0) res[0][1]=a04;
+  a04=arg[0]? arg[0][0] : 0;
+  a09=cos(a04);
   a10=(a08*a09);
   a11=arg[0]? arg[0][1] : 0;
-  a11=(a00+a11);
+  a11=(a04+a11);
   a12=cos(a11);
-  a13=(a02*a12);
+  a13=(a00*a12);
   a14=(a10+a13);
   a11=sin(a11);
   a15=(a14*a11);
-  a00=sin(a00);
-  a08=(a08*a00);
-  a16=(a02*a11);
+  a04=sin(a04);
+  a08=(a08*a04);
+  a16=(a00*a11);
   a17=(a08+a16);
   a18=(a17*a12);
   a15=(a15-a18);
@@ -2096,9 +2337,9 @@ static int casadi_f7(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a20=casadi_sq(a19);
   a18=(a18+a20);
   a20=2.0000000000000000e-02;
-  a20=(a20*a02);
+  a20=(a20*a00);
   a20=casadi_sq(a20);
-  a02=5.0000000000000000e-01;
+  a00=5.0000000000000000e-01;
   a14=(a14*a12);
   a17=(a17*a11);
   a14=(a14+a17);
@@ -2126,38 +2367,38 @@ static int casadi_f7(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a11=casadi_fmax(a11,a12);
   a11=sqrt(a11);
   a16=(a16-a11);
-  a02=(a02*a16);
-  a20=(a20<a02);
-  a02=(a06-a20);
-  a18=(a18+a02);
-  a17=(a17+a02);
-  a02=(a18*a17);
-  a02=(a02-a24);
-  a18=(a18/a02);
+  a00=(a00*a16);
+  a20=(a20<a00);
+  a00=(a06-a20);
+  a18=(a18+a00);
+  a17=(a17+a00);
+  a00=(a18*a17);
+  a00=(a00-a24);
+  a18=(a18/a00);
   a14=(a14*a05);
   a13=(a13*a01);
   a14=(a14+a13);
   a18=(a18*a14);
-  a23=(a23/a02);
+  a23=(a23/a00);
   a15=(a15*a05);
   a19=(a19*a01);
   a15=(a15+a19);
   a23=(a23*a15);
   a18=(a18-a23);
-  a18=(a03?a18:0);
-  a23=(a10*a00);
+  a18=(a02?a18:0);
+  a23=(a10*a04);
   a19=(a08*a09);
   a23=(a23-a19);
   a19=casadi_sq(a23);
   a19=(a19+a06);
   a10=(a10*a09);
-  a08=(a08*a00);
+  a08=(a08*a04);
   a10=(a10+a08);
   a08=casadi_sq(a10);
   a08=(a08+a06);
   a06=(a19*a08);
-  a00=(a23*a10);
-  a09=casadi_sq(a00);
+  a04=(a23*a10);
+  a09=casadi_sq(a04);
   a06=(a06-a09);
   a19=(a19/a06);
   a09=(a10*a05);
@@ -2167,37 +2408,37 @@ static int casadi_f7(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a23=(a23*a05);
   a10=(a10*a23);
   a19=(a19-a10);
-  a19=(a04?a19:0);
+  a19=(a03?a19:0);
   a19=(a07?a19:0);
   a18=(a18+a19);
   if (res[0]!=0) res[0][2]=a18;
-  a17=(a17/a02);
+  a17=(a17/a00);
   a17=(a17*a15);
-  a22=(a22/a02);
+  a22=(a22/a00);
   a22=(a22*a14);
   a17=(a17-a22);
-  a17=(a03?a17:0);
+  a17=(a02?a17:0);
   a08=(a08/a06);
   a08=(a08*a23);
-  a00=(a00/a06);
-  a00=(a00*a09);
-  a08=(a08-a00);
-  a08=(a04?a08:0);
+  a04=(a04/a06);
+  a04=(a04*a09);
+  a08=(a08-a04);
+  a08=(a03?a08:0);
   a08=(a07?a08:0);
   a17=(a17+a08);
   if (res[0]!=0) res[0][3]=a17;
-  a01=(a03?a01:0);
-  a04=(a04?a05:0);
-  a07=(a07?a04:0);
+  a01=(a02?a01:0);
+  a03=(a03?a05:0);
+  a07=(a07?a03:0);
   a01=(a01+a07);
   if (res[0]!=0) res[0][4]=a01;
-  a03=(a03?a20:0);
-  if (res[0]!=0) res[0][5]=a03;
+  a02=(a02?a20:0);
+  if (res[0]!=0) res[0][5]=a02;
   return 0;
 }
 
 CASADI_SYMBOL_EXPORT int arm2r_identify_tip(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f7(arg, res, iw, w, mem);
+  return casadi_f9(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int arm2r_identify_tip_checkout(void) {
@@ -2244,7 +2485,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* arm2r_identify_tip_sparsity_in(casadi_int
   switch (i) {
     case 0: return casadi_s0;
     case 1: return casadi_s0;
-    case 2: return casadi_s1;
+    case 2: return casadi_s0;
     case 3: return casadi_s2;
     default: return 0;
   }
@@ -2252,7 +2493,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* arm2r_identify_tip_sparsity_in(casadi_int
 
 CASADI_SYMBOL_EXPORT const casadi_int* arm2r_identify_tip_sparsity_out(casadi_int i) {
   switch (i) {
-    case 0: return casadi_s4;
+    case 0: return casadi_s5;
     default: return 0;
   }
 }

@@ -37,6 +37,8 @@ extern "C" {
 #define casadi_f5 CASADI_PREFIX(f5)
 #define casadi_f6 CASADI_PREFIX(f6)
 #define casadi_f7 CASADI_PREFIX(f7)
+#define casadi_f8 CASADI_PREFIX(f8)
+#define casadi_f9 CASADI_PREFIX(f9)
 #define casadi_fabs CASADI_PREFIX(fabs)
 #define casadi_fmax CASADI_PREFIX(fmax)
 #define casadi_s0 CASADI_PREFIX(s0)
@@ -45,6 +47,7 @@ extern "C" {
 #define casadi_s3 CASADI_PREFIX(s3)
 #define casadi_s4 CASADI_PREFIX(s4)
 #define casadi_s5 CASADI_PREFIX(s5)
+#define casadi_s6 CASADI_PREFIX(s6)
 #define casadi_sq CASADI_PREFIX(sq)
 
 /* Symbol visibility in DLLs */
@@ -94,9 +97,10 @@ CASADI_SYMBOL_EXPORT int arm3r_laws_casadi_real_size(void) { return (int) sizeof
 static const casadi_int casadi_s0[3] = {3, 1, 1};
 static const casadi_int casadi_s1[3] = {1, 1, 1};
 static const casadi_int casadi_s2[3] = {13, 1, 1};
-static const casadi_int casadi_s3[3] = {2, 1, 1};
-static const casadi_int casadi_s4[3] = {4, 1, 1};
-static const casadi_int casadi_s5[3] = {6, 1, 1};
+static const casadi_int casadi_s3[3] = {7, 1, 1};
+static const casadi_int casadi_s4[3] = {2, 1, 1};
+static const casadi_int casadi_s5[3] = {4, 1, 1};
+static const casadi_int casadi_s6[3] = {6, 1, 1};
 
 /* arm3r_velocity_observer:(q_meas[3],q_hat[3],v_hat[3],tau[3],r[3],omega,Ts,theta[13])->(q_hat_next[3],v_hat_next[3]) */
 static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
@@ -1494,32 +1498,34 @@ CASADI_SYMBOL_EXPORT int arm3r_residual_step_work_bytes(casadi_int *sz_arg, casa
   return 0;
 }
 
-/* arm3r_isolated_link:(r[3],threshold)->(link) */
+/* arm3r_isolated_link:(r[3],threshold[3])->(link) */
 static int casadi_f2(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a0, a1, a2, a3, a4, a5;
-  a0=arg[1]? arg[1][0] : 0;
+  a0=arg[1]? arg[1][2] : 0;
   a1=arg[0]? arg[0][2] : 0;
   a1=casadi_fabs(a1);
-  a1=(a0<a1);
-  a2=3.;
-  a2=(a1?a2:0);
-  a1=(!a1);
+  a0=(a0<a1);
+  a1=3.;
+  a1=(a0?a1:0);
+  a0=(!a0);
+  a2=arg[1]? arg[1][1] : 0;
   a3=arg[0]? arg[0][1] : 0;
   a3=casadi_fabs(a3);
-  a3=(a0<a3);
-  a4=2.;
-  a4=(a3?a4:0);
-  a3=(!a3);
+  a2=(a2<a3);
+  a3=2.;
+  a3=(a2?a3:0);
+  a2=(!a2);
+  a4=arg[1]? arg[1][0] : 0;
   a5=arg[0]? arg[0][0] : 0;
   a5=casadi_fabs(a5);
-  a0=(a0<a5);
+  a4=(a4<a5);
   a5=1.;
-  a0=(a0?a5:0);
-  a3=(a3?a0:0);
-  a4=(a4+a3);
-  a1=(a1?a4:0);
-  a2=(a2+a1);
-  if (res[0]!=0) res[0][0]=a2;
+  a4=(a4?a5:0);
+  a2=(a2?a4:0);
+  a3=(a3+a2);
+  a0=(a0?a3:0);
+  a1=(a1+a0);
+  if (res[0]!=0) res[0][0]=a1;
   return 0;
 }
 
@@ -1568,7 +1574,7 @@ CASADI_SYMBOL_EXPORT const char* arm3r_isolated_link_name_out(casadi_int i) {
 CASADI_SYMBOL_EXPORT const casadi_int* arm3r_isolated_link_sparsity_in(casadi_int i) {
   switch (i) {
     case 0: return casadi_s0;
-    case 1: return casadi_s1;
+    case 1: return casadi_s0;
     default: return 0;
   }
 }
@@ -1596,8 +1602,281 @@ CASADI_SYMBOL_EXPORT int arm3r_isolated_link_work_bytes(casadi_int *sz_arg, casa
   return 0;
 }
 
-/* arm3r_momentum_theta:(q[3],v[3],theta[13])->(p[3]) */
+/* arm3r_friction:(dq[3],friction[7])->(tau_f[3]) */
 static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real a0, a1, a2, a3;
+  a0=arg[1]? arg[1][0] : 0;
+  a1=arg[0]? arg[0][0] : 0;
+  a0=(a0*a1);
+  a2=arg[1]? arg[1][3] : 0;
+  a3=arg[1]? arg[1][6] : 0;
+  a1=(a1/a3);
+  a1=tanh(a1);
+  a2=(a2*a1);
+  a0=(a0+a2);
+  if (res[0]!=0) res[0][0]=a0;
+  a0=arg[1]? arg[1][1] : 0;
+  a2=arg[0]? arg[0][1] : 0;
+  a0=(a0*a2);
+  a1=arg[1]? arg[1][4] : 0;
+  a2=(a2/a3);
+  a2=tanh(a2);
+  a1=(a1*a2);
+  a0=(a0+a1);
+  if (res[0]!=0) res[0][1]=a0;
+  a0=arg[1]? arg[1][2] : 0;
+  a1=arg[0]? arg[0][2] : 0;
+  a0=(a0*a1);
+  a2=arg[1]? arg[1][5] : 0;
+  a1=(a1/a3);
+  a1=tanh(a1);
+  a2=(a2*a1);
+  a0=(a0+a2);
+  if (res[0]!=0) res[0][2]=a0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int arm3r_friction(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f3(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int arm3r_friction_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void arm3r_friction_release(int mem) {
+}
+
+CASADI_SYMBOL_EXPORT void arm3r_friction_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void arm3r_friction_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int arm3r_friction_n_in(void) { return 2;}
+
+CASADI_SYMBOL_EXPORT casadi_int arm3r_friction_n_out(void) { return 1;}
+
+CASADI_SYMBOL_EXPORT casadi_real arm3r_friction_default_in(casadi_int i) {
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* arm3r_friction_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "dq";
+    case 1: return "friction";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* arm3r_friction_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "tau_f";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* arm3r_friction_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s0;
+    case 1: return casadi_s3;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* arm3r_friction_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s0;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int arm3r_friction_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 2;
+  if (sz_res) *sz_res = 1;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int arm3r_friction_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 2*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 1*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* arm3r_threshold:(q[3],v[3],tau[3],theta[13],threshold0[3],coef_velocity[3],coef_torque[3])->(threshold[3]) */
+static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
+  a00=arg[4]? arg[4][0] : 0;
+  a01=arg[5]? arg[5][0] : 0;
+  a02=arg[1]? arg[1][0] : 0;
+  a02=casadi_fabs(a02);
+  a01=(a01*a02);
+  a00=(a00+a01);
+  a01=arg[6]? arg[6][0] : 0;
+  a02=arg[2]? arg[2][0] : 0;
+  a03=arg[0]? arg[0][0] : 0;
+  a04=arg[0]? arg[0][1] : 0;
+  a04=(a03+a04);
+  a05=arg[0]? arg[0][2] : 0;
+  a05=(a04+a05);
+  a05=sin(a05);
+  a06=arg[3]? arg[3][11] : 0;
+  a07=arg[3]? arg[3][2] : 0;
+  a08=arg[3]? arg[3][12] : 0;
+  a07=(a07*a08);
+  a06=(a06*a07);
+  a05=(a05*a06);
+  a04=sin(a04);
+  a06=arg[3]? arg[3][4] : 0;
+  a06=(a06*a07);
+  a06=(a04*a06);
+  a06=(a05+a06);
+  a03=sin(a03);
+  a09=arg[3]? arg[3][3] : 0;
+  a07=(a09*a07);
+  a07=(a03*a07);
+  a07=(a06+a07);
+  a10=arg[3]? arg[3][10] : 0;
+  a11=arg[3]? arg[3][1] : 0;
+  a11=(a11*a08);
+  a10=(a10*a11);
+  a04=(a04*a10);
+  a07=(a07+a04);
+  a09=(a09*a11);
+  a09=(a03*a09);
+  a07=(a07+a09);
+  a09=arg[3]? arg[3][9] : 0;
+  a11=arg[3]? arg[3][0] : 0;
+  a11=(a11*a08);
+  a09=(a09*a11);
+  a03=(a03*a09);
+  a07=(a07+a03);
+  a02=(a02-a07);
+  a02=casadi_fabs(a02);
+  a01=(a01*a02);
+  a00=(a00+a01);
+  if (res[0]!=0) res[0][0]=a00;
+  a00=arg[4]? arg[4][1] : 0;
+  a01=arg[5]? arg[5][1] : 0;
+  a02=arg[1]? arg[1][1] : 0;
+  a02=casadi_fabs(a02);
+  a01=(a01*a02);
+  a00=(a00+a01);
+  a01=arg[6]? arg[6][1] : 0;
+  a02=arg[2]? arg[2][1] : 0;
+  a06=(a06+a04);
+  a02=(a02-a06);
+  a02=casadi_fabs(a02);
+  a01=(a01*a02);
+  a00=(a00+a01);
+  if (res[0]!=0) res[0][1]=a00;
+  a00=arg[4]? arg[4][2] : 0;
+  a01=arg[5]? arg[5][2] : 0;
+  a02=arg[1]? arg[1][2] : 0;
+  a02=casadi_fabs(a02);
+  a01=(a01*a02);
+  a00=(a00+a01);
+  a01=arg[6]? arg[6][2] : 0;
+  a02=arg[2]? arg[2][2] : 0;
+  a02=(a02-a05);
+  a02=casadi_fabs(a02);
+  a01=(a01*a02);
+  a00=(a00+a01);
+  if (res[0]!=0) res[0][2]=a00;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int arm3r_threshold(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f4(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int arm3r_threshold_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void arm3r_threshold_release(int mem) {
+}
+
+CASADI_SYMBOL_EXPORT void arm3r_threshold_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void arm3r_threshold_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int arm3r_threshold_n_in(void) { return 7;}
+
+CASADI_SYMBOL_EXPORT casadi_int arm3r_threshold_n_out(void) { return 1;}
+
+CASADI_SYMBOL_EXPORT casadi_real arm3r_threshold_default_in(casadi_int i) {
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* arm3r_threshold_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "q";
+    case 1: return "v";
+    case 2: return "tau";
+    case 3: return "theta";
+    case 4: return "threshold0";
+    case 5: return "coef_velocity";
+    case 6: return "coef_torque";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* arm3r_threshold_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "threshold";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* arm3r_threshold_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s0;
+    case 1: return casadi_s0;
+    case 2: return casadi_s0;
+    case 3: return casadi_s2;
+    case 4: return casadi_s0;
+    case 5: return casadi_s0;
+    case 6: return casadi_s0;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* arm3r_threshold_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s0;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int arm3r_threshold_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 7;
+  if (sz_res) *sz_res = 1;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int arm3r_threshold_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 7*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 1*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* arm3r_momentum_theta:(q[3],v[3],theta[13])->(p[3]) */
+static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25;
@@ -1792,7 +2071,7 @@ static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int arm3r_momentum_theta(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f3(arg, res, iw, w, mem);
+  return casadi_f5(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int arm3r_momentum_theta_checkout(void) {
@@ -1867,7 +2146,7 @@ CASADI_SYMBOL_EXPORT int arm3r_momentum_theta_work_bytes(casadi_int *sz_arg, cas
 }
 
 /* arm3r_computed_torque:(q[3],v[3],q_d[3],dq_d[3],ddq_d[3],Kp[3],Kd[3],theta[13])->(tau[3]) */
-static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f6(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
@@ -2561,7 +2840,7 @@ static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int arm3r_computed_torque(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f4(arg, res, iw, w, mem);
+  return casadi_f6(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int arm3r_computed_torque_checkout(void) {
@@ -2646,7 +2925,7 @@ CASADI_SYMBOL_EXPORT int arm3r_computed_torque_work_bytes(casadi_int *sz_arg, ca
 }
 
 /* arm3r_hybrid_torque:(q[3],v[3],r[3],s_d[2],ds_d[2],f_d,xi[3],gains[4],Ts,theta[13])->(tau[3],s[2],f,xi_next[3]) */
-static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f7(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a000, a001, a002, a003, a004, a005, a006, a007, a008, a009, a010, a011;
   casadi_real a012, a013, a014, a015, a016, a017, a018, a019, a020, a021, a022, a023;
   casadi_real a024, a025, a026, a027, a028, a029, a030, a031, a032, a033, a034, a035;
@@ -3471,7 +3750,7 @@ static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int arm3r_hybrid_torque(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f5(arg, res, iw, w, mem);
+  return casadi_f7(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int arm3r_hybrid_torque_checkout(void) {
@@ -3528,11 +3807,11 @@ CASADI_SYMBOL_EXPORT const casadi_int* arm3r_hybrid_torque_sparsity_in(casadi_in
     case 0: return casadi_s0;
     case 1: return casadi_s0;
     case 2: return casadi_s0;
-    case 3: return casadi_s3;
-    case 4: return casadi_s3;
+    case 3: return casadi_s4;
+    case 4: return casadi_s4;
     case 5: return casadi_s1;
     case 6: return casadi_s0;
-    case 7: return casadi_s4;
+    case 7: return casadi_s5;
     case 8: return casadi_s1;
     case 9: return casadi_s2;
     default: return 0;
@@ -3542,7 +3821,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* arm3r_hybrid_torque_sparsity_in(casadi_in
 CASADI_SYMBOL_EXPORT const casadi_int* arm3r_hybrid_torque_sparsity_out(casadi_int i) {
   switch (i) {
     case 0: return casadi_s0;
-    case 1: return casadi_s3;
+    case 1: return casadi_s4;
     case 2: return casadi_s1;
     case 3: return casadi_s0;
     default: return 0;
@@ -3565,60 +3844,62 @@ CASADI_SYMBOL_EXPORT int arm3r_hybrid_torque_work_bytes(casadi_int *sz_arg, casa
   return 0;
 }
 
-/* arm3r_identify_internal:(q[3],r[3],threshold,theta[13])->(estimate[6]) */
-static int casadi_f6(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+/* arm3r_identify_internal:(q[3],r[3],threshold[3],theta[13])->(estimate[6]) */
+static int casadi_f8(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27, a28, a29;
-  a00=arg[2]? arg[2][0] : 0;
+  a00=arg[2]? arg[2][2] : 0;
   a01=arg[1]? arg[1][2] : 0;
   a02=casadi_fabs(a01);
-  a02=(a00<a02);
-  a03=3.;
-  a04=(a02?a03:0);
-  a02=(!a02);
+  a00=(a00<a02);
+  a02=3.;
+  a03=(a00?a02:0);
+  a00=(!a00);
+  a04=arg[2]? arg[2][1] : 0;
   a05=arg[1]? arg[1][1] : 0;
   a06=casadi_fabs(a05);
-  a06=(a00<a06);
-  a07=2.;
-  a08=(a06?a07:0);
-  a06=(!a06);
+  a04=(a04<a06);
+  a06=2.;
+  a07=(a04?a06:0);
+  a04=(!a04);
+  a08=arg[2]? arg[2][0] : 0;
   a09=arg[1]? arg[1][0] : 0;
   a10=casadi_fabs(a09);
-  a00=(a00<a10);
+  a08=(a08<a10);
   a10=1.;
-  a00=(a00?a10:0);
-  a06=(a06?a00:0);
-  a08=(a08+a06);
-  a02=(a02?a08:0);
-  a04=(a04+a02);
-  if (res[0]!=0) res[0][0]=a04;
-  a03=(a04==a03);
-  a02=arg[3]? arg[3][3] : 0;
-  a08=arg[0]? arg[0][0] : 0;
-  a06=cos(a08);
-  a06=(a02*a06);
-  a00=arg[3]? arg[3][4] : 0;
+  a08=(a08?a10:0);
+  a04=(a04?a08:0);
+  a07=(a07+a04);
+  a00=(a00?a07:0);
+  a03=(a03+a00);
+  if (res[0]!=0) res[0][0]=a03;
+  a02=(a03==a02);
+  a00=arg[3]? arg[3][3] : 0;
+  a07=arg[0]? arg[0][0] : 0;
+  a04=cos(a07);
+  a04=(a00*a04);
+  a08=arg[3]? arg[3][4] : 0;
   a11=arg[0]? arg[0][1] : 0;
-  a11=(a08+a11);
+  a11=(a07+a11);
   a12=cos(a11);
-  a13=(a00*a12);
-  a14=(a06+a13);
+  a13=(a08*a12);
+  a14=(a04+a13);
   a15=arg[0]? arg[0][2] : 0;
   a15=(a11+a15);
   a16=cos(a15);
   a17=(a14*a16);
-  a08=sin(a08);
-  a02=(a02*a08);
+  a07=sin(a07);
+  a00=(a00*a07);
   a11=sin(a11);
-  a08=(a00*a11);
-  a18=(a02+a08);
+  a07=(a08*a11);
+  a18=(a00+a07);
   a15=sin(a15);
   a19=(a18*a15);
   a17=(a17+a19);
   a19=casadi_sq(a17);
   a20=(a13*a16);
-  a21=(a08*a15);
+  a21=(a07*a15);
   a20=(a20+a21);
   a21=casadi_sq(a20);
   a19=(a19+a21);
@@ -3636,19 +3917,19 @@ static int casadi_f6(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a18=casadi_sq(a14);
   a13=(a13+a16);
   a13=(a13*a16);
-  a08=(a08+a15);
-  a08=(a08*a15);
-  a13=(a13+a08);
+  a07=(a07+a15);
+  a07=(a07*a15);
+  a13=(a13+a07);
   a13=(a13-a20);
-  a08=casadi_sq(a13);
-  a18=(a18+a08);
+  a07=casadi_sq(a13);
+  a18=(a18+a07);
   a18=(a18+a10);
-  a08=casadi_sq(a22);
-  a08=(a18*a08);
-  a15=(a19+a08);
+  a07=casadi_sq(a22);
+  a07=(a18*a07);
+  a15=(a19+a07);
   a16=casadi_sq(a15);
   a25=4.;
-  a08=(a19*a08);
+  a07=(a19*a07);
   a26=(a17*a14);
   a27=(a20*a13);
   a26=(a26+a27);
@@ -3658,11 +3939,11 @@ static int casadi_f6(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a28=(a28+a29);
   a22=(a28*a22);
   a27=(a27*a22);
-  a08=(a08-a27);
-  a08=(a25*a08);
-  a16=(a16-a08);
-  a08=0.;
-  a16=casadi_fmax(a16,a08);
+  a07=(a07-a27);
+  a07=(a25*a07);
+  a16=(a16-a07);
+  a07=0.;
+  a16=casadi_fmax(a16,a07);
   a16=sqrt(a16);
   a15=(a15-a16);
   a15=(a24*a15);
@@ -3691,107 +3972,107 @@ static int casadi_f6(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a26=(a26*a14);
   a18=(a18-a26);
   a26=casadi_fabs(a18);
-  a26=(a08<a26);
+  a26=(a07<a26);
   a14=(a26?a18:0);
   a26=(!a26);
   a26=(a26?a10:0);
   a14=(a14+a26);
   a19=(a19/a14);
-  a19=(a03?a19:0);
-  a14=(!a03);
-  a26=(a04==a07);
-  a15=(a06*a12);
-  a17=(a02*a11);
+  a19=(a02?a19:0);
+  a14=(!a02);
+  a26=(a03==a06);
+  a15=(a04*a12);
+  a17=(a00*a11);
   a15=(a15+a17);
   a17=casadi_sq(a15);
-  a21=(a21*a00);
+  a21=(a21*a08);
   a21=casadi_sq(a21);
-  a06=(a06+a12);
-  a06=(a06*a12);
-  a02=(a02+a11);
-  a02=(a02*a11);
-  a06=(a06+a02);
-  a06=(a06-a15);
-  a02=casadi_sq(a06);
-  a02=(a02+a10);
-  a11=casadi_sq(a00);
-  a11=(a02*a11);
+  a04=(a04+a12);
+  a04=(a04*a12);
+  a00=(a00+a11);
+  a00=(a00*a11);
+  a04=(a04+a00);
+  a04=(a04-a15);
+  a00=casadi_sq(a04);
+  a00=(a00+a10);
+  a11=casadi_sq(a08);
+  a11=(a00*a11);
   a12=(a17+a11);
   a28=casadi_sq(a12);
   a11=(a17*a11);
-  a20=(a15*a06);
-  a13=(a20*a00);
-  a16=(a06*a15);
-  a00=(a16*a00);
-  a13=(a13*a00);
+  a20=(a15*a04);
+  a13=(a20*a08);
+  a16=(a04*a15);
+  a08=(a16*a08);
+  a13=(a13*a08);
   a11=(a11-a13);
   a25=(a25*a11);
   a28=(a28-a25);
-  a28=casadi_fmax(a28,a08);
+  a28=casadi_fmax(a28,a07);
   a28=sqrt(a28);
   a12=(a12-a28);
   a24=(a24*a12);
   a21=(a21<a24);
   a24=(a10-a21);
   a17=(a17+a24);
-  a02=(a02+a24);
-  a24=(a17*a02);
+  a00=(a00+a24);
+  a24=(a17*a00);
   a12=casadi_sq(a20);
   a24=(a24-a12);
   a17=(a17/a24);
-  a06=(a06*a09);
-  a06=(a06+a05);
-  a17=(a17*a06);
+  a04=(a04*a09);
+  a04=(a04+a05);
+  a17=(a17*a04);
   a16=(a16/a24);
   a15=(a15*a09);
   a16=(a16*a15);
   a17=(a17-a16);
-  a02=(a02/a24);
-  a02=(a02*a15);
+  a00=(a00/a24);
+  a00=(a00*a15);
   a20=(a20/a24);
-  a20=(a20*a06);
-  a02=(a02-a20);
-  a20=casadi_fabs(a02);
-  a20=(a08<a20);
-  a06=(a20?a02:0);
+  a20=(a20*a04);
+  a00=(a00-a20);
+  a20=casadi_fabs(a00);
+  a20=(a07<a20);
+  a04=(a20?a00:0);
   a20=(!a20);
   a20=(a20?a10:0);
-  a06=(a06+a20);
-  a17=(a17/a06);
+  a04=(a04+a20);
+  a17=(a17/a04);
   a17=(a26?a17:0);
-  a06=(!a26);
-  a04=(a04==a10);
-  a07=(a09/a07);
-  a07=(a04?a07:0);
-  a07=(a06?a07:0);
-  a17=(a17+a07);
+  a04=(!a26);
+  a03=(a03==a10);
+  a06=(a09/a06);
+  a06=(a03?a06:0);
+  a06=(a04?a06:0);
+  a17=(a17+a06);
   a17=(a14?a17:0);
   a19=(a19+a17);
   if (res[0]!=0) res[0][1]=a19;
-  a18=(a03?a18:0);
-  a02=(a26?a02:0);
-  a02=(a14?a02:0);
-  a18=(a18+a02);
+  a18=(a02?a18:0);
+  a00=(a26?a00:0);
+  a00=(a14?a00:0);
+  a18=(a18+a00);
   if (res[0]!=0) res[0][2]=a18;
-  if (res[0]!=0) res[0][3]=a08;
-  a01=(a03?a01:0);
+  if (res[0]!=0) res[0][3]=a07;
+  a01=(a02?a01:0);
   a05=(a26?a05:0);
-  a04=(a04?a09:0);
-  a06=(a06?a04:0);
-  a05=(a05+a06);
+  a03=(a03?a09:0);
+  a04=(a04?a03:0);
+  a05=(a05+a04);
   a05=(a14?a05:0);
   a01=(a01+a05);
   if (res[0]!=0) res[0][4]=a01;
-  a03=(a03?a23:0);
+  a02=(a02?a23:0);
   a26=(a26?a21:0);
   a14=(a14?a26:0);
-  a03=(a03+a14);
-  if (res[0]!=0) res[0][5]=a03;
+  a02=(a02+a14);
+  if (res[0]!=0) res[0][5]=a02;
   return 0;
 }
 
 CASADI_SYMBOL_EXPORT int arm3r_identify_internal(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f6(arg, res, iw, w, mem);
+  return casadi_f8(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int arm3r_identify_internal_checkout(void) {
@@ -3838,7 +4119,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* arm3r_identify_internal_sparsity_in(casad
   switch (i) {
     case 0: return casadi_s0;
     case 1: return casadi_s0;
-    case 2: return casadi_s1;
+    case 2: return casadi_s0;
     case 3: return casadi_s2;
     default: return 0;
   }
@@ -3846,7 +4127,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* arm3r_identify_internal_sparsity_in(casad
 
 CASADI_SYMBOL_EXPORT const casadi_int* arm3r_identify_internal_sparsity_out(casadi_int i) {
   switch (i) {
-    case 0: return casadi_s5;
+    case 0: return casadi_s6;
     default: return 0;
   }
 }
@@ -3867,72 +4148,74 @@ CASADI_SYMBOL_EXPORT int arm3r_identify_internal_work_bytes(casadi_int *sz_arg, 
   return 0;
 }
 
-/* arm3r_identify_tip:(q[3],r[3],threshold,theta[13])->(estimate[6]) */
-static int casadi_f7(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+/* arm3r_identify_tip:(q[3],r[3],threshold[3],theta[13])->(estimate[6]) */
+static int casadi_f9(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
   casadi_real a36, a37;
-  a00=arg[2]? arg[2][0] : 0;
+  a00=arg[2]? arg[2][2] : 0;
   a01=arg[1]? arg[1][2] : 0;
   a02=casadi_fabs(a01);
-  a02=(a00<a02);
-  a03=3.;
-  a04=(a02?a03:0);
-  a02=(!a02);
+  a00=(a00<a02);
+  a02=3.;
+  a03=(a00?a02:0);
+  a00=(!a00);
+  a04=arg[2]? arg[2][1] : 0;
   a05=arg[1]? arg[1][1] : 0;
   a06=casadi_fabs(a05);
-  a06=(a00<a06);
-  a07=2.;
-  a08=(a06?a07:0);
-  a06=(!a06);
+  a04=(a04<a06);
+  a06=2.;
+  a07=(a04?a06:0);
+  a04=(!a04);
+  a08=arg[2]? arg[2][0] : 0;
   a09=arg[1]? arg[1][0] : 0;
   a10=casadi_fabs(a09);
-  a00=(a00<a10);
+  a08=(a08<a10);
   a10=1.;
-  a00=(a00?a10:0);
-  a06=(a06?a00:0);
-  a08=(a08+a06);
-  a02=(a02?a08:0);
-  a04=(a04+a02);
-  if (res[0]!=0) res[0][0]=a04;
-  a03=(a04==a03);
-  a02=arg[3]? arg[3][5] : 0;
-  a08=(a03?a02:0);
-  a06=(!a03);
-  a07=(a04==a07);
-  a00=arg[3]? arg[3][4] : 0;
-  a11=(a07?a00:0);
-  a12=(!a07);
-  a04=(a04==a10);
+  a08=(a08?a10:0);
+  a04=(a04?a08:0);
+  a07=(a07+a04);
+  a00=(a00?a07:0);
+  a03=(a03+a00);
+  if (res[0]!=0) res[0][0]=a03;
+  a02=(a03==a02);
+  a00=arg[3]? arg[3][5] : 0;
+  a07=(a02?a00:0);
+  a04=(!a02);
+  a06=(a03==a06);
+  a08=arg[3]? arg[3][4] : 0;
+  a11=(a06?a08:0);
+  a12=(!a06);
+  a03=(a03==a10);
   a13=arg[3]? arg[3][3] : 0;
-  a14=(a04?a13:0);
+  a14=(a03?a13:0);
   a14=(a12?a14:0);
   a11=(a11+a14);
-  a11=(a06?a11:0);
-  a08=(a08+a11);
-  if (res[0]!=0) res[0][1]=a08;
-  a08=arg[0]? arg[0][0] : 0;
-  a11=cos(a08);
+  a11=(a04?a11:0);
+  a07=(a07+a11);
+  if (res[0]!=0) res[0][1]=a07;
+  a07=arg[0]? arg[0][0] : 0;
+  a11=cos(a07);
   a14=(a13*a11);
   a15=arg[0]? arg[0][1] : 0;
-  a15=(a08+a15);
+  a15=(a07+a15);
   a16=cos(a15);
-  a17=(a00*a16);
+  a17=(a08*a16);
   a18=(a14+a17);
   a19=arg[0]? arg[0][2] : 0;
   a19=(a15+a19);
   a20=cos(a19);
-  a21=(a02*a20);
+  a21=(a00*a20);
   a22=(a18+a21);
   a19=sin(a19);
   a23=(a22*a19);
-  a08=sin(a08);
-  a13=(a13*a08);
+  a07=sin(a07);
+  a13=(a13*a07);
   a15=sin(a15);
-  a24=(a00*a15);
+  a24=(a08*a15);
   a25=(a13+a24);
-  a26=(a02*a19);
+  a26=(a00*a19);
   a27=(a25+a26);
   a28=(a27*a20);
   a23=(a23-a28);
@@ -3950,8 +4233,8 @@ static int casadi_f7(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a33=casadi_sq(a32);
   a28=(a28+a33);
   a33=2.0000000000000000e-02;
-  a02=(a33*a02);
-  a02=casadi_sq(a02);
+  a00=(a33*a00);
+  a00=casadi_sq(a00);
   a34=5.0000000000000000e-01;
   a22=(a22*a20);
   a27=(a27*a19);
@@ -3990,8 +4273,8 @@ static int casadi_f7(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a19=sqrt(a19);
   a26=(a26-a19);
   a26=(a34*a26);
-  a02=(a02<a26);
-  a26=(a10-a02);
+  a00=(a00<a26);
+  a26=(a10-a00);
   a28=(a28+a26);
   a27=(a27+a26);
   a26=(a28*a27);
@@ -4011,7 +4294,7 @@ static int casadi_f7(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a23=(a23+a32);
   a36=(a36*a23);
   a28=(a28-a36);
-  a28=(a03?a28:0);
+  a28=(a02?a28:0);
   a36=(a18*a15);
   a32=(a25*a16);
   a36=(a36-a32);
@@ -4021,7 +4304,7 @@ static int casadi_f7(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a30=(a30-a21);
   a21=casadi_sq(a30);
   a32=(a32+a21);
-  a33=(a33*a00);
+  a33=(a33*a08);
   a33=casadi_sq(a33);
   a18=(a18*a16);
   a25=(a25*a15);
@@ -4035,13 +4318,13 @@ static int casadi_f7(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a24=(a32+a25);
   a15=casadi_sq(a24);
   a16=(a32*a25);
-  a00=(a36*a18);
+  a08=(a36*a18);
   a21=(a30*a17);
-  a00=(a00+a21);
+  a08=(a08+a21);
   a21=(a18*a36);
   a29=(a17*a30);
   a21=(a21+a29);
-  a29=(a00*a21);
+  a29=(a08*a21);
   a16=(a16-a29);
   a20=(a20*a16);
   a15=(a15-a20);
@@ -4066,20 +4349,20 @@ static int casadi_f7(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a36=(a36+a30);
   a21=(a21*a36);
   a32=(a32-a21);
-  a32=(a07?a32:0);
-  a21=(a14*a08);
+  a32=(a06?a32:0);
+  a21=(a14*a07);
   a30=(a13*a11);
   a21=(a21-a30);
   a30=casadi_sq(a21);
   a30=(a30+a10);
   a14=(a14*a11);
-  a13=(a13*a08);
+  a13=(a13*a07);
   a14=(a14+a13);
   a13=casadi_sq(a14);
   a13=(a13+a10);
   a10=(a30*a13);
-  a08=(a21*a14);
-  a11=casadi_sq(a08);
+  a07=(a21*a14);
+  a11=casadi_sq(a07);
   a10=(a10-a11);
   a30=(a30/a10);
   a11=(a14*a09);
@@ -4089,10 +4372,10 @@ static int casadi_f7(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a21=(a21*a09);
   a14=(a14*a21);
   a30=(a30-a14);
-  a30=(a04?a30:0);
+  a30=(a03?a30:0);
   a30=(a12?a30:0);
   a32=(a32+a30);
-  a32=(a06?a32:0);
+  a32=(a04?a32:0);
   a28=(a28+a32);
   if (res[0]!=0) res[0][2]=a28;
   a27=(a27/a26);
@@ -4100,42 +4383,42 @@ static int casadi_f7(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a35=(a35/a26);
   a35=(a35*a22);
   a27=(a27-a35);
-  a27=(a03?a27:0);
+  a27=(a02?a27:0);
   a25=(a25/a34);
   a25=(a25*a36);
-  a00=(a00/a34);
-  a00=(a00*a18);
-  a25=(a25-a00);
-  a25=(a07?a25:0);
+  a08=(a08/a34);
+  a08=(a08*a18);
+  a25=(a25-a08);
+  a25=(a06?a25:0);
   a13=(a13/a10);
   a13=(a13*a21);
-  a08=(a08/a10);
-  a08=(a08*a11);
-  a13=(a13-a08);
-  a13=(a04?a13:0);
+  a07=(a07/a10);
+  a07=(a07*a11);
+  a13=(a13-a07);
+  a13=(a03?a13:0);
   a13=(a12?a13:0);
   a25=(a25+a13);
-  a25=(a06?a25:0);
+  a25=(a04?a25:0);
   a27=(a27+a25);
   if (res[0]!=0) res[0][3]=a27;
-  a01=(a03?a01:0);
-  a05=(a07?a05:0);
-  a04=(a04?a09:0);
-  a12=(a12?a04:0);
-  a05=(a05+a12);
+  a01=(a02?a01:0);
   a05=(a06?a05:0);
+  a03=(a03?a09:0);
+  a12=(a12?a03:0);
+  a05=(a05+a12);
+  a05=(a04?a05:0);
   a01=(a01+a05);
   if (res[0]!=0) res[0][4]=a01;
-  a03=(a03?a02:0);
-  a07=(a07?a33:0);
-  a06=(a06?a07:0);
-  a03=(a03+a06);
-  if (res[0]!=0) res[0][5]=a03;
+  a02=(a02?a00:0);
+  a06=(a06?a33:0);
+  a04=(a04?a06:0);
+  a02=(a02+a04);
+  if (res[0]!=0) res[0][5]=a02;
   return 0;
 }
 
 CASADI_SYMBOL_EXPORT int arm3r_identify_tip(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f7(arg, res, iw, w, mem);
+  return casadi_f9(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int arm3r_identify_tip_checkout(void) {
@@ -4182,7 +4465,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* arm3r_identify_tip_sparsity_in(casadi_int
   switch (i) {
     case 0: return casadi_s0;
     case 1: return casadi_s0;
-    case 2: return casadi_s1;
+    case 2: return casadi_s0;
     case 3: return casadi_s2;
     default: return 0;
   }
@@ -4190,7 +4473,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* arm3r_identify_tip_sparsity_in(casadi_int
 
 CASADI_SYMBOL_EXPORT const casadi_int* arm3r_identify_tip_sparsity_out(casadi_int i) {
   switch (i) {
-    case 0: return casadi_s5;
+    case 0: return casadi_s6;
     default: return 0;
   }
 }

@@ -71,6 +71,42 @@ int arm3r_isolated_link_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casad
 #define arm3r_isolated_link_SZ_RES 1
 #define arm3r_isolated_link_SZ_IW 0
 #define arm3r_isolated_link_SZ_W 0
+int arm3r_friction(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int arm3r_friction_checkout(void);
+void arm3r_friction_release(int mem);
+void arm3r_friction_incref(void);
+void arm3r_friction_decref(void);
+casadi_int arm3r_friction_n_in(void);
+casadi_int arm3r_friction_n_out(void);
+casadi_real arm3r_friction_default_in(casadi_int i);
+const char* arm3r_friction_name_in(casadi_int i);
+const char* arm3r_friction_name_out(casadi_int i);
+const casadi_int* arm3r_friction_sparsity_in(casadi_int i);
+const casadi_int* arm3r_friction_sparsity_out(casadi_int i);
+int arm3r_friction_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int arm3r_friction_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define arm3r_friction_SZ_ARG 2
+#define arm3r_friction_SZ_RES 1
+#define arm3r_friction_SZ_IW 0
+#define arm3r_friction_SZ_W 0
+int arm3r_threshold(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int arm3r_threshold_checkout(void);
+void arm3r_threshold_release(int mem);
+void arm3r_threshold_incref(void);
+void arm3r_threshold_decref(void);
+casadi_int arm3r_threshold_n_in(void);
+casadi_int arm3r_threshold_n_out(void);
+casadi_real arm3r_threshold_default_in(casadi_int i);
+const char* arm3r_threshold_name_in(casadi_int i);
+const char* arm3r_threshold_name_out(casadi_int i);
+const casadi_int* arm3r_threshold_sparsity_in(casadi_int i);
+const casadi_int* arm3r_threshold_sparsity_out(casadi_int i);
+int arm3r_threshold_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int arm3r_threshold_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define arm3r_threshold_SZ_ARG 7
+#define arm3r_threshold_SZ_RES 1
+#define arm3r_threshold_SZ_IW 0
+#define arm3r_threshold_SZ_W 0
 int arm3r_momentum_theta(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int arm3r_momentum_theta_checkout(void);
 void arm3r_momentum_theta_release(int mem);

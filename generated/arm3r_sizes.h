@@ -5,6 +5,7 @@
 #define ARM3R_THETA_SIZE 13 /* [m_i, l_i, I_i, h_i, g0] */
 #define ARM3R_THETA_POSITIVE_INDEX {0, 1, 2, 3, 4, 5, 6, 7, 8} /* entries of theta that must be > 0 */
 #define ARM3R_IDENT_SIZE 6 /* link, distance, force_normal, force_tangential, moment, identifiable */
+#define ARM3R_FRICTION_SIZE 7 /* [b_i (N m s/rad), c_i (N m), v_s (rad/s)] */
 #define ARM3R_SZ_ARG 10
 #define ARM3R_SZ_RES 4
 #define ARM3R_SZ_IW 0

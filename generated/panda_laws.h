@@ -71,6 +71,42 @@ int panda_isolated_link_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casad
 #define panda_isolated_link_SZ_RES 1
 #define panda_isolated_link_SZ_IW 0
 #define panda_isolated_link_SZ_W 0
+int panda_friction(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int panda_friction_checkout(void);
+void panda_friction_release(int mem);
+void panda_friction_incref(void);
+void panda_friction_decref(void);
+casadi_int panda_friction_n_in(void);
+casadi_int panda_friction_n_out(void);
+casadi_real panda_friction_default_in(casadi_int i);
+const char* panda_friction_name_in(casadi_int i);
+const char* panda_friction_name_out(casadi_int i);
+const casadi_int* panda_friction_sparsity_in(casadi_int i);
+const casadi_int* panda_friction_sparsity_out(casadi_int i);
+int panda_friction_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int panda_friction_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define panda_friction_SZ_ARG 2
+#define panda_friction_SZ_RES 1
+#define panda_friction_SZ_IW 0
+#define panda_friction_SZ_W 0
+int panda_threshold(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int panda_threshold_checkout(void);
+void panda_threshold_release(int mem);
+void panda_threshold_incref(void);
+void panda_threshold_decref(void);
+casadi_int panda_threshold_n_in(void);
+casadi_int panda_threshold_n_out(void);
+casadi_real panda_threshold_default_in(casadi_int i);
+const char* panda_threshold_name_in(casadi_int i);
+const char* panda_threshold_name_out(casadi_int i);
+const casadi_int* panda_threshold_sparsity_in(casadi_int i);
+const casadi_int* panda_threshold_sparsity_out(casadi_int i);
+int panda_threshold_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int panda_threshold_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define panda_threshold_SZ_ARG 7
+#define panda_threshold_SZ_RES 1
+#define panda_threshold_SZ_IW 0
+#define panda_threshold_SZ_W 0
 int panda_momentum_theta(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_momentum_theta_checkout(void);
 void panda_momentum_theta_release(int mem);

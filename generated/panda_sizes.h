@@ -5,6 +5,7 @@
 #define PANDA_THETA_SIZE 71 /* per link [m, c_x, c_y, c_z, I_xx, I_xy, I_xz, I_yy, I_yz, I_zz], then g0 */
 #define PANDA_THETA_POSITIVE_INDEX {0, 10, 20, 30, 40, 50, 60} /* entries of theta that must be > 0 */
 #define PANDA_IDENT_SIZE 10 /* link, distance, force_normal, force_tangential, moment, identifiable */
+#define PANDA_FRICTION_SIZE 15 /* [b_i (N m s/rad), c_i (N m), v_s (rad/s)] */
 #define PANDA_SZ_ARG 10
 #define PANDA_SZ_RES 4
 #define PANDA_SZ_IW 0

@@ -79,8 +79,9 @@ def _laws(arm: PlanarArm, prefix: str) -> list[ca.Function]:
     sym = ca.SX.sym
     q, v, q_hat, v_hat, q_meas = sym("q", n), sym("v", n), sym("q_hat", n), sym("v_hat", n), sym("q_meas", n)
     tau, r, integ, K = sym("tau", n), sym("r", n), sym("integral", n), sym("K", n)
-    omega, Ts, thr = sym("omega"), sym("Ts"), sym("threshold")
+    omega, Ts, thr = sym("omega"), sym("Ts"), sym("threshold", n)
     q_d, dq_d, ddq_d, Kp, Kd = sym("q_d", n), sym("dq_d", n), sym("ddq_d", n), sym("Kp", n), sym("Kd", n)
+    friction, thr0, coef_v, coef_t = sym("friction", friction_size(n)), sym("threshold0", n), sym("a", n), sym("b", n)
     obs = laws.velocity_observer(arm, q_meas, q_hat, v_hat, tau, r, omega, Ts)
     res = laws.residual_step(arm, q, v, tau, r, integ, K, Ts)
     out = [
@@ -92,6 +93,11 @@ def _laws(arm: PlanarArm, prefix: str) -> list[ca.Function]:
             {"q": q, "v": v, "tau_prev": tau, "r_prev": r, "integral": integ, "K": K, "Ts": Ts, "theta": th},
             {"integral_next": res[0], "r": res[1]}),
         _fn(f"{prefix}_isolated_link", {"r": r, "threshold": thr}, {"link": isolated_link(r, thr)}),
+        _fn(f"{prefix}_friction", {"dq": v, "friction": friction}, {"tau_f": friction_torque(v, friction)}),
+        _fn(f"{prefix}_threshold",
+            {"q": q, "v": v, "tau": tau, "theta": th, "threshold0": thr0, "coef_velocity": coef_v,
+             "coef_torque": coef_t},
+            {"threshold": laws.dynamic_threshold(arm, q, v, tau, thr0, coef_v, coef_t)}),
         _fn(f"{prefix}_momentum_theta", {"q": q, "v": v, "theta": th}, {"p": arm.bind(arm.p, q=q, dq=v)}),
         _fn(f"{prefix}_computed_torque",
             {"q": q, "v": v, "q_d": q_d, "dq_d": dq_d, "ddq_d": ddq_d, "Kp": Kp, "Kd": Kd, "theta": th},

@@ -28,10 +28,10 @@ CONDITION_FLOOR = 0.02
 
 
 def isolated_link(r, threshold) -> ca.SX:
-    """Most distal link k with ``|r_k| > threshold`` (eq. 8); 0 when none is."""
+    """Most distal link k with ``|r_k| > threshold_k`` (eq. 8, per-joint thresholds); 0 when none is."""
     link = ca.SX(0)
     for k in range(r.shape[0]):
-        link = ca.if_else(ca.fabs(r[k]) > threshold, k + 1, link)
+        link = ca.if_else(ca.fabs(r[k]) > threshold[k], k + 1, link)
     return link
 
 

@@ -11,6 +11,8 @@ library runs it:
   while in contact), with both error poles placed at ``z = exp(-omega Ts)``.
 * :func:`residual_step` - eq. (5), Euler-integrated: ``r_k = (1 - K Ts) r_{k-1} + K Ts tau_c``.
 * :func:`computed_torque` - the free-motion decoupling and linearising law.
+* :func:`dynamic_threshold` - the per-joint detection threshold that grows with what the
+  model is known not to explain (fitted by the identification, :mod:`cosim.identify`).
 * :func:`tangent_basis` and :func:`hybrid_torque` - eqs. (11)-(17).
 """
 
@@ -22,6 +24,7 @@ from .joint_space import JointSpaceModel
 
 __all__ = [
     "computed_torque",
+    "dynamic_threshold",
     "hybrid_torque",
     "observer_gains",
     "residual_step",
@@ -90,6 +93,18 @@ def computed_torque(arm: JointSpaceModel, q, v, q_d, dq_d, ddq_d, Kp, Kd):
     M = arm.bind(arm.M, q=q)
     cg = arm.bind(arm.c + arm.g, q=q, dq=v)
     return ca.mtimes(M, ddq_d + Kd * (dq_d - v) + Kp * (q_d - q)) + cg
+
+
+def dynamic_threshold(arm: JointSpaceModel, q, v, tau, threshold0, coef_velocity, coef_torque):
+    """Per-joint threshold ``theta_i = theta_0,i + a_i |v_i| + b_i |tau_i - g_i(q)|`` (N m).
+
+    A model error shows in the residual in proportion to the motion: a friction or inertia
+    error grows with speed (``a_i``, N m s/rad), a mass or gravity error with the torque
+    that is not holding the arm against gravity (``b_i``, dimensionless). With ``a, b >= 0``
+    the threshold never falls below ``theta_0``.
+    """
+    g = arm.bind(arm.g, q=q)
+    return threshold0 + coef_velocity * ca.fabs(v) + coef_torque * ca.fabs(tau - g)
 
 
 def tangent_basis(r_hat) -> ca.SX:

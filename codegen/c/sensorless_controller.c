@@ -99,6 +99,61 @@ static int plausible(const casadi_real *q) {
     return 1;
 }
 
+/* ---- robust detection: the model's friction as a known torque, per-joint and dynamic thresholds,
+ * and the contact level below the collision threshold. ---------------------------------------- */
+
+static int nonnegative_all(const casadi_real *x, int n) {
+    int i;
+    for (i = 0; i < n; i++)
+        if (!(x[i] >= R(0)) || !isfinite(x[i])) return 0;
+    return 1;
+}
+
+static sensorless_status check_detection(const sensorless_params *p, char *msg, int len) {
+    if (!nonnegative_all(p->friction, 2 * N) || !(p->friction[2 * N] > R(0)) || !isfinite(p->friction[2 * N]))
+        return fail(msg, len, "friction", "must be b_i >= 0, c_i >= 0 and v_s > 0, finite");
+    if (!nonnegative_all(p->threshold_velocity, N) || !nonnegative_all(p->threshold_torque, N))
+        return fail(msg, len, "threshold_velocity, threshold_torque", "must be >= 0 and finite");
+    if (!(p->contact_fraction > R(0)) || !(p->contact_fraction <= R(1)))
+        return fail(msg, len, "contact_fraction", "must be in (0, 1]");
+    if (p->threshold_mode < 0 || p->threshold_mode > 1) return fail(msg, len, "threshold_mode", "must be 0 or 1");
+    return SENSORLESS_OK;
+}
+
+/* tau less the model's friction at the current velocity estimate: what eq. (5) and the observer
+ * take as the torque that moved the arm, so that r sees only what the model misses. */
+static int known_torque(const sensorless_state *s, casadi_real *known) {
+    casadi_real tau_f[N];
+    const casadi_real *arg[2] = {s->v_hat, s->p.friction};
+    casadi_real *res[1] = {tau_f};
+    int i;
+    if (eval(SENSORLESS_LAW(friction), arg, res)) return 1;
+    for (i = 0; i < N; i++) known[i] = s->tau[i] - tau_f[i];
+    return 0;
+}
+
+/* The collision threshold of each joint at this sample: theta_0,i, or the generated dynamic bound
+ * theta_0,i + a_i |v_i| + b_i |tau_i - g_i(q)| (never below theta_0,i: a_i, b_i >= 0). */
+static int thresholds(const sensorless_state *s, const casadi_real *q, casadi_real *thr) {
+    const sensorless_params *p = &s->p;
+    const casadi_real *arg[7] = {q, s->v_hat, s->tau, p->theta, p->threshold, p->threshold_velocity,
+                                 p->threshold_torque};
+    casadi_real *res[1] = {thr};
+    if (p->threshold_mode == 0) {
+        memcpy(thr, p->threshold, sizeof p->threshold);
+        return 0;
+    }
+    return eval(SENSORLESS_LAW(threshold), arg, res) || !all_finite(thr, N);
+}
+
+/* The contact level: some |r_i| above contact_fraction of its collision threshold. */
+static int contact_level(const casadi_real *r, const casadi_real *thr, casadi_real fraction) {
+    int i;
+    for (i = 0; i < N; i++)
+        if (M_FABS(r[i]) > fraction * thr[i]) return 1;
+    return 0;
+}
+
 sensorless_status sensorless_check_params(const sensorless_params *p, char *msg, int len) {
     if (!p) return SENSORLESS_ERR_NULL;
     if (!theta_positive(p->theta)) return fail(msg, len, "theta (masses, lengths, inertias)", "must be > 0 and finite");
@@ -113,7 +168,8 @@ sensorless_status sensorless_check_params(const sensorless_params *p, char *msg,
             if (!(p->K[i] * longest < R(2)))
                 return fail(msg, len, "K", "must satisfy K*(max_missed + 1)*Ts < 2 (stable discrete residual)");
     }
-    if (!(p->threshold > R(0)) || !isfinite(p->threshold)) return fail(msg, len, "threshold", "must be > 0");
+    if (!positive_all(p->threshold, N)) return fail(msg, len, "threshold", "must be > 0 on every joint");
+    if (check_detection(p, msg, len) != SENSORLESS_OK) return SENSORLESS_ERR_PARAM;
     if (!positive_all(p->Kp, N) || !positive_all(p->Kd, N)) return fail(msg, len, "Kp, Kd", "must be > 0");
     if (!plausible(p->q_d))
         return fail(msg, len, "q_d", "must be finite, |q_d| <= 1e6 rad");
@@ -150,13 +206,14 @@ static void start(sensorless_state *s, double t, const casadi_real *q) {
     s->started = 1;
 }
 
-/* Advance the estimate over h seconds (one sample time, or more after missed samples). */
-static int estimate_velocity(sensorless_state *s, const casadi_real *q, casadi_real h) {
+/* Advance the estimate over h seconds (one sample time, or more after missed samples); tau is the
+ * torque that moved the arm as the model knows it (known_torque). */
+static int estimate_velocity(sensorless_state *s, const casadi_real *q, casadi_real h, const casadi_real *tau) {
     const sensorless_params *p = &s->p;
     int i;
     if (p->estimator == SENSORLESS_VEL_OBSERVER) {
         casadi_real qn[N], vn[N];
-        const casadi_real *arg[8] = {q, s->q_hat, s->v_hat, s->tau, s->r, &p->observer_omega, &h, p->theta};
+        const casadi_real *arg[8] = {q, s->q_hat, s->v_hat, tau, s->r, &p->observer_omega, &h, p->theta};
         casadi_real *res[2] = {qn, vn};
         if (eval(SENSORLESS_LAW(velocity_observer), arg, res)) return 1;
         memcpy(s->q_hat, qn, sizeof qn);
@@ -174,10 +231,10 @@ static int estimate_velocity(sensorless_state *s, const casadi_real *q, casadi_r
     return 0;
 }
 
-/* Eq. (5) over h seconds with the torque held since the last accepted sample. */
-static int update_residual(sensorless_state *s, const casadi_real *q, casadi_real h) {
+/* Eq. (5) over h seconds with the torque held since the last accepted sample (less the model's friction). */
+static int update_residual(sensorless_state *s, const casadi_real *q, casadi_real h, const casadi_real *tau) {
     casadi_real integ[N], r[N];
-    const casadi_real *arg[8] = {q, s->v_hat, s->tau, s->r, s->integral, s->p.K, &h, s->p.theta};
+    const casadi_real *arg[8] = {q, s->v_hat, tau, s->r, s->integral, s->p.K, &h, s->p.theta};
     casadi_real *res[2] = {integ, r};
     if (eval(SENSORLESS_LAW(residual_step), arg, res)) return 1;
     memcpy(s->integral, integ, sizeof integ);
@@ -185,10 +242,10 @@ static int update_residual(sensorless_state *s, const casadi_real *q, casadi_rea
     return 0;
 }
 
-/* Eq. (8), generated: the most distal link whose |r_i| exceeds the threshold, 0 when none. */
-static int isolated_link(const sensorless_state *s, int *link) {
+/* Eq. (8), generated: the most distal link whose |r_i| exceeds its threshold thr_i, 0 when none. */
+static int isolated_link(const sensorless_state *s, const casadi_real *thr, int *link) {
     casadi_real k;
-    const casadi_real *arg[2] = {s->r, &s->p.threshold};
+    const casadi_real *arg[2] = {s->r, thr};
     casadi_real *res[1] = {&k};
     if (eval(SENSORLESS_LAW(isolated_link), arg, res) || !(k >= R(0) && k <= R(N))) return 1;
     *link = (int)k;
@@ -196,10 +253,10 @@ static int isolated_link(const sensorless_state *s, int *link) {
 }
 
 /* Mode switches of Sect. V after a step of h seconds; nonzero when eq. (8) fails. */
-static int supervise(sensorless_state *s, double t, casadi_real h) {
+static int supervise(sensorless_state *s, double t, casadi_real h, const casadi_real *thr) {
     const sensorless_params *p = &s->p;
     int link = 0;
-    if (isolated_link(s, &link)) return 1;
+    if (isolated_link(s, thr, &link)) return 1;
     if (s->mode == SENSORLESS_FREE) {
         if (link) {
             s->mode = SENSORLESS_COLLISION;
@@ -254,8 +311,8 @@ static int hybrid_torque(sensorless_state *s, double t, casadi_real h, const cas
     return 0;
 }
 
-static int identify(const sensorless_state *s, const casadi_real *q, casadi_real *est) {
-    const casadi_real *arg[4] = {q, s->r, &s->p.threshold, s->p.theta};
+static int identify(const sensorless_state *s, const casadi_real *q, const casadi_real *thr, casadi_real *est) {
+    const casadi_real *arg[4] = {q, s->r, thr, s->p.theta};
     casadi_real *res[1] = {est};
     return eval(s->p.contact_model ? SENSORLESS_LAW(identify_tip) : IDENTIFY_INTERNAL, arg, res);
 }
@@ -295,7 +352,8 @@ static int valid_state(const sensorless_state *s) {
     const sensorless_params *p = &s->p;
     if (s->marker != STATE_MARKER || s->mode < SENSORLESS_FREE || s->mode > SENSORLESS_HYBRID) return 0;
     if ((s->started != 0 && s->started != 1) || s->detected_link < 0 || s->detected_link > N) return 0;
-    if (p->estimator < 0 || p->estimator > 2 || p->contact_model < 0 || p->contact_model > 1 || p->max_missed < 0)
+    if (p->estimator < 0 || p->estimator > 2 || p->contact_model < 0 || p->contact_model > 1 || p->max_missed < 0 ||
+        p->threshold_mode < 0 || p->threshold_mode > 1)
         return 0;
     if (!(p->Ts > R(0)) || !isfinite(p->Ts) || !(p->v_max > R(0)) || !isfinite(s->t_prev)) return 0;
     return all_finite(s->q_hat, N) && all_finite(s->v_hat, N) && all_finite(s->integral, N) && all_finite(s->r, N) &&
@@ -326,7 +384,7 @@ static int plausible_move(const sensorless_state *s, const casadi_real *q, casad
 sensorless_status sensorless_step(sensorless_state *s, double t, const casadi_real *q, sensorless_output *out) {
     sensorless_state saved;
     sensorless_status st;
-    casadi_real h;
+    casadi_real h, known[N], thr[N];
     if (!s || !q || !out) return SENSORLESS_ERR_NULL;
     if (!valid_state(s)) return SENSORLESS_ERR_STATE;
     if (!isfinite(t) || !plausible(q) || !time_resolves(t, s->p.Ts)) return SENSORLESS_ERR_INPUT;
@@ -341,12 +399,13 @@ sensorless_status sensorless_step(sensorless_state *s, double t, const casadi_re
     memset(out, 0, sizeof *out);
     if (!s->started) {
         start(s, t, q);
-    } else if (estimate_velocity(s, q, h) || update_residual(s, q, h)) {
+    } else if (known_torque(s, known) || estimate_velocity(s, q, h, known) || update_residual(s, q, h, known)) {
         *s = saved;
         return SENSORLESS_ERR_NUMERIC;
     }
-    st = supervise(s, t, h) ? SENSORLESS_ERR_NUMERIC : command(s, t, h, q, out);
-    if (st == SENSORLESS_OK && s->mode != SENSORLESS_FREE && identify(s, q, out->estimate)) st = SENSORLESS_ERR_NUMERIC;
+    st = thresholds(s, q, thr) || supervise(s, t, h, thr) ? SENSORLESS_ERR_NUMERIC : command(s, t, h, q, out);
+    if (st == SENSORLESS_OK && s->mode != SENSORLESS_FREE && identify(s, q, thr, out->estimate))
+        st = SENSORLESS_ERR_NUMERIC;
     if (st == SENSORLESS_ERR_NUMERIC || !finite_step(s, out)) {
         *s = saved;
         memset(out, 0, sizeof *out);
@@ -358,6 +417,8 @@ sensorless_status sensorless_step(sensorless_state *s, double t, const casadi_re
     memcpy(out->dq_est, s->v_hat, sizeof out->dq_est);
     out->mode = s->mode;
     out->detected_link = s->detected_link;
+    memcpy(out->threshold, thr, sizeof out->threshold);
+    out->contact = contact_level(s->r, thr, s->p.contact_fraction);
     s->t_prev = t;
     return st;
 }

@@ -9,7 +9,7 @@
  * the state, the velocity estimator choice and the supervisor of the paper's Sect. V:
  *
  *   FREE      computed torque to q_d; residual r of eq. (5) watched
- *   COLLISION some |r_i| > threshold: still computed torque; wait until ||dq_est|| stays
+ *   COLLISION some |r_i| > theta_i (collision level): still computed torque; wait until ||dq_est|| stays
  *             below v_threshold for dwell seconds (quasi-static contact)
  *   HYBRID    eqs. (11)-(17): f = ||r|| regulated to f_d, s tracks s_d(t)
  *
@@ -82,7 +82,7 @@ typedef struct {
     casadi_real theta[SENSORLESS_THETA_SIZE]; /* controller's robot model (layout: <name>_sizes.h) */
     casadi_real Ts;                      /* sample time, s */
     casadi_real K[SENSORLESS_N];         /* residual gains of eq. (5), 1/s */
-    casadi_real threshold;               /* detection threshold on |r_i|, N m */
+    casadi_real threshold[SENSORLESS_N]; /* per-joint collision threshold theta_0,i on |r_i|, N m */
     casadi_real q_d[SENSORLESS_N];       /* free-motion target, rad */
     casadi_real Kp[SENSORLESS_N];        /* computed-torque stiffness, 1/s^2 */
     casadi_real Kd[SENSORLESS_N];        /* computed-torque damping, 1/s */
@@ -100,6 +100,13 @@ typedef struct {
     int enable_hybrid;                   /* 0: stay in computed torque after a detection */
     int max_missed;                      /* missed or rejected samples in a row that are bridged, >= 0;
                                             K (max_missed + 1) Ts < 2 keeps eq. (5) stable over the gap */
+    /* Robust detection (sensorless_detection.c): the model's joint friction enters the observer and
+     * eq. (5) as a known torque, and the threshold may grow with the motion. */
+    casadi_real friction[SENSORLESS_FRICTION_SIZE]; /* [b_i N m s/rad, c_i N m, v_s rad/s]; zeros: none */
+    casadi_real threshold_velocity[SENSORLESS_N]; /* a_i of theta_i = theta_0,i + a_i|v_i| + b_i|tau_i - g_i|, >= 0 */
+    casadi_real threshold_torque[SENSORLESS_N];   /* b_i, dimensionless, >= 0 */
+    casadi_real contact_fraction;        /* contact flag above contact_fraction * theta_i(t), in (0, 1] */
+    int threshold_mode;                  /* 0: fixed theta_0,i; 1: dynamic theta_i(t) */
 } sensorless_params;
 
 typedef struct {
@@ -127,8 +134,11 @@ typedef struct {
     casadi_real f;                      /* ||r||, N m */
     casadi_real f_d;                    /* desired f (0 outside HYBRID), N m */
     casadi_real estimate[SENSORLESS_IDENT_SIZE]; /* link, distance m, F_n N, F_t N, moment N m, identifiable */
+    casadi_real threshold[SENSORLESS_N]; /* collision threshold theta_i(t) of this sample, N m */
     int mode;                           /* sensorless_mode */
     int detected_link;                  /* eq. (8) at detection time, 0 before */
+    int contact;                        /* 1 while some |r_i| > contact_fraction theta_i(t): the contact level;
+                                           a collision (mode COLLISION) needs |r_i| > theta_i(t) */
 } sensorless_output;
 
 /* Check every parameter; on failure write "field: rule" into msg (may be NULL). */
