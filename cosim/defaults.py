@@ -33,6 +33,10 @@ DEFAULTS: dict[str, object] = {
     "controller.contact_model": "internal",
     "controller.mass_scale": 1.0,
     "controller.inertia_scale": 1.0,
+    "controller.model": "nominal",
+    "controller.threshold_mode": "fixed",
+    # the contact flag (below a collision) rises at half the collision threshold
+    "controller.contact_fraction": 0.5,
     "controller.switch.enabled": True,
     "controller.switch.v_threshold": 0.015,
     "controller.switch.dwell": 0.175,

@@ -118,8 +118,16 @@ SCHEMA = _table({
         "contact_model": {"enum": ["internal", "tip"]},
         # the controller's model masses/inertias: 1/100 to 100 times the plant's
         "mass_scale": _range(0.01, 100.0), "inertia_scale": _range(0.01, 100.0),
-        # the controller's model: a robot file (e.g. written by cosim identify) instead of the plant's
+        # the controller's model: a robot file (e.g. written by cosim identify) instead of the plant's,
+        # or "identified": identify the plant first (cosim.identify.cache) and use the result
         "robot": {"type": "string"},
+        "model": {"enum": ["nominal", "identified"]},
+        # collision thresholds: theta_0 per joint (else `threshold` on every joint), and the dynamic
+        # bound theta_0,i + a_i |v_i| + b_i |tau_i - g_i(q)| (N m s/rad, -); contact flag level
+        "thresholds": _vec_of(_range(0.0, 1e4, exclusive_lo=True)),
+        "threshold_mode": {"enum": ["fixed", "dynamic"]},
+        "threshold_velocity": _vec_of(_range(0.0, 1e4)), "threshold_torque": _vec_of(_range(0.0, 1e3)),
+        "contact_fraction": _range(0.0, 1.0, exclusive_lo=True),
         "free_motion": _table({"q_d": _vec_of(_angle), "omega": _range(0.0, 1e4, exclusive_lo=True)},
                               ("q_d", "omega")),
         "switch": _table({"enabled": {"type": "boolean"}, "v_threshold": _range(0.0, 100.0, exclusive_lo=True),
@@ -226,7 +234,14 @@ def _controller(robot: ArmParameters, data: dict, source: str | None = None) -> 
         observer_omega=float(get("observer_omega")), estimator=get("estimator"),
         contact_model=get("contact_model"), enable_hybrid=bool(get("switch.enabled")) and bool(c.get("hybrid")),
         v_max=float(get("v_max")), max_missed=int(get("max_missed")), robot=robot.name,
+        thresholds=_floats(c.get("thresholds")), friction=model.friction.vector() if model.friction else None,
+        threshold_mode=get("threshold_mode"), threshold_velocity=_floats(c.get("threshold_velocity")),
+        threshold_torque=_floats(c.get("threshold_torque")), contact_fraction=float(get("contact_fraction")),
     )
+
+
+def _floats(values) -> list[float] | None:
+    return None if values is None else [float(v) for v in values]
 
 
 def _check_consistency(data: dict, source: str | None) -> None:
@@ -253,7 +268,8 @@ def _check_consistency(data: dict, source: str | None) -> None:
 
 #: Scenario keys that hold one value per joint.
 PER_JOINT = ("plant.q_start", "plant.dq_start", "plant.encoder_resolution", "plant.friction_viscous",
-             "plant.friction_coulomb", "identify.q_min", "identify.q_max", "controller.K",
+             "plant.friction_coulomb", "identify.q_min", "identify.q_max", "controller.K", "controller.thresholds",
+             "controller.threshold_velocity", "controller.threshold_torque",
              "controller.free_motion.q_d")
 
 
