@@ -58,6 +58,7 @@ DEFAULTS: dict[str, object] = {
     "identify.cutoff": 5.0,             # Hz: zero-phase low-pass of the encoder readings (50x the base)
     "identify.window": 0.1,             # s: integration window of the momentum form
     "identify.margin": 1.5,             # dynamic threshold: this times the largest validation residual
+    "identify.seed": 0,                 # excitation start, validation trajectory, torque noise
 }
 
 

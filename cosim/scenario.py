@@ -147,6 +147,7 @@ SCHEMA = _table({
         "cutoff": _range(0.0, 500.0, exclusive_lo=True),             # Hz
         "window": _range(0.0, 10.0, exclusive_lo=True),              # s
         "margin": _range(1.0, 100.0),
+        "seed": {"type": "integer", "minimum": 0},
     }),
 }, ("name", "stop_time", "plant", "controller"))
 
@@ -348,4 +349,6 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
         data = read_toml(path)
     except ParameterError as exc:
         raise ScenarioError(exc.field, exc.rule, str(path)) from None
-    return from_mapping(data, str(path))
+    from .identify.cache import identified_mapping  # identifies first when controller.model = "identified"
+
+    return from_mapping(identified_mapping(data, str(path)), str(path))

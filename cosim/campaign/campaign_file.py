@@ -31,6 +31,7 @@ from ..validation import ScenarioError, check_schema
 
 __all__ = [
     "DEFAULT_THRESHOLDS",
+    "DETECTOR",
     "MAX_RUNS",
     "MISMATCH",
     "NO_CONTACT",
@@ -43,6 +44,11 @@ __all__ = [
 
 #: Pseudo key: percentage by which the controller's masses and inertias differ from the plant's.
 MISMATCH = "mismatch"
+#: Pseudo key: the detector, ``"<model>-<threshold mode>"`` (``nominal-fixed``, ``identified-fixed``,
+#: ``identified-dynamic``): sets ``controller.model`` and ``controller.threshold_mode``. Runs that differ
+#: only in it share their random draws, so detectors are compared on the same runs.
+DETECTOR = "detector"
+DETECTORS = ("nominal-fixed", "nominal-dynamic", "identified-fixed", "identified-dynamic")
 #: The case without obstacles that every campaign has.
 NO_CONTACT = "none"
 #: Most runs a campaign may have: expanding and validating one takes about 2 ms, so this many
@@ -145,7 +151,8 @@ def _flatten(table: dict, prefix: str = "") -> dict:
     out = {}
     for key, value in table.items():
         path = f"{prefix}{key}"
-        if isinstance(value, dict) and not _is_distribution(value) and not _is_leaf(path) and path != MISMATCH:
+        if isinstance(value, dict) and not _is_distribution(value) and not _is_leaf(path) and path not in (MISMATCH,
+                                                                                                          DETECTOR):
             out.update(_flatten(value, f"{path}."))
         else:
             out[path] = value
@@ -153,7 +160,7 @@ def _flatten(table: dict, prefix: str = "") -> dict:
 
 
 def _check_key(key: str, where: str, source: str) -> None:
-    if key == MISMATCH:
+    if key in (MISMATCH, DETECTOR):
         return
     node, seen = SCENARIO_SCHEMA, []
     for part in key.split("."):
@@ -187,6 +194,12 @@ def set_key(mapping: dict, key: str, value) -> None:
         scale = 1.0 + float(value) / 100.0
         for k in ("mass_scale", "inertia_scale"):
             mapping.setdefault("controller", {})[k] = scale
+        return
+    if key == DETECTOR:
+        if value not in DETECTORS:
+            raise ScenarioError(DETECTOR, f"must be one of {', '.join(DETECTORS)}, got {value!r}")
+        model, mode = value.split("-")
+        mapping.setdefault("controller", {}).update(model=model, threshold_mode=mode)
         return
     *parents, last = key.split(".")
     for p in parents:

@@ -24,12 +24,13 @@ from codegen.robot_file import DEFAULT_ROBOT, load_robot, robot_path
 
 from .. import resources
 from ..defaults import CONNECT_TIMEOUT
+from ..identify.cache import distinct_identifications, identified_mapping
 from ..master import default_plant
 from ..run import write_atomic
 from ..run_folder import locked
 from ..scenario import ScenarioError
 from .analysis import analyze, thresholds
-from .campaign_file import MISMATCH, Campaign, load_campaign
+from .campaign_file import DETECTOR, DETECTORS, MISMATCH, Campaign, load_campaign
 from .driver import CampaignRun, dask_client, run_campaign
 from .keys import KEY_FILE, campaign_key, changed_keys
 from .plots import write_plots
@@ -49,9 +50,9 @@ def reference_values(campaign: Campaign) -> dict:
     out = {}
     for key in campaign.grid:
         node = campaign.base
-        for part in key.split(".") if key != MISMATCH else ():
+        for part in key.split(".") if key not in (MISMATCH, DETECTOR) else ():
             node = node.get(part, {}) if isinstance(node, dict) else {}
-        out[key] = 0 if key == MISMATCH else node
+        out[key] = {MISMATCH: 0, DETECTOR: DETECTORS[0]}.get(key, node)
     return {k: v for k, v in out.items() if v != {}}
 
 
@@ -169,6 +170,9 @@ def run_campaign_command(args) -> int:
         check_key(out, key, args.resume, {s.run_id for s in specs})
         write_atomic(out / KEY_FILE, json.dumps(key, indent=1, sort_keys=True) + "\n")
         with dask_client(workers, args.scheduler, getattr(args, "connect_timeout", CONNECT_TIMEOUT)) as client:
+            # every distinct plant that needs one is identified first, once, on the workers
+            client.gather(client.map(identified_mapping, distinct_identifications([s.scenario for s in specs]),
+                                     source=campaign.source))
             run = run_campaign(specs, out, client, args.resume, label=campaign.name)
         stats = write_report(campaign, run, out)
     op = stats["operating_point"]

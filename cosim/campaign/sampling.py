@@ -4,8 +4,8 @@ Runs are the product cases x grid points x ``repeats``. Each run draws its ``[ra
 parameters, its obstacles' distributed fields and its scenario ``seed`` (torque noise) from
 a generator seeded by the campaign seed and a hash of (case, grid point, repeat index), so
 adding a grid value or a case leaves every other run's draws, and therefore its id,
-unchanged. A run's id is a hash of its complete scenario mapping and of the builds it runs
-with (:mod:`.keys`: the robot file's content, the plant FMU, the controller library): the
+unchanged; runs that differ only in the ``detector`` draw the same values. A run's id is a
+hash of its complete scenario mapping and of the builds it runs with (:mod:`.keys`: the robot file's content, the plant FMU, the controller library): the
 results table is keyed by it, which is what lets ``--resume`` skip finished runs and never
 reuse a result of another robot or build.
 """
@@ -23,7 +23,7 @@ import numpy as np
 from codegen.robot_file import DEFAULT_ROBOT
 
 from ..scenario import ScenarioError, from_mapping
-from .campaign_file import Campaign, set_key
+from .campaign_file import DETECTOR, Campaign, set_key
 from .keys import build_key
 
 __all__ = ["RunSpec", "expand", "run_id"]
@@ -76,6 +76,7 @@ def _draw(rng: np.random.Generator, value):
 
 
 def _rng(campaign: Campaign, case: str, point: dict, repeat: int) -> np.random.Generator:
+    point = {k: v for k, v in point.items() if k != DETECTOR}  # detectors are compared on the same draws
     key = hashlib.sha256(_canonical([case, point, repeat]).encode()).digest()
     return np.random.default_rng([campaign.seed, int.from_bytes(key[:8], "little")])
 

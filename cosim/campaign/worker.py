@@ -6,13 +6,17 @@ and the two residual peaks that let any threshold be judged offline without re-r
 ``r_peak_free``, the largest ``max_i |r_i|`` before the first contact (the whole run if
 there is none), and ``r_peak_contact``, the largest one in the :data:`CONTACT_WINDOW` after
 it. At threshold θ the run alarms falsely iff ``r_peak_free > θ`` and detects the contact
-(within the window) iff ``r_peak_contact > θ``.
+(within the window) iff ``r_peak_contact > θ``. With per-joint or dynamic thresholds the
+peaks are of ``|r_i| / θ_i(t)`` times the scalar threshold, so the sweep scales the whole
+threshold function. A run with ``controller.model = "identified"`` is identified first
+(:mod:`cosim.identify.cache`, once per distinct plant).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from ..identify.cache import identified_mapping
 from ..master import simulate
 from ..scenario import from_mapping
 from ..summary import summarize
@@ -68,9 +72,12 @@ def run_one(spec: dict) -> dict:
     cosim.master.SimulationError
         When the plant or the controller fails (the driver retries once, then records it).
     """
-    scenario = from_mapping(spec["scenario"], spec["run_id"])
+    scenario = from_mapping(identified_mapping(spec["scenario"], spec["run_id"]), spec["run_id"])
     data, info = simulate(scenario)
     summary = summarize(data, scenario.robot, scenario.controller.v_threshold, info.wall_time_s)
-    free, contact = residual_peaks(data["t"], data["residual.r"], data["contact.active"].astype(bool))
+    # residuals relative to each joint's threshold at each sample, in units of the scalar threshold: with
+    # one fixed threshold the residual itself, with per-joint or dynamic ones what a scaled threshold sees
+    relative = data["residual.r"] / data["residual.threshold"] * scenario.controller.threshold
+    free, contact = residual_peaks(data["t"], relative, data["contact.active"].astype(bool))
     result = {k: summary[k] for k in RESULT_FIELDS if k in summary}
     return {**result, "r_peak_free": free, "r_peak_contact": contact, "summary": summary}

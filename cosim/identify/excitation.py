@@ -90,6 +90,10 @@ def check(traj: FourierExcitation, Y, pi, limits: Limits, samples: int = 400) ->
                                   f"({ {'position': 'rad', 'speed': 'rad/s', 'torque': 'N m'}[name]})")
 
 
+_INFEASIBLE = ("no excitation keeps every joint within its position, speed and torque limits (even at rest in the "
+               "window's centre): widen identify.q_min/q_max or raise identify.torque_limit")
+
+
 def _inside(margins, size: int, seed: int) -> np.ndarray:
     """Random coefficients shrunk until ``margins`` are all >= 0."""
     x = np.random.default_rng(seed).normal(size=size)
@@ -119,7 +123,10 @@ def random_excitation(Y: ca.Function, pi, limits: Limits, harmonics: int, omega:
     def margins(x):
         return np.concatenate(list(_violations(traj(x), t, Y, pi, limits).values()))
 
-    return traj(_inside(margins, 2 * len(limits.q_min) * harmonics, seed))
+    x = _inside(margins, 2 * len(limits.q_min) * harmonics, seed)
+    if np.min(margins(x)) < -1e-9:
+        raise ExcitationError(_INFEASIBLE)
+    return traj(x)
 
 
 def optimise(Y: ca.Function, base: BaseParameters, pi, limits: Limits, harmonics: int, omega: float,
@@ -153,10 +160,9 @@ def optimise(Y: ca.Function, base: BaseParameters, pi, limits: Limits, harmonics
         return np.concatenate(list(_violations(traj(x), t, Y, pi, limits).values()))
 
     x0 = _inside(margins, 2 * n * harmonics, seed)
+    if np.min(margins(x0)) < -1e-9:
+        raise ExcitationError(_INFEASIBLE)
     result = scipy.optimize.minimize(cost, x0, method="SLSQP", constraints=[{"type": "ineq", "fun": margins}],
                                      options={"maxiter": 150, "ftol": 1e-6})
     best = result.x if np.min(margins(result.x)) >= -1e-9 else x0
-    if np.min(margins(best)) < -1e-9:
-        raise ExcitationError("no excitation keeps every joint within its position, speed and torque limits: "
-                              "widen identify.q_min/q_max, identify.speed_limit or identify.torque_limit")
     return traj(best), float(10 ** cost(best))

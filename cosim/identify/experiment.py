@@ -26,8 +26,9 @@ from .excitation import FourierExcitation
 
 __all__ = ["Record", "run_excitation"]
 
-#: Bandwidth (rad/s) of the tracking loop and of the low-pass of its velocity estimate.
-TRACKING_OMEGA, VELOCITY_OMEGA = 10.0, 60.0
+#: Bandwidth (rad/s) of the tracking loop and of the low-pass of its velocity estimate: stiff enough
+#: that Coulomb friction of 0.02 N m does not stall the light distal joint of the paper's arm.
+TRACKING_OMEGA, VELOCITY_OMEGA = 25.0, 60.0
 
 
 @dataclass(frozen=True)
@@ -46,8 +47,8 @@ def _computed_torque(scenario: Scenario) -> ca.Function:
     return next(f for f in laws if f.name().endswith("_computed_torque"))
 
 
-def run_excitation(scenario: Scenario, excitation: FourierExcitation, duration: float) -> Record:
-    """Track ``excitation`` for ``duration`` s on the obstacle-free plant of ``scenario``."""
+def run_excitation(scenario: Scenario, excitation: FourierExcitation, duration: float, seed: int = 0) -> Record:
+    """Track ``excitation`` for ``duration`` s on the obstacle-free plant of ``scenario`` (``seed``: torque noise)."""
     n, Ts = scenario.robot.n, scenario.sample_time
     steps = round(duration / Ts)
     t = np.arange(steps) * Ts
@@ -59,7 +60,7 @@ def run_excitation(scenario: Scenario, excitation: FourierExcitation, duration: 
     params.update({f"obstacle[{k}].radius": 0.0 for k in range(1, MAX_OBSTACLES + 1)})
     params.update({f"q_start[{i + 1}]": q_r[0, i] for i in range(n)} | {f"dq_start[{i + 1}]": dq_r[0, i]
                                                                          for i in range(n)})
-    noise = np.random.default_rng(scenario.seed).normal(0.0, scenario.torque_noise, (steps, n)) \
+    noise = np.random.default_rng(seed).normal(0.0, scenario.torque_noise, (steps, n)) \
         if scenario.torque_noise > 0 else np.zeros((steps, n))
     q_meas, tau, truth = np.zeros((steps, n)), np.zeros((steps, n)), np.zeros((steps, 2 * n))
     beta = 1 - np.exp(-VELOCITY_OMEGA * Ts)

@@ -24,6 +24,7 @@ from ..scenario import Scenario
 from .estimate import LeastSquares, Samples, least_squares, momentum_samples, physical_set
 from .excitation import ExcitationError, FourierExcitation, Limits, check, optimise, random_excitation
 from .experiment import Record, run_excitation
+from .thresholds import DynamicThreshold, fit_threshold
 
 __all__ = ["SINGULAR_CONDITION", "Identification", "RegressorError", "identify", "limits_of", "robot_of"]
 
@@ -58,6 +59,8 @@ class Identification:
         Momentum-form rows of the excitation and of the validation run.
     records : tuple of Record
         The excitation and validation experiments.
+    threshold : DynamicThreshold
+        The dynamic threshold's coefficients fitted on the validation run.
     """
 
     robot: ArmParameters
@@ -71,6 +74,7 @@ class Identification:
     samples: Samples
     validation_samples: Samples
     records: tuple[Record, Record]
+    threshold: DynamicThreshold
 
     @property
     def validation_error(self) -> np.ndarray:
@@ -137,7 +141,7 @@ def identify(scenario: Scenario, excitation: FourierExcitation | None = None) ->
     ConsistencyError
         The estimate admits no physically consistent robot.
     """
-    robot = scenario.robot
+    robot, seed = scenario.robot, int(_setting(scenario, "seed"))
     viscous, coulomb, v_s = _plant_friction(scenario)
     Y, Yph = regressor(robot, v_s), momentum_regressor(robot, v_s)
     base = base_parameters(Y, robot.n)
@@ -149,22 +153,24 @@ def identify(scenario: Scenario, excitation: FourierExcitation | None = None) ->
     omega = 2 * np.pi * float(_setting(scenario, "base_frequency"))
     harmonics = int(_setting(scenario, "harmonics"))
     if excitation is None:
-        excitation, _ = optimise(Y, base, prior, limits, harmonics, omega, seed=scenario.seed)
+        excitation, _ = optimise(Y, base, prior, limits, harmonics, omega, seed=seed)
     check(excitation, Y, prior, limits)
-    validation = random_excitation(Y, prior, limits, harmonics, omega, seed=scenario.seed + 1)
+    validation = random_excitation(Y, prior, limits, harmonics, omega, seed=seed + 1)
     cutoff, window = float(_setting(scenario, "cutoff")), float(_setting(scenario, "window"))
     records, samples = [], []
     # the fit leaves out windows near a velocity reversal; the validation keeps every window
     for traj, duration, slowest in ((excitation, "duration", SLOW * v_s), (validation, "validation_duration", 0.0)):
-        record = run_excitation(scenario, traj, float(_setting(scenario, duration)))
+        record = run_excitation(scenario, traj, float(_setting(scenario, duration)), seed)
         _check_limits(record, limits)
         records.append(record)
         samples.append(momentum_samples(record, Yph, cutoff, window, window / 4, slowest))
     fit = _fit(base, samples[0], robot.n, float(_setting(scenario, "duration")))
     pi = physical_set(base, fit.beta, prior, [k.l for k in robot.links])
     truth = pi_of(robot, viscous, coulomb, float(scenario.plant_parameters.get("payload", 0)))
-    return Identification(robot_of(pi, robot, v_s), base, fit, truth, prior, pi, excitation, validation, samples[0],
-                          samples[1], tuple(records))
+    identified = robot_of(pi, robot, v_s)
+    threshold = fit_threshold(identified, scenario.controller, records[1], float(_setting(scenario, "margin")))
+    return Identification(identified, base, fit, truth, prior, pi, excitation, validation, samples[0], samples[1],
+                          tuple(records), threshold)
 
 
 def _fit(base: BaseParameters, samples: Samples, n: int, duration: float) -> LeastSquares:

@@ -77,8 +77,16 @@ def _markdown(ident: Identification, scenario_name: str) -> str:
           _row(["joint", "RMS torque [N m]", "RMS prediction error [N m]", "relative"]), _row(["---"] * 4)]
     for i in range(n):
         L.append(_row([str(i + 1), f"{rms[i]:.4g}", f"{val[i]:.3g}", f"{100 * val[i] / rms[i]:.2f} %"]))
+    th = ident.threshold
     L += ["", "![measured vs predicted torque](validation_torque.png)", "",
-          "Use it: `controller.robot = \"identified.toml\"` in a scenario whose plant is this one.", ""]
+          "## Dynamic threshold", "",
+          f"The residual the identified robot leaves on the validation run peaks at "
+          f"{', '.join(f'{v:.3g}' for v in th.peak_residual)} N m (joints 1..{n}). The bound "
+          "θ_i = θ_0,i + a_i |v_i| + b_i |τ_i − g_i(q)| covering it "
+          f"{th.margin:g} times at every sample, with θ_0 = {', '.join(f'{v:g}' for v in th.theta0)} N m:", "",
+          "```toml", "[controller]", 'robot = "identified.toml"', 'threshold_mode = "dynamic"',
+          f"threshold_velocity = {[float(f'{v:.4g}') for v in th.a]}  # N m s/rad",
+          f"threshold_torque = {[float(f'{v:.4g}') for v in th.b]}", "```", ""]
     return "\n".join(L)
 
 
@@ -112,6 +120,9 @@ def write_identification(ident: Identification, scenario_name: str, out: Path) -
                  zip(pi_names(ident.robot.n), ident.truth, ident.identified, strict=True)},
         "validation_rms_error": ident.validation_error.tolist(), "velocity_rms_error": ident.samples.dq_error.tolist(),
         "truth_equivalent_links": [vars(link) for link in truth_robot.links],
+        "threshold_velocity": ident.threshold.a.tolist(), "threshold_torque": ident.threshold.b.tolist(),
+        "threshold0": ident.threshold.theta0.tolist(), "margin": ident.threshold.margin,
+        "validation_peak_residual": ident.threshold.peak_residual.tolist(),
     }
     write_atomic(out / "identified.toml", robot_toml(ident.robot, f"Identified by cosim identify from the plant of "
                                                                   f"scenario {scenario_name} (see identify.md)."))
