@@ -49,8 +49,8 @@ class RobotSizes:
     ----------
     name : str
         Robot name, the prefix of its generated symbols.
-    n, theta_size, ident_size : int
-        Joints, length of the model vector ``theta``, length of the contact estimate.
+    n, theta_size, ident_size, friction_size : int
+        Joints, length of the model vector ``theta``, of the contact estimate, of the friction vector.
     contact_point : tuple of float
         Default of the point law's ``contact_point`` (3 per link, m, each link's tip in its frame);
         empty for a robot without that law (a planar arm).
@@ -60,6 +60,7 @@ class RobotSizes:
     n: int
     theta_size: int
     ident_size: int
+    friction_size: int
     contact_point: tuple[float, ...] = ()
 
     @classmethod
@@ -71,7 +72,7 @@ class RobotSizes:
         text = path.read_text()
         defines = {m[1]: int(m[2]) for m in re.finditer(rf"#define {robot.upper()}_(\w+) (\d+)\b", text)}
         point = re.search(rf"#define {robot.upper()}_CONTACT_POINT_DEFAULT {{([^}}]*)}}", text)
-        return cls(robot, defines["N"], defines["THETA_SIZE"], defines["IDENT_SIZE"],
+        return cls(robot, defines["N"], defines["THETA_SIZE"], defines["IDENT_SIZE"], defines["FRICTION_SIZE"],
                    tuple(float(v) for v in point[1].split(",")) if point else ())
 
 
@@ -116,12 +117,15 @@ def _structs(robot: str) -> Structs:
     N = sz.n
     reaction_params, reaction_state, history = _reaction_structs(N)
     params = type("Params", (C.Structure,), {"_fields_": [
-        ("theta", Real * sz.theta_size), ("Ts", Real), ("K", Real * N), ("threshold", Real), ("q_d", Real * N),
+        ("theta", Real * sz.theta_size), ("Ts", Real), ("K", Real * N), ("threshold", Real * N), ("q_d", Real * N),
         ("Kp", Real * N), ("Kd", Real * N), ("v_threshold", Real), ("dwell", Real), ("f_d", Real),
         ("s_amplitude", Real), ("s_frequency", Real), ("gains", Real * 4), ("observer_omega", Real), ("v_max", Real),
         ("estimator", C.c_int), ("contact_model", C.c_int), ("enable_hybrid", C.c_int), ("max_missed", C.c_int),
-    ] + ([("contact_point", Real * len(sz.contact_point))] if sz.contact_point else [])
-      + [("reaction", reaction_params)]})
+    ] + ([("contact_point", Real * len(sz.contact_point))] if sz.contact_point else []) + [
+        ("reaction", reaction_params),
+        ("friction", Real * sz.friction_size), ("threshold_velocity", Real * N), ("threshold_torque", Real * N),
+        ("contact_fraction", Real), ("threshold_mode", C.c_int),
+    ]})
     state = type("State", (C.Structure,), {"_fields_": [("p", params)] + [
         (k, Real * N) for k in ("q_hat", "v_hat", "integral", "r", "tau", "xi", "q_last")] + [
         (k, Real) for k in ("t_prev", "t_detect", "t_switch", "quiet_time")] + [
@@ -130,8 +134,8 @@ def _structs(robot: str) -> Structs:
     output = type("Output", (_OutputBase,), {
         "__doc__": "One sample's outputs (sensorless_output); arrays are ctypes arrays, see ``as_dict``.",
         "_fields_": [(k, Real * N) for k in ("tau", "r", "dq_est", "s", "s_d")] + [
-            ("f", Real), ("f_d", Real), ("estimate", Real * sz.ident_size), ("mode", C.c_int),
-            ("detected_link", C.c_int)]})
+            ("f", Real), ("f_d", Real), ("estimate", Real * sz.ident_size), ("threshold", Real * N),
+            ("mode", C.c_int), ("detected_link", C.c_int), ("contact", C.c_int)]})
     return Structs(sz, params, state, output)
 
 
@@ -203,6 +207,13 @@ class ControllerConfig:
     own frame) is where ``contact_model="point"`` assumes a contact on each link; None takes each
     link's tip from the robot's generated sizes header. The defaults here are the only ones:
     scenarios that do not set them use these.
+
+    Robust detection: ``threshold`` (N m) is the collision threshold theta_0 of every joint
+    unless ``thresholds`` gives one per joint; ``friction`` is the model's ``[b_i, c_i, v_s]``
+    (None: no friction); ``threshold_mode`` ``"dynamic"`` makes the threshold grow as
+    ``theta_0,i + a_i |v_i| + b_i |tau_i - g_i(q)|`` with ``threshold_velocity`` (a, N m s/rad)
+    and ``threshold_torque`` (b); the output's ``contact`` flag is set above
+    ``contact_fraction`` times the collision threshold.
     """
 
     theta: list[float]
@@ -226,28 +237,51 @@ class ControllerConfig:
     max_missed: int = 3
     robot: str = DEFAULT_ROBOT
     contact_point: list[float] | None = None
+    reaction: ReactionConfig = field(default_factory=ReactionConfig)
+    thresholds: list[float] | None = None
+    friction: list[float] | None = None
+    threshold_mode: str = "fixed"
+    threshold_velocity: list[float] | None = None
+    threshold_torque: list[float] | None = None
+    contact_fraction: float = 0.5
 
     #: Contact models by name (the C ``contact_model``); ``point`` needs a robot with the point law.
     CONTACT_MODELS: ClassVar[dict[str, int]] = {"internal": 0, "tip": 1, "point": 2}
-    reaction: ReactionConfig = field(default_factory=ReactionConfig)
+    #: threshold_mode names as scenarios spell them, and their C values.
+    THRESHOLD_MODES: ClassVar[dict[str, int]] = {"fixed": 0, "dynamic": 1}
+
+    def _struct_value(self, name: str, sizes: RobotSizes):
+        """The value of the C field ``name``: names mapped to codes, absent vectors to their neutral value."""
+        n = sizes.n
+        value = getattr(self, name, None)
+        if name == "threshold":
+            return self.thresholds if self.thresholds is not None else [self.threshold] * n
+        if name == "friction" and value is None:
+            return [0.0] * (sizes.friction_size - 1) + [1.0]  # no friction; v_s = 1 rad/s keeps the law defined
+        if name in ("threshold_velocity", "threshold_torque") and value is None:
+            return [0.0] * n
+        if name == "contact_point" and value is None:
+            return sizes.contact_point
+        if name == "threshold_mode":
+            return self.THRESHOLD_MODES[value]
+        if name == "estimator":
+            return Estimator.BY_NAME[value]
+        if name == "contact_model":
+            return self.CONTACT_MODELS[value]
+        if name == "enable_hybrid":
+            return int(bool(value))
+        return value
 
     def to_struct(self):
         """The C ``sensorless_params`` of :attr:`robot`."""
-        params = structs(self.robot).Params
+        st = structs(self.robot)
+        params = st.Params
         p = params()
         for name, _ in params._fields_:
-            value = getattr(self, name)
-            if name == "estimator":
-                value = Estimator.BY_NAME[value]
-            elif name == "contact_model":
-                value = self.CONTACT_MODELS[value]
-            elif name == "contact_point" and value is None:
-                value = structs(self.robot).sizes.contact_point
-            elif name == "enable_hybrid":
-                value = int(bool(value))
-            elif name == "reaction":
-                value.fill(p.reaction, len(p.q_d), self.threshold)
+            if name == "reaction":  # its release threshold defaults to a fraction of the lowest threshold
+                self.reaction.fill(p.reaction, st.sizes.n, min(self._struct_value("threshold", st.sizes)))
                 continue
+            value = self._struct_value(name, st.sizes)
             if isinstance(value, (list, tuple, np.ndarray)):
                 target = getattr(p, name)
                 if len(value) != len(target):

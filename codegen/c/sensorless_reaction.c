@@ -24,7 +24,10 @@ static int reaction_fail(char *msg, int len, const char *text) {
 
 int sensorless_reaction_check(const sensorless_params *p, char *msg, int len) {
     const sensorless_reaction_params *rp = &p->reaction;
+    casadi_real lowest = p->threshold[0]; /* the lowest collision threshold theta_0,i */
     int i;
+    for (i = 1; i < N; i++)
+        if (p->threshold[i] < lowest) lowest = p->threshold[i];
     if (rp->strategy < SENSORLESS_REACT_NONE || rp->strategy > SENSORLESS_REACT_RETRACT)
         return reaction_fail(msg, len, "reaction.strategy must be 0 (none) to 4 (retract)");
     if (p->enable_hybrid && rp->strategy != SENSORLESS_REACT_NONE)
@@ -36,8 +39,8 @@ int sensorless_reaction_check(const sensorless_params *p, char *msg, int len) {
             return reaction_fail(msg, len, "reaction.K_R must be >= 0 and finite");
     if (rp->strategy == SENSORLESS_REACT_RETRACT && (!(rp->retract_time > R(0)) || !isfinite(rp->retract_time)))
         return reaction_fail(msg, len, "reaction.retract_time must be > 0 and finite");
-    if (!(rp->release_threshold > R(0)) || !(rp->release_threshold <= p->threshold))
-        return reaction_fail(msg, len, "reaction.release_threshold must be > 0 and <= threshold");
+    if (!(rp->release_threshold > R(0)) || !(rp->release_threshold <= lowest))
+        return reaction_fail(msg, len, "reaction.release_threshold must be > 0 and <= the lowest threshold");
     if (!(rp->release_dwell >= R(0)) || !isfinite(rp->release_dwell))
         return reaction_fail(msg, len, "reaction.release_dwell must be >= 0 and finite");
     return 0;
