@@ -195,9 +195,17 @@ class Scenario:
         return self.controller.Ts
 
 
-def _plant_parameters(robot: ArmParameters | SpatialParameters, plant: dict, obstacles: list[dict]) -> dict:
+#: Scenario keys the MuJoCo plant names after MuJoCo's own joint attributes (its dry friction is a
+#: constraint of its own, so ``friction_velocity``, the native plant's smoothing, has no counterpart).
+_MUJOCO_NAMES = {"friction_viscous": "damping", "friction_coulomb": "frictionloss"}
+
+
+def _plant_parameters(robot: ArmParameters | SpatialParameters, plant: dict, obstacles: list[dict],
+                      engine: str) -> dict:
     """FMU parameters, named as the native plant's: a planar arm's numbers (both engines take them), a spatial
-    arm's come with the MuJoCo plant's model (built from the robot file); a 3-D centre sets ``center_z``."""
+    arm's come with the MuJoCo plant's model (built from the robot file); a 3-D centre sets ``center_z``.
+    Friction, payload and an obstacle's ``t_end`` are passed only when the scenario sets them."""
+    names = _MUJOCO_NAMES if engine == "mujoco" else {}
     out = {}
     if isinstance(robot, ArmParameters):
         for i, link in enumerate(robot.links, start=1):
@@ -205,7 +213,7 @@ def _plant_parameters(robot: ArmParameters | SpatialParameters, plant: dict, obs
         out["g0"] = robot.g0
     for key in ("q_start", "dq_start", "encoder_resolution", "friction_viscous", "friction_coulomb"):
         for i, v in enumerate(plant.get(key, []), start=1):
-            out[f"{key}[{i}]"] = float(v)
+            out[f"{names.get(key, key)}[{i}]"] = float(v)
     for key in ("integration_step", "friction_velocity", "payload"):
         if key in plant:
             out[key] = float(plant[key])
@@ -217,7 +225,8 @@ def _plant_parameters(robot: ArmParameters | SpatialParameters, plant: dict, obs
                 out[f"obstacle[{k}].center_{axis}"] = float(value)
             out[f"obstacle[{k}].stiffness"] = float(ob["stiffness"])
             out[f"obstacle[{k}].damping"] = float(ob.get("damping", 0.0))
-            out[f"obstacle[{k}].t_end"] = float(ob.get("t_end", 0.0))
+            if "t_end" in ob:
+                out[f"obstacle[{k}].t_end"] = float(ob["t_end"])
     return out
 
 
@@ -323,6 +332,17 @@ def _check_joint_counts(robot: ArmParameters, data: dict, robot_file: str, sourc
                                 source)
 
 
+def _check_mujoco_keys(data: dict, source: str | None) -> None:
+    """Keys of the native plant the MuJoCo plant has no counterpart for: refused, not ignored."""
+    if "friction_velocity" in data["plant"]:
+        raise ScenarioError("plant.friction_velocity", "is the native plant's Coulomb smoothing; the mujoco engine's "
+                            "frictionloss is a dry-friction constraint without one: leave it out", source)
+    for i, ob in enumerate(data["plant"].get("obstacles", [])):
+        if "t_end" in ob:
+            raise ScenarioError(f"plant.obstacles[{i}].t_end", "obstacles that vanish are a native-plant feature; "
+                                "the mujoco engine keeps every obstacle for the whole run", source)
+
+
 def _check_robot_fit(robot: ArmParameters | SpatialParameters, data: dict, robot_file: str,
                      source: str | None) -> None:
     """The engine models the robot, obstacle centres are points of its space, the contact point is on a link."""
@@ -331,6 +351,8 @@ def _check_robot_fit(robot: ArmParameters | SpatialParameters, data: dict, robot
     if spatial and engine == DEFAULT_ENGINE:
         raise ScenarioError("plant.engine", f"is '{engine}' (the default), whose plant models planar arms only, but "
                             f"the robot {robot_file} is spatial: set plant.engine = \"mujoco\"", source)
+    if engine == "mujoco":
+        _check_mujoco_keys(data, source)
     dims = 3 if spatial else 2
     for i, ob in enumerate(data["plant"].get("obstacles", [])):
         if len(ob["center"]) != dims:
@@ -379,7 +401,7 @@ def from_mapping(data: dict, source: str | None = None) -> Scenario:
                             f"library: {exc}", source) from None
     return Scenario(
         name=data["name"], source=source or "<mapping>", stop_time=float(data["stop_time"]), robot=robot,
-        plant_parameters=_plant_parameters(robot, plant, obstacles),
+        plant_parameters=_plant_parameters(robot, plant, obstacles, default(data, "plant.engine")),
         controller=controller, obstacles=obstacles, torque_noise=float(default(data, "plant.torque_noise")),
         seed=int(default(data, "seed")), raw=data, engine=default(data, "plant.engine"),
     )
