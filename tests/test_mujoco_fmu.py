@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from fmpy import extract
 from fmpy.validation import validate_fmu
 
 from cosim.plant import mujoco_build
@@ -23,9 +24,20 @@ PAPER = {"obstacle[1].center_x": 0.4, "obstacle[1].center_y": 0.0, "obstacle[1].
 PUSH = (0.25, 0.0)
 
 
+class Unpacked:
+    """An FMU unpacked once (8 MB with MuJoCo): ``PlantFMU``s opened on its folder."""
+
+    def __init__(self, path, folder):
+        self.path, self.folder = path, str(extract(str(path), str(folder)))
+
+    def __call__(self) -> PlantFMU:
+        return PlantFMU(self.path, unzip_dir=self.folder)
+
+
 @pytest.fixture(scope="session")
-def fmus():
-    return {(robot, v): mujoco_build.build_fmu(v, robot=robot) for robot in ("arm2r", "panda") for v in VERSIONS}
+def fmus(tmp_path_factory):
+    return {(robot, v): Unpacked(mujoco_build.build_fmu(v, robot=robot), tmp_path_factory.mktemp(f"{robot}{v}"))
+            for robot in ("arm2r", "panda") for v in VERSIONS}
 
 
 def run(plant: PlantFMU, n: int, t0: float, steps: int, tau, h: float = 1e-3) -> np.ndarray:
@@ -37,8 +49,8 @@ def run(plant: PlantFMU, n: int, t0: float, steps: int, tau, h: float = 1e-3) ->
     return np.array(out)
 
 
-def opened(path, n: int, parameters: dict) -> PlantFMU:
-    plant = PlantFMU(path)
+def opened(fmu: Unpacked, n: int, parameters: dict) -> PlantFMU:
+    plant = fmu()
     plant.setup(parameters)
     plant.select([f"tau[{i}]" for i in range(1, n + 1)],
                  [*(f"{name}[{i}]" for name in ("q", "dq", "tau_contact") for i in range(1, n + 1)), "contact.force"])
@@ -47,8 +59,8 @@ def opened(path, n: int, parameters: dict) -> PlantFMU:
 
 @pytest.mark.parametrize("version", VERSIONS)
 def test_validate_fmu_finds_no_problem(fmus, version):
-    assert validate_fmu(str(fmus["arm2r", version])) == []
-    assert validate_fmu(str(fmus["panda", version])) == []
+    assert validate_fmu(str(fmus["arm2r", version].path)) == []
+    assert validate_fmu(str(fmus["panda", version].path)) == []
 
 
 @pytest.mark.parametrize("version", VERSIONS)
@@ -79,7 +91,7 @@ def test_state_get_set_and_serialize_repeat_the_trajectory(fmus, robot, version)
         np.testing.assert_array_equal(run(plant, n, 0.3, 300, tau), ahead)
         plant.free_state(state)
         plant.free_state(restored)
-    with PlantFMU(fmus[robot, version]) as fresh:  # instantiated only: the state brings its parameters
+    with fmus[robot, version]() as fresh:  # instantiated only: the state brings its parameters
         fresh.select([f"tau[{i}]" for i in range(1, n + 1)],
                      [*(f"{m}[{i}]" for m in ("q", "dq", "tau_contact") for i in range(1, n + 1)), "contact.force"])
         state = fresh.deserialize_state(blob)
@@ -130,7 +142,7 @@ BAD = [
 @pytest.mark.parametrize("version", VERSIONS)
 @pytest.mark.parametrize(("parameters", "name"), BAD, ids=[name for _, name in BAD])
 def test_a_bad_parameter_is_refused_naming_it(fmus, version, parameters, name):
-    with PlantFMU(fmus["arm2r", version]) as plant, pytest.raises(PlantError, match=name.replace("[", r"\[")):
+    with fmus["arm2r", version]() as plant, pytest.raises(PlantError, match=name.replace("[", r"\[")):
         plant.setup(parameters)
 
 

@@ -23,7 +23,8 @@ static void log_message(void *env, PlantStatus status, const char *message) {
     if (!inst->log_message || (status == PLANT_OK && !inst->logging_on)) return;
     inst->log_message(inst->environment,
                       status == PLANT_OK ? fmi3OK : status == PLANT_WARNING ? fmi3Warning : fmi3Error,
-                      status == PLANT_OK ? "logEvents" : status == PLANT_WARNING ? "logStatusWarning" : "logStatusError",
+                      status == PLANT_OK ? "logEvents"
+                                         : status == PLANT_WARNING ? "logStatusWarning" : "logStatusError",
                       message);
 }
 

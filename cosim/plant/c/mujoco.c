@@ -15,8 +15,9 @@
  * automatic reset is disabled) or a non-finite state is an error, others are logged as FMI
  * warnings. MuJoCo's global error and warning handlers are not touched (they belong to the
  * process, which may hold other MuJoCo users; bad parameters are refused here before MuJoCo
- * sees them, and its own printing is kept quiet by the counters: quiet). The chain is found by name (PLANT_BODIES, PLANT_JOINTS,
- * PLANT_GEOMS of plant_variables.h), so nothing of the robot is typed here. */
+ * sees them, and its own printing is kept quiet by the counters: quiet). The chain is found
+ * by name (PLANT_BODIES, PLANT_JOINTS, PLANT_GEOMS of plant_variables.h), so nothing of the
+ * robot is typed here. */
 #include "model.h"
 
 #include <math.h>
@@ -104,7 +105,8 @@ static int check_engine_parameters(Plant *p) {
     const PlantValues *v = &p->v;
     int k, ok = 1;
     if (!(v->contact_impedance < 1))
-        ok = !plant_error(p, "Variable contact_impedance must be < 1 (MuJoCo's solimp d), got %g", v->contact_impedance);
+        ok = !plant_error(p, "Variable contact_impedance must be < 1 (MuJoCo's solimp d), got %g",
+                          v->contact_impedance);
     if (v->integrator < 0 || v->integrator > 3)
         ok = !plant_error(p, "Variable integrator must be 0 (Euler), 1 (RK4), 2 (implicit) or 3 (implicitfast), got %d",
                           (int)v->integrator);
@@ -140,30 +142,36 @@ static mjsElement *find(Plant *p, mjSpec *spec, mjtObj type, const char *name) {
     return e;
 }
 
-/* The links' capsule radius and a planar arm's link parameters: body k at joint k, CoM
- * (0, -h, 0), inertia I, its capsule from joint k to joint k+1. */
-static int set_links(Plant *p, mjSpec *spec) {
+#if PLANT_PLANAR
+/* A planar arm's link k: its body at joint k, CoM (0, -h, 0), inertia I, its capsule from
+ * joint k to joint k+1 (the MJCF gives the capsule as fromto), the next body at joint k+1. */
+static int set_planar_link(Plant *p, mjSpec *spec, int k, mjsGeom *geom) {
     const PlantValues *v = &p->v;
+    mjsElement *e = find(p, spec, mjOBJ_BODY, BODIES[k]);
+    mjsElement *next = find(p, spec, mjOBJ_BODY, k + 1 < N ? BODIES[k + 1] : PLANT_TIP);
+    mjsBody *b;
+    if (!e || !next) return 0;
+    b = mjs_asBody(e);
+    b->mass = v->m[k];
+    b->ipos[0] = b->ipos[2] = 0;
+    b->ipos[1] = -v->h[k];
+    b->inertia[0] = b->inertia[1] = b->inertia[2] = v->I[k];
+    mjs_asBody(next)->pos[1] = -v->l[k];
+    geom->fromto[4] = -v->l[k];
+    return 1;
+}
+#endif
+
+/* The links' capsule radius, and a planar arm's link parameters. */
+static int set_links(Plant *p, mjSpec *spec) {
     int k;
     for (k = 0; k < N; k++) {
-        mjsElement *e = find(p, spec, mjOBJ_BODY, BODIES[k]);
-        mjsElement *next = find(p, spec, mjOBJ_BODY, k + 1 < N ? BODIES[k + 1] : PLANT_TIP);
         mjsElement *g = find(p, spec, mjOBJ_GEOM, GEOMS[k]);
-        mjsBody *b;
-        mjsGeom *geom;
-        if (!e || !next || !g) return 0;
-        b = mjs_asBody(e);
-        geom = mjs_asGeom(g);
+        if (!g) return 0;
+        mjs_asGeom(g)->size[0] = p->v.link_radius;
 #if PLANT_PLANAR
-        b->mass = v->m[k];
-        b->ipos[0] = b->ipos[2] = 0;
-        b->ipos[1] = -v->h[k];
-        b->inertia[0] = b->inertia[1] = b->inertia[2] = v->I[k];
-        mjs_asBody(next)->pos[1] = -v->l[k];
-        geom->fromto[4] = -v->l[k]; /* the capsule from joint k to joint k+1 (the MJCF gives fromto) */
+        if (!set_planar_link(p, spec, k, mjs_asGeom(g))) return 0;
 #endif
-        (void)b;
-        geom->size[0] = v->link_radius;
     }
     return 1;
 }
