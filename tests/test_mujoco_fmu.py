@@ -166,3 +166,16 @@ def test_a_state_that_blows_up_is_an_error_not_a_crash(fmus, version, tmp_path, 
         with pytest.raises(PlantError, match="not in Error"):
             plant.step((k + 1) * 1e-3, 1e-3, (0.0, 0.0))
     assert list(tmp_path.iterdir()) == []  # MuJoCo wrote no MUJOCO_LOG.TXT
+
+
+@pytest.mark.parametrize("version", VERSIONS)
+def test_the_model_is_read_from_the_resource_location_the_master_gives(fmus, version, tmp_path):
+    """Unpacked under a folder with a space and a '%' (FMI 2 passes a file URI, %-escaped: decoded), the
+    FMU loads; without its MJCF, instantiation fails with a message naming the file."""
+    folder = tmp_path / "a b%c"
+    extract(str(fmus["arm2r", version].path), str(folder))
+    with PlantFMU(fmus["arm2r", version].path, unzip_dir=folder) as plant:
+        plant.setup(PAPER)
+    (folder / "resources" / "arm2r.xml").unlink()
+    with pytest.raises(PlantError, match=r"resources/arm2r\.xml cannot be read"):
+        PlantFMU(fmus["arm2r", version].path, unzip_dir=folder)
