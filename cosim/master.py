@@ -34,6 +34,7 @@ from .scenario import Scenario
 
 __all__ = [
     "BLOCK",
+    "GEOMETRY_ONLY",
     "RunInfo",
     "SimulationError",
     "default_plant",
@@ -47,7 +48,7 @@ __all__ = [
 BLOCK = 1000
 _CONTACT_SCALARS = ("active", "link", "force", "x", "y", "z", "angle")
 #: Outputs only one kind of plant has (a planar arm's contour angle, a spatial arm's z): not reported missing.
-_GEOMETRY_ONLY = ("contact.z", "contact.angle")
+GEOMETRY_ONLY = ("contact.z", "contact.angle")
 
 
 def required_inputs(n: int) -> tuple[str, ...]:
@@ -100,7 +101,7 @@ def _bind(plant: PlantFMU, n: int):
         raise ValueError(f"plant FMU {plant.path} lacks required variables: {', '.join(missing)} "
                          f"(naming contract for {n} joints: inputs tau[i], outputs q_meas[i])")
     verify = [v for v in verify_outputs(n) if v in names]
-    absent = tuple(v for v in verify_outputs(n) if v not in names and v not in _GEOMETRY_ONLY)
+    absent = tuple(v for v in verify_outputs(n) if v not in names and v not in GEOMETRY_ONLY)
     return list(required_outputs(n)) + verify, absent
 
 

@@ -36,7 +36,7 @@ import pytest
 from fmpy import simulate_fmu
 
 from codegen.robot_file import read_toml
-from cosim.master import required_outputs, simulate, verify_outputs
+from cosim.master import GEOMETRY_ONLY, required_outputs, simulate, verify_outputs
 from cosim.plant.build import build_fmu, planar_robots
 from cosim.scenario import SCENARIOS_DIR, from_mapping
 
@@ -130,7 +130,8 @@ def test_replay_of_a_recorded_closed_loop(robot, version, tmp_path):
     ours = run_fmi_sim(fmu, data["t"], data["command.tau"], scenario.plant_parameters, h, tmp_path)
     theirs = run_fmpy(fmu, data["t"], data["command.tau"], scenario.plant_parameters, h, list(ours)[1:])
     assert np.array_equal(ours["time"], data["t"])
-    columns = verify_outputs(n) | {name: ("state.q_meas", i) for i, name in enumerate(required_outputs(n))}
+    columns = {k: v for k, v in verify_outputs(n).items() if k in ours or k not in GEOMETRY_ONLY} | {
+        name: ("state.q_meas", i) for i, name in enumerate(required_outputs(n))}  # the native plant has no z
     assert set(columns) < set(ours)
     for name, (column, index) in columns.items():
         logged = data[column] if index is None else data[column][:, index]

@@ -37,8 +37,8 @@ def _laws():
 def _random_args(f: ca.Function, theta, rng) -> list[np.ndarray]:
     args = []
     for i in range(f.n_in()):
-        name, size = f.name_in(i), f.size1_in(i) * f.size2_in(i)
-        value = rng.uniform(-1, 1, size)
+        name, rows, cols = f.name_in(i), f.size1_in(i), f.size2_in(i)
+        value = rng.uniform(-1, 1, rows if cols == 1 else (rows, cols))  # a matrix input: the point law's points
         if name == "theta":
             value = np.asarray(theta)
         elif name == "Ts":
