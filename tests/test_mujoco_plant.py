@@ -23,10 +23,13 @@ from pinocchio_oracle import pinocchio_model
 from scipy.integrate import solve_ivp
 
 from codegen.robot_file import load_robot
+from cosim.master import simulate
 from cosim.plant import mujoco_build
 from cosim.plant.build import build_fmu
 from cosim.plant.fmu import PlantFMU
 from cosim.plant.mjcf import LINK_RADIUS, compile_model, mjcf
+from cosim.scenario import load_scenario
+from cosim.summary import summarize
 
 pytestmark = [pytest.mark.compiler]
 
@@ -59,11 +62,14 @@ def starts(q0, dq0=None) -> dict:
 
 # ---- the paper's arm ----------------------------------------------------------------------------
 
-@pytest.mark.parametrize("version", ["3.0", "2.0"])
-def test_arm2r_free_swing_equals_the_native_plant(mujoco_fmus, version):
-    parameters = starts((-0.5, 0.3))
-    ours = trajectory(mujoco_fmus["arm2r", version], parameters, 2, 2000)
-    native = trajectory(build_fmu("3.0", robot="arm2r"), parameters, 2, 2000)
+@pytest.mark.parametrize(("robot", "version", "q0"), [("arm2r", "3.0", (-0.5, 0.3)), ("arm2r", "2.0", (-0.5, 0.3)),
+                                                     ("arm3r", "3.0", (-0.5, 0.3, 0.2))])
+def test_free_swing_equals_the_native_plant(mujoco_fmus, robot, version, q0):
+    """2 s from rest at q0, tau = 0 (the paper's arm: q0 = (-0.5, 0.3)): both plants to 1e-5 rad."""
+    fmu = mujoco_fmus.get((robot, version)) or mujoco_build.build_fmu(version, robot=robot)
+    n = len(q0)
+    ours = trajectory(fmu, starts(q0), n, 2000)
+    native = trajectory(build_fmu("3.0", robot=robot), starts(q0), n, 2000)
     assert np.ptp(native[:, 1]) > 0.5  # it does swing
     assert np.max(np.abs(ours - native)) < 1e-5
 
@@ -254,3 +260,45 @@ def test_payload_is_a_point_mass_at_the_tip(mujoco_fmus):
     unloaded = trajectory(mujoco_fmus["arm2r", "3.0"], q0, 2, 2000)
     assert np.max(np.abs(ours - unloaded)) > 1e-2
     assert np.max(np.abs(ours - native)) < 1e-5
+
+
+# ---- the paper's experiment through the MuJoCo plant -------------------------------------------------
+
+@pytest.mark.slow
+@pytest.mark.cosim
+def test_paper_run_through_mujoco_detects_isolates_and_holds_as_the_native_run(mujoco_fmus):
+    """The paper's scenario through the master unchanged (what `cosim run paper --plant <arm2r MuJoCo FMU>`
+    runs, without its files): detection within 10 ms of the native run's, link 2 isolated, the hybrid
+    phase's mean force within 10 % of f_d (12 s of the 40: the switch is at ~3.1 s)."""
+    scenario = load_scenario("paper")
+    summaries = {}
+    for engine, plant in (("native", None), ("mujoco", mujoco_fmus["arm2r", "3.0"])):
+        data, _ = simulate(scenario, plant_path=plant, stop_time=12.0)
+        summaries[engine] = summarize(data, scenario.robot, scenario.controller.v_threshold)
+    native, ours = summaries["native"], summaries["mujoco"]
+    assert abs(ours["t_detect"] - native["t_detect"]) < 0.01
+    assert ours["isolated_link"] == ours["true_link"] == 2
+    assert ours["hybrid"]["f_mean"] == pytest.approx(0.1, rel=0.1)
+
+
+@pytest.mark.parametrize("shape", ["capsule", "box"])
+def test_capsule_and_box_obstacles_push_the_link_as_a_spring(mujoco_fmus, shape):
+    """The arm straight along +x (q = (pi/2, 0)); from above, a capsule's side (axis along z) or a box's
+    edge (turned 45 degrees about z) presses 4 mm into link 2 at x = 0.4 m: one contact, force K_c depth
+    to 0.5 % (as the sphere's), tau_contact the planar moments -x_c F and -(x_c - l_1) F."""
+    depth, stiffness, link1 = 0.004, 100.0, load_robot("arm2r").links[0].l
+    reach = 0.05 if shape == "capsule" else 0.05 * np.sqrt(2)  # centre to the lowest point
+    obstacle = {"obstacle[1].shape": 1 if shape == "capsule" else 2, "obstacle[1].center_x": 0.4,
+                "obstacle[1].center_y": reach + LINK_RADIUS["planar"] - depth, "obstacle[1].stiffness": stiffness}
+    if shape == "capsule":
+        obstacle |= {"obstacle[1].radius": 0.05, "obstacle[1].half_size_z": 0.1}
+    else:
+        obstacle |= {"obstacle[1].half_size_x": 0.05, "obstacle[1].half_size_y": 0.05,
+                     "obstacle[1].half_size_z": 0.1, "obstacle[1].rotation_z": np.pi / 4}
+    names = ["contact.link", "contact.force", "contact.x", "tau_contact[1]", "tau_contact[2]"]
+    with PlantFMU(mujoco_fmus["arm2r", "3.0"]) as plant:
+        plant.setup(starts((np.pi / 2, 0.0)) | obstacle)
+        link, force, x, tau1, tau2 = plant.get(names)
+    assert link == 2 and x == pytest.approx(0.4, abs=1e-6)
+    assert force == pytest.approx(stiffness * depth, rel=5e-3)
+    assert (tau1, tau2) == pytest.approx((-0.4 * force, -(0.4 - link1) * force), rel=1e-9)
