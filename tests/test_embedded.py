@@ -46,6 +46,8 @@ class Budget:
 
 
 #: Stated budgets; double on a single-precision FPU is soft-float.
+#: Bundled scenarios replayed on the targets: the paper's (hybrid law) and a reaction's.
+REPLAYS = ("paper", "retract")
 BUDGETS = {
     ("cortex-m4f", "single"): Budget(20 * 1024, 1024, 4_000),
     ("cortex-m4f", "double"): Budget(32 * 1024, 2048, 100_000),
@@ -237,10 +239,25 @@ def test_double_is_soft_only_without_a_double_fpu(target_name, precision):
 def test_stack_of_step_is_bounded(target_name, precision):
     _, report = _library(target_name, precision)
     static = report["stack_step_bytes"]
-    measured = _run(target_name, precision).stack_bytes
+    # The paper's replay runs the hybrid law, the retract replay a reaction's (sensorless_reaction.c):
+    # between them every path of the static call graph that the step can take.
+    measured = max(_run(target_name, precision, s).stack_bytes for s in REPLAYS)
     assert report["stack_path"][0] == "sensorless_step" and len(report["stack_path"]) >= 2
     # Measured covers libm and soft-float too (not in the static sum), on the same worst path.
     assert static <= measured <= BUDGETS[target_name, precision].stack
+
+
+@embedded
+@pytest.mark.slow
+@pytest.mark.parametrize(("target_name", "precision"), CASES)
+def test_reaction_replay_matches_host(target_name, precision):
+    """The ``retract`` scenario on the target: the reaction's torque (the recorded path run backwards,
+    then held) and the mode (detection, release) as the host library computed them."""
+    rec, run = _recording("retract"), _run(target_name, precision, "retract")
+    assert (rec.mode == binding.Mode.COLLISION).any() and (rec.mode[-1] == binding.Mode.FREE)
+    tolerance = DOUBLE_RELATIVE * np.abs(rec.tau).max() if precision == "double" else SINGLE_ABSOLUTE
+    assert np.abs(run.tau - rec.tau).max() <= tolerance
+    assert (run.mode == rec.mode).all() and (run.status == 0).all()
 
 
 @embedded

@@ -323,8 +323,29 @@ static int plausible_move(const sensorless_state *s, const casadi_real *q, casad
     return 1;
 }
 
+/* The part of the state a step changes (everything before p), as whole words: the compiler expands
+ * memcpy of one word inline into a word move, where a call of the C library's memcpy is a byte loop
+ * on some targets' small C libraries (2000 instructions a step on RV32 with picolibc). */
+#define PREFIX_BYTES offsetof(sensorless_state, p)
+#define PREFIX_WORDS (PREFIX_BYTES / sizeof(double))
+typedef struct { double w[PREFIX_WORDS + 1]; } state_prefix; /* + 1: the bytes after the last whole word */
+
+static void save_prefix(state_prefix *saved, const sensorless_state *s) {
+    const unsigned char *src = (const unsigned char *)s;
+    size_t k;
+    for (k = 0; k < PREFIX_WORDS; k++) memcpy(&saved->w[k], src + k * sizeof(double), sizeof(double));
+    memcpy(&saved->w[PREFIX_WORDS], src + PREFIX_WORDS * sizeof(double), PREFIX_BYTES % sizeof(double));
+}
+
+static void restore_prefix(sensorless_state *s, const state_prefix *saved) {
+    unsigned char *dst = (unsigned char *)s;
+    size_t k;
+    for (k = 0; k < PREFIX_WORDS; k++) memcpy(dst + k * sizeof(double), &saved->w[k], sizeof(double));
+    memcpy(dst + PREFIX_WORDS * sizeof(double), &saved->w[PREFIX_WORDS], PREFIX_BYTES % sizeof(double));
+}
+
 sensorless_status sensorless_step(sensorless_state *s, double t, const casadi_real *q, sensorless_output *out) {
-    unsigned char saved[offsetof(sensorless_state, history)]; /* the retract path is written only on success */
+    state_prefix saved; /* the rollback copy: what a step changes */
     sensorless_status st;
     casadi_real h;
     if (!s || !q || !out) return SENSORLESS_ERR_NULL;
@@ -337,18 +358,18 @@ sensorless_status sensorless_step(sensorless_state *s, double t, const casadi_re
         h = (casadi_real)m * s->p.Ts; /* exactly Ts when no sample was missed */
         if (!plausible_move(s, q, h)) return SENSORLESS_ERR_INPUT;
     }
-    memcpy(saved, s, sizeof saved);
+    save_prefix(&saved, s);
     memset(out, 0, sizeof *out);
     if (!s->started) {
         start(s, t, q);
     } else if (estimate_velocity(s, q, h) || update_residual(s, q, h)) {
-        memcpy(s, saved, sizeof saved);
+        restore_prefix(s, &saved);
         return SENSORLESS_ERR_NUMERIC;
     }
     st = supervise(s, t, h) ? SENSORLESS_ERR_NUMERIC : command(s, t, h, q, out);
     if (st == SENSORLESS_OK && s->mode != SENSORLESS_FREE && identify(s, q, out->estimate)) st = SENSORLESS_ERR_NUMERIC;
     if (st == SENSORLESS_ERR_NUMERIC || !finite_step(s, out)) {
-        memcpy(s, saved, sizeof saved);
+        restore_prefix(s, &saved);
         memset(out, 0, sizeof *out);
         return SENSORLESS_ERR_NUMERIC;
     }

@@ -105,8 +105,9 @@ typedef struct sensorless_params {
     sensorless_reaction_params reaction; /* what follows a detection (sensorless_reaction.h) */
 } sensorless_params;
 
+/* What a step changes comes first, up to p: the step's rollback copy is that part alone (p is constant
+ * after sensorless_init, the retract path is written only once a step is accepted). */
 typedef struct sensorless_state {
-    sensorless_params p;
     casadi_real q_hat[SENSORLESS_N];    /* estimator position state, rad */
     casadi_real v_hat[SENSORLESS_N];    /* estimated joint velocity, rad/s */
     casadi_real integral[SENSORLESS_N]; /* int(alpha - tau - r) dt + p(0) offset of eq. (5) */
@@ -120,7 +121,8 @@ typedef struct sensorless_state {
     int marker;                         /* a fixed value written by sensorless_init: a state it did not
                                            write is refused (ERR_STATE) */
     sensorless_reaction_state reaction;
-    sensorless_history history;         /* last: outside the step's rollback copy */
+    sensorless_params p;                /* outside the rollback copy, as is the history */
+    sensorless_history history;
 } sensorless_state;
 
 typedef struct sensorless_output {

@@ -8,6 +8,11 @@
 
 typedef int (*casadi_fn)(const casadi_real **arg, casadi_real **res, casadi_int *iw, casadi_real *w, int mem);
 
+/* Not inlined: the work arrays then live once in eval's own frame instead of once per call site
+ * in its caller's (a function that calls several laws would otherwise hold them all at once). */
+#if defined(__GNUC__)
+__attribute__((noinline))
+#endif
 static int eval(casadi_fn fn, const casadi_real **arg, casadi_real **res) {
     casadi_int iw[SENSORLESS_SZ_IW > 0 ? SENSORLESS_SZ_IW : 1];
     casadi_real w[SENSORLESS_SZ_W > 0 ? SENSORLESS_SZ_W : 1];

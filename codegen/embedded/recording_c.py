@@ -9,6 +9,7 @@ business: it takes the parameters, quanta and counts as they are.
 
 from __future__ import annotations
 
+import ctypes as C
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -20,9 +21,14 @@ __all__ = ["write_c"]
 
 
 def _c_value(value) -> str:
+    """A C initializer of a ctypes value: a nested struct by designators, an array by its items."""
+    if isinstance(value, C.Structure):
+        return "{" + ", ".join(f".{name} = {_c_value(getattr(value, name))}" for name, _ in value._fields_) + "}"
     if isinstance(value, float):
         return f"R({value!r})"
-    return "{" + ", ".join(_c_value(v) for v in value) + "}" if isinstance(value, (list, tuple)) else str(value)
+    if isinstance(value, (list, tuple, C.Array)):
+        return "{" + ", ".join(_c_value(v) for v in value) + "}"
+    return str(value)
 
 
 def write_c(config: ControllerConfig, quantum: Sequence[float], counts: np.ndarray, path: Path) -> Path:
@@ -43,7 +49,7 @@ def write_c(config: ControllerConfig, quantum: Sequence[float], counts: np.ndarr
     fields = []
     for name, _ in params._fields_:
         value = getattr(params, name)
-        fields.append(f"    .{name} = {_c_value(list(value) if hasattr(value, '__len__') else value)},")
+        fields.append(f"    .{name} = {_c_value(value)},")
     rows = ",\n".join("    {" + ", ".join(str(int(c)) for c in row) + "}" for row in counts)
     text = "\n".join([
         "/* Written by codegen.embedded.recording_c from a recorded closed-loop run; do not edit. */",
