@@ -139,8 +139,8 @@ def _reaction_structs(n: int) -> tuple[type, type, type]:
         ("strategy", C.c_int), ("after_release", C.c_int), ("K_R", Real * n), ("retract_time", Real),
         ("release_threshold", Real), ("release_dwell", Real)]})
     state = type("ReactionState", (C.Structure,), {"_fields_": [
-        ("q_ref", Real * n), ("bias", Real * n), ("quiet_sum", Real * n), ("quiet", Real), ("since", Real)] + [
-        (k, C.c_int) for k in ("active", "held", "count", "head", "skip")]})
+        ("q_ref", Real * n), ("bias", Real * n), ("quiet_sum", Real * n), ("quiet", Real)] + [
+        (k, C.c_int) for k in ("samples", "active", "held", "count", "head", "skip")]})
     history = type("History", (C.Structure,), {"_fields_": [("q", Real * n * _history_length())]})
     return params, state, history
 

@@ -10,7 +10,6 @@
 #include <string.h>
 
 #include SENSORLESS_LAWS_HEADER
-#include "sensorless_eval.h"
 
 #define N SENSORLESS_N
 #define R(x) ((casadi_real)(x))
@@ -42,6 +41,15 @@
 #else
 #define IDENTIFY_INTERNAL SENSORLESS_LAW(identify_tip)
 #endif
+
+typedef int (*casadi_fn)(const casadi_real **arg, casadi_real **res, casadi_int *iw, casadi_real *w, int mem);
+
+/* Evaluate one generated function with stack work arrays sized by the robot's sizes header. */
+static int eval(casadi_fn fn, const casadi_real **arg, casadi_real **res) {
+    casadi_int iw[SENSORLESS_SZ_IW > 0 ? SENSORLESS_SZ_IW : 1];
+    casadi_real w[SENSORLESS_SZ_W > 0 ? SENSORLESS_SZ_W : 1];
+    return fn(arg, res, iw, w, 0);
+}
 
 static int all_finite(const casadi_real *x, int n) {
     int i;
@@ -217,9 +225,12 @@ static int supervise(sensorless_state *s, double t, casadi_real h) {
     return 0;
 }
 
-static int computed_torque(sensorless_state *s, const casadi_real *q, const casadi_real *q_d, casadi_real *tau) {
-    static const casadi_real zero[N];
-    const casadi_real *arg[8] = {q, s->v_hat, q_d, zero, zero, s->p.Kp, s->p.Kd, s->p.theta};
+static const casadi_real zero[N];
+
+/* tau = M (Kd (dq_d - dq) + Kp (q_d - q)) + c + g, the generated computed-torque law (ddq_d = 0). */
+static int computed_torque(sensorless_state *s, const casadi_real *q, const casadi_real *q_d, const casadi_real *dq_d,
+                           casadi_real *tau) {
+    const casadi_real *arg[8] = {q, s->v_hat, q_d, dq_d, zero, s->p.Kp, s->p.Kd, s->p.theta};
     casadi_real *res[1] = {tau};
     return eval(SENSORLESS_LAW(computed_torque), arg, res);
 }
@@ -265,12 +276,17 @@ static sensorless_status command(sensorless_state *s, double t, casadi_real h, c
         /* r_hat of eq. (11) undefined, or T of eq. (12) singular: computed torque holding the
          * estimated position, the defined safe output. */
         memset(out, 0, sizeof *out);
-        return computed_torque(s, q, s->q_hat, out->tau) ? SENSORLESS_ERR_NUMERIC : SENSORLESS_ERR_DEGENERATE;
+        return computed_torque(s, q, s->q_hat, zero, out->tau) ? SENSORLESS_ERR_NUMERIC : SENSORLESS_ERR_DEGENERATE;
     }
     out->f = norm(s->r);
-    if (sensorless_reaction_commands(s))
-        return sensorless_reaction_torque(s, h, q, out->tau) ? SENSORLESS_ERR_NUMERIC : SENSORLESS_OK;
-    return computed_torque(s, q, sensorless_reaction_target(s), out->tau) ? SENSORLESS_ERR_NUMERIC : SENSORLESS_OK;
+    if (sensorless_reaction_commands(s)) { /* the reaction's reference, or its torque (reflex) */
+        casadi_real q_d[N], dq_d[N];
+        int how = sensorless_reaction_command(s, h, q, q_d, dq_d, out->tau);
+        if (how) return how > 0 ? SENSORLESS_OK : SENSORLESS_ERR_NUMERIC;
+        return computed_torque(s, q, q_d, dq_d, out->tau) ? SENSORLESS_ERR_NUMERIC : SENSORLESS_OK;
+    }
+    return computed_torque(s, q, sensorless_reaction_target(s), zero, out->tau) ? SENSORLESS_ERR_NUMERIC
+                                                                                : SENSORLESS_OK;
 }
 
 /* Every real of the state and of the output is finite: a state with an overflowed residual or

@@ -8,7 +8,6 @@
 #include <string.h>
 
 #include SENSORLESS_LAWS_HEADER
-#include "sensorless_eval.h"
 
 #define N SENSORLESS_N
 #define R(x) ((casadi_real)(x))
@@ -43,11 +42,16 @@ int sensorless_reaction_check(const sensorless_params *p, char *msg, int len) {
     return 0;
 }
 
+/* retract_time in whole samples (at least one). */
+static int retract_samples(const sensorless_params *p) {
+    int m = (int)(p->reaction.retract_time / p->Ts + R(0.5));
+    return m > 0 ? m : 1;
+}
+
 /* Samples between two entries of the retract path: the ring spans retract_time. */
 static int stride(const sensorless_params *p) {
-    casadi_real per = p->reaction.retract_time / (p->Ts * R(SENSORLESS_HISTORY - 1));
-    int whole = per < R(1) ? 1 : (int)per;
-    return R(whole) < per ? whole + 1 : whole;
+    int m = retract_samples(p);
+    return (m + SENSORLESS_HISTORY - 2) / (SENSORLESS_HISTORY - 1);
 }
 
 int sensorless_reaction_valid(const sensorless_state *s) {
@@ -56,14 +60,14 @@ int sensorless_reaction_valid(const sensorless_state *s) {
     if (strategy < SENSORLESS_REACT_NONE || strategy > SENSORLESS_REACT_RETRACT) return 0;
     if ((rs->active != 0 && rs->active != 1) || (rs->held != 0 && rs->held != 1)) return 0;
     if (rs->count < 0 || rs->count > SENSORLESS_HISTORY || rs->head < 0 || rs->head >= SENSORLESS_HISTORY ||
-        rs->skip < 0)
+        rs->skip < 0 || rs->samples < 0)
         return 0;
     {
         int i;
         for (i = 0; i < N; i++)
             if (!isfinite(rs->q_ref[i]) || !isfinite(rs->bias[i]) || !isfinite(rs->quiet_sum[i])) return 0;
     }
-    return isfinite(rs->quiet) && isfinite(rs->since);
+    return isfinite(rs->quiet);
 }
 
 void sensorless_reaction_debias(const sensorless_state *s, casadi_real *r) {
@@ -76,7 +80,8 @@ void sensorless_reaction_start(sensorless_state *s) {
     if (s->p.enable_hybrid) return;
     rs->active = 1;
     rs->held = 0;
-    rs->quiet = rs->since = R(0);
+    rs->quiet = R(0);
+    rs->samples = 0;
     memset(rs->quiet_sum, 0, sizeof rs->quiet_sum);
     memcpy(rs->q_ref, s->q_hat, sizeof rs->q_ref);
 }
@@ -97,15 +102,6 @@ const casadi_real *sensorless_reaction_target(const sensorless_state *s) {
     return s->reaction.held ? s->reaction.q_ref : s->p.q_d;
 }
 
-/* tau = CT(q_d, dq_d) with ddq_d = 0, the generated computed-torque law. */
-static int track(const sensorless_state *s, const casadi_real *q, const casadi_real *q_d, const casadi_real *dq_d,
-                 casadi_real *tau) {
-    static const casadi_real zero[N];
-    const casadi_real *arg[8] = {q, s->v_hat, q_d, dq_d, zero, s->p.Kp, s->p.Kd, s->p.theta};
-    casadi_real *res[1] = {tau};
-    return eval(SENSORLESS_LAW(computed_torque), arg, res);
-}
-
 /* Entry k back from the newest of the retract path (k < count). */
 static const casadi_real *path_entry(const sensorless_state *s, int k) {
     int slot = (s->reaction.head - 1 - k) % SENSORLESS_HISTORY;
@@ -122,23 +118,24 @@ static void between(const casadi_real *a, const casadi_real *b, casadi_real w, c
     }
 }
 
-/* The reversed path at tau' = min(since, retract_time) after the detection and its velocity. The
- * path runs from q_ref (q_hat at the detection) to the newest entry, lag = (skip + 1) Ts older
- * (the samples since it was recorded), then back through the ring one period per entry. */
+/* The reversed path tau' = min(samples, retract samples) sample times after the detection, and its
+ * velocity. The path runs from q_ref (q_hat at the detection) to the newest entry, lag = skip + 1
+ * samples older (the samples since it was recorded), then back through the ring one stride of
+ * samples per entry. Segments are chosen in whole samples: alike in every precision. */
 static void retract_reference(const sensorless_state *s, casadi_real *q_d, casadi_real *dq_d) {
     const sensorless_reaction_state *rs = &s->reaction;
-    casadi_real period = R(stride(&s->p)) * s->p.Ts, lag = R(rs->skip + 1) * s->p.Ts;
-    int moving = rs->since < s->p.reaction.retract_time;
-    casadi_real back = moving ? rs->since : s->p.reaction.retract_time, x = (back - lag) / period;
-    int k = x > R(0) ? (int)x : 0;
+    int every = stride(&s->p), lag = rs->skip + 1, end = retract_samples(&s->p);
+    int moving = rs->samples < end, back = moving ? rs->samples : end, k = (back - lag) / every;
+    casadi_real period = R(every) * s->p.Ts;
     if (rs->count == 0) {
         between(rs->q_ref, rs->q_ref, R(0), period, 0, q_d, dq_d);
     } else if (back < lag) {
-        between(rs->q_ref, path_entry(s, 0), back / lag, lag, moving, q_d, dq_d);
+        between(rs->q_ref, path_entry(s, 0), R(back) / R(lag), R(lag) * s->p.Ts, moving, q_d, dq_d);
     } else if (k + 1 >= rs->count) {
         between(path_entry(s, rs->count - 1), path_entry(s, rs->count - 1), R(0), period, 0, q_d, dq_d);
     } else {
-        between(path_entry(s, k), path_entry(s, k + 1), x - R(k), period, moving, q_d, dq_d);
+        between(path_entry(s, k), path_entry(s, k + 1), R((back - lag) % every) / R(every), period, moving, q_d,
+                dq_d);
     }
 }
 
@@ -147,8 +144,8 @@ int sensorless_reaction_release(sensorless_state *s, casadi_real h) {
     sensorless_reaction_state *rs = &s->reaction;
     int i;
     if (!rs->active) return 0;
-    rs->since += h;
-    if (rp->strategy == SENSORLESS_REACT_RETRACT && rs->since < rp->retract_time) return 0;
+    rs->samples += (int)(h / s->p.Ts + R(0.5));
+    if (rp->strategy == SENSORLESS_REACT_RETRACT && rs->samples < retract_samples(&s->p)) return 0;
     if (debiased_norm2(s) < rp->release_threshold * rp->release_threshold) {
         rs->quiet += h;
         for (i = 0; i < N; i++) rs->quiet_sum[i] += h * s->r[i];
@@ -169,31 +166,37 @@ int sensorless_reaction_release(sensorless_state *s, casadi_real h) {
     return 1;
 }
 
-int sensorless_reaction_torque(sensorless_state *s, casadi_real h, const casadi_real *q, casadi_real *tau) {
+/* Call generated law fn with work arrays of its own size (a direct call). */
+#define CALL_LAW(fn, arg, res)                                                                                       \
+    do {                                                                                                             \
+        casadi_int iw_[SENSORLESS_LAW(fn##_SZ_IW) > 0 ? SENSORLESS_LAW(fn##_SZ_IW) : 1];                            \
+        casadi_real w_[SENSORLESS_LAW(fn##_SZ_W) > 0 ? SENSORLESS_LAW(fn##_SZ_W) : 1];                              \
+        if (SENSORLESS_LAW(fn)(arg, res, iw_, w_, 0)) return -1;                                                    \
+    } while (0)
+
+int sensorless_reaction_command(sensorless_state *s, casadi_real h, const casadi_real *q, casadi_real *q_d,
+                                casadi_real *dq_d, casadi_real *tau) {
     sensorless_reaction_state *rs = &s->reaction;
     const casadi_real *K_R = s->p.reaction.K_R;
-    static const casadi_real zero[N];
     switch (s->p.reaction.strategy) {
-    case SENSORLESS_REACT_STOP: return track(s, q, rs->q_ref, zero, tau);
-    case SENSORLESS_REACT_REFLEX: {
+    case SENSORLESS_REACT_REFLEX: { /* tau = g(q) + K_R r */
         const casadi_real *arg[4] = {q, s->r, K_R, s->p.theta};
         casadi_real *res[1] = {tau};
-        return eval(SENSORLESS_LAW(reflex_torque), arg, res);
+        CALL_LAW(reflex_torque, arg, res);
+        return 1;
     }
-    case SENSORLESS_REACT_ADMITTANCE: {
-        casadi_real next[N], dq_ref[N];
+    case SENSORLESS_REACT_ADMITTANCE: { /* q_ref += h K_R r, tracked with dq_ref = K_R r */
         const casadi_real *arg[4] = {rs->q_ref, s->r, K_R, &h};
-        casadi_real *res[2] = {next, dq_ref};
-        if (eval(SENSORLESS_LAW(admittance_reference), arg, res)) return 1;
-        memcpy(rs->q_ref, next, sizeof next);
-        return track(s, q, rs->q_ref, dq_ref, tau);
+        casadi_real *res[2] = {q_d, dq_d};
+        CALL_LAW(admittance_reference, arg, res);
+        memcpy(rs->q_ref, q_d, N * sizeof *q_d);
+        return 0;
     }
-    case SENSORLESS_REACT_RETRACT: {
-        casadi_real q_d[N], dq_d[N];
-        retract_reference(s, q_d, dq_d);
-        return track(s, q, q_d, dq_d, tau);
-    }
-    default: return track(s, q, sensorless_reaction_target(s), zero, tau);
+    case SENSORLESS_REACT_RETRACT: retract_reference(s, q_d, dq_d); return 0;
+    default: /* STOP: the estimate at the detection, at rest */
+        memcpy(q_d, rs->q_ref, N * sizeof *q_d);
+        memset(dq_d, 0, N * sizeof *dq_d);
+        return 0;
     }
 }
 

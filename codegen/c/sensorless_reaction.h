@@ -18,7 +18,8 @@
  *              the arm yields along the contact torque), K_R dimensionless
  *   ADMITTANCE dq_ref = K_R r, q_ref(t_detect) = q_hat, tau = CT(q_ref, dq_ref) (same source:
  *              the arm moves as if pushed by the contact), K_R in rad/(N m s)
- *   RETRACT    tau = CT(P(t_detect - tau'), -dP/dt), tau' = min(t - t_detect, retract_time): the
+ *   RETRACT    tau = CT(P(t_detect - tau'), -dP/dt), tau' = min(t - t_detect, retract_time) (in whole
+ *              samples, retract_time rounded to the nearest): the
  *              path P executed before the detection, run backwards at the speed it was run
  *              (the retraction along the executed path of Haddadin, De Luca & Albu-Schaeffer,
  *              T-RO 2017), then held at its end; P is kept in a ring of SENSORLESS_HISTORY
@@ -67,7 +68,8 @@ typedef struct {
     casadi_real bias[SENSORLESS_N];      /* residual latched at the last release, N m */
     casadi_real quiet_sum[SENSORLESS_N]; /* integral of r over the current quiet time, N m s */
     casadi_real quiet;                   /* time ||r - bias|| has stayed below release_threshold, s */
-    casadi_real since;                   /* time since the reaction started, s */
+    int samples;                         /* sample times since the reaction started (whole numbers, so a
+                                            single- and a double-precision build sequence alike) */
     int active;                          /* 1 from the detection to the release */
     int held;                            /* 1 after a release with HOLD: FREE targets q_ref */
     int count, head, skip;               /* retract path ring: entries, next slot, samples since the last */
@@ -95,8 +97,11 @@ void sensorless_reaction_start(struct sensorless_state *s);
 int sensorless_reaction_release(struct sensorless_state *s, casadi_real h);
 /* Nonzero when the COLLISION torque is the strategy's, not the task's. */
 int sensorless_reaction_commands(const struct sensorless_state *s);
-/* The strategy's torque at reading q after h seconds; nonzero when a law fails. */
-int sensorless_reaction_torque(struct sensorless_state *s, casadi_real h, const casadi_real *q, casadi_real *tau);
+/* The strategy's command at reading q after h seconds: 0 with the reference (q_d, dq_d) that computed
+ * torque is to track, 1 with tau itself (REFLEX), -1 when a law fails. The laws called here are called
+ * directly, not through a function pointer, so a static stack analysis sees their own frames. */
+int sensorless_reaction_command(struct sensorless_state *s, casadi_real h, const casadi_real *q, casadi_real *q_d,
+                                casadi_real *dq_d, casadi_real *tau);
 /* The FREE-motion target: the task's q_d, or the held position after a release with HOLD. */
 const casadi_real *sensorless_reaction_target(const struct sensorless_state *s);
 /* After an accepted step: record q_hat into the retract path (only RETRACT, only before a reaction). */
