@@ -217,3 +217,58 @@ def test_the_library_refuses_bad_reaction_parameters(field, value, text):
     with pytest.raises(ControllerError) as err:
         Controller(dataclasses.replace(config, reaction=reaction))
     assert err.value.status == 2 and text in str(err.value)
+
+
+@pytest.mark.parametrize("strategy", ["stop", "reflex", "admittance", "retract"])
+def test_every_strategy_on_the_seven_joint_arm_commands_its_generated_law(strategy):
+    """The reaction layer is robot-independent: on the 7-joint Panda (no plant here) the encoder
+    readings speed up smoothly along a ramp that the torque holding q_d = q0 does not explain, so the
+    residual crosses the threshold after ~0.1 s; from then on the torque is the strategy's generated law evaluated on the state's own
+    values (``stop``: computed torque to the estimate at the detection; ``reflex``: g(q) + K_R r;
+    ``admittance``: computed torque to the reference moved by K_R r) - equal to the last bit - and
+    ``retract`` moves its reference back along the ramp it recorded."""
+    from codegen.binding import ControllerConfig, GeneratedFunction, ReactionConfig
+    from codegen.robot_file import load_robot
+
+    robot = load_robot("panda")
+    n = robot.n
+    q0 = np.array([0.0, -0.5, 0.0, -2.0, 0.0, 1.5, 0.8])
+    K_R = [0.5] * n
+    config = ControllerConfig(
+        theta=robot.vector(), Ts=1e-3, K=[20.0] * n, threshold=2.0, q_d=list(q0), Kp=[25.0] * n,
+        Kd=[10.0] * n, v_threshold=0.015, dwell=0.175, f_d=0.0, s_amplitude=0.0, s_frequency=0.0,
+        gains=[1.0] * 4, observer_omega=120.0, contact_model="tip", enable_hybrid=False, robot="panda",
+        reaction=ReactionConfig(strategy=strategy, K_R=tuple(K_R), retract_time=0.05))
+    ctl = Controller(config)
+    ramp, T0 = np.linspace(0.0, 1.0, n), 0.2  # rad/s per joint, s
+
+    def path(t):  # rad: from rest at q0 towards speed ``ramp`` with time constant T0
+        return q0 + ramp * (t - T0 * (1.0 - math.exp(-t / T0)))
+
+    detected = None
+    for k in range(1500):
+        q = path(k * 1e-3)
+        out = ctl.step(k * 1e-3, q)
+        if out.mode == 1 and detected is None:
+            detected = k
+        if detected is not None and k == detected + 20:
+            break
+    assert detected is not None and detected > 50 and out.mode == 1
+    tau, r, v = np.array(out.tau[:]), np.array(out.r[:]), np.array(out.dq_est[:])
+    theta, gains = np.array(robot.vector()), (np.array(config.Kp), np.array(config.Kd))
+    computed_torque = GeneratedFunction("panda_computed_torque", robot="panda")
+    q_ref = np.array(ctl.state.reaction.q_ref[:])
+    if strategy == "stop":
+        expected = computed_torque(q, v, q_ref, np.zeros(n), np.zeros(n), *gains, theta)[0]
+    elif strategy == "reflex":
+        expected = GeneratedFunction("panda_reflex_torque", robot="panda")(q, r, np.array(K_R), theta)[0]
+    elif strategy == "admittance":
+        expected = computed_torque(q, v, q_ref, np.array(K_R) * r, np.zeros(n), *gains, theta)[0]
+    else:  # 20 samples into a 50-sample retraction: tracking the path 20 ms back, run backwards
+        t_back = (detected - 20) * 1e-3
+        speed = ramp * (1.0 - math.exp(-t_back / T0))
+        back = computed_torque(q, v, path(t_back), -speed, np.zeros(n), *gains, theta)[0]
+        held = computed_torque(q, v, path(detected * 1e-3), np.zeros(n), np.zeros(n), *gains, theta)[0]
+        assert np.linalg.norm(tau - back) < 0.2 * np.linalg.norm(held - back), (tau, back, held)
+        return
+    assert np.array_equal(tau, expected), (tau, expected)
