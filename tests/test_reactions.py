@@ -223,10 +223,10 @@ def test_the_library_refuses_bad_reaction_parameters(field, value, text):
 def test_every_strategy_on_the_seven_joint_arm_commands_its_generated_law(strategy):
     """The reaction layer is robot-independent: on the 7-joint Panda (no plant here) the encoder
     readings speed up smoothly along a ramp that the torque holding q_d = q0 does not explain, so the
-    residual crosses the threshold after ~0.1 s; from then on the torque is the strategy's generated law evaluated on the state's own
-    values (``stop``: computed torque to the estimate at the detection; ``reflex``: g(q) + K_R r;
-    ``admittance``: computed torque to the reference moved by K_R r) - equal to the last bit - and
-    ``retract`` moves its reference back along the ramp it recorded."""
+    residual crosses the threshold after ~0.1 s; from then on the torque is the strategy's generated
+    law evaluated on the state's own values (``stop``: computed torque to the estimate at the
+    detection; ``reflex``: g(q) + K_R r; ``admittance``: computed torque to the reference moved by
+    K_R r) - equal to the last bit - and ``retract`` tracks the recorded path back, run backwards."""
     from codegen.binding import ControllerConfig, GeneratedFunction, ReactionConfig
     from codegen.robot_file import load_robot
 
