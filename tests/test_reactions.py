@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
@@ -272,3 +273,58 @@ def test_every_strategy_on_the_seven_joint_arm_commands_its_generated_law(strate
         assert np.linalg.norm(tau - back) < 0.2 * np.linalg.norm(held - back), (tau, back, held)
         return
     assert np.array_equal(tau, expected), (tau, expected)
+
+
+def test_clearance_is_the_distance_from_the_links_to_the_circle():
+    """The paper's arm hanging straight down (q = 0: links along -y from the base, 0.5302 m in all)
+    and a circle of radius 0.1 m centred at (0.3, -0.3): the nearest point of the arm is (0, -0.3) on
+    link 2, so the clearance is 0.3 - 0.1 m; centred on the arm at (0, -0.3) it is -0.1 m (the whole
+    radius inside); an obstacle gone (``t_end`` passed) leaves no clearance to measure (inf)."""
+    robot = _scenario("none", 1.0).robot
+    q = np.zeros((3, 2))
+    t = np.array([0.0, 0.0, 2.0])
+    far = {"center": [0.3, -0.3], "radius": 0.1}
+    on = {"center": [0.0, -0.3], "radius": 0.1, "t_end": 1.0}
+    assert clearance(robot, q[:1], [far], t[:1])[0] == pytest.approx(0.2, abs=1e-12)
+    gaps = clearance(robot, q[1:], [on], t[1:])
+    assert gaps[0] == pytest.approx(-0.1, abs=1e-12) and gaps[1] == math.inf
+
+
+def test_the_bundled_reactions_campaign_runs_every_strategy_at_every_speed():
+    """``cosim/campaigns/reactions.toml`` expands to every strategy x approach speed x case (90 runs),
+    each a valid scenario with its strategy's parameters."""
+    from cosim.campaign import expand, load_campaign
+    from cosim.reaction_config import REACTIONS
+
+    campaign = load_campaign(Path(__file__).resolve().parent.parent / "cosim" / "campaigns" / "reactions.toml")
+    specs = expand(campaign)
+    assert len(specs) == 90 and {s.case for s in specs} == {"link1", "link2", "none"}
+    assert {s.params["controller.reaction"] for s in specs} == set(REACTIONS)
+    assert len({s.params["controller.free_motion.omega"] for s in specs}) == 5
+
+
+def test_reaction_statistics_group_by_the_link_struck_first_and_take_medians(tmp_path):
+    """Synthetic measures: the curves hold each strategy's runs per link struck first, sorted by impact
+    speed; the table the medians; runs without contact or detection are left out; the figure and the
+    section are written."""
+    from cosim.campaign.reactions import plot_reactions, reaction_markdown, reaction_stats
+
+    def measures(strategy, link, speed, force, detect=0.5):
+        keys = ("impact_speed", "peak_force", "contact_time_after_detection", "impulse", "max_penetration",
+                "moved_away", "time_to_rest")
+        return {"strategy": strategy, "first_link": link, "t_detect": detect, "peak_force_after_detection": force,
+                **dict.fromkeys(keys, 1.0), "impact_speed": speed}
+
+    runs = {"a": measures("stop", 2, 0.4, 2.0), "b": measures("stop", 2, 0.2, 1.0), "c": measures("stop", 1, 0.3, 5.0),
+            "d": measures("reflex", 2, 0.2, 3.0), "e": measures("reflex", 0, None, None), "f": measures("stop", 2, 0.1,
+                                                                                                       9.0, None)}
+    rows = [{"run_id": k, "status": "ok", "controller.reaction": v["strategy"]} for k, v in runs.items()]
+    stats = reaction_stats(rows, runs)
+    assert stats["strategies"] == ["stop", "reflex"] and stats["links"] == [1, 2]
+    assert stats["curves"]["stop|2"]["impact_speed"] == [0.2, 0.4]
+    assert stats["curves"]["stop|2"]["peak_force_after_detection"] == [1.0, 2.0]
+    assert stats["table"]["stop"]["runs"] == 3 and stats["table"]["stop"]["peak_force_after_detection"] == 2.0
+    assert stats["table"]["reflex"]["runs"] == 1
+    figure = plot_reactions(stats, tmp_path / "reactions.png")
+    assert figure.stat().st_size > 0 and "| `stop` | 3 |" in "\n".join(reaction_markdown(stats, figure))
+    assert reaction_stats([{"run_id": "a", "status": "ok"}], runs) is None
