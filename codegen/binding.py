@@ -126,11 +126,11 @@ def _structs(robot: str) -> Structs:
         ("friction", Real * sz.friction_size), ("threshold_velocity", Real * N), ("threshold_torque", Real * N),
         ("contact_fraction", Real), ("threshold_mode", C.c_int),
     ]})
-    state = type("State", (C.Structure,), {"_fields_": [("p", params)] + [
+    state = type("State", (C.Structure,), {"_fields_": [
         (k, Real * N) for k in ("q_hat", "v_hat", "integral", "r", "tau", "xi", "q_last")] + [
         (k, Real) for k in ("t_prev", "t_detect", "t_switch", "quiet_time")] + [
         (k, C.c_int) for k in ("mode", "detected_link", "started", "marker")] + [
-        ("reaction", reaction_state), ("history", history)]})
+        ("reaction", reaction_state), ("p", params), ("history", history)]})
     output = type("Output", (_OutputBase,), {
         "__doc__": "One sample's outputs (sensorless_output); arrays are ctypes arrays, see ``as_dict``.",
         "_fields_": [(k, Real * N) for k in ("tau", "r", "dq_est", "s", "s_d")] + [
@@ -150,8 +150,8 @@ def _reaction_structs(n: int) -> tuple[type, type, type]:
         ("strategy", C.c_int), ("after_release", C.c_int), ("K_R", Real * n), ("retract_time", Real),
         ("release_threshold", Real), ("release_dwell", Real)]})
     state = type("ReactionState", (C.Structure,), {"_fields_": [
-        ("q_ref", Real * n), ("bias", Real * n), ("quiet_sum", Real * n), ("quiet", Real), ("since", Real)] + [
-        (k, C.c_int) for k in ("active", "held", "count", "head", "skip")]})
+        ("q_ref", Real * n), ("bias", Real * n), ("quiet_sum", Real * n), ("quiet", Real)] + [
+        (k, C.c_int) for k in ("samples", "active", "held", "count", "head", "skip")]})
     history = type("History", (C.Structure,), {"_fields_": [("q", Real * n * _history_length())]})
     return params, state, history
 

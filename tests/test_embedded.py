@@ -48,14 +48,17 @@ class Budget:
 #: Stated budgets; double on a single-precision FPU is soft-float. The library holds the fused step
 #: (<robot>_step) beside the laws it falls back to (hold torque, the switch step, the other contact
 #: model), and the fused step's shared work array is on the stack: 4-9 kB of code and ~400 B of stack
-#: more than the four-function step, for 15-18 % fewer instructions per step.
+#: more than the four-function step, for 15-18 % fewer instructions per step. The reactions to a
+#: collision (sensorless_reaction.c and their laws) brought ~4 kB of code and ~7 % more instructions.
+#: Bundled scenarios replayed on the targets: the paper's (hybrid law) and a reaction's.
+REPLAYS = ("paper", "retract")
 BUDGETS = {
-    ("cortex-m4f", "single"): Budget(24 * 1024, 1536, 4_000),
-    ("cortex-m4f", "double"): Budget(44 * 1024, 2560, 100_000),
-    ("cortex-m7", "single"): Budget(24 * 1024, 1536, 3_000),
-    ("cortex-m7", "double"): Budget(24 * 1024, 2560, 4_000),
-    ("rv32imafc", "single"): Budget(24 * 1024, 1536, 7_000),
-    ("rv32imafc", "double"): Budget(52 * 1024, 2560, 250_000),
+    ("cortex-m4f", "single"): Budget(28 * 1024, 1536, 4_500),
+    ("cortex-m4f", "double"): Budget(48 * 1024, 2560, 100_000),
+    ("cortex-m7", "single"): Budget(28 * 1024, 1536, 3_500),
+    ("cortex-m7", "double"): Budget(28 * 1024, 2560, 4_000),
+    ("rv32imafc", "single"): Budget(28 * 1024, 1536, 7_000),
+    ("rv32imafc", "double"): Budget(56 * 1024, 2560, 250_000),
 }
 #: Target vs host, N m: double relative to the signal's peak; single absolute (measured 4.7e-5).
 DOUBLE_RELATIVE = 1e-9
@@ -240,12 +243,27 @@ def test_double_is_soft_only_without_a_double_fpu(target_name, precision):
 def test_stack_of_step_is_bounded(target_name, precision):
     _, report = _library(target_name, precision)
     static = report["stack_step_bytes"]
-    measured = _run(target_name, precision).stack_bytes
+    # The paper's replay runs the hybrid law, the retract replay a reaction's (sensorless_reaction.c):
+    # between them every path of the static call graph that the step can take.
+    measured = max(_run(target_name, precision, s).stack_bytes for s in REPLAYS)
     assert report["stack_path"][0] == "sensorless_step" and len(report["stack_path"]) >= 2
     # Measured covers libm and soft-float too (not in the static sum); the static sum also covers
     # paths the replay does not take (a law evaluated on its own beside the fused step: the hold
     # torque), so it may exceed the measurement by a little.
     assert static <= 1.02 * measured and max(static, measured) <= BUDGETS[target_name, precision].stack
+
+
+@embedded
+@pytest.mark.slow
+@pytest.mark.parametrize(("target_name", "precision"), CASES)
+def test_reaction_replay_matches_host(target_name, precision):
+    """The ``retract`` scenario on the target: the reaction's torque (the recorded path run backwards,
+    then held) and the mode (detection, release) as the host library computed them."""
+    rec, run = _recording("retract"), _run(target_name, precision, "retract")
+    assert (rec.mode == binding.Mode.COLLISION).any() and (rec.mode[-1] == binding.Mode.FREE)
+    tolerance = DOUBLE_RELATIVE * np.abs(rec.tau).max() if precision == "double" else SINGLE_ABSOLUTE
+    assert np.abs(run.tau - rec.tau).max() <= tolerance
+    assert (run.mode == rec.mode).all() and (run.status == 0).all()
 
 
 @embedded

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
@@ -217,3 +218,113 @@ def test_the_library_refuses_bad_reaction_parameters(field, value, text):
     with pytest.raises(ControllerError) as err:
         Controller(dataclasses.replace(config, reaction=reaction))
     assert err.value.status == 2 and text in str(err.value)
+
+
+@pytest.mark.parametrize("strategy", ["stop", "reflex", "admittance", "retract"])
+def test_every_strategy_on_the_seven_joint_arm_commands_its_generated_law(strategy):
+    """The reaction layer is robot-independent: on the 7-joint Panda (no plant here) the encoder
+    readings speed up smoothly along a ramp that the torque holding q_d = q0 does not explain, so the
+    residual crosses the threshold after ~0.1 s; from then on the torque is the strategy's generated
+    law evaluated on the state's own values (``stop``: computed torque to the estimate at the
+    detection; ``reflex``: g(q) + K_R r; ``admittance``: computed torque to the reference moved by
+    K_R r) - equal to the last bit - and ``retract`` tracks the recorded path back, run backwards."""
+    from codegen.binding import ControllerConfig, GeneratedFunction, ReactionConfig
+    from codegen.robot_file import load_robot
+
+    robot = load_robot("panda")
+    n = robot.n
+    q0 = np.array([0.0, -0.5, 0.0, -2.0, 0.0, 1.5, 0.8])
+    K_R = [0.5] * n
+    config = ControllerConfig(
+        theta=robot.vector(), Ts=1e-3, K=[20.0] * n, threshold=2.0, q_d=list(q0), Kp=[25.0] * n,
+        Kd=[10.0] * n, v_threshold=0.015, dwell=0.175, f_d=0.0, s_amplitude=0.0, s_frequency=0.0,
+        gains=[1.0] * 4, observer_omega=120.0, contact_model="tip", enable_hybrid=False, robot="panda",
+        reaction=ReactionConfig(strategy=strategy, K_R=tuple(K_R), retract_time=0.05))
+    ctl = Controller(config)
+    ramp, T0 = np.linspace(0.0, 1.0, n), 0.2  # rad/s per joint, s
+
+    def path(t):  # rad: from rest at q0 towards speed ``ramp`` with time constant T0
+        return q0 + ramp * (t - T0 * (1.0 - math.exp(-t / T0)))
+
+    detected = None
+    for k in range(1500):
+        q = path(k * 1e-3)
+        out = ctl.step(k * 1e-3, q)
+        if out.mode == 1 and detected is None:
+            detected = k
+        if detected is not None and k == detected + 20:
+            break
+    assert detected is not None and detected > 50 and out.mode == 1
+    tau, r, v = np.array(out.tau[:]), np.array(out.r[:]), np.array(out.dq_est[:])
+    theta, gains = np.array(robot.vector()), (np.array(config.Kp), np.array(config.Kd))
+    computed_torque = GeneratedFunction("panda_computed_torque", robot="panda")
+    q_ref = np.array(ctl.state.reaction.q_ref[:])
+    if strategy == "stop":
+        expected = computed_torque(q, v, q_ref, np.zeros(n), np.zeros(n), *gains, theta)[0]
+    elif strategy == "reflex":
+        expected = GeneratedFunction("panda_reflex_torque", robot="panda")(q, r, np.array(K_R), theta)[0]
+    elif strategy == "admittance":
+        expected = computed_torque(q, v, q_ref, np.array(K_R) * r, np.zeros(n), *gains, theta)[0]
+    else:  # 20 samples into a 50-sample retraction: tracking the path 20 ms back, run backwards
+        t_back = (detected - 20) * 1e-3
+        speed = ramp * (1.0 - math.exp(-t_back / T0))
+        back = computed_torque(q, v, path(t_back), -speed, np.zeros(n), *gains, theta)[0]
+        held = computed_torque(q, v, path(detected * 1e-3), np.zeros(n), np.zeros(n), *gains, theta)[0]
+        assert np.linalg.norm(tau - back) < 0.2 * np.linalg.norm(held - back), (tau, back, held)
+        return
+    assert np.array_equal(tau, expected), (tau, expected)
+
+
+def test_clearance_is_the_distance_from_the_links_to_the_circle():
+    """The paper's arm hanging straight down (q = 0: links along -y from the base, 0.5302 m in all)
+    and a circle of radius 0.1 m centred at (0.3, -0.3): the nearest point of the arm is (0, -0.3) on
+    link 2, so the clearance is 0.3 - 0.1 m; centred on the arm at (0, -0.3) it is -0.1 m (the whole
+    radius inside); an obstacle gone (``t_end`` passed) leaves no clearance to measure (inf)."""
+    robot = _scenario("none", 1.0).robot
+    q = np.zeros((3, 2))
+    t = np.array([0.0, 0.0, 2.0])
+    far = {"center": [0.3, -0.3], "radius": 0.1}
+    on = {"center": [0.0, -0.3], "radius": 0.1, "t_end": 1.0}
+    assert clearance(robot, q[:1], [far], t[:1])[0] == pytest.approx(0.2, abs=1e-12)
+    gaps = clearance(robot, q[1:], [on], t[1:])
+    assert gaps[0] == pytest.approx(-0.1, abs=1e-12) and gaps[1] == math.inf
+
+
+def test_the_bundled_reactions_campaign_runs_every_strategy_at_every_speed():
+    """``cosim/campaigns/reactions.toml`` expands to every strategy x approach speed x case (90 runs),
+    each a valid scenario with its strategy's parameters."""
+    from cosim.campaign import expand, load_campaign
+    from cosim.reaction_config import REACTIONS
+
+    campaign = load_campaign(Path(__file__).resolve().parent.parent / "cosim" / "campaigns" / "reactions.toml")
+    specs = expand(campaign)
+    assert len(specs) == 90 and {s.case for s in specs} == {"link1", "link2", "none"}
+    assert {s.params["controller.reaction"] for s in specs} == set(REACTIONS)
+    assert len({s.params["controller.free_motion.omega"] for s in specs}) == 5
+
+
+def test_reaction_statistics_group_by_the_link_struck_first_and_take_medians(tmp_path):
+    """Synthetic measures: the curves hold each strategy's runs per link struck first, sorted by impact
+    speed; the table the medians; runs without contact or detection are left out; the figure and the
+    section are written."""
+    from cosim.campaign.reactions import plot_reactions, reaction_markdown, reaction_stats
+
+    def measures(strategy, link, speed, force, detect=0.5):
+        keys = ("impact_speed", "peak_force", "contact_time_after_detection", "impulse", "max_penetration",
+                "moved_away", "time_to_rest")
+        return {"strategy": strategy, "first_link": link, "t_detect": detect, "peak_force_after_detection": force,
+                **dict.fromkeys(keys, 1.0), "impact_speed": speed}
+
+    runs = {"a": measures("stop", 2, 0.4, 2.0), "b": measures("stop", 2, 0.2, 1.0), "c": measures("stop", 1, 0.3, 5.0),
+            "d": measures("reflex", 2, 0.2, 3.0), "e": measures("reflex", 0, None, None), "f": measures("stop", 2, 0.1,
+                                                                                                       9.0, None)}
+    rows = [{"run_id": k, "status": "ok", "controller.reaction": v["strategy"]} for k, v in runs.items()]
+    stats = reaction_stats(rows, runs)
+    assert stats["strategies"] == ["stop", "reflex"] and stats["links"] == [1, 2]
+    assert stats["curves"]["stop|2"]["impact_speed"] == [0.2, 0.4]
+    assert stats["curves"]["stop|2"]["peak_force_after_detection"] == [1.0, 2.0]
+    assert stats["table"]["stop"]["runs"] == 3 and stats["table"]["stop"]["peak_force_after_detection"] == 2.0
+    assert stats["table"]["reflex"]["runs"] == 1
+    figure = plot_reactions(stats, tmp_path / "reactions.png")
+    assert figure.stat().st_size > 0 and "| `stop` | 3 |" in "\n".join(reaction_markdown(stats, figure))
+    assert reaction_stats([{"run_id": "a", "status": "ok"}], runs) is None

@@ -10,7 +10,6 @@
 #include <string.h>
 
 #include SENSORLESS_LAWS_HEADER
-#include "sensorless_eval.h"
 #include SENSORLESS_STEP_HEADER
 
 #define N SENSORLESS_N
@@ -61,6 +60,17 @@ typedef struct {
     casadi_real estimate[SENSORLESS_IDENT_SIZE];  /* of the robot's first contact model (FUSED_MODEL) */
     int hybrid; /* the hybrid law's outputs hold: the step began in HYBRID (same xi, same s_d) */
 } fused_results;
+
+static const casadi_real zero[N]; /* a rest target's velocity and acceleration */
+
+typedef int (*casadi_fn)(const casadi_real **arg, casadi_real **res, casadi_int *iw, casadi_real *w, int mem);
+
+/* Evaluate one generated function with stack work arrays sized by the robot's sizes header. */
+static int eval(casadi_fn fn, const casadi_real **arg, casadi_real **res) {
+    casadi_int iw[SENSORLESS_SZ_IW > 0 ? SENSORLESS_SZ_IW : 1];
+    casadi_real w[SENSORLESS_SZ_W > 0 ? SENSORLESS_SZ_W : 1];
+    return fn(arg, res, iw, w, 0);
+}
 
 static int all_finite(const casadi_real *x, int n) {
     int i;
@@ -265,7 +275,6 @@ static int evaluate_fused(const sensorless_state *s, double t, casadi_real h, co
     (void)s, (void)t, (void)h, (void)q, (void)tau, (void)thr, (void)f, (void)use;
     return 0;
 #else
-    static const casadi_real zero[N];
     const sensorless_params *p = &s->p;
     casadi_real ds_d[N] = {0};
     const casadi_real *arg[SENSORLESS_STEP_SZ_ARG] = {0};
@@ -371,13 +380,13 @@ static int supervise(sensorless_state *s, double t, casadi_real h, const casadi_
     return 0;
 }
 
-/* Computed torque towards q_d; the fused step's when q_d is the target it was given (not the hold). */
-static int computed_torque(sensorless_state *s, const casadi_real *q, const casadi_real *q_d, casadi_real *tau,
-                           const fused_results *f) {
-    static const casadi_real zero[N];
-    const casadi_real *arg[8] = {q, s->v_hat, q_d, zero, zero, s->p.Kp, s->p.Kd, s->p.theta};
+/* tau = M (Kd (dq_d - dq) + Kp (q_d - q)) + c + g, the generated computed-torque law (ddq_d = 0); the
+ * fused step's when the target is the one it was given (q_d at rest, not the hold or a reaction's). */
+static int computed_torque(sensorless_state *s, const casadi_real *q, const casadi_real *q_d, const casadi_real *dq_d,
+                           casadi_real *tau, const fused_results *f) {
+    const casadi_real *arg[8] = {q, s->v_hat, q_d, dq_d, zero, s->p.Kp, s->p.Kd, s->p.theta};
     casadi_real *res[1] = {tau};
-    if (f && q_d == s->p.q_d) {
+    if (f && q_d == s->p.q_d && dq_d == zero) {
         memcpy(tau, f->tau_free, sizeof f->tau_free);
         return 0;
     }
@@ -439,12 +448,17 @@ static sensorless_status command(sensorless_state *s, double t, casadi_real h, c
         /* r_hat of eq. (11) undefined, or T of eq. (12) singular: computed torque holding the
          * estimated position, the defined safe output. */
         memset(out, 0, sizeof *out);
-        return computed_torque(s, q, s->q_hat, out->tau, f) ? SENSORLESS_ERR_NUMERIC : SENSORLESS_ERR_DEGENERATE;
+        return computed_torque(s, q, s->q_hat, zero, out->tau, f) ? SENSORLESS_ERR_NUMERIC : SENSORLESS_ERR_DEGENERATE;
     }
     out->f = norm(s->r);
-    if (sensorless_reaction_commands(s))
-        return sensorless_reaction_torque(s, h, q, out->tau) ? SENSORLESS_ERR_NUMERIC : SENSORLESS_OK;
-    return computed_torque(s, q, sensorless_reaction_target(s), out->tau, f) ? SENSORLESS_ERR_NUMERIC : SENSORLESS_OK;
+    if (sensorless_reaction_commands(s)) { /* the reaction's reference, or its torque (reflex) */
+        casadi_real q_d[N], dq_d[N];
+        int how = sensorless_reaction_command(s, h, q, q_d, dq_d, out->tau);
+        if (how) return how > 0 ? SENSORLESS_OK : SENSORLESS_ERR_NUMERIC;
+        return computed_torque(s, q, q_d, dq_d, out->tau, f) ? SENSORLESS_ERR_NUMERIC : SENSORLESS_OK;
+    }
+    return computed_torque(s, q, sensorless_reaction_target(s), zero, out->tau, f) ? SENSORLESS_ERR_NUMERIC
+                                                                                : SENSORLESS_OK;
 }
 
 /* Every real of the state and of the output is finite: a state with an overflowed residual or
@@ -507,8 +521,29 @@ static int advance(sensorless_state *s, double t, casadi_real h, const casadi_re
            evaluate_fused(s, t, h, q, known, thr, fused, f) || update_residual(s, q, h, known, *f);
 }
 
+/* The part of the state a step changes (everything before p), as whole words: the compiler expands
+ * memcpy of one word inline into a word move, where a call of the C library's memcpy is a byte loop
+ * on some targets' small C libraries (2000 instructions a step on RV32 with picolibc). */
+#define PREFIX_BYTES offsetof(sensorless_state, p)
+#define PREFIX_WORDS (PREFIX_BYTES / sizeof(double))
+typedef struct { double w[PREFIX_WORDS + 1]; } state_prefix; /* + 1: the bytes after the last whole word */
+
+static void save_prefix(state_prefix *saved, const sensorless_state *s) {
+    const unsigned char *src = (const unsigned char *)s;
+    size_t k;
+    for (k = 0; k < PREFIX_WORDS; k++) memcpy(&saved->w[k], src + k * sizeof(double), sizeof(double));
+    memcpy(&saved->w[PREFIX_WORDS], src + PREFIX_WORDS * sizeof(double), PREFIX_BYTES % sizeof(double));
+}
+
+static void restore_prefix(sensorless_state *s, const state_prefix *saved) {
+    unsigned char *dst = (unsigned char *)s;
+    size_t k;
+    for (k = 0; k < PREFIX_WORDS; k++) memcpy(dst + k * sizeof(double), &saved->w[k], sizeof(double));
+    memcpy(dst + PREFIX_WORDS * sizeof(double), &saved->w[PREFIX_WORDS], PREFIX_BYTES % sizeof(double));
+}
+
 sensorless_status sensorless_step(sensorless_state *s, double t, const casadi_real *q, sensorless_output *out) {
-    unsigned char saved[offsetof(sensorless_state, history)]; /* the retract path is written only on success */
+    state_prefix saved; /* the rollback copy: what a step changes */
     sensorless_status st;
     casadi_real h, thr[N];
     fused_results fused;
@@ -524,7 +559,7 @@ sensorless_status sensorless_step(sensorless_state *s, double t, const casadi_re
         h = (casadi_real)m * s->p.Ts; /* exactly Ts when no sample was missed */
         if (!plausible_move(s, q, h)) return SENSORLESS_ERR_INPUT;
     }
-    memcpy(saved, s, sizeof saved);
+    save_prefix(&saved, s);
     memset(out, 0, sizeof *out);
     if (!s->started) {
         start(s, t, q);
@@ -533,14 +568,14 @@ sensorless_status sensorless_step(sensorless_state *s, double t, const casadi_re
         failed = advance(s, t, h, q, thr, &fused, &f);
     }
     if (failed) {
-        memcpy(s, saved, sizeof saved);
+        restore_prefix(s, &saved);
         return SENSORLESS_ERR_NUMERIC;
     }
     st = supervise(s, t, h, thr, f) ? SENSORLESS_ERR_NUMERIC : command(s, t, h, q, out, f);
     if (st == SENSORLESS_OK && s->mode != SENSORLESS_FREE && identify(s, q, thr, out->estimate, f))
         st = SENSORLESS_ERR_NUMERIC;
     if (st == SENSORLESS_ERR_NUMERIC || !finite_step(s, out)) {
-        memcpy(s, saved, sizeof saved);
+        restore_prefix(s, &saved);
         memset(out, 0, sizeof *out);
         return SENSORLESS_ERR_NUMERIC;
     }
