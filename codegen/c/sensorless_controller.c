@@ -396,14 +396,14 @@ static int computed_torque(sensorless_state *s, const casadi_real *q, const casa
 static int hybrid_torque(sensorless_state *s, double t, casadi_real h, const casadi_real *q, casadi_real *tau,
                          sensorless_output *out, const fused_results *f) {
     const sensorless_params *p = &s->p;
-    casadi_real s_d[N] = {0}, ds_d[N] = {0}, xi[N], sv[N];
+    casadi_real s_d[N] = {0}, ds_d[N] = {0}, xi[N], sv[N]; /* s of eq. (12) has N - 1 entries */
     const casadi_real *arg[10] = {q, s->v_hat, s->r, s_d, ds_d, &p->f_d, s->xi, p->gains, &h, p->theta};
     casadi_real *res[4] = {tau, sv, &out->f, xi};
     int i;
     if (f && f->hybrid) {
         memcpy(s_d, f->s_d, sizeof s_d);
         memcpy(tau, f->tau_hybrid, sizeof f->tau_hybrid);
-        memcpy(sv, f->s, sizeof sv);
+        memcpy(sv, f->s, sizeof(casadi_real) * (N - 1));
         memcpy(xi, f->xi, sizeof xi);
         out->f = f->f;
     } else {
@@ -413,7 +413,7 @@ static int hybrid_torque(sensorless_state *s, double t, casadi_real h, const cas
     /* A non-finite law here is the tangent basis T of eq. (12) at its one singular direction
      * (r_hat = e_n for n > 2: no smooth basis covers the whole sphere), reported to the caller,
      * which holds position; nothing is committed. */
-    if (!all_finite(tau, N) || !all_finite(xi, N) || !all_finite(sv, N) || !isfinite(out->f)) return 1;
+    if (!all_finite(tau, N) || !all_finite(xi, N) || !all_finite(sv, N - 1) || !isfinite(out->f)) return 1;
     memcpy(s->xi, xi, sizeof xi);
     for (i = 0; i < N - 1; i++) {
         out->s[i] = sv[i];
