@@ -13,6 +13,7 @@ it. At threshold θ the run alarms falsely iff ``r_peak_free > θ`` and detects 
 
 from __future__ import annotations
 
+import functools
 import threading
 
 import numpy as np
@@ -36,8 +37,13 @@ RESULT_FIELDS = ("t_first_contact", "true_link", "t_detect", "detection_delay", 
 _PLANTS: dict[tuple[str, int], PlantFMU] = {}
 
 
+@functools.cache
+def _plant_path(robot: str) -> str:
+    return str(default_plant(robot=robot))  # reads the robot file: once per process, not per run
+
+
 def _key(robot: str) -> tuple[str, int]:
-    return str(default_plant(robot=robot)), threading.get_ident()
+    return _plant_path(robot), threading.get_ident()
 
 
 def worker_plant(robot: str) -> PlantFMU:
