@@ -106,3 +106,14 @@ def test_fused_step_of_the_spatial_arm_equals_the_laws_one_by_one():
     fused, sep = _replay(cfg, None, q), _replay(cfg, separate, q)
     assert fused[-1, MODE] == Mode.HYBRID
     np.testing.assert_array_equal(fused, sep)
+
+
+def test_fold_constants_writes_a_step_that_reads_no_theta_and_refuses_generated(tmp_path, capsys):
+    from codegen.generate import main
+
+    assert main(["--robot", "arm2r", "--fold-constants", "--out", str(tmp_path)]) == 0
+    folded = (tmp_path / "arm2r_step.c").read_text()
+    index = f"arg[{fused_step(build(load_robot('arm2r'))['laws'], 'arm2r').index_in('theta')}]"
+    assert index not in folded and "arm2r_step(" in folded
+    assert main(["--robot", "arm2r", "--fold-constants"]) == 2
+    assert "--fold-constants: give an --out other than generated/" in capsys.readouterr().err
