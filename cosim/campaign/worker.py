@@ -16,6 +16,7 @@ threshold function. A run with ``controller.model = "identified"`` is identified
 
 from __future__ import annotations
 
+import functools
 import threading
 
 import numpy as np
@@ -41,8 +42,13 @@ RESULT_FIELDS = ("t_first_contact", "true_link", "t_detect", "detection_delay", 
 _PLANTS: dict[tuple[str, int], PlantFMU] = {}
 
 
+@functools.cache
+def _plant_path(robot: str, engine: str) -> str:
+    return str(default_plant(robot=robot, engine=engine))  # reads the robot file: once per process, not per run
+
+
 def _key(robot: str, engine: str) -> tuple[str, int]:
-    return str(default_plant(robot=robot, engine=engine)), threading.get_ident()
+    return _plant_path(robot, engine), threading.get_ident()
 
 
 def worker_plant(robot: str, engine: str) -> PlantFMU:
