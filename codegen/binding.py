@@ -183,7 +183,7 @@ class ControllerConfig:
         if name == "threshold":
             return self.thresholds if self.thresholds is not None else [self.threshold] * n
         if name == "friction" and value is None:
-            return [0.0] * (friction_size - 1) + [1.0]  # no friction; v_s = 1 rad/s keeps the law defined
+            return [0.0] * friction_size  # v_s = 0: no friction
         if name in ("threshold_velocity", "threshold_torque") and value is None:
             return [0.0] * n
         if name == "threshold_mode":

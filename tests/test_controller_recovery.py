@@ -244,10 +244,11 @@ def test_isolation_eq_8_is_the_generated_function(functions):
 
     compiled = GeneratedFunction("arm2r_isolated_link")
     r = ca.SX.sym("r", 2)
-    reference = ca.Function("ref", [r], [isolated_link(r, 0.02)])
+    thresholds = [0.02, 0.03]  # per joint
+    reference = ca.Function("ref", [r], [isolated_link(r, ca.DM(thresholds))])
     rng = np.random.default_rng(5)
-    for sample in [*rng.uniform(-0.05, 0.05, (200, 2)), [0.02, 0.02], [0.0201, -0.0201], [0.0, 0.0]]:
-        assert compiled(sample, [0.02])[0][0] == float(reference(sample))
+    for sample in [*rng.uniform(-0.05, 0.05, (200, 2)), [0.02, 0.03], [0.0201, -0.0301], [0.025, 0.025], [0, 0]]:
+        assert compiled(sample, thresholds)[0][0] == float(reference(sample))
 
 
 def _scenario_with(**controller):

@@ -92,7 +92,7 @@ def test_too_short_an_excitation_is_a_singular_regressor():
     robot = scenario.robot
     limits = Limits(np.full(2, -1.5), np.full(2, 1.5), 2.0, 10.0)
     excitation = random_excitation(regressor(robot, 0.01), pi_of(robot), limits, 5, 2 * np.pi * 0.1, seed=0)
-    with pytest.raises(RegressorError, match="singular regressor.*identify.duration = 1.3 s is too short"):
+    with pytest.raises(RegressorError, match=r"singular regressor.*identify\.duration = 1\.3 s is too short"):
         identify(scenario, excitation)
 
 
@@ -128,7 +128,7 @@ def test_the_step_reports_dynamic_thresholds_never_below_theta0_and_the_contact_
 def test_a_controller_friction_without_smoothing_velocity_is_refused():
     config = from_mapping(_rough(), "f.toml").controller
     config.friction = [0.01, 0.01, 0.02, 0.02, 0.0]
-    with pytest.raises(ControllerError, match="friction"):
+    with pytest.raises(ControllerError, match="friction needs v_s > 0"):
         Controller(config)
 
 

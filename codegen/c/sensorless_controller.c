@@ -109,13 +109,20 @@ static int nonnegative_all(const casadi_real *x, int n) {
     return 1;
 }
 
+/* A zero-initialised friction (v_s = 0) is "no friction"; Coulomb terms need v_s > 0. */
+static int has_friction(const sensorless_params *p) { return p->friction[2 * N] > R(0); }
+
 static sensorless_status check_detection(const sensorless_params *p, char *msg, int len) {
-    if (!nonnegative_all(p->friction, 2 * N) || !(p->friction[2 * N] > R(0)) || !isfinite(p->friction[2 * N]))
-        return fail(msg, len, "friction", "must be b_i >= 0, c_i >= 0 and v_s > 0, finite");
+    int i;
+    if (!nonnegative_all(p->friction, 2 * N + 1))
+        return fail(msg, len, "friction", "must be b_i >= 0, c_i >= 0 and v_s >= 0, finite");
+    for (i = 0; i < 2 * N; i++)
+        if (p->friction[i] > R(0) && !has_friction(p))
+            return fail(msg, len, "friction", "needs v_s > 0 when some b_i or c_i is > 0");
     if (!nonnegative_all(p->threshold_velocity, N) || !nonnegative_all(p->threshold_torque, N))
         return fail(msg, len, "threshold_velocity, threshold_torque", "must be >= 0 and finite");
-    if (!(p->contact_fraction > R(0)) || !(p->contact_fraction <= R(1)))
-        return fail(msg, len, "contact_fraction", "must be in (0, 1]");
+    if (!(p->contact_fraction >= R(0)) || !(p->contact_fraction <= R(1)))
+        return fail(msg, len, "contact_fraction", "must be in [0, 1] (0: no contact level)");
     if (p->threshold_mode < 0 || p->threshold_mode > 1) return fail(msg, len, "threshold_mode", "must be 0 or 1");
     return SENSORLESS_OK;
 }
@@ -127,6 +134,10 @@ static int known_torque(const sensorless_state *s, casadi_real *known) {
     const casadi_real *arg[2] = {s->v_hat, s->p.friction};
     casadi_real *res[1] = {tau_f};
     int i;
+    if (!has_friction(&s->p)) {
+        memcpy(known, s->tau, sizeof s->tau);
+        return 0;
+    }
     if (eval(SENSORLESS_LAW(friction), arg, res)) return 1;
     for (i = 0; i < N; i++) known[i] = s->tau[i] - tau_f[i];
     return 0;
@@ -146,9 +157,10 @@ static int thresholds(const sensorless_state *s, const casadi_real *q, casadi_re
     return eval(SENSORLESS_LAW(threshold), arg, res) || !all_finite(thr, N);
 }
 
-/* The contact level: some |r_i| above contact_fraction of its collision threshold. */
+/* The contact level: some |r_i| above contact_fraction of its collision threshold (0: never). */
 static int contact_level(const casadi_real *r, const casadi_real *thr, casadi_real fraction) {
     int i;
+    if (!(fraction > R(0))) return 0;
     for (i = 0; i < N; i++)
         if (M_FABS(r[i]) > fraction * thr[i]) return 1;
     return 0;

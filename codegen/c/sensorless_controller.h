@@ -102,10 +102,10 @@ typedef struct {
                                             K (max_missed + 1) Ts < 2 keeps eq. (5) stable over the gap */
     /* Robust detection (sensorless_detection.c): the model's joint friction enters the observer and
      * eq. (5) as a known torque, and the threshold may grow with the motion. */
-    casadi_real friction[SENSORLESS_FRICTION_SIZE]; /* [b_i N m s/rad, c_i N m, v_s rad/s]; zeros: none */
+    casadi_real friction[SENSORLESS_FRICTION_SIZE]; /* [b_i N m s/rad, c_i N m, v_s rad/s]; v_s = 0: none */
     casadi_real threshold_velocity[SENSORLESS_N]; /* a_i of theta_i = theta_0,i + a_i|v_i| + b_i|tau_i - g_i|, >= 0 */
     casadi_real threshold_torque[SENSORLESS_N];   /* b_i, dimensionless, >= 0 */
-    casadi_real contact_fraction;        /* contact flag above contact_fraction * theta_i(t), in (0, 1] */
+    casadi_real contact_fraction;        /* contact flag above contact_fraction * theta_i(t), in [0, 1]; 0: no flag */
     int threshold_mode;                  /* 0: fixed theta_0,i; 1: dynamic theta_i(t) */
 } sensorless_params;
 

@@ -5,9 +5,10 @@ parameters, its obstacles' distributed fields and its scenario ``seed`` (torque 
 a generator seeded by the campaign seed and a hash of (case, grid point, repeat index), so
 adding a grid value or a case leaves every other run's draws, and therefore its id,
 unchanged; runs that differ only in the ``detector`` draw the same values. A run's id is a
-hash of its complete scenario mapping and of the builds it runs with (:mod:`.keys`: the robot file's content, the plant FMU, the controller library): the
-results table is keyed by it, which is what lets ``--resume`` skip finished runs and never
-reuse a result of another robot or build.
+hash of its complete scenario mapping and of the builds it runs with (:mod:`.keys`: the
+robot file's content, the plant FMU, the controller library): the results table is keyed
+by it, which is what lets ``--resume`` skip finished runs and never reuse a result of
+another robot or build.
 """
 
 from __future__ import annotations

@@ -6,13 +6,11 @@ friction, integrated over short windows ``[a, b]``:
 .. math:: \\left[Y_p\right]_a^b \\pi + \\int_a^b Y_h \\,dt\\; \\pi = \\int_a^b \tau\\, dt ,
 
 which needs q and dq but no acceleration, and integrates the commanded torque exactly (it
-is held over each sample). We chose it over the acceleration form ``tau = Y(q, dq, ddq) pi``
-with zero-phase filtered double differentiation after measuring both on the ``paper``
-plant with 10 % mismatch and friction (README, identification): with the paper's encoders
-(pi/2048 rad on joint 2) twice-differentiated readings left errors of 5-60 % on the
-inertia and friction base parameters at any cut-off (2-15 Hz; quantisation noise grows
-with the cut-off, filter distortion of the tracking transients without it), while the
-momentum form needs one derivative only. Velocities come from the encoder readings
+is held over each sample). It needs one derivative of the encoder readings fewer than the
+acceleration form ``tau = Y(q, dq, ddq) pi``, which on the ``rough`` plant with the paper's
+encoders left errors of 5-60 % on the inertia and friction base parameters at any cut-off
+of 2-15 Hz (measured before slow windows were left out, below, which is what brought both
+below 2 % for the momentum form; README, identification). Velocities come from the encoder readings
 through a zero-phase Butterworth low-pass (``scipy.signal.sosfiltfilt``: no lag, so q and
 dq stay aligned with the torque) and central differences; identify.md reports their error
 against the plant's true velocity.
