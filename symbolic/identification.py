@@ -28,10 +28,11 @@ CONDITION_FLOOR = 0.02
 
 
 def isolated_link(r, threshold) -> ca.SX:
-    """Most distal link k with ``|r_k| > threshold_k`` (eq. 8, per-joint thresholds); 0 when none is."""
+    """Most distal link k with ``|r_k| > threshold_k`` (eq. 8); one threshold per joint, or one for all."""
     link = ca.SX(0)
+    shared = isinstance(threshold, (int, float)) or threshold.shape[0] == 1
     for k in range(r.shape[0]):
-        link = ca.if_else(ca.fabs(r[k]) > threshold[k], k + 1, link)
+        link = ca.if_else(ca.fabs(r[k]) > (threshold if shared else threshold[k]), k + 1, link)
     return link
 
 

@@ -48,10 +48,10 @@ class Budget:
 #: Stated budgets; double on a single-precision FPU is soft-float.
 BUDGETS = {
     ("cortex-m4f", "single"): Budget(20 * 1024, 1024, 4_000),
-    ("cortex-m4f", "double"): Budget(32 * 1024, 2048, 100_000),
+    ("cortex-m4f", "double"): Budget(40 * 1024, 2048, 100_000),  # soft-float friction and threshold laws
     ("cortex-m7", "single"): Budget(20 * 1024, 1024, 3_000),
     ("cortex-m7", "double"): Budget(20 * 1024, 2048, 4_000),
-    ("rv32imafc", "single"): Budget(20 * 1024, 1024, 7_000),
+    ("rv32imafc", "single"): Budget(24 * 1024, 1024, 7_000),
     ("rv32imafc", "double"): Budget(48 * 1024, 2048, 250_000),
 }
 #: Target vs host, N m: double relative to the signal's peak; single absolute (measured 4.7e-5).

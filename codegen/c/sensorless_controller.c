@@ -180,7 +180,7 @@ sensorless_status sensorless_check_params(const sensorless_params *p, char *msg,
             if (!(p->K[i] * longest < R(2)))
                 return fail(msg, len, "K", "must satisfy K*(max_missed + 1)*Ts < 2 (stable discrete residual)");
     }
-    if (!positive_all(p->threshold, N)) return fail(msg, len, "threshold", "must be > 0 on every joint");
+    if (!positive_all(p->threshold, N)) return fail(msg, len, "threshold", "must be > 0");
     if (check_detection(p, msg, len) != SENSORLESS_OK) return SENSORLESS_ERR_PARAM;
     if (!positive_all(p->Kp, N) || !positive_all(p->Kd, N)) return fail(msg, len, "Kp, Kd", "must be > 0");
     if (!plausible(p->q_d))
