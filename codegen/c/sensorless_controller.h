@@ -13,6 +13,10 @@
  *             below v_threshold for dwell seconds (quasi-static contact)
  *   HYBRID    eqs. (11)-(17): f = ||r|| regulated to f_d, s tracks s_d(t)
  *
+ * With enable_hybrid = 0, COLLISION runs the reaction of params.reaction instead (stop, reflex,
+ * admittance, retract, or none: keep the task) until the contact is released, then FREE again
+ * (sensorless_reaction.h).
+ *
  * Inputs per sample: time and encoder readings only (no velocity, acceleration or force).
  * All state lives in a caller-owned sensorless_state; several instances may coexist.
  *
