@@ -75,10 +75,10 @@ def test_contact_estimate_matches_plant(paper_run):
 
 def test_run_outputs_and_log_contract(paper_run):
     out, _s = paper_run
-    assert sorted(p.name for p in (out / "figures").glob("*.png")) == sorted(
-        f"fig{k}_{n}.png" for k, n in zip(range(2, 10), ["stroboscopic", "residuals", "joint_velocities",
-                                                         "force_norm", "s", "normal_force", "contact_angle",
-                                                         "torques"], strict=True))
+    paper = [f"fig{k}_{n}.png" for k, n in zip(range(2, 10), ["stroboscopic", "residuals", "joint_velocities",
+                                                              "force_norm", "s", "normal_force", "contact_angle",
+                                                              "torques"], strict=True)]
+    assert sorted(p.name for p in (out / "figures").glob("*.png")) == sorted([*paper, "reaction_force.png"])
     assert "| collision detected" in (out / "report.md").read_text()
     with (out / "run.mcap").open("rb") as fh:
         reader = make_reader(fh)
