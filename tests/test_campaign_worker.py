@@ -9,6 +9,7 @@ from cosim.campaign import worker
 from cosim.campaign.campaign_file import load_campaign
 from cosim.campaign.sampling import expand
 from cosim.master import SimulationError, simulate
+from cosim.reaction_measures import reaction_summary
 from cosim.scenario import from_mapping
 from cosim.summary import summarize
 
@@ -42,7 +43,8 @@ def _fresh(spec: dict) -> dict:
     """The run on a plant FMU opened for it alone (the former worker)."""
     scenario = from_mapping(spec["scenario"], spec["run_id"])
     data, info = simulate(scenario)
-    return summarize(data, scenario.robot, scenario.controller.v_threshold, info.wall_time_s)
+    summary = summarize(data, scenario.robot, scenario.controller.v_threshold, info.wall_time_s)
+    return summary | {"reaction": reaction_summary(data, scenario)}
 
 
 def _figures(summary: dict) -> dict:
