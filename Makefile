@@ -13,7 +13,7 @@ ROBOT_ARGS := $(if $(ROBOT),--robot $(ROBOT),)
 # ENGINE: the plant FMU's physics, native (the generated model, planar arms) or mujoco (any robot).
 ENGINE  ?= native
 
-.PHONY: all run test codegen generate controller fmu bench sanitize valgrind test-embedded lint clean check-generated gallery
+.PHONY: all run test codegen generate controller fmu fmus bench sanitize valgrind test-embedded lint clean check-generated gallery
 
 all: codegen fmu
 
@@ -43,13 +43,18 @@ check-generated: $(STAMP)
 fmu: generate
 	$(VPY) -m cosim.plant.build $(ROBOT_ARGS) --engine $(ENGINE)
 
+# Both engines' plant FMUs of every robot: what the tests and the benchmark co-simulate.
+fmus: generate
+	$(VPY) -m cosim.plant.build $(ROBOT_ARGS) --engine native
+	$(VPY) -m cosim.plant.build $(ROBOT_ARGS) --engine mujoco
+
 run: codegen fmu
 	$(VENV)/bin/cosim run $(SCENARIO)
 
-test: codegen fmu
+test: codegen fmus
 	$(VPY) -m pytest
 
-bench: codegen fmu
+bench: codegen fmus
 	$(VENV)/bin/cosim bench
 
 # ASan/UBSan builds of the controller library and the plant FMUs (MuJoCo's: our code instrumented,

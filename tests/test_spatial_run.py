@@ -37,7 +37,7 @@ ROBOT = BASE["robot"]
 @pytest.fixture(scope="module")
 def scenario():
     if not library_path(ROBOT).exists():
-        pytest.skip(f"{library_path(ROBOT)} not built (make codegen)")
+        pytest.fail(f"{library_path(ROBOT)} not built (make codegen)")
     return from_mapping(BASE, str(PANDA_CONTACT))
 
 
@@ -192,10 +192,10 @@ def test_spatial_summary_and_figures(scenario, tmp_path):
 
 # --- co-simulations against the MuJoCo plant ------------------------------------------------------
 
-def _mujoco_or_skip(robot: str):
+def _mujoco_fmu(robot: str):
     fmu = plant_fmu(robot, "mujoco")
     if not fmu.exists():
-        pytest.skip(f"{fmu} not built: make fmu ROBOT={robot} ENGINE=mujoco")
+        pytest.fail(f"{fmu} not built: make fmu ROBOT={robot} ENGINE=mujoco")
     return fmu
 
 
@@ -242,7 +242,7 @@ def test_contact_on_three_links_is_detected_and_isolated(scenario, link):
     detects it within 0.1 s without a false alarm and eq. (8) names the same link; r beyond it stays at noise."""
     from cosim.master import simulate
 
-    _mujoco_or_skip(ROBOT)
+    _mujoco_fmu(ROBOT)
     sc = _strike_scenario(link)
     data, _ = simulate(sc, stop_time=2.5)
     summary = summarize(data, sc.robot, sc.controller.v_threshold, None, min(sc.controller.K))
@@ -262,7 +262,7 @@ def test_contact_through_the_last_joint_axis_is_attributed_to_the_link_before(sc
     the last link and the most distal one it sees is the one before."""
     from cosim.master import simulate
 
-    _mujoco_or_skip(ROBOT)
+    _mujoco_fmu(ROBOT)
     n = scenario.robot.n
     sc = _strike_scenario(n)
     data, _ = simulate(sc, stop_time=2.5)
@@ -280,7 +280,7 @@ def test_paper_through_the_mujoco_plant_matches_the_native_run():
     plant's, link 2 isolated, and the hybrid phase holds mean f within 10 % of f_d."""
     from cosim.master import simulate
 
-    _mujoco_or_skip("arm2r")
+    _mujoco_fmu("arm2r")
     paper = tomllib.loads((SCENARIOS_DIR / "paper.toml").read_text())
     paper["robot"] = str(SCENARIOS_DIR.parent.parent / "codegen" / "robots" / "arm2r.toml")
     runs = {}
@@ -321,7 +321,7 @@ def test_spatial_log_has_3d_frames_at_pinocchios_placements(scenario, tmp_path):
     from cosim.mcap_log import read_run
     from cosim.run import run_scenario
 
-    _mujoco_or_skip(ROBOT)
+    _mujoco_fmu(ROBOT)
     run_scenario(scenario, tmp_path / "run", stop_time=1.5)
     data, _ = read_run(tmp_path / "run" / "run.mcap")
     model, pdata = pinocchio_model(scenario.robot)
