@@ -16,9 +16,12 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from symbolic.parameters import ArmParameters
+from symbolic.spatial_parameters import SpatialParameters
 
 from .defaults import default
+from .plant.mjcf import LINK_RADIUS
 from .reaction_config import reaction_name
+from .spatial_kinematics import chain_points
 from .summary import joint_positions
 
 __all__ = ["ReactionMeasures", "clearance", "measure", "reaction_summary"]
@@ -77,14 +80,25 @@ class ReactionMeasures:
     rest_speed: float
 
 
-def clearance(robot: ArmParameters, q: np.ndarray, obstacles: list[dict], t: np.ndarray) -> np.ndarray:
+def _links(robot: ArmParameters | SpatialParameters, q: np.ndarray) -> tuple[np.ndarray, float]:
+    """Points along the chain (rows, points, 2 or 3; m) and the links' thickness around the segments
+    between them (m): a planar arm's joints (segments, as the native plant has them), a spatial arm's
+    chain from the derived kinematics with the MuJoCo plant's capsule radius."""
+    if isinstance(robot, SpatialParameters):
+        return chain_points(robot, q), LINK_RADIUS["spatial"]
+    return joint_positions(robot, q), 0.0
+
+
+def clearance(robot: ArmParameters | SpatialParameters, q: np.ndarray, obstacles: list[dict],
+              t: np.ndarray) -> np.ndarray:
     """Signed distance (m) from the arm's links to the nearest obstacle surface, per row of ``q``.
 
     Negative inside an obstacle (the penetration); +inf without obstacles. Links are the
-    segments between consecutive joints, obstacles circles (``center``, ``radius``); an
-    obstacle with ``t_end`` counts at the times ``t`` (s) before it only, as in the plant.
+    segments between consecutive joints (thickened to capsules on a spatial arm), obstacles
+    circles or spheres (``center``, ``radius``); an obstacle with ``t_end`` counts at the times
+    ``t`` (s) before it only, as in the plant.
     """
-    joints = joint_positions(robot, q)  # rows, n + 1, 2
+    joints, thickness = _links(robot, q)
     a, b = joints[:, :-1, :], joints[:, 1:, :]
     ab = b - a
     best = np.full(joints.shape[0], np.inf)
@@ -92,7 +106,7 @@ def clearance(robot: ArmParameters, q: np.ndarray, obstacles: list[dict], t: np.
         c = np.asarray(ob["center"], dtype=float)
         length2 = np.maximum(np.sum(ab * ab, axis=2), 1e-300)
         s = np.clip(np.sum((c - a) * ab, axis=2) / length2, 0.0, 1.0)
-        d = np.linalg.norm(c - (a + s[..., None] * ab), axis=2) - float(ob["radius"])
+        d = np.linalg.norm(c - (a + s[..., None] * ab), axis=2) - float(ob["radius"]) - thickness
         present = t < ob["t_end"] if ob.get("t_end") else np.ones(t.shape, bool)
         best = np.minimum(best, np.where(present, d.min(axis=1), np.inf))
     return best

@@ -328,3 +328,25 @@ def test_reaction_statistics_group_by_the_link_struck_first_and_take_medians(tmp
     figure = plot_reactions(stats, tmp_path / "reactions.png")
     assert figure.stat().st_size > 0 and "| `stop` | 3 |" in "\n".join(reaction_markdown(stats, figure))
     assert reaction_stats([{"run_id": "a", "status": "ok"}], runs) is None
+
+
+@pytest.mark.slow
+@pytest.mark.cosim
+@pytest.mark.parametrize(("strategy", "table"), [("stop", {}), ("reflex", {"reflex": {"K_R": [1.0] * 7}}),
+                                                 ("retract", {"retract": {"time": 0.25}})])
+def test_strategies_end_the_contact_of_the_seven_joint_arm_on_the_mujoco_plant(strategy, table):
+    """``panda_contact`` (link 4 strikes a sphere, MuJoCo plant) with a reaction instead of the hybrid
+    law: detected and isolated as in the bundled run, and the contact is over within 0.3 s of the
+    detection (the computed torque of ``none`` presses on for the rest of the run), the arm ending
+    farther from the sphere than at the detection."""
+    data = read_toml(scenario_path("panda_contact"))
+    data["stop_time"] = 3.0
+    data["controller"] |= {"reaction": strategy, **table}
+    pressing = dict(data, controller=data["controller"] | {"reaction": "none"})
+    runs = {name: _run(from_mapping(d, str(scenario_path("panda_contact")))) for name, d in
+            (("reaction", data), ("none", pressing))}
+    for run_data, m in runs.values():
+        assert m["first_link"] == 4 and run_data["command.detected_link"][-1] == 4
+    reacted, pressed = runs["reaction"][1], runs["none"][1]
+    assert reacted["contact_time_after_detection"] < 0.3 < pressed["contact_time_after_detection"]
+    assert reacted["moved_away"] > 0.005
