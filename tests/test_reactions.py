@@ -207,7 +207,7 @@ def test_bad_reaction_parameters_name_the_key_and_exit_2(tmp_path, capsys, edit,
 @pytest.mark.parametrize("field, value, text", [
     ("K_R", [-0.5, 0.0], "reaction.K_R must be >= 0"),
     ("retract_time", 0.0, "reaction.retract_time must be > 0"),
-    ("release_threshold", 1.0, "reaction.release_threshold must be > 0 and <= threshold"),
+    ("release_threshold", 1.0, "reaction.release_threshold must be > 0 and <= the lowest threshold"),
 ])
 def test_the_library_refuses_bad_reaction_parameters(field, value, text):
     """The C layer checks the same rules for users without scenarios (ERR_PARAM, naming the field)."""

@@ -213,7 +213,8 @@ LINK_RADIUS = 0.04  # m: the MuJoCo plant's link capsules (cosim.plant.mjcf)
 
 
 def _strike_scenario(link: int):
-    """panda_contact with the sphere placed on ``link`` by :func:`cosim.strike.sphere_on_path`, detection only."""
+    """panda_contact with the sphere placed on ``link`` by :func:`cosim.strike.sphere_on_path`, detection only
+    (no hybrid switch, no release)."""
     change, fraction, radius, keys = STRIKES.get(link, LAST)
     data = copy.deepcopy(BASE)
     robot = from_mapping(BASE, str(PANDA_CONTACT)).robot
@@ -226,6 +227,8 @@ def _strike_scenario(link: int):
     data["plant"]["obstacles"][0].update(center=strike.center.tolist(), radius=radius)
     data["controller"]["contact_point"] = {"link": link, "offset": strike.offset.tolist()}
     data["controller"]["switch"]["enabled"] = False
+    # detection only: no release either (a strike that settles would otherwise be released and re-detected)
+    data["controller"]["release"] = {"threshold": 1e-9}
     for key, value in keys.items():
         node = data["controller"]
         *path, last = key.split(".")

@@ -27,8 +27,10 @@ from .mujoco_build import build_fmu as build_mujoco_fmu
 __all__ = ["IMPACT", "Impact", "compare", "impact"]
 
 #: The impact: arm2r from q = (1, 0) at dq = (3, 0) rad/s into the paper's circle, 0.5 s in 1 ms steps.
+#: Both plants integrate at 1e-4 s here, not at the run default: the stiff obstacle's impact lasts
+#: 4 ms, which the default 1e-3 s step resolves in 4 steps only; this compares contact laws, not steps.
 IMPACT = {"q_start[1]": 1.0, "dq_start[1]": 3.0, "obstacle[1].center_x": 0.4, "obstacle[1].center_y": 0.0,
-          "obstacle[1].radius": 0.2}
+          "obstacle[1].radius": 0.2, "integration_step": 1e-4}
 CENTRE, RADIUS = np.array([0.4, 0.0]), 0.2
 
 
