@@ -194,7 +194,6 @@ def render_table(r: dict) -> str:
                      f"four-function / fused / fused fast-math | {_t(xs['ns_per_step'])} / "
                      f"{_t(xf['ns_per_step'])} / {_t(xm['ns_per_step'])} | 1 / "
                      f"{xf['ratio_to_four_function']:.2f} / {xm['ratio_to_four_function']:.2f} | |")
-    lines.append("| plant step of the 7-joint arm (`panda`) | — | — | no plant: the MuJoCo plant FMU is not on main |")
     plant_ok = p["ratio_doStep_to_former_substep"] <= tg["plant_over_former_substep"]
     lines += [
         f"| plant `doStep` 1 ms with the former substep {p['former_substep_s']:g} s (10 RK4 substeps), same run | "
