@@ -32,6 +32,9 @@ from .report import write_identification
 __all__ = ["CACHE", "distinct_identifications", "identified_mapping", "plant_key"]
 
 CACHE = Path(__file__).resolve().parents[2] / "build" / "identify-cache"
+#: Version of what an identification computes: part of the key, so a cache written by an older method
+#: (2: the compensation's smoothing and the threshold's fitted floors) is never read as this one's.
+METHOD = 2
 #: Controller keys the identification depends on (its prior, and the residual its threshold fit replays).
 _CONTROLLER_KEYS = ("mass_scale", "inertia_scale", "sample_time", "K", "threshold", "thresholds", "observer_omega")
 
@@ -41,7 +44,8 @@ def plant_key(mapping: dict) -> str:
     plant = {k: v for k, v in mapping.get("plant", {}).items() if k != "obstacles"}
     controller = {k: mapping["controller"].get(k) for k in _CONTROLLER_KEYS}
     robot = hashlib.sha256(robot_path(mapping.get("robot", DEFAULT_ROBOT)).read_bytes()).hexdigest()
-    key = {"robot": robot, "plant": plant, "controller": controller, "identify": mapping.get("identify", {})}
+    key = {"robot": robot, "plant": plant, "controller": controller, "identify": mapping.get("identify", {}),
+           "method": METHOD}
     return hashlib.sha256(json.dumps(key, sort_keys=True).encode()).hexdigest()[:16]
 
 
@@ -72,7 +76,8 @@ def identified_mapping(mapping: dict, source: str | None = None) -> dict:
     c["mass_scale"] = c["inertia_scale"] = 1.0
     if default(mapping, "controller.threshold_mode") == "dynamic" and "threshold_velocity" not in c:
         fitted = json.loads((folder / "identify.json").read_text())
-        c["threshold_velocity"], c["threshold_torque"] = fitted["threshold_velocity"], fitted["threshold_torque"]
+        for key in ("thresholds", "threshold_velocity", "threshold_torque"):
+            c[key] = fitted[key]
     return out
 
 

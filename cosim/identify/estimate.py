@@ -35,7 +35,8 @@ from symbolic.regressor import BaseParameters
 
 from .experiment import Record
 
-__all__ = ["ConsistencyError", "LeastSquares", "Samples", "least_squares", "momentum_samples", "physical_set"]
+__all__ = ["ConsistencyError", "LeastSquares", "Samples", "filtered_velocity", "least_squares", "momentum_samples",
+           "physical_set"]
 
 #: Filter order and the time (s) dropped at both ends of a record (the filter's start-up).
 ORDER, EDGE = 4, 0.5
@@ -73,8 +74,7 @@ def momentum_samples(record: Record, Yph: ca.Function, cutoff: float, window: fl
     """
     Ts = record.t[1] - record.t[0]
     count, n = record.q_meas.shape
-    sos = scipy.signal.butter(ORDER, cutoff, fs=1.0 / Ts, output="sos")
-    q = scipy.signal.sosfiltfilt(sos, record.q_meas, axis=0)
+    q = _filtered(record, cutoff)
     dq = np.gradient(q, Ts, axis=0)
     Y_p, Y_h = (_blocks(y, count, n) for y in Yph.map(count)(q.T, dq.T))
     C_h = np.concatenate([np.zeros((1, *Y_h.shape[1:])), np.cumsum(0.5 * (Y_h[1:] + Y_h[:-1]) * Ts, axis=0)])
@@ -90,6 +90,17 @@ def momentum_samples(record: Record, Yph: ca.Function, cutoff: float, window: fl
     inner = slice(edge, count - edge)
     dq_error = np.sqrt(np.mean((dq[inner] - record.dq[inner]) ** 2, axis=0))
     return Samples(W, tau, record.t[b], dq_error)
+
+
+def _filtered(record: Record, cutoff: float) -> np.ndarray:
+    """The encoder readings of ``record`` through the zero-phase low-pass at ``cutoff`` Hz (rad)."""
+    sos = scipy.signal.butter(ORDER, cutoff, fs=1.0 / (record.t[1] - record.t[0]), output="sos")
+    return scipy.signal.sosfiltfilt(sos, record.q_meas, axis=0)
+
+
+def filtered_velocity(record: Record, cutoff: float) -> np.ndarray:
+    """Joint velocities (rad/s) of ``record``: its encoders through the zero-phase low-pass, central differences."""
+    return np.gradient(_filtered(record, cutoff), record.t[1] - record.t[0], axis=0)
 
 
 @dataclass(frozen=True)

@@ -24,7 +24,7 @@ from ..scenario import Scenario
 from .estimate import LeastSquares, Samples, least_squares, momentum_samples, physical_set
 from .excitation import ExcitationError, FourierExcitation, Limits, check, optimise, random_excitation
 from .experiment import Record, run_excitation
-from .thresholds import DynamicThreshold, fit_threshold
+from .thresholds import DynamicThreshold, compensation_velocity, fit_threshold
 
 __all__ = ["SINGULAR_CONDITION", "Identification", "RegressorError", "identify", "limits_of", "robot_of"]
 
@@ -61,6 +61,9 @@ class Identification:
         The excitation and validation experiments.
     threshold : DynamicThreshold
         The dynamic threshold's coefficients fitted on the validation run.
+    velocity_noise : ndarray
+        RMS noise of the controller's velocity estimate on the validation run (rad/s, per joint),
+        which sets the friction compensation's smoothing (:func:`.thresholds.compensation_velocity`).
     """
 
     robot: ArmParameters
@@ -75,6 +78,7 @@ class Identification:
     validation_samples: Samples
     records: tuple[Record, Record]
     threshold: DynamicThreshold
+    velocity_noise: np.ndarray
 
     @property
     def validation_error(self) -> np.ndarray:
@@ -167,10 +171,10 @@ def identify(scenario: Scenario, excitation: FourierExcitation | None = None) ->
     fit = _fit(base, samples[0], robot.n, float(_setting(scenario, "duration")))
     pi = physical_set(base, fit.beta, prior, [k.l for k in robot.links])
     truth = pi_of(robot, viscous, coulomb, float(scenario.plant_parameters.get("payload", 0)))
-    identified = robot_of(pi, robot, v_s)
+    identified, noise = compensation_velocity(robot_of(pi, robot, v_s), scenario.controller, records[1], cutoff)
     threshold = fit_threshold(identified, scenario.controller, records[1], float(_setting(scenario, "margin")))
     return Identification(identified, base, fit, truth, prior, pi, excitation, validation, samples[0], samples[1],
-                          tuple(records), threshold)
+                          tuple(records), threshold, noise)
 
 
 def _fit(base: BaseParameters, samples: Samples, n: int, duration: float) -> LeastSquares:

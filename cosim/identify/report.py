@@ -22,6 +22,7 @@ from symbolic.regressor import PI_FIELDS, pi_names
 
 from ..run import write_atomic
 from .procedure import Identification, robot_of
+from .thresholds import NOISE_VELOCITIES
 
 __all__ = ["FILES", "robot_toml", "write_identification"]
 
@@ -38,7 +39,7 @@ def robot_toml(robot: ArmParameters, comment: str) -> str:
     f = robot.friction
     lines += ["[friction]              # tau_f = b dq + c tanh(dq / velocity)",
               f"viscous = {list(f.viscous)!r}  # N m s/rad", f"coulomb = {list(f.coulomb)!r}  # N m",
-              f"velocity = {f.velocity!r}  # rad/s", ""]
+              f"velocity = {f.velocity!r}  # rad/s: the compensation's smoothing (identify.md)", ""]
     return "\n".join(lines)
 
 
@@ -79,14 +80,21 @@ def _markdown(ident: Identification, scenario_name: str) -> str:
         L.append(_row([str(i + 1), f"{rms[i]:.4g}", f"{val[i]:.3g}", f"{100 * val[i] / rms[i]:.2f} %"]))
     th = ident.threshold
     L += ["", "![measured vs predicted torque](validation_torque.png)", "",
+          "## Friction compensation", "",
+          "The controller's velocity estimate has an RMS noise of "
+          f"{', '.join(f'{v:.3g}' for v in ident.velocity_noise)} rad/s (joints 1..{n}) on the validation run; "
+          f"the Coulomb term is compensated as c tanh(v̂ / {ident.robot.friction.velocity:.3g} rad/s), "
+          f"{NOISE_VELOCITIES:g} times the largest, so it fades out where the sign of v̂ is noise.", "",
           "## Dynamic threshold", "",
           f"The residual the identified robot leaves on the validation run peaks at "
           f"{', '.join(f'{v:.3g}' for v in th.peak_residual)} N m (joints 1..{n}). The bound "
-          "θ_i = θ_0,i + a_i |v_i| + b_i |τ_i − g_i(q)| covering it "
-          f"{th.margin:g} times at every sample, with θ_0 = {', '.join(f'{v:g}' for v in th.theta0)} N m:", "",
+          f"θ_i = θ_0,i + a_i |v̂_i| covering it {th.margin:g} times at every sample, with floors θ_0,i of at least "
+          f"{', '.join(f'{v:g}' for v in th.theta0)} N m (the torque term of the law is left at 0: it would rise "
+          "with the controller's push against an obstacle):", "",
           "```toml", "[controller]", 'robot = "identified.toml"', 'threshold_mode = "dynamic"',
+          f"thresholds = {[float(f'{v:.4g}') for v in th.floor]}  # N m",
           f"threshold_velocity = {[float(f'{v:.4g}') for v in th.a]}  # N m s/rad",
-          f"threshold_torque = {[float(f'{v:.4g}') for v in th.b]}", "```", ""]
+          f"threshold_torque = {[0.0] * n}", "```", ""]
     return "\n".join(L)
 
 
@@ -120,8 +128,10 @@ def write_identification(ident: Identification, scenario_name: str, out: Path) -
                  zip(pi_names(ident.robot.n), ident.truth, ident.identified, strict=True)},
         "validation_rms_error": ident.validation_error.tolist(), "velocity_rms_error": ident.samples.dq_error.tolist(),
         "truth_equivalent_links": [vars(link) for link in truth_robot.links],
-        "threshold_velocity": ident.threshold.a.tolist(), "threshold_torque": ident.threshold.b.tolist(),
+        "thresholds": ident.threshold.floor.tolist(), "threshold_velocity": ident.threshold.a.tolist(),
+        "threshold_torque": [0.0] * ident.robot.n,
         "threshold0": ident.threshold.theta0.tolist(), "margin": ident.threshold.margin,
+        "velocity_noise": ident.velocity_noise.tolist(), "compensation_velocity": ident.robot.friction.velocity,
         "validation_peak_residual": ident.threshold.peak_residual.tolist(),
     }
     write_atomic(out / "identified.toml", robot_toml(ident.robot, f"Identified by cosim identify from the plant of "
