@@ -16,6 +16,7 @@ naming the key and the file.
 from __future__ import annotations
 
 import copy
+import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -87,6 +88,11 @@ SCHEMA = _table({
                               "max": {"type": "number", "exclusiveMinimum": 0},
                               "count": {"type": "integer", "minimum": 2}}, ("min", "max", "count")),
         "group": {"type": "string"},
+        # what each level of the group should reach: rates as fractions, the median delay in s
+        "targets": _table({"false_alarm_rate": {"type": "number", "minimum": 0, "maximum": 1},
+                           "detection_rate": {"type": "number", "minimum": 0, "maximum": 1},
+                           "isolation": {"type": "number", "minimum": 0, "maximum": 1},
+                           "median_delay": {"type": "number", "exclusiveMinimum": 0}}),
     }),
 }, ("name", "base", "repeats"))
 
@@ -109,6 +115,8 @@ class Campaign:
         ``min``, ``max`` (N m) and ``count`` of the offline threshold sweep.
     group : str
         Parameter whose levels get one ROC curve each (default ``mismatch`` if swept).
+    targets : dict
+        ``[analysis] targets``: what each level of ``group`` should reach (:mod:`.scorecard`).
     """
 
     name: str
@@ -122,6 +130,7 @@ class Campaign:
     cases: dict
     thresholds: dict
     group: str | None
+    targets: dict = dataclasses.field(default_factory=dict)
 
     @property
     def size(self) -> int:
@@ -258,7 +267,7 @@ def parse_campaign(data: dict, source: str = "<campaign>", path: Path | None = N
         raise ScenarioError("analysis.group", f"'{group}' is not a [grid] or [random] key", source)
     campaign = Campaign(name=data["name"], description=data.get("description", ""), source=source, base=base,
                         seed=int(data.get("seed", 0)), repeats=int(data["repeats"]), grid=grid, random=random,
-                        cases=cases, thresholds=th, group=group)
+                        cases=cases, thresholds=th, group=group, targets=data.get("analysis", {}).get("targets", {}))
     if campaign.size > MAX_RUNS:
         raise ScenarioError("repeats", f"gives {campaign.size:,} runs ({len(cases)} cases x "
                             f"{campaign.size // (len(cases) * campaign.repeats):,} grid points x {campaign.repeats:,} "

@@ -38,6 +38,7 @@ from .plots import write_plots
 from .reactions import plot_reactions, reaction_markdown, reaction_stats, read_reactions
 from .report import campaign_markdown
 from .sampling import expand
+from .scorecard import scorecard
 from .table import TABLE, TableError, foreign_rows, read_rows
 from .worker import CONTACT_WINDOW
 
@@ -67,6 +68,9 @@ def write_report(campaign: Campaign, run: CampaignRun, out: Path) -> dict:
     speed = {"new": run.new, "wall_time_s": run.wall_time_s, "workers": run.workers, "throughput": run.throughput,
              "stop_time": float(campaign.base["stop_time"])}
     stats["reactions"] = reaction_stats(run.rows, read_reactions(out))
+    if campaign.group is not None:
+        stats["scorecard"] = {"group": campaign.group, "targets": campaign.targets, "window": CONTACT_WINDOW,
+                              "levels": scorecard(run.rows, campaign.group, CONTACT_WINDOW)}
     write_atomic(out / "campaign.json", json.dumps({"campaign": campaign.name, "speed": speed, **stats}, indent=1))
     figures = write_plots(stats, out)
     text = campaign_markdown(campaign.name, campaign.description, stats, speed, figures)

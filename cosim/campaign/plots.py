@@ -1,7 +1,8 @@
 """The campaign's figures, drawn from the statistics of :mod:`~cosim.campaign.analysis`.
 
 ROC curves (one per level of the group parameter, e.g. model mismatch, plus all runs) beside
-the rates against the threshold; the detection-delay histogram by struck link; the
+the rates against the threshold (or, when the campaign sets detection and false-alarm targets,
+beside the ROC's corner with the targets' region); the detection-delay histogram by struck link; the
 isolation confusion table; for every swept parameter, the free-motion noise floor and the
 rates per level; and the rates over the first two swept parameters (e.g. mismatch x K).
 Each function saves one PNG (Agg backend) and returns its path; :func:`write_plots` writes
@@ -54,6 +55,10 @@ def plot_roc(stats: dict, path: Path) -> Path:
     ax.set_title(f"ROC over the threshold θ ({r['contact_runs']} contact, {r['free_runs']} free runs)", fontsize=10)
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=7, loc="lower right")
+    targets = stats.get("scorecard", {}).get("targets", {})
+    if curves and {"false_alarm_rate", "detection_rate"} <= set(targets):
+        _target_corner(bx, curves, colors, k, targets, stats["operating_threshold"])
+        return _save(fig, path)
     bx.semilogx(th, r["detection_rate"], "-", color="tab:blue", label="detection rate")
     bx.semilogx(th, r["false_alarm_rate"], "--", color="tab:red", label="false-alarm rate")
     _mark_threshold(bx, stats["operating_threshold"])
@@ -64,6 +69,23 @@ def plot_roc(stats: dict, path: Path) -> Path:
     bx.grid(True, which="both", alpha=0.3)
     bx.legend(fontsize=8)
     return _save(fig, path)
+
+
+def _target_corner(ax, curves, colors, k: int, targets: dict, theta: float) -> None:
+    """The ROC's top-left corner with the targets' region (false alarms <= target, detection >= target)."""
+    fa, det = targets["false_alarm_rate"], targets["detection_rate"]
+    ax.fill_between([-0.01, fa], det, 1.01, color="tab:green", alpha=0.2, lw=0,
+                    label=f"targets: false alarms ≤ {100 * fa:g} %, detection ≥ {100 * det:g} %")
+    for (name, c), color in zip(curves, colors, strict=False):
+        ax.plot(c["false_alarm_rate"], c["detection_rate"], "-", color=color, lw=1.4, label=name)
+        ax.plot(c["false_alarm_rate"][k], c["detection_rate"][k], "o", color=color, ms=6)
+    ax.set_xlim(-0.01, 0.3)
+    ax.set_ylim(0.7, 1.005)
+    ax.set_xlabel("false-alarm rate")
+    ax.set_ylabel("detection rate within the window")
+    ax.set_title(f"corner of the ROC and the targets (markers: θ = {theta:g} N·m)", fontsize=10)
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=7, loc="lower right")
 
 
 def plot_delays(stats: dict, path: Path) -> Path:

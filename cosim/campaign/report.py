@@ -9,6 +9,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from .scorecard import TARGET_KEYS, meets
+
 __all__ = ["campaign_markdown"]
 
 
@@ -47,6 +49,30 @@ def _headline(s: dict) -> list[str]:
         + ", ".join(f"link {k}: median {_ms(v['median'])}" for k, v in d.items() if k != "all") + ").",
         f"- **Isolation accuracy** {_pct(s['isolation_accuracy'])} of the detected contacts (eq. 8).", "",
     ]
+
+
+def _scorecard(card: dict) -> list[str]:
+    """Each level of the group side by side, and the targets' line with what each level misses in bold."""
+    t, window = card["targets"], card["window"]
+    fmt = {"false_alarm_rate": _pct, "detection_rate": _pct, "isolation": _pct, "median_delay": _ms}
+
+    def cell(line, key, count):
+        text = f"{fmt[key](line[key])}{count}"
+        return f"**{text}**" if t.get(key) is not None and meets(line[key], t[key], key) is False else text
+
+    body = [[f"`{line['level']}`", cell(line, "false_alarm_rate", f" ({line['false_alarms']}/{line['free_runs']})"),
+             cell(line, "detection_rate", f" ({line['detected']}/{line['contact_runs']}, "
+                                          f"{line['early_alarms']} early)"),
+             cell(line, "isolation", f" ({line['isolated']}/{line['detected']})"), cell(line, "median_delay", "")]
+            for line in card["levels"]]
+    if t:
+        body.append(["target", *(f"{'≤' if TARGET_KEYS[k] == 'max' else '≥'} {fmt[k](t[k])}" if k in t else "—"
+                                 for k in TARGET_KEYS)])
+    return [f"## By `{card['group']}`, against the targets", "",
+            f"Detected: declared at or after the first contact and within {window * 1e3:g} ms of it; isolation over "
+            "those; false alarms over the runs that never touched an obstacle. In bold: short of the target.", "",
+            *_table([card["group"], "false alarms", f"detected within {window * 1e3:g} ms", "isolation",
+                     "median delay"], body), ""]
 
 
 def _roc(s: dict, figures: dict) -> list[str]:
@@ -127,7 +153,8 @@ def campaign_markdown(name: str, description: str, s: dict, speed: dict, figures
              f"{speed['workers']} Dask worker(s): **{rate}**.", "",
              "Where the cases' obstacles were actually struck (runs by case and struck link):", "",
              *_table(["case", "no contact", *(_name(k) for k in s["links"][1:])], placement), "",
-             *_headline(s), *_roc(s, figures), *_delays(s, figures), *_isolation(s, figures)]
+             *_headline(s), *(_scorecard(s["scorecard"]) if s.get("scorecard") else []), *_roc(s, figures),
+             *_delays(s, figures), *_isolation(s, figures)]
     if s["cross"]:
         lines += _cross(s, figures)
     if s["breakdown"]:
