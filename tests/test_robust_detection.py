@@ -54,26 +54,27 @@ def test_an_identification_of_an_older_method_is_not_read_from_the_cache(monkeyp
     assert cache.plant_key(raw) != key
 
 
-#: Two draws of the robust campaign on one plant: the controller's model 10 % light, Coulomb friction
-#: 0.02 N m on both joints, no payload; link-1 obstacles (centre m, radius m, stiffness N/m)
-_PLANT = {"friction_coulomb": [0.02, 0.02], "friction_viscous": [0.01, 0.005], "payload": 0.0}
+#: Two draws of the robust campaign (runs 79438cc9ff237081 and 40d249af8c061b45 before the fix): the controller's
+#: model 10 % light, Coulomb friction 0.02 N m on both joints; payload (kg), free motion, a link-1 obstacle
+#: (centre m, radius m, stiffness N/m) and the run's seed
+_PLANT = {"friction_coulomb": [0.02, 0.02], "friction_viscous": [0.01, 0.005]}
 _DRAWS = {
     # missed: theta_1 rose to 0.05-0.13 N m with b_1 |tau_1 - g_1| while the true contact torque peaked at 0.11
-    "missed": ({"q_d": [1.509025861901188, 0.08202064586870628], "omega": 3.3805507992527506},
+    "missed": (0.0146, {"q_d": [1.509025861901188, 0.08202064586870628], "omega": 3.3805507992527506},
                {"center": [0.08224763487911298, -0.05605540669161083], "radius": 0.03479795663927817,
                 "stiffness": 122.10729647236809}, 1619946324),
     # isolated as link 2: |r_2| reached 0.0199 N m with no torque on joint 2, v_hat_2 changing sign 99 times
-    "link 2": ({"q_d": [1.3771379854026211, 0.052393637025651446], "omega": 3.091615412784565},
+    "link 2": (0.0, {"q_d": [1.3771379854026211, 0.052393637025651446], "omega": 3.091615412784565},
                {"center": [0.08554262253854636, -0.04704103778868714], "radius": 0.0339737546930707,
                 "stiffness": 209.1761010077775}, 1146406094),
 }
 
 
 def _draw(name: str) -> dict:
-    free_motion, obstacle, seed = _DRAWS[name]
+    payload, free_motion, obstacle, seed = _DRAWS[name]
     raw = copy.deepcopy(read_toml(scenario_path("paper")))
     raw["stop_time"], raw["seed"] = 2.0, seed
-    raw["plant"].update(_PLANT, obstacles=[obstacle])
+    raw["plant"].update(_PLANT, payload=payload, obstacles=[obstacle])
     raw["controller"].update(mass_scale=0.9, inertia_scale=0.9, model="identified", threshold_mode="dynamic")
     raw["controller"]["free_motion"].update(free_motion)
     return raw
