@@ -31,7 +31,7 @@ velocity term what grows with speed (viscous and inertial errors). The law's tor
 ``b_i |tau_i - g_i(q)|`` is not fitted (``b = 0``): while an obstacle holds the arm the
 controller pushes against it, ``tau - g`` grows with the contact torque itself, and the
 bound rises with the very torque it should detect (measured: with the fitted ``b_1`` of up
-to 7.7, 16 link-1 hits with true contact torques of 0.07-0.19 N m, 3.5-9 times theta_0,
+to 7.7, 15 link-1 hits with true contact torques of 0.07-0.19 N m, 3.4-9.4 times theta_0,
 were missed because theta_1 rose to 0.05-0.58 N m). A slower arm only lowers ``|v_hat|``,
 so the velocity term cannot hide a contact.
 """
