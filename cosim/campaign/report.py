@@ -1,6 +1,7 @@
 """``campaign.md``: the campaign's statistics and figures as a Markdown report.
 
-Text only: every number comes from :func:`~cosim.campaign.analysis.analyze` and the
+Text only: every number comes from :func:`~cosim.campaign.analysis.analyze` (and, with a
+group, :func:`~cosim.campaign.scorecard.scorecard` against the campaign's targets) and the
 invocation's :class:`~cosim.campaign.driver.CampaignRun` figures passed in ``speed``; the
 figures are the PNGs of :mod:`~cosim.campaign.plots`, referenced by relative path.
 """
