@@ -96,6 +96,6 @@ def test_a_link1_hit_on_a_plant_with_coulomb_friction_is_detected_and_isolated(n
     # the contact is well above theta_0 on joint 1 and absent on joint 2 (the reference: the plant's own torque)
     assert np.max(np.abs(data["contact.tau_contact"][window, 0])) > 3 * 0.02
     assert np.max(np.abs(data["contact.tau_contact"][window, 1])) == 0.0
-    assert s["false_alarms"] == 0 or s["t_detect"] >= s["t_first_contact"]
-    assert s["t_detect"] is not None and 0 <= s["detection_delay"] < 0.1
+    assert s["t_detect"] is not None and s["t_detect"] >= s["t_first_contact"]  # no alarm before the contact
+    assert s["detection_delay"] < 0.1
     assert s["isolated_link"] == 1
