@@ -16,7 +16,7 @@ import time
 import traceback
 from pathlib import Path
 
-from .defaults import CONNECT_TIMEOUT
+from .defaults import CONNECT_TIMEOUT, LOG_ENCODING, LOG_ENCODINGS
 
 __all__ = ["build_parser", "main"]
 
@@ -70,7 +70,7 @@ def cmd_run(args) -> int:
     update, close = _progress(args.stop_time or scenario.stop_time, scenario.name)
     try:
         summary = run_scenario(scenario, out, args.plant, args.stop_time, progress=update, live=live,
-                               overwrite=args.overwrite)
+                               overwrite=args.overwrite, log_encoding=args.log_encoding)
     finally:
         close()
         if live is not None:
@@ -183,6 +183,9 @@ def build_parser() -> argparse.ArgumentParser:
                      help="serve the run to Foxglove over WebSocket while it runs, in real time (default port 8765)")
     run.add_argument("--overwrite", action="store_true",
                      help="replace the files of an earlier run in --out (otherwise a non-empty --out is refused)")
+    run.add_argument("--log-encoding", choices=LOG_ENCODINGS, default=LOG_ENCODING,
+                     help=f"encoding of run.mcap's topics: ROS 2 CDR or JSON, both read by Foxglove and cosim report "
+                          f"(default {LOG_ENCODING})")
     run.set_defaults(func=cmd_run)
     rep = sub.add_parser("report", help="rebuild summary, figures and report from run.mcap")
     rep.add_argument("log", help="a run.mcap written by cosim run")

@@ -10,10 +10,15 @@ from codegen.binding import ControllerConfig, ReactionConfig
 
 from .engines import DEFAULT_ENGINE
 
-__all__ = ["CONNECT_TIMEOUT", "DEFAULTS", "default"]
+__all__ = ["CONNECT_TIMEOUT", "DEFAULTS", "LOG_ENCODING", "LOG_ENCODINGS", "default"]
 
 #: Seconds ``cosim campaign --scheduler`` waits for the address to answer as a Dask scheduler.
 CONNECT_TIMEOUT = 30.0
+#: Encodings of the run log's topics (``cosim run --log-encoding``): ROS 2 CDR with ros2msg schemas,
+#: written in C (cosim.cdr_log), or JSON with jsonschema schemas; Foxglove reads both.
+LOG_ENCODINGS = ("cdr", "json")
+#: The default: CDR, about 10x cheaper to write than JSON and exact doubles (README, Speed).
+LOG_ENCODING = "cdr"
 
 #: Dotted scenario key -> default value (SI units: s, rad/s, N m, N m/s).
 DEFAULTS: dict[str, object] = {

@@ -1,7 +1,7 @@
 """The master's inner loop in C (``cosim/c/cosim_kernel.c``), built on first use into ``build/kernel``.
 
-The same library carries the log's JSON encoder (``cosim/c/json_rows.c``, used by
-:meth:`cosim.run_data.RunData.encode`).
+The same library carries the log's encoders: JSON (``cosim/c/json_rows.c``, used by
+:meth:`cosim.run_data.RunData.encode`) and CDR (``cosim/c/cdr_rows.c``, used by :mod:`cosim.cdr_log`).
 
 The loop calls the plant FMU's own FMI functions (FMI 2.0 or 3.0, taken from the loaded
 FMU) and the controller library's ``sensorless_step``, so behaviour is that of the
@@ -25,12 +25,13 @@ import numpy as np
 from codegen.build import GENERATED, ROOT, SANITIZE, BuildError, compile_shared, robot_define
 from codegen.robot_file import DEFAULT_ROBOT
 
-__all__ = ["CODES", "JSON_SOURCE", "KERNEL_SOURCE", "Kernel", "Plan", "Report", "build_error", "kernel_path",
-           "load_kernel"]
+__all__ = ["CDR_SOURCE", "CODES", "JSON_SOURCE", "KERNEL_SOURCE", "Kernel", "Plan", "Report", "build_error",
+           "kernel_path", "load_kernel"]
 
 KERNEL_SOURCE = Path(__file__).resolve().parent / "c" / "cosim_kernel.c"
 JSON_SOURCE = Path(__file__).resolve().parent / "c" / "json_rows.c"
-_SOURCES = [KERNEL_SOURCE, JSON_SOURCE]
+CDR_SOURCE = Path(__file__).resolve().parent / "c" / "cdr_rows.c"
+_SOURCES = [KERNEL_SOURCE, JSON_SOURCE, CDR_SOURCE]
 FMI_HEADERS = Path(fmpy.__file__).resolve().parent / "c-code"  # the FMI 2.0 and 3.0 standard headers
 _HEADERS = [ROOT / "codegen" / "c" / "sensorless_controller.h",
             *(FMI_HEADERS / f"fmi{v}FunctionTypes.h" for v in (2, 3))]

@@ -49,16 +49,32 @@ from mcap.records import (
 from mcap.stream_reader import StreamReader
 from mcap.writer import MCAP0_MAGIC
 
+from . import cdr_log
+from .defaults import LOG_ENCODING, LOG_ENCODINGS
 from .run_data import TOPICS, RunData, _json_lib, json_schema
 
-__all__ = ["CHUNK_SIZE", "HEADER_SIZE", "ZSTD_LEVEL", "ChunkedWriter", "MessageBlock", "RunLogWriter", "interleave",
-           "read_run", "register_topics"]
+__all__ = ["CHUNK_SIZE", "COMPRESSION", "HEADER_SIZE", "ZSTD_LEVEL", "ChunkedWriter", "Compression", "MessageBlock",
+           "RunLogWriter", "interleave", "read_run", "register_topics"]
 
 #: Bytes per chunk: small enough that a killed run loses little, large enough to compress.
 CHUNK_SIZE = 256 * 1024
 #: zstd level of the run log: on these JSON messages level 1 is both faster and smaller than
 #: mcap.Writer's 3 (measured on the paper run: 1.1 MB against 1.3 MB per 6 MB of messages).
 ZSTD_LEVEL = 1
+
+
+class Compression(NamedTuple):
+    """How a log's chunks are compressed: zstd ``level``, and whether each chunk carries the CRC-32 of its
+    records (else the zstd frame's own checksum guards it, :meth:`ChunkedWriter.set_compression`)."""
+
+    level: int
+    crc: bool
+
+
+#: Compression of each log encoding. CDR messages are written so fast that compression is most of the
+#: logging time: zstd's fast level -3 with the frame checksum costs about a third of level 1 with the
+#: CRC, for files 6 % larger (paper run, README, Speed).
+COMPRESSION = {"json": Compression(ZSTD_LEVEL, True), "cdr": Compression(-3, False)}
 _MESSAGE_HEAD = struct.Struct("<BQHIQQ")  # opcode, record length, channel, sequence, log time, publish time
 HEADER_SIZE = _MESSAGE_HEAD.size
 _MESSAGE_DTYPE = np.dtype([("opcode", "u1"), ("length", "<u8"), ("channel", "<u2"), ("sequence", "<u4"),
@@ -151,9 +167,9 @@ class ChunkedWriter:
     with its defaults, plus :meth:`add_messages`.
     """
 
-    def __init__(self, stream, chunk_size: int = CHUNK_SIZE, level: int = 3):
+    def __init__(self, stream, chunk_size: int = CHUNK_SIZE, level: int = 3, crc: bool = True):
         self._out, self._chunk_size = stream, chunk_size
-        self._compress = zstandard.ZstdCompressor(level=level).compress  # level 3 is mcap.Writer's
+        self.set_compression(level, crc)  # level 3 is mcap.Writer's
         self._schemas: list[Schema] = []
         self._channels: list[Channel] = []
         self._chunk_indexes: list[ChunkIndex] = []
@@ -162,10 +178,17 @@ class ChunkedWriter:
         self._messages, self._metadata_count, self._start, self._end = 0, 0, 0, 0
         self._reset_chunk()
 
+    def set_compression(self, level: int, crc: bool = True) -> None:
+        """zstd ``level`` of the chunks from now on, and whether each carries the CRC-32 of its records; without
+        it (MCAP's CRC 0: none) the zstd frame carries its own checksum (xxhash, verified on decompression),
+        about 5x cheaper to compute."""
+        self._compress = zstandard.ZstdCompressor(level=level, write_checksum=not crc).compress
+        self._crc = crc
+
     def _reset_chunk(self) -> None:
         self._parts: list[bytes] = []
         self._size = 0
-        self._index: dict[int, list[int]] = {}  # channel -> flat [log_time, offset, ...]
+        self._index: dict[int, list] = {}  # channel -> [log_time, offset, ...] and arrays of such pairs
         self._n, self._c_start, self._c_end = 0, 0, 0
 
     @staticmethod
@@ -239,7 +262,7 @@ class ChunkedWriter:
             index = self._index.get(channel_id)
             if index is None:
                 index = self._index[channel_id] = []
-            index += (ns, self._size)
+            index.append((ns, self._size))
             self._n += 1
             self._parts.append(rec)
             self._size += len(rec)
@@ -257,14 +280,22 @@ class ChunkedWriter:
         n = len(ends)
         if n == 0:
             return
-        log_times, channels, records = block.log_times, block.channels, block.records
         starts = np.concatenate([[0], ends[:-1]]).astype(np.int64)
         head = np.zeros(n, dtype=_MESSAGE_DTYPE)
-        head["opcode"], head["channel"] = Opcode.MESSAGE, channels
+        head["opcode"], head["channel"] = Opcode.MESSAGE, block.channels
         head["length"] = ends - starts - 9  # record length excludes opcode and the length field
         head["sequence"] = block.sequences
-        head["log_time"] = head["publish_time"] = log_times
-        records[(starts[:, None] + np.arange(HEADER_SIZE)).ravel()] = head.view(np.uint8)
+        head["log_time"] = head["publish_time"] = block.log_times
+        block.records[(starts[:, None] + np.arange(HEADER_SIZE)).ravel()] = head.view(np.uint8)
+        self.add_records(block.channels, block.log_times, block.records, ends)
+
+    def add_records(self, channels: np.ndarray, log_times: np.ndarray, records: np.ndarray, ends: np.ndarray) -> None:
+        """Message records laid out in one buffer with their headers filled in, in the order given (``ends``:
+        the end offset of each): the part of :meth:`add_block` after the headers."""
+        n = len(ends)
+        if n == 0:
+            return
+        starts = np.concatenate([[0], ends[:-1]]).astype(np.int64)
         if self._messages == 0:
             self._start = int(log_times[0])
         self._start, self._end = min(self._start, int(log_times.min())), max(self._end, int(log_times.max()))
@@ -296,8 +327,7 @@ class ChunkedWriter:
         ids, first = np.unique(channels, return_index=True)
         for channel_id in ids[np.argsort(first)].tolist():
             sel = channels == channel_id
-            pairs = np.column_stack([log_times[sel], offsets[sel]]).ravel().tolist()
-            self._index.setdefault(channel_id, []).extend(pairs)
+            self._index.setdefault(channel_id, []).append(np.column_stack([log_times[sel], offsets[sel]]).ravel())
 
     def _finalize_chunk(self) -> None:
         if self._n == 0:
@@ -305,15 +335,16 @@ class ChunkedWriter:
         data = b"".join(self._parts)
         compressed = self._compress(data)
         chunk = Chunk(compression="zstd", data=compressed, message_start_time=self._c_start,
-                      message_end_time=self._c_end, uncompressed_crc=zlib.crc32(data), uncompressed_size=len(data))
+                      message_end_time=self._c_end, uncompressed_crc=zlib.crc32(data) if self._crc else 0,
+                      uncompressed_size=len(data))
         start = self._out.tell()
         rec = self._record(chunk)
         self._out.write(rec)
         offsets, parts, at = {}, [], start + len(rec)
         for channel_id, flat in self._index.items():
-            n = len(flat) // 2
+            pairs = np.concatenate([np.asarray(p, dtype="<u8") for p in flat]).tobytes()
             offsets[channel_id] = at
-            part = struct.pack(f"<BQHI{2 * n}Q", Opcode.MESSAGE_INDEX, 6 + 16 * n, channel_id, 16 * n, *flat)
+            part = struct.pack("<BQHI", Opcode.MESSAGE_INDEX, 6 + len(pairs), channel_id, len(pairs)) + pairs
             parts.append(part)
             at += len(part)
         index_bytes = b"".join(parts)
@@ -384,14 +415,23 @@ class RunLogWriter:
         ``register(writer)`` and ``blocks(data, start, stop) -> list[MessageBlock]``.
     live : cosim.live.LiveView, optional
         Also publishes every message as it is written (``register(schemas, channels)``, ``send(block)``).
+    encoding : {"cdr", "json"}
+        Encoding of the run's topics (:data:`~cosim.defaults.LOG_ENCODINGS`): ROS 2 CDR written in C
+        (:mod:`cosim.cdr_log`) or JSON with jsonschema schemas; the 3D topics are protobuf either way.
     """
 
-    def __init__(self, path: Path, metadata: dict[str, dict[str, str]], n: int, extra: tuple = (), live=None):
+    def __init__(self, path: Path, metadata: dict[str, dict[str, str]], n: int, extra: tuple = (), live=None,
+                 encoding: str = LOG_ENCODING):
+        if encoding not in LOG_ENCODINGS:
+            raise ValueError(f"log encoding must be one of {', '.join(LOG_ENCODINGS)}, got {encoding!r}")
         self.path = Path(path)
+        self.encoding = encoding
         self._fh = self.path.open("wb")
-        self._w = ChunkedWriter(self._fh, chunk_size=CHUNK_SIZE, level=ZSTD_LEVEL)
+        self._w = ChunkedWriter(self._fh, chunk_size=CHUNK_SIZE, level=COMPRESSION[encoding].level,
+                                crc=COMPRESSION[encoding].crc)
         self._w.start(profile="", library="sensorless")
-        self._channels = register_topics(self._w, n)
+        register = cdr_log.register_cdr_topics if encoding == "cdr" else register_topics
+        self._channels = register(self._w, n)
         self._extra = list(extra)
         for source in self._extra:
             source.register(self._w)
@@ -408,13 +448,18 @@ class RunLogWriter:
         start = self.rows_written
         if stop <= start:
             return
-        times = (data["t"][start:stop] * 1e9).round().astype(np.int64)
-        blocks = [MessageBlock.of_channel(channel, times, *data.encode_records(topic, start, stop, HEADER_SIZE), start)
-                  for channel, topic in zip(self._channels, TOPICS, strict=True)]
-        for source in self._extra:
-            blocks += source.blocks(data, start, stop)
-        block = interleave(blocks)
-        self._w.add_block(block)
+        extra = [b for source in self._extra for b in source.blocks(data, start, stop)]
+        if self.encoding == "cdr":
+            extra = interleave(extra) if extra else None
+            channels, log_times, records, ends = cdr_log.records(data, self._channels, start, stop, extra)
+            self._w.add_records(channels, log_times, records, ends)
+            block = MessageBlock(channels, log_times, None, records, ends)
+        else:
+            times = (data["t"][start:stop] * 1e9).round().astype(np.int64)
+            block = interleave([MessageBlock.of_channel(channel, times, *data.encode_records(topic, start, stop,
+                                                                                              HEADER_SIZE), start)
+                                for channel, topic in zip(self._channels, TOPICS, strict=True)] + extra)
+            self._w.add_block(block)
         if self._live is not None:
             self._live.send(block)
         self.rows_written = stop
@@ -473,11 +518,35 @@ def read_run(path: Path) -> tuple[RunData, dict[str, dict[str, str]]]:
             metadata = _stream_metadata(fh)
             fh.seek(0)
             rows = list(_messages(NonSeekingReader(fh)))
-    per_topic: dict[str, list[tuple[int, dict]]] = {t.name: [] for t in TOPICS}
-    for _schema, channel, message in rows:
+    per_topic: dict[str, list[tuple[int, bytes]]] = {t.name: [] for t in TOPICS}
+    schemas = {}
+    for schema, channel, message in rows:
         if channel.topic in per_topic:
-            per_topic[channel.topic].append((message.log_time, json.loads(message.data)))
+            per_topic[channel.topic].append((message.log_time, message.data))
+            schemas[channel.topic] = (channel.message_encoding, schema)
     count = min(len(v) for v in per_topic.values())
     times = [ns * 1e-9 for ns, _ in per_topic[TOPICS[0].name][:count]]
-    msgs = {name: [m for _, m in v[:count]] for name, v in per_topic.items()}
+    payloads = {name: [m for _, m in v[:count]] for name, v in per_topic.items()}
+    encodings = {encoding for encoding, _ in schemas.values()}
+    if encodings == {"cdr"}:
+        return _from_cdr(path, times, payloads, schemas), metadata
+    if encodings - {"json"}:
+        raise ValueError(f"{path}: the run's topics are in {', '.join(sorted(encodings))}, not one of "
+                         f"{', '.join(LOG_ENCODINGS)}")
+    msgs = {name: [json.loads(m) for m in v] for name, v in payloads.items()}
     return RunData.from_messages(times, msgs), metadata
+
+
+def _from_cdr(path: Path, times: list[float], payloads: dict[str, list[bytes]], schemas: dict) -> RunData:
+    """Columns of a CDR log, each topic decoded in one numpy pass; its schemas must be the ones this version
+    writes (for the joint count of its ``/plant/state`` schema)."""
+    n = cdr_log.joints_of(schemas[TOPICS[0].name][1].data.decode())
+    data = RunData.allocate(len(times), n)
+    data["t"] = np.asarray(times, dtype=float)
+    for layout in cdr_log.layouts(n):
+        schema = schemas[layout.topic.name][1]
+        if schema.data.decode() != layout.schema:
+            raise ValueError(f"{path}: the schema {schema.name} of {layout.topic.name} is not the one this version "
+                             "of cosim writes")
+        data.update(cdr_log.decode(layout, payloads[layout.topic.name]))
+    return data

@@ -30,6 +30,7 @@ from codegen.build import library_path
 from symbolic.parameters import ArmParameters
 
 from . import resources
+from .defaults import LOG_ENCODING
 from .engines import build_hint
 from .figures import write_figures
 from .master import SimulationError, default_plant, simulate
@@ -214,13 +215,14 @@ def scene_topics(scenario: Scenario) -> list:
 
 
 def run_scenario(scenario: Scenario, out_dir: Path, plant: Path | None = None, stop_time: float | None = None,
-                 progress=None, live=None, overwrite: bool = False) -> dict:
+                 progress=None, live=None, overwrite: bool = False, log_encoding: str = LOG_ENCODING) -> dict:
     """Simulate ``scenario`` and write all run outputs into ``out_dir``; return the summary.
 
     ``out_dir`` is locked for the run and must be empty (or not exist): a folder holding
     files is refused, unless ``overwrite``, which first removes them, so that a folder never
-    holds parts of two runs. ``live`` (a :class:`cosim.live.LiveView`) also serves the messages
-    over Foxglove's WebSocket protocol, paced to the wall clock.
+    holds parts of two runs. ``log_encoding`` is that of the log's topics (``cdr`` or ``json``). ``live``
+    (a :class:`cosim.live.LiveView`) also serves the messages over Foxglove's WebSocket protocol, paced to
+    the wall clock.
 
     Raises
     ------
@@ -251,7 +253,7 @@ def run_scenario(scenario: Scenario, out_dir: Path, plant: Path | None = None, s
         except OSError as exc:
             raise OutputDirError(f"output folder {out_dir}: its old files cannot be removed: "
                                  f"{exc.strerror or exc}") from None
-        return _run(scenario, out_dir, plant, stop_time, progress, live)
+        return _run(scenario, out_dir, plant, stop_time, progress, live, log_encoding)
 
 
 @contextlib.contextmanager
@@ -267,11 +269,12 @@ def _locked_output(out_dir: Path):
         yield out_dir
 
 
-def _run(scenario: Scenario, out_dir: Path, plant: Path, stop_time: float | None, progress, live) -> dict:
+def _run(scenario: Scenario, out_dir: Path, plant: Path, stop_time: float | None, progress, live,
+         log_encoding: str) -> dict:
     _prepare(out_dir)
     meta = {"scenario": scenario_metadata(scenario, stop_time), "versions": versions(plant)}
     writer = RunLogWriter(out_dir / "run.mcap", meta, scenario.robot.n, extra=scene_topics(scenario),
-                          live=live)
+                          live=live, encoding=log_encoding)
     status = {"status": "failed"}
     try:
         data, info = simulate(scenario, plant, stop_time, sink=lambda d, rows: writer.write(d, rows),

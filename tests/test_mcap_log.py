@@ -72,6 +72,14 @@ def short_run(tmp_path_factory):
     return out / "run.mcap"
 
 
+@pytest.fixture(scope="module")
+def json_run(tmp_path_factory):
+    """The same run logged with ``--log-encoding json``."""
+    out = tmp_path_factory.mktemp("short-json")
+    assert main(["run", "paper", "--stop-time", str(STOP), "--out", str(out), "--log-encoding", "json"]) == 0
+    return out / "run.mcap"
+
+
 def file_order(path: Path) -> list[tuple[str, int]]:
     """(topic, log time) of every message in file order, CRCs checked."""
     with path.open("rb") as fh:
@@ -134,10 +142,10 @@ def test_union_type_checker_finds_them():
     assert union_types({"type": "object", "properties": {"x": {"type": "number"}}}) == []
 
 
-def test_every_json_schema_has_single_types_and_messages_follow_it(short_run):
+def test_every_json_schema_has_single_types_and_messages_follow_it(json_run):
     import jsonschema
 
-    with short_run.open("rb") as fh:
+    with json_run.open("rb") as fh:
         reader = make_reader(fh)
         summary = reader.get_summary()
         schemas = {s.id: s for s in summary.schemas.values()}
@@ -393,7 +401,17 @@ def _panels(tree) -> list[str]:
     return [tree] if isinstance(tree, str) else _panels(tree["first"]) + _panels(tree["second"])
 
 
-def test_foxglove_layout_refers_to_what_the_log_has(short_run):
+def _fields(schema) -> set[str]:
+    """Field names of a topic's schema: a jsonschema's properties, a ros2msg's declarations."""
+    if schema.encoding == "jsonschema":
+        return set(json.loads(schema.data)["properties"])
+    lines = [line.split("#")[0].split() for line in schema.data.decode().splitlines()]
+    return {words[1] for words in lines if len(words) == 2}
+
+
+@pytest.mark.parametrize("log", ["short_run", "json_run"])
+def test_foxglove_layout_refers_to_what_the_log_has(log, request):
+    short_run = request.getfixturevalue(log)
     layout = json.loads(LAYOUT.read_text())
     panels = _panels(layout["layout"])
     assert sorted(panels) == sorted(layout["configById"])
@@ -406,7 +424,7 @@ def test_foxglove_layout_refers_to_what_the_log_has(short_run):
     for path in paths:
         topic = max((t for t in schemas if path.startswith(t + ".")), key=len)
         field = path[len(topic) + 1:].split("[")[0]
-        assert field in json.loads(schemas[topic].data)["properties"], path
+        assert field in _fields(schemas[topic]), path
     assert {"/controller/residual.threshold", "/plant/contact.force", "/controller/command.mode_name"} <= set(paths)
     topics_3d = layout["configById"]["3D!arm"]["topics"]
     assert set(topics_3d) == {t for t, s in schemas.items() if s.encoding == "protobuf"}
