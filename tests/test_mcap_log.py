@@ -46,7 +46,7 @@ def mcap_cli() -> str | None:
 
 
 ROOT = Path(__file__).resolve().parent.parent
-NPM = ROOT / "build" / "npm" / "node_modules"  # .ci/run installs @mcap/core, @mcap/support, protobufjs here
+NPM = ROOT / "build" / "npm" / "node_modules"  # .ci/run installs @mcap/*, protobufjs, @foxglove/rosmsg* here
 
 
 def foxglove_reader(path: Path) -> dict | None:

@@ -10,6 +10,24 @@ const { loadDecompressHandlers } = require("@mcap/support");
 const protobuf = require("protobufjs");
 const descriptor = require("protobufjs/ext/descriptor");
 
+// CDR messages are decoded with Foxglove's own ROS 2 parser and deserializer when they are installed.
+function cdrReader(schema) {
+  try {
+    const { parse } = require("@foxglove/rosmsg");
+    const { MessageReader } = require("@foxglove/rosmsg2-serialization");
+    return new MessageReader(parse(new TextDecoder().decode(schema.data), { ros2: true }));
+  } catch (err) {
+    if (err.code === "MODULE_NOT_FOUND") return null;
+    throw err;
+  }
+}
+
+function plain(msg) {  // typed arrays as arrays, so JSON.stringify keeps them
+  const out = {};
+  for (const [k, v] of Object.entries(msg)) out[k] = ArrayBuffer.isView(v) ? Array.from(v) : v;
+  return out;
+}
+
 function protobufType(schema) {
   const root = protobuf.Root.fromDescriptor(descriptor.FileDescriptorSet.decode(schema.data));
   return root.lookupType(schema.name);
@@ -29,11 +47,12 @@ async function indexed(path, decompressHandlers) {
   const fd = fs.openSync(path, "r");
   try {
     const reader = await McapIndexedReader.Initialize({ readable: new FileReadable(fd), decompressHandlers });
-    const topics = {}, types = {};
+    const topics = {}, types = {}, cdr = {};
     for (const ch of reader.channelsById.values()) {
       const schema = reader.schemasById.get(ch.schemaId);
       topics[ch.topic] = { messages: 0, encoding: ch.messageEncoding, schema: schema ? schema.name : "", frames: [] };
       if (ch.messageEncoding === "protobuf") types[ch.id] = protobufType(schema);
+      if (ch.messageEncoding === "cdr") cdr[ch.id] = cdrReader(schema);
     }
     let last = -1n, backwards = 0, n = 0;
     for await (const m of reader.readMessages({ validateCrcs: true })) {
@@ -41,6 +60,11 @@ async function indexed(path, decompressHandlers) {
       if (types[m.channelId] && topic.messages === 0) {  // decoded as the app decodes it
         const msg = types[m.channelId].toObject(types[m.channelId].decode(m.data), { defaults: true });
         topic.frames = (msg.transforms || msg.entities || []).map((x) => x.child_frame_id ?? x.frame_id ?? x.childFrameId ?? x.frameId);
+      }
+      if (cdr[m.channelId]) {  // every message decoded; the first and the last kept
+        const msg = plain(cdr[m.channelId].readMessage(m.data));
+        if (topic.messages === 0) topic.first = msg;
+        topic.last = msg;
       }
       topic.messages += 1;
       if (m.logTime < last) backwards += 1;
