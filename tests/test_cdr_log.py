@@ -202,3 +202,25 @@ def test_report_summary_from_a_cdr_log_is_the_runs_and_from_json_within_its_roun
     assert _close({"x": 0.3644450144}, {"x": 0.3644451169}) == []
     assert _close({"x": 0.36444}, {"x": 0.36445}) == ["$.x: 0.36444 != 0.36445"]
     assert _close({"x": [1, "a"]}, {"x": [1, "b"]}) == ["$.x[1]: 'a' != 'b'"]
+
+
+def test_the_panda_runs_topics_round_trip_on_the_mujoco_plant(tmp_path):
+    """A 7-joint arm on the MuJoCo plant: fixed arrays of 7 (and 6 for s), the spatial estimate's Cartesian
+    force, every topic back bit for bit, and the independent decoder agrees."""
+    from cosim.engines import plant_fmu
+
+    scenario = load_scenario("panda_contact")
+    fmu = plant_fmu(scenario.robot.name, "mujoco")
+    if not fmu.exists():
+        pytest.fail(f"{fmu} not built: make fmu ROBOT={scenario.robot.name} ENGINE=mujoco")
+    data, _ = simulate(scenario, stop_time=1.5)  # link 4 touches the sphere at 1.12 s
+    log = write_log(tmp_path / "panda.mcap", data, scenario, "cdr")
+    back, _ = read_run(log)
+    assert back.joints == scenario.robot.n == 7 and back["command.s"].shape == (data.rows, 6)
+    for column in set(data) - {"t"}:
+        np.testing.assert_array_equal(back[column], logged(data, column), err_msg=column)
+    assert np.isfinite(back["estimate.force_x"]).any() and np.isnan(back["estimate.distance"]).all()
+    msgs = decoded(log)
+    last = msgs["/controller/command"][-1][1]
+    np.testing.assert_array_equal(np.asarray(last.tau), data["command.tau"][-1])
+    np.testing.assert_array_equal(np.asarray(msgs["/plant/state"][-1][1].q), data["state.q"][-1])
