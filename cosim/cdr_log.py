@@ -26,7 +26,8 @@ import numpy as np
 
 from .run_data import _DTYPE, MODE_NAMES, TOPICS, RunData, Topic, _optional, _width
 
-__all__ = ["ENCAPSULATION", "Layout", "decode", "joints_of", "layouts", "records", "register_cdr_topics", "schema_name"]
+__all__ = ["ENCAPSULATION", "Encoder", "Layout", "decode", "joints_of", "layouts", "records", "register_cdr_topics",
+           "schema_name"]
 
 #: CDR encapsulation header of every message: little-endian plain CDR (CDR_LE), no options.
 ENCAPSULATION = b"\x00\x01\x00\x00"
@@ -102,17 +103,11 @@ def register_cdr_topics(writer, n: int) -> list[int]:
 
 # --- encoding: the kernel library's cdr_records ------------------------------------------------------
 
-class _Field(ctypes.Structure):
-    _fields_ = [("src", ctypes.c_void_p), ("stride", ctypes.c_int64), ("size", ctypes.c_int32),
-                ("offset", ctypes.c_int32), ("names", ctypes.c_void_p), ("n_names", ctypes.c_int32),
-                ("pad", ctypes.c_int32)]
-
-
-class _Topic(ctypes.Structure):
-    _fields_ = [("channel", ctypes.c_int32), ("fixed", ctypes.c_int32), ("first_field", ctypes.c_int32),
-                ("n_fields", ctypes.c_int32)]
-
-
+#: cdr_field of cosim/c/cdr_rows.c (pointers as uint64).
+_FIELD = np.dtype([("src", "<u8"), ("stride", "<i8"), ("size", "<i4"), ("offset", "<i4"), ("names", "<u8"),
+                   ("n_names", "<i4"), ("pad", "<i4"), ("known", "<u8"), ("known_stride", "<i8")])
+#: cdr_topic of cosim/c/cdr_rows.c.
+_TOPIC = np.dtype([("channel", "<i4"), ("fixed", "<i4"), ("first_field", "<i4"), ("n_fields", "<i4")])
 _NAMES = [m.encode() for m in MODE_NAMES]
 _NAME_TABLE = (ctypes.c_char_p * len(_NAMES))(*_NAMES)
 _P = ctypes.c_void_p
@@ -133,66 +128,95 @@ def _lib():
     return fn
 
 
-def _columns(data: RunData, layout: Layout, start: int, stop: int) -> list[np.ndarray]:
-    """Rows ``start:stop`` of the fixed fields' columns, each C-contiguous in its CDR type (NaN for an unknown
-    estimate value, as JSON leaves it out)."""
-    unknown = ~data["estimate.identifiable"][start:stop] if layout.topic.short == "estimate" else None
-    out = []
-    for column, cdr, _, _ in layout.fields:
-        arr = data[column][start:stop]
-        if unknown is not None and _optional(layout.topic, column.split(".", 1)[1]):
-            arr = np.where(unknown, np.nan, arr)
-        out.append(np.ascontiguousarray(arr, dtype=_DTYPE[_json_type(cdr)]))
-    return out
+def _address(arr: np.ndarray) -> int:
+    return arr.__array_interface__["data"][0]
+
+
+class Encoder:
+    """The MCAP Message records of the run's topics on ``channels`` for a robot of ``n`` joints, block by block.
+
+    The field and topic tables of ``cdr_records`` are laid out once; a block only points them at its rows.
+    """
+
+    def __init__(self, n: int, channels: list[int]):
+        self._lib = _lib()
+        fields, topics, self._columns, self.bound = [], [], [], 0
+        for channel, layout in zip(channels, layouts(n), strict=True):
+            first = len(fields)
+            for column, cdr, width, offset in layout.fields:
+                dtype = np.dtype(_DTYPE[_json_type(cdr)])
+                known = "estimate.identifiable" if _optional(layout.topic, column.split(".", 1)[1]) else None
+                self._columns.append((column, dtype, known))
+                fields.append((0, 0, dtype.itemsize * width, offset, 0, 0, 0, 0, 0))
+            for _ in layout.strings:
+                self._columns.append(("command.mode", np.dtype(np.int32), None))
+                fields.append((0, 0, 4, layout.fixed, ctypes.addressof(_NAME_TABLE), len(_NAMES), 0, 0, 0))
+            topics.append((channel, layout.fixed, first, len(fields) - first))
+            self.bound += _HEADER + 4 + layout.fixed + len(layout.strings) * (8 + max(map(len, _NAMES)))
+        self._fields = np.array(fields, dtype=_FIELD)
+        self._topics = np.array(topics, dtype=_TOPIC)
+
+    def _point(self, data: RunData, start: int) -> list[np.ndarray]:
+        """Point the field table at row ``start`` of ``data``'s columns; the arrays it points into (a column
+        that is not C-contiguous in its CDR type is copied, e.g. the mode of a decoded log)."""
+        keep, src, stride, known, known_stride = [], [], [], [], []
+        for column, dtype, flag in self._columns:
+            arr = data[column]
+            if arr.dtype != dtype or not arr.flags.c_contiguous:
+                arr = np.ascontiguousarray(arr, dtype=dtype)
+            keep.append(arr)
+            row = arr.strides[0] if arr.ndim else 0
+            src.append(_address(arr) + start * row)
+            stride.append(row)
+            if flag is None:
+                known.append(0)
+                known_stride.append(0)
+            else:
+                mask = data[flag]
+                if mask.dtype != np.bool_ or not mask.flags.c_contiguous:
+                    mask = np.ascontiguousarray(mask, dtype=np.bool_)
+                keep.append(mask)
+                known.append(_address(mask) + start)
+                known_stride.append(1)
+        self._fields["src"], self._fields["stride"] = src, stride
+        self._fields["known"], self._fields["known_stride"] = known, known_stride
+        return keep
+
+    def records(self, data: RunData, start: int, stop: int, extra=None):
+        """The records of rows ``start:stop`` of every topic, with the records of ``extra`` (a
+        :class:`~cosim.mcap_log.MessageBlock` of other topics, any log times, header holes) between them in
+        log-time order: ``(channels, log_times, records, ends)`` of the records written, headers filled."""
+        rows = stop - start
+        if not 0 <= start <= stop <= data.rows:
+            raise ValueError(f"rows {start}:{stop} outside the {data.rows} rows of the run")
+        keep = self._point(data, start)
+        times = np.round(data["t"][start:stop] * 1e9).astype(np.int64)
+        if extra is not None and len(extra.ends):
+            ex = [np.ascontiguousarray(extra.records, dtype=np.uint8), np.ascontiguousarray(extra.ends, dtype=np.int64),
+                  np.searchsorted(times, extra.log_times, side="right").astype(np.int64),
+                  np.ascontiguousarray(extra.channels, dtype=np.uint16),
+                  np.ascontiguousarray(extra.sequences, dtype=np.uint32),
+                  np.ascontiguousarray(extra.log_times, dtype=np.int64)]
+            keep += ex
+            n_extra, extra_len, ptrs = len(ex[1]), len(ex[0]), [a.ctypes.data for a in ex]
+        else:
+            n_extra, extra_len, ptrs = 0, 0, [None] * 6
+        messages = rows * len(self._topics) + n_extra
+        cap = rows * self.bound + extra_len
+        out = np.zeros(max(cap, 1), dtype=np.uint8)  # the padding between fields stays zero
+        channels, log_times, ends = (np.empty(messages, dtype=t) for t in (np.uint16, np.int64, np.int64))
+        size = self._lib(rows, times.ctypes.data, start, len(self._topics), self._topics.ctypes.data,
+                         self._fields.ctypes.data, n_extra, ptrs[0], extra_len, *ptrs[1:], out.ctypes.data, cap,
+                         channels.ctypes.data, log_times.ctypes.data, ends.ctypes.data)
+        del keep
+        if size < 0:
+            raise RuntimeError(f"cdr_records refused the block of rows {start}:{stop} (code {size})")
+        return channels, log_times, out[:size], ends
 
 
 def records(data: RunData, channels: list[int], start: int, stop: int, extra=None):
-    """The MCAP Message records of rows ``start:stop`` of every topic, with the records of ``extra`` (a
-    :class:`~cosim.mcap_log.MessageBlock` of other topics, any log times) between them in log-time order:
-    ``(channels, log_times, records, ends)`` of the records written, headers filled."""
-    rows = stop - start
-    n = data.joints
-    times = np.ascontiguousarray((data["t"][start:stop] * 1e9).round().astype(np.int64))
-    keep, fields, topics = [times], [], []
-    mode = np.ascontiguousarray(data["command.mode"][start:stop], dtype=np.int32)
-    keep.append(mode)
-    bound = 0
-    for channel, layout in zip(channels, layouts(n), strict=True):
-        first = len(fields)
-        for (_, _, width, offset), col in zip(layout.fields, _columns(data, layout, start, stop), strict=True):
-            keep.append(col)
-            fields.append(_Field(col.ctypes.data, col.strides[0] if col.ndim else 0, col.itemsize * width, offset,
-                                 None, 0, 0))
-        for _ in layout.strings:
-            fields.append(_Field(mode.ctypes.data, mode.strides[0], 4, layout.fixed, ctypes.addressof(_NAME_TABLE),
-                                 len(_NAMES), 0))
-        topics.append(_Topic(channel, layout.fixed, first, len(fields) - first))
-        bound += _HEADER + 4 + layout.fixed + sum(8 + max(map(len, _NAMES)) for _ in layout.strings)
-    field_table = (_Field * max(len(fields), 1))(*fields)
-    topic_table = (_Topic * len(topics))(*topics)
-    if extra is not None and len(extra.ends):
-        ex_records, ex_ends = np.ascontiguousarray(extra.records), np.ascontiguousarray(extra.ends, dtype=np.int64)
-        ex_rows = np.searchsorted(times, extra.log_times, side="right").astype(np.int64)
-        ex_channels = np.ascontiguousarray(extra.channels, dtype=np.uint16)
-        ex_seq = np.ascontiguousarray(extra.sequences, dtype=np.uint32)
-        ex_times = np.ascontiguousarray(extra.log_times, dtype=np.int64)
-        keep += [ex_records, ex_ends, ex_rows, ex_channels, ex_seq, ex_times]
-        n_extra, extra_len = len(ex_ends), len(ex_records)
-        ptrs = [a.ctypes.data for a in (ex_records, ex_ends, ex_rows, ex_channels, ex_seq, ex_times)]
-    else:
-        n_extra, extra_len, ptrs = 0, 0, [None] * 6
-    messages = rows * len(topics) + n_extra
-    cap = rows * bound + extra_len
-    out = np.empty(max(cap, 1), dtype=np.uint8)
-    out_channels = np.empty(messages, dtype=np.uint16)
-    out_times = np.empty(messages, dtype=np.int64)
-    out_ends = np.empty(messages, dtype=np.int64)
-    size = _lib()(rows, times.ctypes.data, start, len(topics), ctypes.addressof(topic_table),
-                  ctypes.addressof(field_table), n_extra, ptrs[0], extra_len, *ptrs[1:], out.ctypes.data, cap,
-                  out_channels.ctypes.data, out_times.ctypes.data, out_ends.ctypes.data)
-    if size < 0:
-        raise RuntimeError(f"cdr_records refused the block of rows {start}:{stop} (code {size})")
-    return out_channels, out_times, out[:size], out_ends
+    """:meth:`Encoder.records` of a one-off encoder."""
+    return Encoder(data.joints, channels).records(data, start, stop, extra)
 
 
 # --- decoding ----------------------------------------------------------------------------------------

@@ -35,7 +35,6 @@ from mcap.opcode import Opcode
 from mcap.reader import NonSeekingReader, make_reader
 from mcap.records import (
     Channel,
-    Chunk,
     ChunkIndex,
     DataEnd,
     Footer,
@@ -186,9 +185,9 @@ class ChunkedWriter:
         self._crc = crc
 
     def _reset_chunk(self) -> None:
-        self._parts: list[bytes] = []
+        self._parts: list = []  # bytes and uint8 arrays, joined when the chunk closes
         self._size = 0
-        self._index: dict[int, list] = {}  # channel -> [log_time, offset, ...] and arrays of such pairs
+        self._pending: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []  # channels, log times, offsets
         self._n, self._c_start, self._c_end = 0, 0, 0
 
     @staticmethod
@@ -239,35 +238,8 @@ class ChunkedWriter:
     def add_messages(self, channel_id: int, log_times: list[int], payloads: list[bytes], first_sequence: int) -> None:
         """Messages of one channel, ``log_times`` (ns, also the publish times) with sequence numbers from
         ``first_sequence``; the same as one ``Writer.add_message`` per message."""
-        if not log_times:
-            return
-        head = _MESSAGE_HEAD.pack
-        op = Opcode.MESSAGE
-        if self._messages == 0:
-            self._start = log_times[0]
-        self._start, self._end = min(self._start, *log_times), max(self._end, *log_times)
-        self._counts[channel_id] += len(log_times)
-        self._messages += len(log_times)
-        limit = self._chunk_size
-        seq = first_sequence
-        for ns, data in zip(log_times, payloads, strict=True):
-            rec = head(op, 22 + len(data), channel_id, seq, ns, ns) + data
-            seq += 1
-            if self._n == 0:
-                self._c_start = self._c_end = ns
-            elif ns < self._c_start:
-                self._c_start = ns
-            elif ns > self._c_end:
-                self._c_end = ns
-            index = self._index.get(channel_id)
-            if index is None:
-                index = self._index[channel_id] = []
-            index.append((ns, self._size))
-            self._n += 1
-            self._parts.append(rec)
-            self._size += len(rec)
-            if self._size > limit:
-                self._finalize_chunk()
+        self.add_block(MessageBlock.of_payloads(channel_id, log_times, payloads,
+                                                range(first_sequence, first_sequence + len(payloads))))
 
     def add_block(self, block: MessageBlock) -> None:
         """Messages laid out in one buffer already (:class:`MessageBlock`), in the order given.
@@ -312,47 +284,48 @@ class ChunkedWriter:
                 self._c_start = self._c_end = int(log_times[a])
             self._c_start = min(self._c_start, int(log_times[a:b].min()))
             self._c_end = max(self._c_end, int(log_times[a:b].max()))
-            offsets = starts[a:b] - starts[a] + self._size
-            self._index_slice(channels[a:b], log_times[a:b], offsets)
+            self._pending.append((channels[a:b], log_times[a:b], starts[a:b] - starts[a] + self._size))
             self._n += b - a
-            self._parts.append(records[starts[a]:ends[b - 1]].tobytes())
+            self._parts.append(records[starts[a]:ends[b - 1]])  # a view: the caller hands over the buffer
             self._size += int(ends[b - 1] - starts[a])
             if over.size:
                 self._finalize_chunk()
             a = b
 
-    def _index_slice(self, channels: np.ndarray, log_times: np.ndarray, offsets: np.ndarray) -> None:
-        """Message index entries of records going into the open chunk, channels in order of first appearance
-        (the order of ``mcap.Writer``'s message indexes)."""
-        ids, first = np.unique(channels, return_index=True)
-        for channel_id in ids[np.argsort(first)].tolist():
-            sel = channels == channel_id
-            self._index.setdefault(channel_id, []).append(np.column_stack([log_times[sel], offsets[sel]]).ravel())
+    def _message_indexes(self, at: int) -> tuple[dict[int, int], bytes]:
+        """The open chunk's Message Index records, to be written at file offset ``at``: one per channel, in order
+        of first appearance (the order of ``mcap.Writer``'s), and the offset of each."""
+        channels, times, offsets = (np.concatenate(c) for c in zip(*self._pending, strict=True))
+        ids, first, counts = np.unique(channels, return_index=True, return_counts=True)
+        order = np.argsort(channels, kind="stable")  # by channel, each in record order
+        pairs = np.empty((len(order), 2), dtype="<u8")
+        pairs[:, 0], pairs[:, 1] = times[order], offsets[order]
+        flat, bounds = pairs.tobytes(), np.concatenate([[0], np.cumsum(counts) * 16]).tolist()
+        found, parts = {}, []
+        for k in np.argsort(first).tolist():
+            body = flat[bounds[k]:bounds[k + 1]]
+            found[int(ids[k])] = at
+            parts.append(struct.pack("<BQHI", Opcode.MESSAGE_INDEX, 6 + len(body), int(ids[k]), len(body)) + body)
+            at += len(parts[-1])
+        return found, b"".join(parts)
 
     def _finalize_chunk(self) -> None:
         if self._n == 0:
             return
         data = b"".join(self._parts)
         compressed = self._compress(data)
-        chunk = Chunk(compression="zstd", data=compressed, message_start_time=self._c_start,
-                      message_end_time=self._c_end, uncompressed_crc=zlib.crc32(data) if self._crc else 0,
-                      uncompressed_size=len(data))
         start = self._out.tell()
-        rec = self._record(chunk)
-        self._out.write(rec)
-        offsets, parts, at = {}, [], start + len(rec)
-        for channel_id, flat in self._index.items():
-            pairs = np.concatenate([np.asarray(p, dtype="<u8") for p in flat]).tobytes()
-            offsets[channel_id] = at
-            part = struct.pack("<BQHI", Opcode.MESSAGE_INDEX, 6 + len(pairs), channel_id, len(pairs)) + pairs
-            parts.append(part)
-            at += len(part)
-        index_bytes = b"".join(parts)
+        crc = zlib.crc32(data) if self._crc else 0
+        head = struct.pack("<BQQQQII4sQ", Opcode.CHUNK, 44 + len(compressed), self._c_start, self._c_end, len(data),
+                           crc, 4, b"zstd", len(compressed))  # the bytes of mcap's Chunk record
+        self._out.write(head)
+        self._out.write(compressed)
+        offsets, index_bytes = self._message_indexes(start + len(head) + len(compressed))
         self._out.write(index_bytes)
         self._out.flush()  # a complete chunk reaches the file now: a kill loses only the open one
         self._chunk_indexes.append(ChunkIndex(
-            message_start_time=chunk.message_start_time, message_end_time=chunk.message_end_time,
-            chunk_start_offset=start, chunk_length=len(rec), message_index_offsets=offsets,
+            message_start_time=self._c_start, message_end_time=self._c_end, chunk_start_offset=start,
+            chunk_length=len(head) + len(compressed), message_index_offsets=offsets,
             message_index_length=len(index_bytes), compression="zstd", compressed_size=len(compressed),
             uncompressed_size=len(data)))
         self._reset_chunk()
@@ -432,6 +405,7 @@ class RunLogWriter:
         self._w.start(profile="", library="sensorless")
         register = cdr_log.register_cdr_topics if encoding == "cdr" else register_topics
         self._channels = register(self._w, n)
+        self._cdr = cdr_log.Encoder(n, self._channels) if encoding == "cdr" else None
         self._extra = list(extra)
         for source in self._extra:
             source.register(self._w)
@@ -449,9 +423,9 @@ class RunLogWriter:
         if stop <= start:
             return
         extra = [b for source in self._extra for b in source.blocks(data, start, stop)]
-        if self.encoding == "cdr":
+        if self._cdr is not None:
             extra = interleave(extra) if extra else None
-            channels, log_times, records, ends = cdr_log.records(data, self._channels, start, stop, extra)
+            channels, log_times, records, ends = self._cdr.records(data, start, stop, extra)
             self._w.add_records(channels, log_times, records, ends)
             block = MessageBlock(channels, log_times, None, records, ends)
         else:

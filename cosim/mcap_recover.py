@@ -4,9 +4,9 @@ A writer killed by SIGKILL (or any crash of its process) leaves no summary, data
 that seek to the footer first (``mcap info``, Foxglove, Lichtblick) refuse the file. The
 records before the cut are intact, though: the header, the metadata (written first), and
 every chunk that was closed (each is flushed whole). :func:`recover` reads them front to
-back, CRCs checked, stops at the first incomplete record, and writes them again through
+back, CRCs (or a CDR log's zstd checksums) checked, stops at the first incomplete record, and writes them again through
 :class:`~cosim.mcap_log.ChunkedWriter` (the messages of a chunk as one block of records, as
-the run's writer adds them) with the chunk size and compression of the run log, so the
+the run's writer adds them) with the chunk size and compression of the run log's encoding, so the
 result has every index, the statistics and the footer, byte for byte what the writer would
 have written had it stopped there, plus a ``run`` metadata record saying the
 run did not finish (unless the log has one). The file is replaced atomically.
@@ -31,7 +31,7 @@ from mcap.reader import make_reader
 from mcap.records import Channel, Chunk, Header, Metadata, Schema
 from mcap.writer import MCAP0_MAGIC
 
-from .mcap_log import CHUNK_SIZE, ZSTD_LEVEL, ChunkedWriter, MessageBlock
+from .mcap_log import CHUNK_SIZE, COMPRESSION, ZSTD_LEVEL, ChunkedWriter, MessageBlock
 
 __all__ = ["RecoveryResult", "has_summary", "recover"]
 
@@ -206,6 +206,8 @@ def _replay_chunk(data: bytes, writer: ChunkedWriter, result: RecoveryResult, pa
                 channel = Channel.read(body)
                 if writer.register_channel(channel.topic, channel.message_encoding, channel.schema_id) != channel.id:
                     raise ValueError(f"{path}: channel ids are not 1, 2, ... (not a log of cosim run)")
+                if channel.message_encoding in COMPRESSION:  # the run's topics: their encoding's chunks
+                    writer.set_compression(*COMPRESSION[channel.message_encoding])
         pos = end
     if spans:
         _add_messages(writer, _message_block(data, spans), result)

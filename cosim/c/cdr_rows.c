@@ -7,8 +7,10 @@
  * encapsulation header 00 01 00 00, then the topic's fields. A field is `size` bytes copied as they
  * are from src + r * stride to `offset` in the payload (after the encapsulation header): the caller
  * lays the fields out with CDR's alignment and hands columns whose element types are the CDR types
- * (float64, int32, bool as one byte, little endian like this machine), so a value is never converted
- * and the padding is zero. A field with `names` set is a CDR string instead: the int32 at src is an
+ * (float64, int32, bool as one byte, little endian like this machine), so a value is never converted;
+ * the alignment padding is left as it is in `out`, which the caller zero-fills. A float64 field with
+ * `known` set is NaN in a row whose flag byte there is 0 (the contact estimate's values while it is not
+ * identifiable: unknown, as the JSON encoding leaves them out). A field with `names` set is a CDR string instead: the int32 at src is an
  * index into names (uint32 length including the terminating NUL, the characters, the NUL); strings
  * come last in a topic (what follows one would move with its length), which the caller checks.
  *
@@ -21,6 +23,7 @@
  * larger), -2 for arguments it refuses (a negative size, a name index outside names, extra records
  * out of order or outside their buffer).
  */
+#include <math.h>
 #include <stdint.h>
 #include <string.h>
 
@@ -36,6 +39,8 @@ typedef struct {
     const char *const *names; /* a string field: names[int32 at src]; NULL for copied bytes */
     int32_t n_names;
     int32_t pad;
+    const char *known;        /* a float64 field that is NaN in rows whose byte here is 0; NULL: always copied */
+    int64_t known_stride;
 } cdr_field;
 
 typedef struct {
@@ -55,6 +60,21 @@ static void put_header(char *p, uint64_t data_bytes, uint16_t channel, uint32_t 
     memcpy(p + 23, &t, 8);
 }
 
+/* n bytes from src to dst: the sizes of the log's fields as fixed-size copies the compiler inlines (a call
+ * of memcpy per field cost more than the copy itself). */
+static void copy_field(char *dst, const char *src, int32_t n) {
+    switch (n) {
+    case 1: *dst = *src; break;
+    case 4: memcpy(dst, src, 4); break;
+    case 8: memcpy(dst, src, 8); break;
+    case 16: memcpy(dst, src, 16); break;
+    case 24: memcpy(dst, src, 24); break;
+    default: memcpy(dst, src, (size_t)n); break;
+    }
+}
+
+static const double unknown = NAN;
+
 /* One topic's record of row r at out + pos; returns its end, or -1 / -2 as cdr_records. */
 static long put_topic(const cdr_topic *tp, const cdr_field *fields, long r, uint32_t sequence, int64_t t,
                       char *out, long pos, long cap) {
@@ -63,14 +83,18 @@ static long put_topic(const cdr_topic *tp, const cdr_field *fields, long r, uint
     if (cap - pos < need) return -1;
     char *data = out + pos + HEADER_BYTES + ENCAPSULATION_BYTES;
     long size = tp->fixed;
-    memset(data, 0, (size_t)tp->fixed); /* the alignment padding */
     for (int f = tp->first_field; f < tp->first_field + tp->n_fields; f++) {
         const cdr_field *fd = &fields[f];
         const char *src = fd->src + r * fd->stride;
         if (fd->size < 0 || fd->offset < 0) return -2;
         if (fd->names == NULL) {
             if (fd->offset + fd->size > tp->fixed) return -2;
-            memcpy(data + fd->offset, src, (size_t)fd->size);
+            if (fd->known != NULL && !fd->known[r * fd->known_stride]) {
+                if (fd->size != 8) return -2;
+                memcpy(data + fd->offset, &unknown, 8);
+            } else {
+                copy_field(data + fd->offset, src, fd->size);
+            }
             continue;
         }
         int32_t k;
@@ -79,7 +103,6 @@ static long put_topic(const cdr_topic *tp, const cdr_field *fields, long r, uint
         uint32_t len = (uint32_t)strlen(fd->names[k]) + 1;
         long at = (size + 3) & ~3L; /* uint32 alignment */
         if (cap - pos < HEADER_BYTES + ENCAPSULATION_BYTES + at + 4 + (long)len) return -1;
-        memset(data + size, 0, (size_t)(at - size));
         memcpy(data + at, &len, 4);
         memcpy(data + at + 4, fd->names[k], len);
         size = at + 4 + (long)len;
