@@ -42,6 +42,7 @@ from google.protobuf.descriptor_pb2 import FileDescriptorSet
 from symbolic.arm import PlanarArm
 
 from .mcap_log import MessageBlock
+from .proto_template import Template
 
 __all__ = ["ARROW_M_PER_N", "BODIES_RATE_HZ", "SCENE_RATE_HZ", "SCENE_TOPICS", "WORLD", "SceneTopics", "descriptor_set",
            "link_frames"]
@@ -128,13 +129,17 @@ def _set_pose(position: Vector3, orientation: Quaternion, pose) -> None:
 _UPRIGHT = Quaternion(w=math.cos(math.pi / 4), x=math.sin(math.pi / 4), y=0.0, z=0.0)  # local z -> world -y
 
 
-def _arrows(points: np.ndarray, forces: np.ndarray, present: np.ndarray) -> list:
-    """Per sample: None, or (pose (x, z, w, y), shaft length, head length) of an arrow from the point along
-    the force (N)."""
+def _arrows(points: np.ndarray, forces: np.ndarray, present: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per sample, the arrow from the point along the force (N): pose (x, z, w, y), shaft length and head
+    length (rows, 6), and whether there is one (rows,)."""
     length = ARROW_M_PER_N * np.hypot(forces[:, 0], forces[:, 1])
     head = np.minimum(0.3 * length, 0.03)
-    rows = np.column_stack([_poses(points, forces), length - head, head]).tolist()
-    return [(r[:4], r[4], r[5]) if ok else None for r, ok in zip(rows, present.tolist(), strict=True)]
+    return np.column_stack([_poses(points, forces), length - head, head]), present
+
+
+def _arrow(values) -> tuple:
+    """An arrow of :func:`_arrows` as :func:`_set_arrow` takes it."""
+    return list(values[:4]), values[4], values[5]
 
 
 def _set_arrow(entity: SceneEntity, arrow, color: Color) -> None:
@@ -172,6 +177,7 @@ class SceneTopics:
         self._tf_true, self._tf_measured = self._frames_message(""), self._frames_message("measured/")
         self._bodies, self._contact = self._bodies_message(), self._contact_message()
         self._centers = np.array([ob["center"] for ob in obstacles], dtype=float).reshape(-1, 2)
+        self._templates: dict = {}
 
     def register(self, writer) -> None:
         """Schemas and channels of :data:`SCENE_TOPICS` on a :class:`~cosim.mcap_log.ChunkedWriter`."""
@@ -192,27 +198,57 @@ class SceneTopics:
         meas = link_frames(self.robot, data["state.q_meas"][rows])
         seq = np.arange(self._sequence, self._sequence + rows.size)
         self._sequence += rows.size
-        tf_true, tf_meas = _poses(true[0], true[1]).tolist(), _poses(meas[0], meas[1]).tolist()
-        arrows_true, arrows_est = self._true_arrows(data, rows), self._estimated_arrows(data, rows, meas)
         payloads = {topic: [] for topic in SCENE_TOPICS}
+        for topic, frames in (("/tf/true", true), ("/tf/measured", meas)):
+            filled = self._template(topic).fill(_poses(frames[0], frames[1]).reshape(rows.size, -1), times)
+            payloads[topic] = [m.tobytes() for m in filled]
+        payloads["/scene/contact"] = self._contact_payloads(times, self._true_arrows(data, rows),
+                                                            self._estimated_arrows(data, rows, meas))
         bodies = []
         for i, (ns, row) in enumerate(zip(times.tolist(), rows.tolist(), strict=True)):
-            sec, nanos = divmod(ns, 1_000_000_000)
-            payloads["/tf/true"].append(self._transforms(self._tf_true, sec, nanos, tf_true[i]))
-            payloads["/tf/measured"].append(self._transforms(self._tf_measured, sec, nanos, tf_meas[i]))
-            payloads["/scene/contact"].append(self._scene(self._contact, sec, nanos, arrows_true[i], arrows_est[i]))
-            if row % self.bodies_stride == 0:
-                payloads["/scene/bodies"].append(self._scene(self._bodies, sec, nanos))
+            if row % self.bodies_stride == 0:  # once a second: through the classes
+                payloads["/scene/bodies"].append(self._scene(self._bodies, *divmod(ns, 1_000_000_000)))
                 bodies.append(i)
         picks = {topic: bodies if topic == "/scene/bodies" else slice(None) for topic in SCENE_TOPICS}
         # sequence number: the sample's, counted at the rate of the transforms since the start
         return [MessageBlock.of_payloads(self.channels[topic], times[picks[topic]], p, seq[picks[topic]])
                 for topic, p in payloads.items() if p]
 
-    def _true_arrows(self, data, rows: np.ndarray) -> list:
+    def _template(self, key) -> Template:
+        """The :class:`~cosim.proto_template.Template` of a transforms topic, or of the contact scene with
+        ``key = (true arrow, estimated arrow)`` present, made on first use."""
+        if key not in self._templates:
+            if key in ("/tf/true", "/tf/measured"):
+                frames = self._tf_true if key == "/tf/true" else self._tf_measured
+                self._templates[key] = Template(lambda v, sec, nanos: self._transforms(
+                    frames, sec, nanos, np.reshape(v, (self.robot.n, 4)).tolist()), 4 * self.robot.n)
+            else:
+                def contact(v, sec, nanos, true=key[0], estimate=key[1]):
+                    arrows = [_arrow(v[:6]) if true else None, None]
+                    if estimate:
+                        arrows[1] = _arrow(v[6:] if true else v[:6])
+                    return self._scene(self._contact, sec, nanos, *arrows)
+
+                self._templates[key] = Template(contact, 6 * (key[0] + key[1]))
+        return self._templates[key]
+
+    def _contact_payloads(self, times: np.ndarray, true, estimate) -> list[bytes]:
+        """``/scene/contact`` at ``times`` with the arrows (values, present) of :func:`_arrows`: each combination
+        of arrows present filled from its template."""
+        out: list[bytes] = [b""] * len(times)
+        for key in ((False, False), (True, False), (False, True), (True, True)):
+            sel = np.flatnonzero((true[1] == key[0]) & (estimate[1] == key[1]))
+            if sel.size:
+                values = np.hstack([a[0][sel] for a, on in zip((true, estimate), key, strict=True) if on]
+                                   or [np.zeros((sel.size, 0))])
+                for i, m in zip(sel.tolist(), self._template(key).fill(values, times[sel]), strict=True):
+                    out[i] = m.tobytes()
+        return out
+
+    def _true_arrows(self, data, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The plant's contact force on the arm: normal to the obstacle touched (the nearest centre)."""
         if not self.obstacles:
-            return [None] * rows.size
+            return np.zeros((rows.size, 6)), np.zeros(rows.size, dtype=bool)
         points = np.column_stack([data["contact.x"][rows], data["contact.y"][rows]])
         force = data["contact.force"][rows]
         present = data["contact.active"][rows] & (force > 0)
@@ -223,7 +259,7 @@ class SceneTopics:
         unit = outward / np.where(norm > 0, norm, 1.0)[:, None]
         return _arrows(points, force[:, None] * unit, present)
 
-    def _estimated_arrows(self, data, rows: np.ndarray, frames) -> list:
+    def _estimated_arrows(self, data, rows: np.ndarray, frames) -> tuple[np.ndarray, np.ndarray]:
         """The contact force identified from the residual (Sect. III) at its point on the measured arm."""
         origins, axes, normals = frames
         k = data["estimate.link"][rows].astype(int)

@@ -1,0 +1,86 @@
+"""Protobuf messages of one fixed structure serialized for many samples at once, by filling a template.
+
+Building a Foxglove ``FrameTransforms`` or ``SceneUpdate`` through the protobuf classes costs tens of
+microseconds a message in Python, most of the run log's time at 50 Hz. Their structure never changes
+within a run (the same links, frames and entities), only numbers do: doubles, which protobuf writes as
+8 fixed bytes, and timestamps, which it writes as varints of varying length. :class:`Template` serializes
+the message once through the caller's own code with sentinel numbers, finds where each one landed, and
+then writes the numbers of every sample there with numpy. Timestamps are written as 5-byte varints
+(values below 2^35; protobuf parsers read a varint of any length up to 10 bytes, so every message has
+the same layout), and every double is written, zeros included (an explicit zero reads as the default).
+The result decodes to the message the classes would have serialized; a test compares them.
+"""
+
+from __future__ import annotations
+
+import struct
+
+import numpy as np
+
+__all__ = ["Template", "varints"]
+
+#: Varint width of the timestamps' seconds and nanoseconds, bytes.
+VARINT_BYTES = 5
+_SECONDS, _NANOS = 2**34 + 12345, 2**28 + 4321  # sentinels that protobuf writes in exactly 5 bytes
+
+
+def varints(values: np.ndarray) -> np.ndarray:
+    """Non-negative integers below 2^35 as :data:`VARINT_BYTES`-byte varints: (rows, 5) uint8."""
+    v = np.asarray(values, dtype=np.uint64)[:, None] >> (7 * np.arange(VARINT_BYTES, dtype=np.uint64))
+    out = (v & np.uint64(0x7F)).astype(np.uint8)
+    out[:, :-1] |= 0x80
+    return out
+
+
+def _where(blob: bytes, pattern: bytes) -> list[int]:
+    found, at = [], blob.find(pattern)
+    while at >= 0:
+        found.append(at)
+        at = blob.find(pattern, at + 1)
+    return found
+
+
+class Template:
+    """The serialization of ``serialize(values, seconds, nanos)`` for any ``values`` (``count`` doubles) and time.
+
+    Parameters
+    ----------
+    serialize : callable(list of float, int, int) -> bytes
+        The caller's protobuf path: the message with these numbers and this timestamp (every timestamp of the
+        message), serialized.
+    count : int
+        Doubles per message.
+
+    Raises
+    ------
+    ValueError
+        When the message does not hold each number once as a double, or holds no timestamp.
+    """
+
+    def __init__(self, serialize, count: int):
+        probe = (1.0 + np.random.default_rng(count).random(count)).tolist()  # distinct, none 0
+        blob = serialize(probe, _SECONDS, _NANOS)
+        self.doubles = []
+        for k, value in enumerate(probe):
+            at = _where(blob, struct.pack("<d", value))
+            if len(at) != 1:
+                raise ValueError(f"number {k} of the message is not one double in it ({len(at)} found)")
+            self.doubles.append(at[0])
+        self.seconds = _where(blob, varints([_SECONDS])[0].tobytes())
+        self.nanos = _where(blob, varints([_NANOS])[0].tobytes())
+        if not self.seconds or len(self.seconds) != len(self.nanos):
+            raise ValueError("the message has no timestamp of 5-byte varints")
+        self.template = np.frombuffer(blob, dtype=np.uint8)
+        self._double_at = (np.array(self.doubles)[:, None] + np.arange(8)).ravel()
+
+    def fill(self, values: np.ndarray, ns: np.ndarray) -> np.ndarray:
+        """The messages of ``values`` (rows, count) at log times ``ns`` (rows,): (rows, size) uint8."""
+        rows = len(ns)
+        out = np.tile(self.template, (rows, 1))
+        if self.doubles:
+            out[:, self._double_at] = np.ascontiguousarray(values, dtype="<f8").reshape(rows, -1).view(np.uint8)
+        seconds, nanos = np.divmod(np.asarray(ns, dtype=np.int64), 1_000_000_000)
+        for at, column in ((self.seconds, varints(seconds)), (self.nanos, varints(nanos))):
+            for a in at:
+                out[:, a:a + VARINT_BYTES] = column
+        return out
