@@ -198,21 +198,17 @@ class SceneTopics:
         meas = link_frames(self.robot, data["state.q_meas"][rows])
         seq = np.arange(self._sequence, self._sequence + rows.size)
         self._sequence += rows.size
-        payloads = {topic: [] for topic in SCENE_TOPICS}
-        for topic, frames in (("/tf/true", true), ("/tf/measured", meas)):
-            filled = self._template(topic).fill(_poses(frames[0], frames[1]).reshape(rows.size, -1), times)
-            payloads[topic] = [m.tobytes() for m in filled]
-        payloads["/scene/contact"] = self._contact_payloads(times, self._true_arrows(data, rows),
-                                                            self._estimated_arrows(data, rows, meas))
-        bodies = []
-        for i, (ns, row) in enumerate(zip(times.tolist(), rows.tolist(), strict=True)):
-            if row % self.bodies_stride == 0:  # once a second: through the classes
-                payloads["/scene/bodies"].append(self._scene(self._bodies, *divmod(ns, 1_000_000_000)))
-                bodies.append(i)
-        picks = {topic: bodies if topic == "/scene/bodies" else slice(None) for topic in SCENE_TOPICS}
         # sequence number: the sample's, counted at the rate of the transforms since the start
-        return [MessageBlock.of_payloads(self.channels[topic], times[picks[topic]], p, seq[picks[topic]])
-                for topic, p in payloads.items() if p]
+        out = [MessageBlock.of_rows(self.channels[topic], times, self._template(topic).fill(
+            _poses(frames[0], frames[1]).reshape(rows.size, -1), times), seq)
+            for topic, frames in (("/tf/true", true), ("/tf/measured", meas))]
+        contact = self._contact_payloads(times, self._true_arrows(data, rows), self._estimated_arrows(data, rows, meas))
+        bodies = np.flatnonzero(rows % self.bodies_stride == 0)  # once a second: through the classes
+        payloads = {"/scene/bodies": ([self._scene(self._bodies, *divmod(ns, 1_000_000_000))
+                                       for ns in times[bodies].tolist()], bodies),
+                    "/scene/contact": (contact, slice(None))}
+        return out + [MessageBlock.of_payloads(self.channels[topic], times[pick], p, seq[pick])
+                      for topic, (p, pick) in payloads.items() if p]
 
     def _template(self, key) -> Template:
         """The :class:`~cosim.proto_template.Template` of a transforms topic, or of the contact scene with

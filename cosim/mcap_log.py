@@ -104,6 +104,16 @@ class MessageBlock(NamedTuple):
                    np.asarray(ends, dtype=np.int64))
 
     @classmethod
+    def of_rows(cls, channel_id: int, log_times, payloads: np.ndarray, sequences) -> MessageBlock:
+        """A block of one channel from payloads of one size, one per row of a (rows, size) uint8 array."""
+        rows, size = payloads.shape
+        records = np.zeros((rows, HEADER_SIZE + size), dtype=np.uint8)
+        records[:, HEADER_SIZE:] = payloads
+        return cls(np.full(rows, channel_id, dtype=np.uint16), np.asarray(log_times, dtype=np.int64),
+                   np.asarray(sequences, dtype=np.uint32), records.ravel(),
+                   np.arange(1, rows + 1, dtype=np.int64) * (HEADER_SIZE + size))
+
+    @classmethod
     def of_payloads(cls, channel_id: int, log_times, payloads: list[bytes], sequences) -> MessageBlock:
         """A block of one channel from separate payloads (e.g. serialized protobuf messages)."""
         blob = b"".join(b"\0" * HEADER_SIZE + p for p in payloads)
