@@ -206,12 +206,13 @@ def render_table(r: dict) -> str:
         f"| same, `PlantFMU.step` + `.read` (the Python loop's calls) | {_t(p['plantfmu_ns_per_step'])} | "
         f"{p['ratio_plantfmu_to_c']:.1f}× C | |",
     ]
-    for key, label in (("no_log", "no logging"), ("full_log", "full 1 kHz MCAP logging")):
+    for key, label in (("no_log", "no logging"), ("full_log", "full 1 kHz MCAP logging (CDR, the default)")):
         x = w[key]
         goal = tg[f"{key}_realtime_factor"]
         target = f"≥ {goal:.0f}× real time: {_met(x['realtime_factor'] >= goal)}"
         lines.append(f"| `{w['scenario']}` run ({w['simulated_s']:.0f} s simulated), C loop, {label} | "
                      f"{x['wall_s']:.2f} s | **{x['realtime_factor']:.0f}× real time** | {target} |")
+    lines += _encoding_rows(w)
     for key, label in (("before_no_log", "no logging"), ("before_full_log", "full logging")):
         x = w[key]
         now = w[key.removeprefix("before_")]
@@ -241,7 +242,7 @@ def render_table(r: dict) -> str:
         "Per control step (1 ms simulated), where the time goes (plant and controller measured alone, so the rest "
         "is the difference and carries the noise of both):",
         "",
-        "| loop | total (no log) | plant FMU | controller | rest of loop | logging (JSON + MCAP) |",
+        "| loop | total (no log) | plant FMU | controller | rest of loop | logging (encoding + MCAP) |",
         "|---|---|---|---|---|---|",
     ]
     for key, label in (("c_loop", "C inner loop (now)"), ("python_loop_before", "Python loop (before)")):
@@ -252,10 +253,27 @@ def render_table(r: dict) -> str:
                      f"{_t(s['logging_ns'])} |")
     lines += [
         "",
-        f"Logging {lg['messages']} messages: JSON encoding {lg['encode_json_s']:.2f} s "
-        f"({lg['encode_ns_per_message']:.0f} ns/message, `RunData.encode`: C when the kernel builds, else Python), "
-        f"MCAP {lg['mcap_ns_per_message_block_writer']:.0f} ns/message with the block writer against "
-        f"{lg['mcap_ns_per_message_add_message']:.0f} ns/message with `Writer.add_message` (same bytes).",
+        f"Logging the {lg['messages']} messages of the run's five topics (the finished run's data, 1000 rows a "
+        f"block): CDR encoding {lg['encode_cdr_ns_per_message']:.0f} ns/message (`cdr_records`, C) against "
+        f"JSON {lg['encode_json_ns_per_message']:.0f} ns/message (`json_rows`, C); the whole log writer "
+        f"{lg['write_cdr_ns_per_message']:.0f} ns/message in CDR (encoding, framing, zstd −3) against "
+        f"{lg['write_json_ns_per_message']:.0f} in JSON (zstd 1) and {lg['mcap_ns_per_message_add_message']:.0f} "
+        f"for the JSON MCAP framing alone with `Writer.add_message`; the 3D topics (50 Hz) "
+        f"{lg['scene_3d_s'] / lg['rows'] * 1e9:.0f} ns per 1 ms step.",
         "",
     ]
     return "\n".join(lines)
+
+
+def _encoding_rows(w: dict) -> list[str]:
+    """The logged run in the other encoding and without the 3D topics, beside the default's."""
+    full = w["full_log"]
+    rows = []
+    for key, label in (("full_log_json", "full logging in JSON (`--log-encoding json`)"),
+                       ("full_log_no_3d", "full logging in CDR without the 3D topics")):
+        x = w.get(key)
+        if x:
+            rows.append(f"| same, {label} | {x['wall_s']:.2f} s | {x['realtime_factor']:.0f}× real time; "
+                        f"{x['wall_s'] / full['wall_s']:.2f}× the default's wall time, "
+                        f"{x['mcap_bytes'] / full['mcap_bytes']:.2f}× its file ({full['mcap_bytes'] / 1e6:.1f} MB) | |")
+    return rows
