@@ -21,8 +21,11 @@ from __future__ import annotations
 
 import ctypes
 import re
+import struct
+import zlib
 
 import numpy as np
+import zstandard
 
 from .run_data import _DTYPE, MODE_NAMES, TOPICS, RunData, Topic, _optional, _width
 
@@ -229,14 +232,63 @@ def joints_of(schema: str) -> int:
     return int(found.group(1) or 1)
 
 
-def decode(layout: Layout, payloads: list[bytes]) -> dict[str, np.ndarray]:
-    """Columns of one topic from its CDR messages (in order): one numpy view over their fixed parts."""
+def decode(layout: Layout, payloads: list[bytes] | np.ndarray) -> dict[str, np.ndarray]:
+    """Columns of one topic from its CDR messages in order (a list of messages, or their first
+    ``4 + layout.fixed`` bytes as the rows of a uint8 array): one numpy view over their fixed parts."""
     size = 4 + layout.fixed
-    bad = next((i for i, p in enumerate(payloads) if len(p) < size or p[:4] != ENCAPSULATION), None)
+    if isinstance(payloads, np.ndarray):
+        heads = payloads[:, :4]
+        bad = np.flatnonzero(np.any(heads != np.frombuffer(ENCAPSULATION, dtype=np.uint8), axis=1))
+        bad = int(bad[0]) if bad.size else None
+        blob = np.ascontiguousarray(payloads[:, 4:size]).tobytes()
+    else:
+        bad = next((i for i, p in enumerate(payloads) if len(p) < size or p[:4] != ENCAPSULATION), None)
+        blob = b"".join(p[4:size] for p in payloads)
     if bad is not None:
         raise ValueError(f"topic {layout.topic.name}: message {bad} is not a little-endian CDR message of "
                          f"{size} bytes or more")
-    blob = b"".join(p[4:size] for p in payloads)
     view = np.frombuffer(blob, dtype=layout.dtype, count=len(payloads))
     return {column: np.array(view[column]) for column, *_ in layout.fields}
+
+
+_RECORD = struct.Struct("<BQ")  # opcode, length
+_CHUNK_HEAD = struct.Struct("<QQQII")  # start and end time, uncompressed size, CRC, compression name length
+
+
+def indexed_payloads(fh, summary, channels: dict[str, int], size: dict[str, int]):
+    """Log times (ns) and the first ``size[topic]`` bytes of every message of each topic, read chunk by chunk
+    through the message indexes and gathered with numpy (no per-message Python); ``None`` when a chunk has
+    no message index or a compression other than zstd (the caller reads message by message then).
+
+    ``channels`` maps topic -> channel id, ``size`` topic -> bytes of the payload wanted.
+    """
+    times: dict[str, list] = {t: [] for t in channels}
+    heads: dict[str, list] = {t: [] for t in channels}
+    for index in sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset):
+        if index.compression not in ("zstd", "") or not index.message_index_offsets:
+            return None
+        fh.seek(index.chunk_start_offset)
+        record = fh.read(index.chunk_length)
+        _, _, raw_size, crc, name = _CHUNK_HEAD.unpack_from(record, _RECORD.size)
+        body = record[_RECORD.size + _CHUNK_HEAD.size + name + 8:]
+        data = zstandard.ZstdDecompressor().decompress(body, max_output_size=raw_size) if index.compression else body
+        if crc and zlib.crc32(data) != crc:
+            raise ValueError(f"chunk at {index.chunk_start_offset}: CRC mismatch")
+        chunk = np.frombuffer(data, dtype=np.uint8)
+        fh.seek(index.chunk_start_offset + index.chunk_length)
+        indexes = fh.read(index.message_index_length)
+        base = index.chunk_start_offset + index.chunk_length
+        for topic, channel in channels.items():
+            at = index.message_index_offsets.get(channel)
+            if at is None:
+                continue
+            length = struct.unpack_from("<I", indexes, at - base + 11)[0]
+            pairs = np.frombuffer(indexes, dtype="<u8", count=length // 8, offset=at - base + 15).reshape(-1, 2)
+            offsets = pairs[:, 1].astype(np.int64)
+            if np.any(chunk[offsets[:, None] + [9, 10]].view("<u2").ravel() != channel):
+                raise ValueError(f"chunk at {index.chunk_start_offset}: a message index of {topic} points elsewhere")
+            times[topic].append(pairs[:, 0].astype(np.int64))
+            heads[topic].append(chunk[offsets[:, None] + _HEADER + np.arange(size[topic])])
+    return ({t: np.concatenate(v) if v else np.zeros(0, np.int64) for t, v in times.items()},
+            {t: np.concatenate(v) if v else np.zeros((0, size[t]), np.uint8) for t, v in heads.items()})
 

@@ -495,9 +495,16 @@ def read_run(path: Path) -> tuple[RunData, dict[str, dict[str, str]]]:
             reader = make_reader(fh)
             for rec in reader.iter_metadata():
                 metadata[rec.name] = dict(rec.metadata)
+            summary = reader.get_summary()
+        except (McapError, EOFError, ValueError):  # no summary section: a killed writer
+            summary = None
+        if summary is not None:
+            data = _indexed_cdr(path, fh, summary)
+            if data is not None:
+                return data, metadata
             fh.seek(0)
             rows = list(_messages(make_reader(fh)))
-        except (McapError, EOFError, ValueError):  # no summary section: a killed writer
+        else:
             fh.seek(0)
             metadata = _stream_metadata(fh)
             fh.seek(0)
@@ -521,7 +528,25 @@ def read_run(path: Path) -> tuple[RunData, dict[str, dict[str, str]]]:
     return RunData.from_messages(times, msgs), metadata
 
 
-def _from_cdr(path: Path, times: list[float], payloads: dict[str, list[bytes]], schemas: dict) -> RunData:
+def _indexed_cdr(path: Path, fh, summary) -> RunData | None:
+    """A closed CDR log read chunk by chunk through its indexes (:func:`cosim.cdr_log.indexed_payloads`);
+    ``None`` for any other log."""
+    by_topic = {c.topic: c for c in summary.channels.values()}
+    if any(t.name not in by_topic or by_topic[t.name].message_encoding != "cdr" for t in TOPICS):
+        return None
+    schemas = {t.name: ("cdr", summary.schemas[by_topic[t.name].schema_id]) for t in TOPICS}
+    n = cdr_log.joints_of(schemas[TOPICS[0].name][1].data.decode())
+    size = {layout.topic.name: 4 + layout.fixed for layout in cdr_log.layouts(n)}
+    got = cdr_log.indexed_payloads(fh, summary, {t.name: by_topic[t.name].id for t in TOPICS}, size)
+    if got is None:
+        return None
+    times, heads = got
+    count = min(len(v) for v in times.values())
+    return _from_cdr(path, (times[TOPICS[0].name][:count] * 1e-9).tolist(),
+                     {t: v[:count] for t, v in heads.items()}, schemas)
+
+
+def _from_cdr(path: Path, times: list[float], payloads: dict, schemas: dict) -> RunData:
     """Columns of a CDR log, each topic decoded in one numpy pass; its schemas must be the ones this version
     writes (for the joint count of its ``/plant/state`` schema)."""
     n = cdr_log.joints_of(schemas[TOPICS[0].name][1].data.decode())

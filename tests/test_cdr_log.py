@@ -224,3 +224,26 @@ def test_the_panda_runs_topics_round_trip_on_the_mujoco_plant(tmp_path):
     last = msgs["/controller/command"][-1][1]
     np.testing.assert_array_equal(np.asarray(last.tau), data["command.tau"][-1])
     np.testing.assert_array_equal(np.asarray(msgs["/plant/state"][-1][1].q), data["state.q"][-1])
+
+
+def test_indexed_read_is_the_message_by_message_read_and_a_cut_log_reads_to_its_cut(paper, tmp_path, monkeypatch):
+    """The chunk-by-chunk read through the message indexes gives what the mcap library's messages give; a log
+    without its summary (a killed writer) is read message by message up to its last complete chunk."""
+    import cosim.mcap_log as mcap_log
+
+    _, data, logs = paper
+    fast, meta = read_run(logs["cdr"])
+    blob = logs["cdr"].read_bytes()
+    with logs["cdr"].open("rb") as fh:
+        chunks = make_reader(fh).get_summary().chunk_indexes
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(blob[:chunks[-2].chunk_start_offset + 100])  # into the next-to-last chunk
+    partial, _ = read_run(cut)
+    monkeypatch.setattr(mcap_log, "_indexed_cdr", lambda *a: None)
+    slow, meta_slow = read_run(logs["cdr"])
+    assert meta == meta_slow and set(fast) == set(slow)
+    for column in fast:
+        np.testing.assert_array_equal(fast[column], slow[column], err_msg=column)
+    assert 0 < partial.rows < data.rows
+    for column in fast:
+        np.testing.assert_array_equal(partial[column], fast[column][:partial.rows], err_msg=column)
