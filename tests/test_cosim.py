@@ -10,15 +10,15 @@ import time
 import zipfile
 from pathlib import Path
 
-import jsonschema
 import numpy as np
 import pytest
 from mcap.reader import make_reader
 
+from cosim import cdr_log
 from cosim.cli import main
 from cosim.foxglove_scene import SCENE_TOPICS
 from cosim.mcap_log import read_run
-from cosim.run_data import TOPICS, json_schema
+from cosim.run_data import TOPICS
 from cosim.scenario import load_scenario
 
 pytestmark = pytest.mark.cosim
@@ -83,20 +83,18 @@ def test_run_outputs_and_log_contract(paper_run):
     with (out / "run.mcap").open("rb") as fh:
         reader = make_reader(fh)
         summary = reader.get_summary()
-        json_channels = [c for c in summary.channels.values() if c.message_encoding == "json"]
-        assert {c.topic for c in json_channels} == {t.name for t in TOPICS}
-        assert {c.topic for c in summary.channels.values()} - {c.topic for c in json_channels} == set(SCENE_TOPICS)
-        schemas = {c.topic: json.loads(summary.schemas[c.schema_id].data) for c in json_channels}
+        cdr_channels = [c for c in summary.channels.values() if c.message_encoding == "cdr"]  # the default
+        assert {c.topic for c in cdr_channels} == {t.name for t in TOPICS}
+        assert {c.topic for c in summary.channels.values()} - {c.topic for c in cdr_channels} == set(SCENE_TOPICS)
+        schemas = {c.topic: summary.schemas[c.schema_id] for c in cdr_channels}
         counts = summary.statistics.channel_message_counts
-        assert {counts[c.id] for c in json_channels} == {40001}  # every 1 ms step of 40 s logged
+        assert {counts[c.id] for c in cdr_channels} == {40001}  # every 1 ms step of 40 s logged
         meta = {m.name: m.metadata for m in reader.iter_metadata()}
         assert meta["scenario"]["name"] == "paper" and meta["versions"]["casadi"] == "3.8.2"
-        fh.seek(0)
-        for k, (_, channel, message) in enumerate(make_reader(fh).iter_messages(topics=list(schemas))):
-            if k % 997 == 0:
-                jsonschema.validate(json.loads(message.data), schemas[channel.topic])
-    for topic in TOPICS:
-        assert schemas[topic.name] == json_schema(topic, 2)
+    for layout in cdr_log.layouts(2):
+        schema = schemas[layout.topic.name]
+        assert (schema.encoding, schema.name, schema.data.decode()) == ("ros2msg", cdr_log.schema_name(layout.topic),
+                                                                        layout.schema)
 
 
 def test_report_rebuilds_from_log_alone(paper_run, tmp_path):
