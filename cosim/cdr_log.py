@@ -158,32 +158,38 @@ class Encoder:
             self.bound += _HEADER + 4 + layout.fixed + len(layout.strings) * (8 + max(map(len, _NAMES)))
         self._fields = np.array(fields, dtype=_FIELD)
         self._topics = np.array(topics, dtype=_TOPIC)
+        self._bound = None  # the columns the table was last pointed at, with their addresses
 
     def _point(self, data: RunData, start: int) -> list[np.ndarray]:
         """Point the field table at row ``start`` of ``data``'s columns; the arrays it points into (a column
-        that is not C-contiguous in its CDR type is copied, e.g. the mode of a decoded log)."""
-        keep, src, stride, known, known_stride = [], [], [], [], []
-        for column, dtype, flag in self._columns:
-            arr = data[column]
+        that is not C-contiguous in its CDR type is copied, e.g. the mode of a decoded log). The addresses of
+        the run's columns are taken once: a block of the same columns only moves them by its rows."""
+        given = [data[column] for column, _, _ in self._columns] + [data["estimate.identifiable"]]
+        if self._bound is None or any(a is not b for a, b in zip(given, self._bound[0], strict=True)):
+            self._bound = (given, *self._addresses(given))
+        _, keep, src, known = self._bound
+        self._fields["src"] = src + start * self._fields["stride"]
+        self._fields["known"] = np.where(known > 0, known + start, 0)
+        return keep
+
+    def _addresses(self, given: list[np.ndarray]):
+        """The arrays the table points into, the address of each field's row 0 and of its known-flag's (0:
+        none); the table's strides set."""
+        keep, src, stride, known = [], [], [], []
+        mask = given[-1]
+        if mask.dtype != np.bool_ or not mask.flags.c_contiguous:
+            mask = np.ascontiguousarray(mask, dtype=np.bool_)
+        for arr, (_, dtype, flag) in zip(given, self._columns, strict=False):
             if arr.dtype != dtype or not arr.flags.c_contiguous:
                 arr = np.ascontiguousarray(arr, dtype=dtype)
             keep.append(arr)
-            row = arr.strides[0] if arr.ndim else 0
-            src.append(_address(arr) + start * row)
-            stride.append(row)
-            if flag is None:
-                known.append(0)
-                known_stride.append(0)
-            else:
-                mask = data[flag]
-                if mask.dtype != np.bool_ or not mask.flags.c_contiguous:
-                    mask = np.ascontiguousarray(mask, dtype=np.bool_)
-                keep.append(mask)
-                known.append(_address(mask) + start)
-                known_stride.append(1)
-        self._fields["src"], self._fields["stride"] = src, stride
-        self._fields["known"], self._fields["known_stride"] = known, known_stride
-        return keep
+            src.append(_address(arr))
+            stride.append(arr.strides[0] if arr.ndim else 0)
+            known.append(0 if flag is None else _address(mask))
+        keep.append(mask)
+        self._fields["stride"] = stride
+        self._fields["known_stride"] = [0 if a == 0 else 1 for a in known]
+        return keep, np.array(src, dtype=np.int64), np.array(known, dtype=np.int64)  # int64: + start * stride stays int
 
     def records(self, data: RunData, start: int, stop: int, extra=None):
         """The records of rows ``start:stop`` of every topic, with the records of ``extra`` (a
