@@ -247,3 +247,13 @@ def test_indexed_read_is_the_message_by_message_read_and_a_cut_log_reads_to_its_
     assert 0 < partial.rows < data.rows
     for column in fast:
         np.testing.assert_array_equal(partial[column], fast[column][:partial.rows], err_msg=column)
+
+
+def test_an_unknown_log_encoding_is_refused_before_any_file(tmp_path, capsys):
+    with pytest.raises(ValueError, match="log encoding must be one of cdr, json, got 'xml'"):
+        RunLogWriter(tmp_path / "run.mcap", {}, 2, encoding="xml")
+    assert not (tmp_path / "run.mcap").exists()
+    with pytest.raises(SystemExit) as exit_code:
+        main(["run", "paper", "--out", str(tmp_path / "out"), "--log-encoding", "xml"])
+    assert exit_code.value.code == 2 and "--log-encoding: invalid choice: 'xml'" in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()
