@@ -461,11 +461,15 @@ class RunLogWriter:
         self._fh.close()
 
 
+#: What the mcap readers raise at a file's cut (a record or field cut short: struct's error too).
+_CUT = (McapError, EOFError, ValueError, struct.error)
+
+
 def _messages(reader):
     """Messages of a reader in file order; stops quietly at a truncated tail."""
     try:
         yield from reader.iter_messages(log_time_order=False)
-    except (McapError, EOFError, ValueError):
+    except _CUT:
         return
 
 
@@ -476,7 +480,7 @@ def _stream_metadata(fh) -> dict[str, dict[str, str]]:
         for record in StreamReader(fh).records:
             if isinstance(record, Metadata):
                 out[record.name] = dict(record.metadata)
-    except (McapError, EOFError, ValueError):
+    except _CUT:
         pass
     return out
 
@@ -496,7 +500,7 @@ def read_run(path: Path) -> tuple[RunData, dict[str, dict[str, str]]]:
             for rec in reader.iter_metadata():
                 metadata[rec.name] = dict(rec.metadata)
             summary = reader.get_summary()
-        except (McapError, EOFError, ValueError):  # no summary section: a killed writer
+        except _CUT:  # no summary section: a killed writer
             summary = None
         if summary is not None:
             data = _indexed_cdr(path, fh, summary)

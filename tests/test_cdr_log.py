@@ -257,3 +257,19 @@ def test_an_unknown_log_encoding_is_refused_before_any_file(tmp_path, capsys):
         main(["run", "paper", "--out", str(tmp_path / "out"), "--log-encoding", "xml"])
     assert exit_code.value.code == 2 and "--log-encoding: invalid choice: 'xml'" in capsys.readouterr().err
     assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("encoding", ["cdr", "json"])
+def test_a_log_cut_inside_a_message_index_is_read_to_its_last_chunk(paper, tmp_path, encoding):
+    """A kill can cut the file in a chunk's message index (written after the chunk): the mcap readers raise
+    struct's error there, which ends what is read like any other cut."""
+    _, data, logs = paper
+    blob = logs[encoding].read_bytes()
+    with logs[encoding].open("rb") as fh:
+        chunk = make_reader(fh).get_summary().chunk_indexes[1]
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(blob[:chunk.chunk_start_offset + chunk.chunk_length + 30])  # 30 bytes into its indexes
+    back, _ = read_run(cut)
+    assert 0 < back.rows < data.rows
+    expect = data["state.q_meas"][:back.rows]
+    np.testing.assert_array_equal(back["state.q_meas"], _ten_digits(expect) if encoding == "json" else expect)
