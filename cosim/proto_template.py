@@ -1,7 +1,8 @@
 """Protobuf messages of one fixed structure serialized for many samples at once, by filling a template.
 
 Building a Foxglove ``FrameTransforms`` or ``SceneUpdate`` through the protobuf classes costs tens of
-microseconds a message in Python, most of the run log's time at 50 Hz. Their structure never changes
+microseconds a message in Python: at 50 Hz, about as much as the CDR log of the five 1 kHz topics.
+Their structure never changes
 within a run (the same links, frames and entities), only numbers do: doubles, which protobuf writes as
 8 fixed bytes, and timestamps, which it writes as varints of varying length. :class:`Template` serializes
 the message once through the caller's own code with sentinel numbers, finds where each one landed, and
