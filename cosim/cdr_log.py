@@ -115,7 +115,7 @@ _NAMES = [m.encode() for m in MODE_NAMES]
 _NAME_TABLE = (ctypes.c_char_p * len(_NAMES))(*_NAMES)
 _P = ctypes.c_void_p
 _ARGTYPES = [ctypes.c_long, _P, ctypes.c_uint32, ctypes.c_int, _P, _P, ctypes.c_long, _P, ctypes.c_long, _P, _P, _P,
-             _P, _P, _P, ctypes.c_long, _P, _P, _P]
+             _P, _P, _P, ctypes.c_long, _P, _P, _P, ctypes.c_long]
 
 
 def _lib():
@@ -216,7 +216,7 @@ class Encoder:
         channels, log_times, ends = (np.empty(messages, dtype=t) for t in (np.uint16, np.int64, np.int64))
         size = self._lib(rows, times.ctypes.data, start, len(self._topics), self._topics.ctypes.data,
                          self._fields.ctypes.data, n_extra, ptrs[0], extra_len, *ptrs[1:], out.ctypes.data, cap,
-                         channels.ctypes.data, log_times.ctypes.data, ends.ctypes.data)
+                         channels.ctypes.data, log_times.ctypes.data, ends.ctypes.data, messages)
         del keep
         if size < 0:
             raise RuntimeError(f"cdr_records refused the block of rows {start}:{stop} (code {size})")

@@ -19,7 +19,7 @@
  * last row), in the order given, which must be sorted by extra_rows.
  *
  * For every record written, channels[i], times[i] and ends[i] (end offset in out) feed the chunk's
- * message index. No heap, no state: returns the bytes written, -1 when `cap` is too small (retry
+ * message index; the three arrays hold max_messages entries. No heap, no state: returns the bytes written, -1 when `cap` is too small (retry
  * larger), -2 for arguments it refuses (a negative size, a name index outside names, extra records
  * out of order or outside their buffer).
  */
@@ -121,9 +121,10 @@ CDR_API long cdr_records(long rows, const int64_t *log_times, uint32_t first_seq
                          long extra_len, const int64_t *extra_ends, const int64_t *extra_rows,
                          const uint16_t *extra_channels, const uint32_t *extra_sequences,
                          const int64_t *extra_times, char *out, long cap, uint16_t *channels, int64_t *times,
-                         int64_t *ends) {
+                         int64_t *ends, long max_messages) {
     long pos = 0, m = 0, e = 0;
     if (rows < 0 || n_topics < 0 || n_extra < 0 || cap < 0) return -2;
+    if (max_messages < rows * (long)n_topics + n_extra) return -2; /* channels, times, ends too short */
     for (long r = 0; r <= rows; r++) {
         for (; e < n_extra && (extra_rows[e] <= r || r == rows); e++) {
             int64_t a = e ? extra_ends[e - 1] : 0, b = extra_ends[e];
