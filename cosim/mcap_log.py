@@ -1,7 +1,9 @@
 """Writing a run to MCAP incrementally, and reading one back into :class:`RunData`.
 
-Messages are JSON with a ``jsonschema`` schema per topic (:mod:`cosim.run_data`), so
-Foxglove's plot panel shows every field as it is. Log time is simulation time in ns. The
+The run's topics (:mod:`cosim.run_data`) are ROS 2 CDR with ``ros2msg`` schemas by default
+(:mod:`cosim.cdr_log`, written in C) or JSON with a ``jsonschema`` schema per topic; Foxglove's
+plot panel shows every field as it is either way, and :func:`read_run` reads both (a closed
+CDR log chunk by chunk through its indexes). Log time is simulation time in ns. The
 writer appends blocks of rows as the simulation produces them, the messages of all topics
 interleaved in log-time order (streaming readers and ``mcap doctor --strict-message-order``
 expect that), and zstd-compresses them in chunks of :data:`CHUNK_SIZE`, each flushed to the
@@ -11,10 +13,11 @@ survive a kill too.
 
 :class:`ChunkedWriter` is the part of ``mcap.writer.Writer`` this log uses (chunked, zstd,
 all indexes, statistics, summary offsets, CRCs), built from the same library's record
-classes but taking a whole block of messages per call: the library's ``add_message``
-costs about 4 us per message in Python objects, this about 1 us with compression. Its
-output is byte for byte what ``Writer`` writes for the same messages in the same order (a
-test compares them).
+classes but taking a whole block of messages per call (records already laid out, as the
+CDR encoder writes them, or payloads whose headers it fills in one numpy pass): the library's
+``add_message`` costs about 4 us per message in Python objects, this well under 1 us with
+compression. With the CRC kept, its output is byte for byte what ``Writer`` writes for the same
+messages in the same order (a test compares them).
 """
 
 from __future__ import annotations
