@@ -1,7 +1,9 @@
 """Writing a run to MCAP incrementally, and reading one back into :class:`RunData`.
 
-Messages are JSON with a ``jsonschema`` schema per topic (:mod:`cosim.run_data`), so
-Foxglove's plot panel shows every field as it is. Log time is simulation time in ns. The
+The run's topics (:mod:`cosim.run_data`) are ROS 2 CDR with ``ros2msg`` schemas by default
+(:mod:`cosim.cdr_log`, written in C) or JSON with a ``jsonschema`` schema per topic; Foxglove's
+plot panel shows every field as it is either way, and :func:`read_run` reads both (a closed
+CDR log chunk by chunk through its indexes). Log time is simulation time in ns. The
 writer appends blocks of rows as the simulation produces them, the messages of all topics
 interleaved in log-time order (streaming readers and ``mcap doctor --strict-message-order``
 expect that), and zstd-compresses them in chunks of :data:`CHUNK_SIZE`, each flushed to the
@@ -11,10 +13,11 @@ survive a kill too.
 
 :class:`ChunkedWriter` is the part of ``mcap.writer.Writer`` this log uses (chunked, zstd,
 all indexes, statistics, summary offsets, CRCs), built from the same library's record
-classes but taking a whole block of messages per call: the library's ``add_message``
-costs about 4 us per message in Python objects, this about 1 us with compression. Its
-output is byte for byte what ``Writer`` writes for the same messages in the same order (a
-test compares them).
+classes but taking a whole block of messages per call (records already laid out, as the
+CDR encoder writes them, or payloads whose headers it fills in one numpy pass): the library's
+``add_message`` costs about 4 us per message in Python objects, this well under 1 us with
+compression. With the CRC kept, its output is byte for byte what ``Writer`` writes for the same
+messages in the same order (a test compares them).
 """
 
 from __future__ import annotations
@@ -35,7 +38,6 @@ from mcap.opcode import Opcode
 from mcap.reader import NonSeekingReader, make_reader
 from mcap.records import (
     Channel,
-    Chunk,
     ChunkIndex,
     DataEnd,
     Footer,
@@ -49,16 +51,32 @@ from mcap.records import (
 from mcap.stream_reader import StreamReader
 from mcap.writer import MCAP0_MAGIC
 
+from . import cdr_log
+from .defaults import LOG_ENCODING, LOG_ENCODINGS
 from .run_data import TOPICS, RunData, _json_lib, json_schema
 
-__all__ = ["CHUNK_SIZE", "HEADER_SIZE", "ZSTD_LEVEL", "ChunkedWriter", "MessageBlock", "RunLogWriter", "interleave",
-           "read_run", "register_topics"]
+__all__ = ["CHUNK_SIZE", "COMPRESSION", "HEADER_SIZE", "ZSTD_LEVEL", "ChunkedWriter", "Compression", "MessageBlock",
+           "RunLogWriter", "interleave", "read_run", "register_topics"]
 
 #: Bytes per chunk: small enough that a killed run loses little, large enough to compress.
 CHUNK_SIZE = 256 * 1024
 #: zstd level of the run log: on these JSON messages level 1 is both faster and smaller than
 #: mcap.Writer's 3 (measured on the paper run: 1.1 MB against 1.3 MB per 6 MB of messages).
 ZSTD_LEVEL = 1
+
+
+class Compression(NamedTuple):
+    """How a log's chunks are compressed: zstd ``level``, and whether each chunk carries the CRC-32 of its
+    records (else the zstd frame's own checksum guards it, :meth:`ChunkedWriter.set_compression`)."""
+
+    level: int
+    crc: bool
+
+
+#: Compression of each log encoding. CDR messages are written so fast that compression is most of the
+#: logging time: zstd's fast level -3 with the frame checksum costs about a third of level 1 with the
+#: CRC, for files 6 % larger (paper run, README, Speed).
+COMPRESSION = {"json": Compression(ZSTD_LEVEL, True), "cdr": Compression(-3, False)}
 _MESSAGE_HEAD = struct.Struct("<BQHIQQ")  # opcode, record length, channel, sequence, log time, publish time
 HEADER_SIZE = _MESSAGE_HEAD.size
 _MESSAGE_DTYPE = np.dtype([("opcode", "u1"), ("length", "<u8"), ("channel", "<u2"), ("sequence", "<u4"),
@@ -87,6 +105,16 @@ class MessageBlock(NamedTuple):
         return cls(np.full(n, channel_id, dtype=np.uint16), np.asarray(log_times, dtype=np.int64),
                    np.arange(first_sequence, first_sequence + n, dtype=np.uint32), records,
                    np.asarray(ends, dtype=np.int64))
+
+    @classmethod
+    def of_rows(cls, channel_id: int, log_times, payloads: np.ndarray, sequences) -> MessageBlock:
+        """A block of one channel from payloads of one size, one per row of a (rows, size) uint8 array."""
+        rows, size = payloads.shape
+        records = np.zeros((rows, HEADER_SIZE + size), dtype=np.uint8)
+        records[:, HEADER_SIZE:] = payloads
+        return cls(np.full(rows, channel_id, dtype=np.uint16), np.asarray(log_times, dtype=np.int64),
+                   np.asarray(sequences, dtype=np.uint32), records.ravel(),
+                   np.arange(1, rows + 1, dtype=np.int64) * (HEADER_SIZE + size))
 
     @classmethod
     def of_payloads(cls, channel_id: int, log_times, payloads: list[bytes], sequences) -> MessageBlock:
@@ -151,9 +179,9 @@ class ChunkedWriter:
     with its defaults, plus :meth:`add_messages`.
     """
 
-    def __init__(self, stream, chunk_size: int = CHUNK_SIZE, level: int = 3):
+    def __init__(self, stream, chunk_size: int = CHUNK_SIZE, level: int = 3, crc: bool = True):
         self._out, self._chunk_size = stream, chunk_size
-        self._compress = zstandard.ZstdCompressor(level=level).compress  # level 3 is mcap.Writer's
+        self.set_compression(level, crc)  # level 3 is mcap.Writer's
         self._schemas: list[Schema] = []
         self._channels: list[Channel] = []
         self._chunk_indexes: list[ChunkIndex] = []
@@ -162,10 +190,17 @@ class ChunkedWriter:
         self._messages, self._metadata_count, self._start, self._end = 0, 0, 0, 0
         self._reset_chunk()
 
+    def set_compression(self, level: int, crc: bool = True) -> None:
+        """zstd ``level`` of the chunks from now on, and whether each carries the CRC-32 of its records; without
+        it (MCAP's CRC 0: none) the zstd frame carries its own checksum (xxhash, verified on decompression),
+        about 5x cheaper to compute."""
+        self._compress = zstandard.ZstdCompressor(level=level, write_checksum=not crc).compress
+        self._crc = crc
+
     def _reset_chunk(self) -> None:
-        self._parts: list[bytes] = []
+        self._parts: list = []  # bytes and uint8 arrays, joined when the chunk closes
         self._size = 0
-        self._index: dict[int, list[int]] = {}  # channel -> flat [log_time, offset, ...]
+        self._pending: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []  # channels, log times, offsets
         self._n, self._c_start, self._c_end = 0, 0, 0
 
     @staticmethod
@@ -216,35 +251,8 @@ class ChunkedWriter:
     def add_messages(self, channel_id: int, log_times: list[int], payloads: list[bytes], first_sequence: int) -> None:
         """Messages of one channel, ``log_times`` (ns, also the publish times) with sequence numbers from
         ``first_sequence``; the same as one ``Writer.add_message`` per message."""
-        if not log_times:
-            return
-        head = _MESSAGE_HEAD.pack
-        op = Opcode.MESSAGE
-        if self._messages == 0:
-            self._start = log_times[0]
-        self._start, self._end = min(self._start, *log_times), max(self._end, *log_times)
-        self._counts[channel_id] += len(log_times)
-        self._messages += len(log_times)
-        limit = self._chunk_size
-        seq = first_sequence
-        for ns, data in zip(log_times, payloads, strict=True):
-            rec = head(op, 22 + len(data), channel_id, seq, ns, ns) + data
-            seq += 1
-            if self._n == 0:
-                self._c_start = self._c_end = ns
-            elif ns < self._c_start:
-                self._c_start = ns
-            elif ns > self._c_end:
-                self._c_end = ns
-            index = self._index.get(channel_id)
-            if index is None:
-                index = self._index[channel_id] = []
-            index += (ns, self._size)
-            self._n += 1
-            self._parts.append(rec)
-            self._size += len(rec)
-            if self._size > limit:
-                self._finalize_chunk()
+        self.add_block(MessageBlock.of_payloads(channel_id, log_times, payloads,
+                                                range(first_sequence, first_sequence + len(payloads))))
 
     def add_block(self, block: MessageBlock) -> None:
         """Messages laid out in one buffer already (:class:`MessageBlock`), in the order given.
@@ -257,14 +265,22 @@ class ChunkedWriter:
         n = len(ends)
         if n == 0:
             return
-        log_times, channels, records = block.log_times, block.channels, block.records
         starts = np.concatenate([[0], ends[:-1]]).astype(np.int64)
         head = np.zeros(n, dtype=_MESSAGE_DTYPE)
-        head["opcode"], head["channel"] = Opcode.MESSAGE, channels
+        head["opcode"], head["channel"] = Opcode.MESSAGE, block.channels
         head["length"] = ends - starts - 9  # record length excludes opcode and the length field
         head["sequence"] = block.sequences
-        head["log_time"] = head["publish_time"] = log_times
-        records[(starts[:, None] + np.arange(HEADER_SIZE)).ravel()] = head.view(np.uint8)
+        head["log_time"] = head["publish_time"] = block.log_times
+        block.records[(starts[:, None] + np.arange(HEADER_SIZE)).ravel()] = head.view(np.uint8)
+        self.add_records(block.channels, block.log_times, block.records, ends)
+
+    def add_records(self, channels: np.ndarray, log_times: np.ndarray, records: np.ndarray, ends: np.ndarray) -> None:
+        """Message records laid out in one buffer with their headers filled in, in the order given (``ends``:
+        the end offset of each): the part of :meth:`add_block` after the headers."""
+        n = len(ends)
+        if n == 0:
+            return
+        starts = np.concatenate([[0], ends[:-1]]).astype(np.int64)
         if self._messages == 0:
             self._start = int(log_times[0])
         self._start, self._end = min(self._start, int(log_times.min())), max(self._end, int(log_times.max()))
@@ -281,47 +297,48 @@ class ChunkedWriter:
                 self._c_start = self._c_end = int(log_times[a])
             self._c_start = min(self._c_start, int(log_times[a:b].min()))
             self._c_end = max(self._c_end, int(log_times[a:b].max()))
-            offsets = starts[a:b] - starts[a] + self._size
-            self._index_slice(channels[a:b], log_times[a:b], offsets)
+            self._pending.append((channels[a:b], log_times[a:b], starts[a:b] - starts[a] + self._size))
             self._n += b - a
-            self._parts.append(records[starts[a]:ends[b - 1]].tobytes())
+            self._parts.append(records[starts[a]:ends[b - 1]])  # a view: the caller hands over the buffer
             self._size += int(ends[b - 1] - starts[a])
             if over.size:
                 self._finalize_chunk()
             a = b
 
-    def _index_slice(self, channels: np.ndarray, log_times: np.ndarray, offsets: np.ndarray) -> None:
-        """Message index entries of records going into the open chunk, channels in order of first appearance
-        (the order of ``mcap.Writer``'s message indexes)."""
-        ids, first = np.unique(channels, return_index=True)
-        for channel_id in ids[np.argsort(first)].tolist():
-            sel = channels == channel_id
-            pairs = np.column_stack([log_times[sel], offsets[sel]]).ravel().tolist()
-            self._index.setdefault(channel_id, []).extend(pairs)
+    def _message_indexes(self, at: int) -> tuple[dict[int, int], bytes]:
+        """The open chunk's Message Index records, to be written at file offset ``at``: one per channel, in order
+        of first appearance (the order of ``mcap.Writer``'s), and the offset of each."""
+        channels, times, offsets = (np.concatenate(c) for c in zip(*self._pending, strict=True))
+        ids, first, counts = np.unique(channels, return_index=True, return_counts=True)
+        order = np.argsort(channels, kind="stable")  # by channel, each in record order
+        pairs = np.empty((len(order), 2), dtype="<u8")
+        pairs[:, 0], pairs[:, 1] = times[order], offsets[order]
+        flat, bounds = pairs.tobytes(), np.concatenate([[0], np.cumsum(counts) * 16]).tolist()
+        found, parts = {}, []
+        for k in np.argsort(first).tolist():
+            body = flat[bounds[k]:bounds[k + 1]]
+            found[int(ids[k])] = at
+            parts.append(struct.pack("<BQHI", Opcode.MESSAGE_INDEX, 6 + len(body), int(ids[k]), len(body)) + body)
+            at += len(parts[-1])
+        return found, b"".join(parts)
 
     def _finalize_chunk(self) -> None:
         if self._n == 0:
             return
         data = b"".join(self._parts)
         compressed = self._compress(data)
-        chunk = Chunk(compression="zstd", data=compressed, message_start_time=self._c_start,
-                      message_end_time=self._c_end, uncompressed_crc=zlib.crc32(data), uncompressed_size=len(data))
         start = self._out.tell()
-        rec = self._record(chunk)
-        self._out.write(rec)
-        offsets, parts, at = {}, [], start + len(rec)
-        for channel_id, flat in self._index.items():
-            n = len(flat) // 2
-            offsets[channel_id] = at
-            part = struct.pack(f"<BQHI{2 * n}Q", Opcode.MESSAGE_INDEX, 6 + 16 * n, channel_id, 16 * n, *flat)
-            parts.append(part)
-            at += len(part)
-        index_bytes = b"".join(parts)
+        crc = zlib.crc32(data) if self._crc else 0
+        head = struct.pack("<BQQQQII4sQ", Opcode.CHUNK, 44 + len(compressed), self._c_start, self._c_end, len(data),
+                           crc, 4, b"zstd", len(compressed))  # the bytes of mcap's Chunk record
+        self._out.write(head)
+        self._out.write(compressed)
+        offsets, index_bytes = self._message_indexes(start + len(head) + len(compressed))
         self._out.write(index_bytes)
         self._out.flush()  # a complete chunk reaches the file now: a kill loses only the open one
         self._chunk_indexes.append(ChunkIndex(
-            message_start_time=chunk.message_start_time, message_end_time=chunk.message_end_time,
-            chunk_start_offset=start, chunk_length=len(rec), message_index_offsets=offsets,
+            message_start_time=self._c_start, message_end_time=self._c_end, chunk_start_offset=start,
+            chunk_length=len(head) + len(compressed), message_index_offsets=offsets,
             message_index_length=len(index_bytes), compression="zstd", compressed_size=len(compressed),
             uncompressed_size=len(data)))
         self._reset_chunk()
@@ -384,14 +401,24 @@ class RunLogWriter:
         ``register(writer)`` and ``blocks(data, start, stop) -> list[MessageBlock]``.
     live : cosim.live.LiveView, optional
         Also publishes every message as it is written (``register(schemas, channels)``, ``send(block)``).
+    encoding : {"cdr", "json"}
+        Encoding of the run's topics (:data:`~cosim.defaults.LOG_ENCODINGS`): ROS 2 CDR written in C
+        (:mod:`cosim.cdr_log`) or JSON with jsonschema schemas; the 3D topics are protobuf either way.
     """
 
-    def __init__(self, path: Path, metadata: dict[str, dict[str, str]], n: int, extra: tuple = (), live=None):
+    def __init__(self, path: Path, metadata: dict[str, dict[str, str]], n: int, extra: tuple = (), live=None,
+                 encoding: str = LOG_ENCODING):
+        if encoding not in LOG_ENCODINGS:
+            raise ValueError(f"log encoding must be one of {', '.join(LOG_ENCODINGS)}, got {encoding!r}")
         self.path = Path(path)
+        self.encoding = encoding
         self._fh = self.path.open("wb")
-        self._w = ChunkedWriter(self._fh, chunk_size=CHUNK_SIZE, level=ZSTD_LEVEL)
+        self._w = ChunkedWriter(self._fh, chunk_size=CHUNK_SIZE, level=COMPRESSION[encoding].level,
+                                crc=COMPRESSION[encoding].crc)
         self._w.start(profile="", library="sensorless")
-        self._channels = register_topics(self._w, n)
+        register = cdr_log.register_cdr_topics if encoding == "cdr" else register_topics
+        self._channels = register(self._w, n)
+        self._cdr = cdr_log.Encoder(n, self._channels) if encoding == "cdr" else None
         self._extra = list(extra)
         for source in self._extra:
             source.register(self._w)
@@ -408,13 +435,18 @@ class RunLogWriter:
         start = self.rows_written
         if stop <= start:
             return
-        times = (data["t"][start:stop] * 1e9).round().astype(np.int64)
-        blocks = [MessageBlock.of_channel(channel, times, *data.encode_records(topic, start, stop, HEADER_SIZE), start)
-                  for channel, topic in zip(self._channels, TOPICS, strict=True)]
-        for source in self._extra:
-            blocks += source.blocks(data, start, stop)
-        block = interleave(blocks)
-        self._w.add_block(block)
+        extra = [b for source in self._extra for b in source.blocks(data, start, stop)]
+        if self._cdr is not None:
+            extra = interleave(extra) if extra else None
+            channels, log_times, records, ends = self._cdr.records(data, start, stop, extra)
+            self._w.add_records(channels, log_times, records, ends)
+            block = MessageBlock(channels, log_times, None, records, ends)
+        else:
+            times = (data["t"][start:stop] * 1e9).round().astype(np.int64)
+            block = interleave([MessageBlock.of_channel(channel, times, *data.encode_records(topic, start, stop,
+                                                                                              HEADER_SIZE), start)
+                                for channel, topic in zip(self._channels, TOPICS, strict=True)] + extra)
+            self._w.add_block(block)
         if self._live is not None:
             self._live.send(block)
         self.rows_written = stop
@@ -432,11 +464,15 @@ class RunLogWriter:
         self._fh.close()
 
 
+#: What the mcap readers raise at a file's cut (a record or field cut short: struct's error too).
+_CUT = (McapError, EOFError, ValueError, struct.error)
+
+
 def _messages(reader):
     """Messages of a reader in file order; stops quietly at a truncated tail."""
     try:
         yield from reader.iter_messages(log_time_order=False)
-    except (McapError, EOFError, ValueError):
+    except _CUT:
         return
 
 
@@ -447,7 +483,7 @@ def _stream_metadata(fh) -> dict[str, dict[str, str]]:
         for record in StreamReader(fh).records:
             if isinstance(record, Metadata):
                 out[record.name] = dict(record.metadata)
-    except (McapError, EOFError, ValueError):
+    except _CUT:
         pass
     return out
 
@@ -466,18 +502,67 @@ def read_run(path: Path) -> tuple[RunData, dict[str, dict[str, str]]]:
             reader = make_reader(fh)
             for rec in reader.iter_metadata():
                 metadata[rec.name] = dict(rec.metadata)
+            summary = reader.get_summary()
+        except _CUT:  # no summary section: a killed writer
+            summary = None
+        if summary is not None:
+            data = _indexed_cdr(path, fh, summary)
+            if data is not None:
+                return data, metadata
             fh.seek(0)
             rows = list(_messages(make_reader(fh)))
-        except (McapError, EOFError, ValueError):  # no summary section: a killed writer
+        else:
             fh.seek(0)
             metadata = _stream_metadata(fh)
             fh.seek(0)
             rows = list(_messages(NonSeekingReader(fh)))
-    per_topic: dict[str, list[tuple[int, dict]]] = {t.name: [] for t in TOPICS}
-    for _schema, channel, message in rows:
+    per_topic: dict[str, list[tuple[int, bytes]]] = {t.name: [] for t in TOPICS}
+    schemas = {}
+    for schema, channel, message in rows:
         if channel.topic in per_topic:
-            per_topic[channel.topic].append((message.log_time, json.loads(message.data)))
+            per_topic[channel.topic].append((message.log_time, message.data))
+            schemas[channel.topic] = (channel.message_encoding, schema)
     count = min(len(v) for v in per_topic.values())
     times = [ns * 1e-9 for ns, _ in per_topic[TOPICS[0].name][:count]]
-    msgs = {name: [m for _, m in v[:count]] for name, v in per_topic.items()}
+    payloads = {name: [m for _, m in v[:count]] for name, v in per_topic.items()}
+    encodings = {encoding for encoding, _ in schemas.values()}
+    if encodings == {"cdr"}:
+        return _from_cdr(path, times, payloads, schemas), metadata
+    if encodings - {"json"}:
+        raise ValueError(f"{path}: the run's topics are in {', '.join(sorted(encodings))}, not one of "
+                         f"{', '.join(LOG_ENCODINGS)}")
+    msgs = {name: [json.loads(m) for m in v] for name, v in payloads.items()}
     return RunData.from_messages(times, msgs), metadata
+
+
+def _indexed_cdr(path: Path, fh, summary) -> RunData | None:
+    """A closed CDR log read chunk by chunk through its indexes (:func:`cosim.cdr_log.indexed_payloads`);
+    ``None`` for any other log."""
+    by_topic = {c.topic: c for c in summary.channels.values()}
+    if any(t.name not in by_topic or by_topic[t.name].message_encoding != "cdr" for t in TOPICS):
+        return None
+    schemas = {t.name: ("cdr", summary.schemas[by_topic[t.name].schema_id]) for t in TOPICS}
+    n = cdr_log.joints_of(schemas[TOPICS[0].name][1].data.decode())
+    size = {layout.topic.name: 4 + layout.fixed for layout in cdr_log.layouts(n)}
+    got = cdr_log.indexed_payloads(fh, summary, {t.name: by_topic[t.name].id for t in TOPICS}, size)
+    if got is None:
+        return None
+    times, heads = got
+    count = min(len(v) for v in times.values())
+    return _from_cdr(path, (times[TOPICS[0].name][:count] * 1e-9).tolist(),
+                     {t: v[:count] for t, v in heads.items()}, schemas)
+
+
+def _from_cdr(path: Path, times: list[float], payloads: dict, schemas: dict) -> RunData:
+    """Columns of a CDR log, each topic decoded in one numpy pass; its schemas must be the ones this version
+    writes (for the joint count of its ``/plant/state`` schema)."""
+    n = cdr_log.joints_of(schemas[TOPICS[0].name][1].data.decode())
+    data = RunData.allocate(len(times), n)
+    data["t"] = np.asarray(times, dtype=float)
+    for layout in cdr_log.layouts(n):
+        schema = schemas[layout.topic.name][1]
+        if schema.data.decode() != layout.schema:
+            raise ValueError(f"{path}: the schema {schema.name} of {layout.topic.name} is not the one this version "
+                             "of cosim writes")
+        data.update(cdr_log.decode(layout, payloads[layout.topic.name]))
+    return data
