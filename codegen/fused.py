@@ -9,9 +9,7 @@ operations together against 816 apart (:func:`cosim.bench.controller.flop_count`
 The composition is by name. Members are taken in order; an input of a member is the latest
 output of that name of a member before it (the residual's ``r`` feeds eq. (8), the hybrid law
 and the contact estimates) and otherwise an input of the step of that name (``q``, ``theta`` ...,
-one input however many members read it). A member may read an input under another name (its
-``bind``): the velocity estimate's ``q_meas`` is the step's ``q``, and the laws after it read its
-``v_hat_next`` as their ``v``. Every output of every member is an output of the step,
+one input however many members read it). Every output of every member is an output of the step,
 named ``<member>_<output>`` (``hybrid_torque_tau``). So adding a member is adding its name to the
 list (:data:`codegen.generate.FUSED_STEP`); the controller layer then reads its outputs by name.
 
@@ -31,10 +29,9 @@ def fuse(name: str, members: list[ca.Function], fold: dict | None = None) -> ca.
 
     Parameters
     ----------
-    members : list of (str, casadi.Function) or (str, casadi.Function, dict)
-        ``(short name, function[, bind])`` in evaluation order; the short name (the law's name
-        without the robot prefix) prefixes the member's output names; ``bind`` maps an input name
-        of the member to the name it is read under (default: its own).
+    members : list of (str, casadi.Function)
+        ``(short name, function)`` in evaluation order; the short name (the law's name without
+        the robot prefix) prefixes the member's output names.
     fold : dict, optional
         Input name -> numeric value: these inputs stay in the signature (the C caller is unchanged)
         but the values are substituted, so their expressions are constant-folded.
@@ -43,11 +40,10 @@ def fuse(name: str, members: list[ca.Function], fold: dict | None = None) -> ca.
     env: dict[str, ca.SX] = {}
     inputs: dict[str, ca.SX] = {}
     outputs: dict[str, ca.SX] = {}
-    for short, f, *bind in members:
-        rename = bind[0] if bind else {}
+    for short, f in members:
         args = []
         for i in range(f.n_in()):
-            key = rename.get(f.name_in(i), f.name_in(i))
+            key = f.name_in(i)
             if key not in env:
                 inputs[key] = ca.SX.sym(key, f.sparsity_in(i))
                 env[key] = ca.SX(ca.DM(fold[key])) if key in fold else inputs[key]

@@ -50,20 +50,15 @@ CODEGEN_OPTIONS = {"with_header": True, "casadi_int": "int", "verbose": False}
 #: contract, loadable with ``casadi.external``.
 HOST_GROUPS = ("dynamics",)
 #: The laws the controller's fused step (``<name>_step``, :mod:`codegen.fused`) computes in one
-#: function, in order: the whole sample after the friction torque, so that the velocity estimate
-#: shares its work with the rest. An entry ``(name, (law, ...)[, bind])`` is the first of those laws
-#: the robot has, its outputs named after ``name`` (the contact estimate: the planar internal model,
-#: else the tip model of a spatial arm; the other model is evaluated on its own when a run selects
-#: it), ``bind`` the names it reads its inputs under (:func:`codegen.fused.fuse`): the laws after the
-#: velocity estimate read its new velocity. Adding a generated law to the step is one line here.
-_NEW_V = {"v": "v_hat_next"}
+#: function, in order; an entry ``(name, (law, ...))`` is the first of those laws the robot has,
+#: its outputs named after ``name`` (the contact estimate: the planar internal model, else the tip
+#: model of a spatial arm; the other model is evaluated on its own when a run selects it).
+#: Adding a generated law to the step is one line here.
 FUSED_STEP = (
-    ("velocity_estimate", ("velocity_estimate",), {"q_meas": "q", "tau": "tau_prev", "r": "r_prev"}),
-    ("threshold", ("threshold",), _NEW_V),
-    ("residual_step", ("residual_step",), _NEW_V),
+    "residual_step",
     "isolated_link",
-    ("computed_torque", ("computed_torque",), _NEW_V),
-    ("hybrid_torque", ("hybrid_torque",), _NEW_V),
+    "computed_torque",
+    "hybrid_torque",
     ("identify", ("identify_internal", "identify_tip")),
 )
 
@@ -156,8 +151,7 @@ def fused_step(laws: list[ca.Function], prefix: str, fold_theta=None) -> ca.Func
     """``<prefix>_step``: the :data:`FUSED_STEP` laws of ``laws`` as one function (θ folded if given)."""
     by_name = {f.name().removeprefix(f"{prefix}_"): f for f in laws}
     entries = [(entry, (entry,)) if isinstance(entry, str) else entry for entry in FUSED_STEP]
-    members = [(name, by_name[next(a for a in alternatives if a in by_name)], *bind)
-               for name, alternatives, *bind in entries]
+    members = [(name, by_name[next(a for a in alternatives if a in by_name)]) for name, alternatives in entries]
     return fuse(f"{prefix}_step", members, None if fold_theta is None else {"theta": fold_theta})
 
 

@@ -33,7 +33,6 @@ extern "C" {
 #define casadi_f1 CASADI_PREFIX(f1)
 #define casadi_f10 CASADI_PREFIX(f10)
 #define casadi_f11 CASADI_PREFIX(f11)
-#define casadi_f12 CASADI_PREFIX(f12)
 #define casadi_f2 CASADI_PREFIX(f2)
 #define casadi_f3 CASADI_PREFIX(f3)
 #define casadi_f4 CASADI_PREFIX(f4)
@@ -508,447 +507,8 @@ CASADI_SYMBOL_EXPORT int arm2r_velocity_observer_work_bytes(casadi_int *sz_arg, 
   return 0;
 }
 
-/* arm2r_velocity_estimate:(q_meas[2],q_hat[2],v_hat[2],tau[2],r[2],omega,Ts,estimator,theta[9])->(q_hat_next[2],v_hat_next[2]) */
-static int casadi_f1(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
-  casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
-  casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
-  casadi_real a36, a37, a38, a39, a40, a41, a42, a43;
-  a00=arg[7]? arg[7][0] : 0;
-  a01=0.;
-  a01=(a00==a01);
-  a02=arg[1]? arg[1][0] : 0;
-  a03=arg[6]? arg[6][0] : 0;
-  a04=arg[2]? arg[2][0] : 0;
-  a05=arg[8]? arg[8][5] : 0;
-  a06=arg[1]? arg[1][1] : 0;
-  a07=(a02+a06);
-  a08=sin(a07);
-  a09=arg[8]? arg[8][7] : 0;
-  a10=5.0000000000000000e-01;
-  a11=arg[8]? arg[8][1] : 0;
-  a12=(a10*a11);
-  a13=(a09*a08);
-  a14=(2.*a13);
-  a14=(a12*a14);
-  a15=(a09*a14);
-  a16=(a08*a15);
-  a17=(a05+a16);
-  a07=cos(a07);
-  a18=(a09*a07);
-  a19=(2.*a18);
-  a19=(a12*a19);
-  a20=(a09*a19);
-  a21=(a07*a20);
-  a17=(a17+a21);
-  a22=sin(a02);
-  a23=arg[8]? arg[8][2] : 0;
-  a24=(a23*a22);
-  a24=(a24+a13);
-  a24=(2.*a24);
-  a24=(a12*a24);
-  a13=(a23*a24);
-  a25=(a22*a13);
-  a25=(a05+a25);
-  a24=(a09*a24);
-  a26=(a08*a24);
-  a25=(a25+a26);
-  a26=cos(a02);
-  a27=(a23*a26);
-  a27=(a27+a18);
-  a27=(2.*a27);
-  a27=(a12*a27);
-  a18=(a09*a27);
-  a28=(a07*a18);
-  a25=(a25+a28);
-  a27=(a23*a27);
-  a28=(a26*a27);
-  a25=(a25+a28);
-  a28=arg[8]? arg[8][4] : 0;
-  a25=(a25+a28);
-  a28=arg[8]? arg[8][6] : 0;
-  a29=arg[8]? arg[8][0] : 0;
-  a30=(a10*a29);
-  a31=(a28*a22);
-  a31=(2.*a31);
-  a31=(a30*a31);
-  a31=(a28*a31);
-  a32=(a22*a31);
-  a25=(a25+a32);
-  a32=(a28*a26);
-  a32=(2.*a32);
-  a32=(a30*a32);
-  a32=(a28*a32);
-  a33=(a26*a32);
-  a25=(a25+a33);
-  a33=(a25*a17);
-  a14=(a23*a14);
-  a34=(a22*a14);
-  a05=(a05+a34);
-  a05=(a05+a16);
-  a05=(a05+a21);
-  a19=(a23*a19);
-  a21=(a26*a19);
-  a05=(a05+a21);
-  a21=casadi_sq(a05);
-  a33=(a33-a21);
-  a17=(a17/a33);
-  a21=arg[3]? arg[3][0] : 0;
-  a16=arg[4]? arg[4][0] : 0;
-  a21=(a21+a16);
-  a16=(a26*a04);
-  a34=(a13*a16);
-  a35=(a23*a16);
-  a36=arg[2]? arg[2][1] : 0;
-  a37=(a04+a36);
-  a38=(a07*a37);
-  a39=(a09*a38);
-  a35=(a35+a39);
-  a35=(2.*a35);
-  a35=(a12*a35);
-  a40=(a23*a35);
-  a40=(a22*a40);
-  a34=(a34+a40);
-  a40=(a24*a38);
-  a35=(a09*a35);
-  a35=(a08*a35);
-  a40=(a40+a35);
-  a34=(a34+a40);
-  a40=(a22*a04);
-  a35=(a23*a40);
-  a37=(a08*a37);
-  a41=(a09*a37);
-  a35=(a35+a41);
-  a35=(-a35);
-  a35=(2.*a35);
-  a35=(a12*a35);
-  a42=(a09*a35);
-  a42=(a07*a42);
-  a43=(a18*a37);
-  a42=(a42-a43);
-  a34=(a34+a42);
-  a35=(a23*a35);
-  a35=(a26*a35);
-  a42=(a27*a40);
-  a35=(a35-a42);
-  a34=(a34+a35);
-  a35=(a31*a16);
-  a42=(a28*a16);
-  a42=(2.*a42);
-  a42=(a30*a42);
-  a42=(a28*a42);
-  a42=(a22*a42);
-  a35=(a35+a42);
-  a34=(a34+a35);
-  a35=(a28*a40);
-  a35=(-a35);
-  a35=(2.*a35);
-  a35=(a30*a35);
-  a35=(a28*a35);
-  a35=(a26*a35);
-  a42=(a32*a40);
-  a35=(a35-a42);
-  a34=(a34+a35);
-  a34=(a04*a34);
-  a16=(a14*a16);
-  a39=(2.*a39);
-  a39=(a12*a39);
-  a35=(a23*a39);
-  a35=(a22*a35);
-  a16=(a16+a35);
-  a38=(a15*a38);
-  a39=(a09*a39);
-  a39=(a08*a39);
-  a38=(a38+a39);
-  a16=(a16+a38);
-  a41=(-a41);
-  a41=(2.*a41);
-  a41=(a12*a41);
-  a39=(a09*a41);
-  a39=(a07*a39);
-  a37=(a20*a37);
-  a39=(a39-a37);
-  a16=(a16+a39);
-  a41=(a23*a41);
-  a41=(a26*a41);
-  a40=(a19*a40);
-  a41=(a41-a40);
-  a16=(a16+a41);
-  a41=(a36*a16);
-  a34=(a34+a41);
-  a41=casadi_sq(a04);
-  a31=(a31*a41);
-  a40=(a22*a41);
-  a37=(a28*a40);
-  a37=(a30*a37);
-  a37=(2.*a37);
-  a37=(a28*a37);
-  a31=(a31+a37);
-  a31=(a26*a31);
-  a32=(a32*a41);
-  a37=(a26*a41);
-  a35=(a28*a37);
-  a30=(a30*a35);
-  a30=(2.*a30);
-  a30=(a28*a30);
-  a32=(a32+a30);
-  a32=(a22*a32);
-  a31=(a31-a32);
-  a32=(a04*a36);
-  a30=(2.*a32);
-  a19=(a19*a30);
-  a27=(a27*a41);
-  a19=(a19+a27);
-  a37=(a23*a37);
-  a27=(a07*a41);
-  a27=(a09*a27);
-  a37=(a37+a27);
-  a37=(a12*a37);
-  a37=(2.*a37);
-  a27=(a23*a37);
-  a19=(a19+a27);
-  a19=(a22*a19);
-  a31=(a31-a19);
-  a19=casadi_sq(a36);
-  a19=(a19+a32);
-  a32=(a36*a04);
-  a19=(a19+a32);
-  a15=(a15*a19);
-  a32=(a08*a19);
-  a32=(a09*a32);
-  a27=(a22*a30);
-  a27=(a23*a27);
-  a32=(a32+a27);
-  a32=(a12*a32);
-  a32=(2.*a32);
-  a32=(a09*a32);
-  a15=(a15+a32);
-  a24=(a24*a41);
-  a15=(a15+a24);
-  a24=(a08*a41);
-  a24=(a09*a24);
-  a40=(a23*a40);
-  a24=(a24+a40);
-  a24=(a12*a24);
-  a24=(2.*a24);
-  a40=(a09*a24);
-  a15=(a15+a40);
-  a15=(a07*a15);
-  a20=(a20*a19);
-  a40=(a26*a30);
-  a40=(a23*a40);
-  a07=(a07*a19);
-  a07=(a09*a07);
-  a40=(a40+a07);
-  a12=(a12*a40);
-  a12=(2.*a12);
-  a12=(a09*a12);
-  a20=(a20+a12);
-  a18=(a18*a41);
-  a20=(a20+a18);
-  a37=(a09*a37);
-  a20=(a20+a37);
-  a20=(a08*a20);
-  a15=(a15-a20);
-  a31=(a31+a15);
-  a14=(a14*a30);
-  a13=(a13*a41);
-  a14=(a14+a13);
-  a24=(a23*a24);
-  a14=(a14+a24);
-  a26=(a26*a14);
-  a31=(a31+a26);
-  a31=(a10*a31);
-  a34=(a34-a31);
-  a21=(a21-a34);
-  a34=arg[8]? arg[8][8] : 0;
-  a11=(a11*a34);
-  a09=(a09*a11);
-  a08=(a08*a09);
-  a23=(a23*a11);
-  a23=(a22*a23);
-  a23=(a08+a23);
-  a29=(a29*a34);
-  a28=(a28*a29);
-  a22=(a22*a28);
-  a23=(a23+a22);
-  a21=(a21-a23);
-  a17=(a17*a21);
-  a05=(a05/a33);
-  a23=arg[3]? arg[3][1] : 0;
-  a22=arg[4]? arg[4][1] : 0;
-  a23=(a23+a22);
-  a16=(a04*a16);
-  a38=(a38+a39);
-  a38=(a36*a38);
-  a16=(a16+a38);
-  a10=(a10*a15);
-  a16=(a16-a10);
-  a23=(a23-a16);
-  a23=(a23-a08);
-  a08=(a05*a23);
-  a17=(a17-a08);
-  a17=(a03*a17);
-  a17=(a04+a17);
-  a08=(a03*a17);
-  a08=(a02+a08);
-  a16=1.;
-  a10=arg[5]? arg[5][0] : 0;
-  a10=(a10*a03);
-  a10=(-a10);
-  a10=exp(a10);
-  a15=casadi_sq(a10);
-  a15=(a16-a15);
-  a38=arg[0]? arg[0][0] : 0;
-  a39=(a38-a08);
-  a22=(a15*a39);
-  a08=(a08+a22);
-  a08=(a01?a08:0);
-  a22=(!a01);
-  a28=(a22?a38:0);
-  a08=(a08+a28);
-  if (res[0]!=0) res[0][0]=a08;
-  a25=(a25/a33);
-  a25=(a25*a23);
-  a05=(a05*a21);
-  a25=(a25-a05);
-  a25=(a03*a25);
-  a25=(a36+a25);
-  a05=(a03*a25);
-  a05=(a06+a05);
-  a21=arg[0]? arg[0][1] : 0;
-  a23=(a21-a05);
-  a15=(a15*a23);
-  a05=(a05+a15);
-  a05=(a01?a05:0);
-  a15=(a22?a21:0);
-  a05=(a05+a15);
-  if (res[0]!=0) res[0][1]=a05;
-  a10=(a16-a10);
-  a05=casadi_sq(a10);
-  a05=(a05/a03);
-  a39=(a05*a39);
-  a17=(a17+a39);
-  a17=(a01?a17:0);
-  a39=2.;
-  a00=(a00==a39);
-  a10=(a00?a10:0);
-  a00=(!a00);
-  a00=(a00?a16:0);
-  a10=(a10+a00);
-  a38=(a38-a02);
-  a38=(a38/a03);
-  a38=(a38-a04);
-  a38=(a10*a38);
-  a04=(a04+a38);
-  a04=(a22?a04:0);
-  a17=(a17+a04);
-  if (res[1]!=0) res[1][0]=a17;
-  a05=(a05*a23);
-  a25=(a25+a05);
-  a01=(a01?a25:0);
-  a21=(a21-a06);
-  a21=(a21/a03);
-  a21=(a21-a36);
-  a10=(a10*a21);
-  a36=(a36+a10);
-  a22=(a22?a36:0);
-  a01=(a01+a22);
-  if (res[1]!=0) res[1][1]=a01;
-  return 0;
-}
-
-CASADI_SYMBOL_EXPORT int arm2r_velocity_estimate(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f1(arg, res, iw, w, mem);
-}
-
-CASADI_SYMBOL_EXPORT int arm2r_velocity_estimate_checkout(void) {
-  return 0;
-}
-
-CASADI_SYMBOL_EXPORT void arm2r_velocity_estimate_release(int mem) {
-}
-
-CASADI_SYMBOL_EXPORT void arm2r_velocity_estimate_incref(void) {
-}
-
-CASADI_SYMBOL_EXPORT void arm2r_velocity_estimate_decref(void) {
-}
-
-CASADI_SYMBOL_EXPORT casadi_int arm2r_velocity_estimate_n_in(void) { return 9;}
-
-CASADI_SYMBOL_EXPORT casadi_int arm2r_velocity_estimate_n_out(void) { return 2;}
-
-CASADI_SYMBOL_EXPORT casadi_real arm2r_velocity_estimate_default_in(casadi_int i) {
-  switch (i) {
-    default: return 0;
-  }
-}
-
-CASADI_SYMBOL_EXPORT const char* arm2r_velocity_estimate_name_in(casadi_int i) {
-  switch (i) {
-    case 0: return "q_meas";
-    case 1: return "q_hat";
-    case 2: return "v_hat";
-    case 3: return "tau";
-    case 4: return "r";
-    case 5: return "omega";
-    case 6: return "Ts";
-    case 7: return "estimator";
-    case 8: return "theta";
-    default: return 0;
-  }
-}
-
-CASADI_SYMBOL_EXPORT const char* arm2r_velocity_estimate_name_out(casadi_int i) {
-  switch (i) {
-    case 0: return "q_hat_next";
-    case 1: return "v_hat_next";
-    default: return 0;
-  }
-}
-
-CASADI_SYMBOL_EXPORT const casadi_int* arm2r_velocity_estimate_sparsity_in(casadi_int i) {
-  switch (i) {
-    case 0: return casadi_s0;
-    case 1: return casadi_s0;
-    case 2: return casadi_s0;
-    case 3: return casadi_s0;
-    case 4: return casadi_s0;
-    case 5: return casadi_s1;
-    case 6: return casadi_s1;
-    case 7: return casadi_s1;
-    case 8: return casadi_s2;
-    default: return 0;
-  }
-}
-
-CASADI_SYMBOL_EXPORT const casadi_int* arm2r_velocity_estimate_sparsity_out(casadi_int i) {
-  switch (i) {
-    case 0: return casadi_s0;
-    case 1: return casadi_s0;
-    default: return 0;
-  }
-}
-
-CASADI_SYMBOL_EXPORT int arm2r_velocity_estimate_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
-  if (sz_arg) *sz_arg = 9;
-  if (sz_res) *sz_res = 2;
-  if (sz_iw) *sz_iw = 0;
-  if (sz_w) *sz_w = 0;
-  return 0;
-}
-
-CASADI_SYMBOL_EXPORT int arm2r_velocity_estimate_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
-  if (sz_arg) *sz_arg = 9*sizeof(const casadi_real*);
-  if (sz_res) *sz_res = 2*sizeof(casadi_real*);
-  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
-  if (sz_w) *sz_w = 0*sizeof(casadi_real);
-  return 0;
-}
-
 /* arm2r_residual_step:(q[2],v[2],tau_prev[2],r_prev[2],integral[2],K[2],Ts,theta[9])->(integral_next[2],r[2]) */
-static int casadi_f2(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f1(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32;
@@ -1156,7 +716,7 @@ static int casadi_f2(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int arm2r_residual_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f2(arg, res, iw, w, mem);
+  return casadi_f1(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int arm2r_residual_step_checkout(void) {
@@ -1243,7 +803,7 @@ CASADI_SYMBOL_EXPORT int arm2r_residual_step_work_bytes(casadi_int *sz_arg, casa
 }
 
 /* arm2r_isolated_link:(r[2],threshold[2])->(link) */
-static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f2(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a0, a1, a2, a3;
   a0=arg[1]? arg[1][1] : 0;
   a1=arg[0]? arg[0][1] : 0;
@@ -1265,7 +825,7 @@ static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int arm2r_isolated_link(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f3(arg, res, iw, w, mem);
+  return casadi_f2(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int arm2r_isolated_link_checkout(void) {
@@ -1338,7 +898,7 @@ CASADI_SYMBOL_EXPORT int arm2r_isolated_link_work_bytes(casadi_int *sz_arg, casa
 }
 
 /* arm2r_friction:(dq[2],friction[5])->(tau_f[2]) */
-static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a0, a1, a2, a3;
   a0=arg[1]? arg[1][0] : 0;
   a1=arg[0]? arg[0][0] : 0;
@@ -1363,7 +923,7 @@ static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int arm2r_friction(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f4(arg, res, iw, w, mem);
+  return casadi_f3(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int arm2r_friction_checkout(void) {
@@ -1436,7 +996,7 @@ CASADI_SYMBOL_EXPORT int arm2r_friction_work_bytes(casadi_int *sz_arg, casadi_in
 }
 
 /* arm2r_threshold:(q[2],v[2],tau[2],theta[9],threshold0[2],coef_velocity[2],coef_torque[2])->(threshold[2]) */
-static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a0, a1, a2, a3, a4, a5, a6, a7, a8;
   a0=arg[4]? arg[4][0] : 0;
   a1=arg[5]? arg[5][0] : 0;
@@ -1489,7 +1049,7 @@ static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int arm2r_threshold(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f5(arg, res, iw, w, mem);
+  return casadi_f4(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int arm2r_threshold_checkout(void) {
@@ -1572,7 +1132,7 @@ CASADI_SYMBOL_EXPORT int arm2r_threshold_work_bytes(casadi_int *sz_arg, casadi_i
 }
 
 /* arm2r_momentum_theta:(q[2],v[2],theta[9])->(p[2]) */
-static int casadi_f6(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13;
   a00=arg[2]? arg[2][5] : 0;
@@ -1659,7 +1219,7 @@ static int casadi_f6(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int arm2r_momentum_theta(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f6(arg, res, iw, w, mem);
+  return casadi_f5(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int arm2r_momentum_theta_checkout(void) {
@@ -1734,7 +1294,7 @@ CASADI_SYMBOL_EXPORT int arm2r_momentum_theta_work_bytes(casadi_int *sz_arg, cas
 }
 
 /* arm2r_computed_torque:(q[2],v[2],q_d[2],dq_d[2],ddq_d[2],Kp[2],Kd[2],theta[9])->(tau[2]) */
-static int casadi_f7(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f6(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
@@ -2029,7 +1589,7 @@ static int casadi_f7(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int arm2r_computed_torque(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f7(arg, res, iw, w, mem);
+  return casadi_f6(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int arm2r_computed_torque_checkout(void) {
@@ -2114,7 +1674,7 @@ CASADI_SYMBOL_EXPORT int arm2r_computed_torque_work_bytes(casadi_int *sz_arg, ca
 }
 
 /* arm2r_hybrid_torque:(q[2],v[2],r[2],s_d,ds_d,f_d,xi[2],gains[4],Ts,theta[9])->(tau[2],s,f,xi_next[2]) */
-static int casadi_f8(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f7(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
@@ -2439,7 +1999,7 @@ static int casadi_f8(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int arm2r_hybrid_torque(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f8(arg, res, iw, w, mem);
+  return casadi_f7(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int arm2r_hybrid_torque_checkout(void) {
@@ -2534,7 +2094,7 @@ CASADI_SYMBOL_EXPORT int arm2r_hybrid_torque_work_bytes(casadi_int *sz_arg, casa
 }
 
 /* arm2r_identify_internal:(q[2],r[2],threshold[2],theta[9])->(estimate[6]) */
-static int casadi_f9(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f8(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19;
   a00=arg[2]? arg[2][1] : 0;
@@ -2649,7 +2209,7 @@ static int casadi_f9(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int arm2r_identify_internal(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f9(arg, res, iw, w, mem);
+  return casadi_f8(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int arm2r_identify_internal_checkout(void) {
@@ -2726,7 +2286,7 @@ CASADI_SYMBOL_EXPORT int arm2r_identify_internal_work_bytes(casadi_int *sz_arg, 
 }
 
 /* arm2r_identify_tip:(q[2],r[2],threshold[2],theta[9])->(estimate[6]) */
-static int casadi_f10(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f9(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24;
@@ -2880,7 +2440,7 @@ static int casadi_f10(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int arm2r_identify_tip(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f10(arg, res, iw, w, mem);
+  return casadi_f9(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int arm2r_identify_tip_checkout(void) {
@@ -2957,7 +2517,7 @@ CASADI_SYMBOL_EXPORT int arm2r_identify_tip_work_bytes(casadi_int *sz_arg, casad
 }
 
 /* arm2r_reflex_torque:(q[2],r[2],K_R[2],theta[9])->(tau[2]) */
-static int casadi_f11(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f10(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a0, a1, a2, a3, a4, a5;
   a0=arg[0]? arg[0][0] : 0;
   a1=arg[0]? arg[0][1] : 0;
@@ -2994,7 +2554,7 @@ static int casadi_f11(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int arm2r_reflex_torque(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f11(arg, res, iw, w, mem);
+  return casadi_f10(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int arm2r_reflex_torque_checkout(void) {
@@ -3071,7 +2631,7 @@ CASADI_SYMBOL_EXPORT int arm2r_reflex_torque_work_bytes(casadi_int *sz_arg, casa
 }
 
 /* arm2r_admittance_reference:(q_ref[2],r[2],K_R[2],Ts)->(q_ref_next[2],dq_ref[2]) */
-static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f11(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a0, a1, a2, a3, a4;
   a0=arg[0]? arg[0][0] : 0;
   a1=arg[3]? arg[3][0] : 0;
@@ -3094,7 +2654,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int arm2r_admittance_reference(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f12(arg, res, iw, w, mem);
+  return casadi_f11(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int arm2r_admittance_reference_checkout(void) {

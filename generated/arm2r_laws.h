@@ -35,24 +35,6 @@ int arm2r_velocity_observer_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, c
 #define arm2r_velocity_observer_SZ_RES 2
 #define arm2r_velocity_observer_SZ_IW 0
 #define arm2r_velocity_observer_SZ_W 0
-int arm2r_velocity_estimate(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int arm2r_velocity_estimate_checkout(void);
-void arm2r_velocity_estimate_release(int mem);
-void arm2r_velocity_estimate_incref(void);
-void arm2r_velocity_estimate_decref(void);
-casadi_int arm2r_velocity_estimate_n_in(void);
-casadi_int arm2r_velocity_estimate_n_out(void);
-casadi_real arm2r_velocity_estimate_default_in(casadi_int i);
-const char* arm2r_velocity_estimate_name_in(casadi_int i);
-const char* arm2r_velocity_estimate_name_out(casadi_int i);
-const casadi_int* arm2r_velocity_estimate_sparsity_in(casadi_int i);
-const casadi_int* arm2r_velocity_estimate_sparsity_out(casadi_int i);
-int arm2r_velocity_estimate_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int arm2r_velocity_estimate_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define arm2r_velocity_estimate_SZ_ARG 9
-#define arm2r_velocity_estimate_SZ_RES 2
-#define arm2r_velocity_estimate_SZ_IW 0
-#define arm2r_velocity_estimate_SZ_W 0
 int arm2r_residual_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int arm2r_residual_step_checkout(void);
 void arm2r_residual_step_release(int mem);

@@ -33,7 +33,6 @@ extern "C" {
 #define casadi_f1 CASADI_PREFIX(f1)
 #define casadi_f10 CASADI_PREFIX(f10)
 #define casadi_f11 CASADI_PREFIX(f11)
-#define casadi_f12 CASADI_PREFIX(f12)
 #define casadi_f2 CASADI_PREFIX(f2)
 #define casadi_f3 CASADI_PREFIX(f3)
 #define casadi_f4 CASADI_PREFIX(f4)
@@ -944,892 +943,8 @@ CASADI_SYMBOL_EXPORT int arm3r_velocity_observer_work_bytes(casadi_int *sz_arg, 
   return 0;
 }
 
-/* arm3r_velocity_estimate:(q_meas[3],q_hat[3],v_hat[3],tau[3],r[3],omega,Ts,estimator,theta[13])->(q_hat_next[3],v_hat_next[3]) */
-static int casadi_f1(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
-  casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
-  casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
-  casadi_real a36, a37, a38, a39, a40, a41, a42, a43, a44, a45, a46, a47;
-  casadi_real a48, a49, a50, a51, a52, a53, a54, a55, a56, a57, a58, a59;
-  casadi_real a60, a61, a62, a63, a64, a65, a66, a67, a68, a69, a70, a71;
-  casadi_real a72, a73, a74, a75, a76, a77, a78, a79, a80, a81, a82, a83;
-  casadi_real a84, a85, a86, a87, a88, a89;
-  a00=arg[7]? arg[7][0] : 0;
-  a01=0.;
-  a01=(a00==a01);
-  a02=arg[1]? arg[1][0] : 0;
-  a03=arg[6]? arg[6][0] : 0;
-  a04=arg[2]? arg[2][0] : 0;
-  a05=arg[8]? arg[8][8] : 0;
-  a06=arg[1]? arg[1][1] : 0;
-  a07=(a02+a06);
-  a08=arg[1]? arg[1][2] : 0;
-  a09=(a07+a08);
-  a10=sin(a09);
-  a11=arg[8]? arg[8][11] : 0;
-  a12=5.0000000000000000e-01;
-  a13=arg[8]? arg[8][2] : 0;
-  a14=(a12*a13);
-  a15=arg[8]? arg[8][4] : 0;
-  a16=sin(a07);
-  a17=(a15*a16);
-  a18=(a11*a10);
-  a19=(a17+a18);
-  a19=(2.*a19);
-  a19=(a14*a19);
-  a20=(a11*a19);
-  a21=(a10*a20);
-  a22=(a05+a21);
-  a09=cos(a09);
-  a07=cos(a07);
-  a23=(a15*a07);
-  a24=(a11*a09);
-  a25=(a23+a24);
-  a25=(2.*a25);
-  a25=(a14*a25);
-  a26=(a11*a25);
-  a27=(a09*a26);
-  a22=(a22+a27);
-  a28=(a15*a19);
-  a29=(a16*a28);
-  a22=(a22+a29);
-  a30=(a15*a25);
-  a31=(a07*a30);
-  a22=(a22+a31);
-  a32=arg[8]? arg[8][7] : 0;
-  a22=(a22+a32);
-  a33=arg[8]? arg[8][10] : 0;
-  a34=arg[8]? arg[8][1] : 0;
-  a35=(a12*a34);
-  a36=(a33*a16);
-  a37=(2.*a36);
-  a37=(a35*a37);
-  a38=(a33*a37);
-  a39=(a16*a38);
-  a22=(a22+a39);
-  a40=(a33*a07);
-  a41=(2.*a40);
-  a41=(a35*a41);
-  a42=(a33*a41);
-  a43=(a07*a42);
-  a22=(a22+a43);
-  a44=(2.*a18);
-  a44=(a14*a44);
-  a45=(a11*a44);
-  a46=(a10*a45);
-  a47=(a05+a46);
-  a48=(2.*a24);
-  a48=(a14*a48);
-  a49=(a11*a48);
-  a50=(a09*a49);
-  a47=(a47+a50);
-  a51=(a22*a47);
-  a52=(a15*a44);
-  a53=(a16*a52);
-  a54=(a47+a53);
-  a55=(a15*a48);
-  a56=(a07*a55);
-  a54=(a54+a56);
-  a57=casadi_sq(a54);
-  a51=(a51-a57);
-  a57=sin(a02);
-  a58=arg[8]? arg[8][3] : 0;
-  a59=(a58*a57);
-  a17=(a59+a17);
-  a17=(a17+a18);
-  a17=(2.*a17);
-  a17=(a14*a17);
-  a18=(a58*a17);
-  a60=(a57*a18);
-  a60=(a05+a60);
-  a61=(a11*a17);
-  a62=(a10*a61);
-  a60=(a60+a62);
-  a62=cos(a02);
-  a63=(a58*a62);
-  a23=(a63+a23);
-  a23=(a23+a24);
-  a23=(2.*a23);
-  a23=(a14*a23);
-  a24=(a11*a23);
-  a64=(a09*a24);
-  a60=(a60+a64);
-  a17=(a15*a17);
-  a64=(a16*a17);
-  a60=(a60+a64);
-  a64=(a15*a23);
-  a65=(a07*a64);
-  a60=(a60+a65);
-  a23=(a58*a23);
-  a65=(a62*a23);
-  a60=(a60+a65);
-  a60=(a60+a32);
-  a59=(a59+a36);
-  a59=(2.*a59);
-  a59=(a35*a59);
-  a36=(a58*a59);
-  a65=(a57*a36);
-  a60=(a60+a65);
-  a59=(a33*a59);
-  a65=(a16*a59);
-  a60=(a60+a65);
-  a63=(a63+a40);
-  a63=(2.*a63);
-  a63=(a35*a63);
-  a40=(a33*a63);
-  a65=(a07*a40);
-  a60=(a60+a65);
-  a63=(a58*a63);
-  a65=(a62*a63);
-  a60=(a60+a65);
-  a65=arg[8]? arg[8][6] : 0;
-  a60=(a60+a65);
-  a65=arg[8]? arg[8][9] : 0;
-  a66=arg[8]? arg[8][0] : 0;
-  a67=(a12*a66);
-  a68=(a65*a57);
-  a68=(2.*a68);
-  a68=(a67*a68);
-  a68=(a65*a68);
-  a69=(a57*a68);
-  a60=(a60+a69);
-  a69=(a65*a62);
-  a69=(2.*a69);
-  a69=(a67*a69);
-  a69=(a65*a69);
-  a70=(a62*a69);
-  a60=(a60+a70);
-  a70=(a60*a51);
-  a19=(a58*a19);
-  a71=(a57*a19);
-  a71=(a05+a71);
-  a71=(a71+a21);
-  a71=(a71+a27);
-  a71=(a71+a29);
-  a71=(a71+a31);
-  a25=(a58*a25);
-  a31=(a62*a25);
-  a71=(a71+a31);
-  a71=(a71+a32);
-  a37=(a58*a37);
-  a32=(a57*a37);
-  a71=(a71+a32);
-  a71=(a71+a39);
-  a71=(a71+a43);
-  a41=(a58*a41);
-  a43=(a62*a41);
-  a71=(a71+a43);
-  a43=(a71*a47);
-  a44=(a58*a44);
-  a39=(a57*a44);
-  a05=(a05+a39);
-  a05=(a05+a46);
-  a05=(a05+a50);
-  a05=(a05+a53);
-  a05=(a05+a56);
-  a48=(a58*a48);
-  a56=(a62*a48);
-  a05=(a05+a56);
-  a56=(a54*a05);
-  a56=(a43-a56);
-  a53=(a71*a56);
-  a70=(a70-a53);
-  a53=(a71*a54);
-  a50=(a22*a05);
-  a50=(a53-a50);
-  a46=(a05*a50);
-  a70=(a70+a46);
-  a51=(a51/a70);
-  a46=arg[3]? arg[3][0] : 0;
-  a39=arg[4]? arg[4][0] : 0;
-  a46=(a46+a39);
-  a39=(a62*a04);
-  a32=(a18*a39);
-  a31=(a58*a39);
-  a29=arg[2]? arg[2][1] : 0;
-  a27=(a04+a29);
-  a21=(a07*a27);
-  a72=(a15*a21);
-  a73=(a31+a72);
-  a74=arg[2]? arg[2][2] : 0;
-  a75=(a27+a74);
-  a76=(a09*a75);
-  a77=(a11*a76);
-  a73=(a73+a77);
-  a73=(2.*a73);
-  a73=(a14*a73);
-  a78=(a58*a73);
-  a78=(a57*a78);
-  a32=(a32+a78);
-  a78=(a61*a76);
-  a79=(a11*a73);
-  a79=(a10*a79);
-  a78=(a78+a79);
-  a32=(a32+a78);
-  a78=(a57*a04);
-  a79=(a58*a78);
-  a27=(a16*a27);
-  a80=(a15*a27);
-  a81=(a79+a80);
-  a75=(a10*a75);
-  a82=(a11*a75);
-  a81=(a81+a82);
-  a81=(-a81);
-  a81=(2.*a81);
-  a81=(a14*a81);
-  a83=(a11*a81);
-  a83=(a09*a83);
-  a84=(a24*a75);
-  a83=(a83-a84);
-  a32=(a32+a83);
-  a83=(a17*a21);
-  a73=(a15*a73);
-  a73=(a16*a73);
-  a83=(a83+a73);
-  a32=(a32+a83);
-  a83=(a15*a81);
-  a83=(a07*a83);
-  a73=(a64*a27);
-  a83=(a83-a73);
-  a32=(a32+a83);
-  a81=(a58*a81);
-  a81=(a62*a81);
-  a83=(a23*a78);
-  a81=(a81-a83);
-  a32=(a32+a81);
-  a81=(a36*a39);
-  a83=(a33*a21);
-  a31=(a31+a83);
-  a31=(2.*a31);
-  a31=(a35*a31);
-  a73=(a58*a31);
-  a73=(a57*a73);
-  a81=(a81+a73);
-  a32=(a32+a81);
-  a81=(a59*a21);
-  a31=(a33*a31);
-  a31=(a16*a31);
-  a81=(a81+a31);
-  a32=(a32+a81);
-  a81=(a33*a27);
-  a79=(a79+a81);
-  a79=(-a79);
-  a79=(2.*a79);
-  a79=(a35*a79);
-  a31=(a33*a79);
-  a31=(a07*a31);
-  a73=(a40*a27);
-  a31=(a31-a73);
-  a32=(a32+a31);
-  a79=(a58*a79);
-  a79=(a62*a79);
-  a31=(a63*a78);
-  a79=(a79-a31);
-  a32=(a32+a79);
-  a79=(a68*a39);
-  a31=(a65*a39);
-  a31=(2.*a31);
-  a31=(a67*a31);
-  a31=(a65*a31);
-  a31=(a57*a31);
-  a79=(a79+a31);
-  a32=(a32+a79);
-  a79=(a65*a78);
-  a79=(-a79);
-  a79=(2.*a79);
-  a79=(a67*a79);
-  a79=(a65*a79);
-  a79=(a62*a79);
-  a31=(a69*a78);
-  a79=(a79-a31);
-  a32=(a32+a79);
-  a32=(a04*a32);
-  a79=(a19*a39);
-  a72=(a72+a77);
-  a72=(2.*a72);
-  a72=(a14*a72);
-  a31=(a58*a72);
-  a31=(a57*a31);
-  a79=(a79+a31);
-  a31=(a20*a76);
-  a73=(a11*a72);
-  a73=(a10*a73);
-  a31=(a31+a73);
-  a79=(a79+a31);
-  a80=(a80+a82);
-  a80=(-a80);
-  a80=(2.*a80);
-  a80=(a14*a80);
-  a73=(a11*a80);
-  a73=(a09*a73);
-  a84=(a26*a75);
-  a73=(a73-a84);
-  a79=(a79+a73);
-  a84=(a28*a21);
-  a72=(a15*a72);
-  a72=(a16*a72);
-  a84=(a84+a72);
-  a79=(a79+a84);
-  a72=(a15*a80);
-  a72=(a07*a72);
-  a85=(a30*a27);
-  a72=(a72-a85);
-  a79=(a79+a72);
-  a80=(a58*a80);
-  a80=(a62*a80);
-  a85=(a25*a78);
-  a80=(a80-a85);
-  a79=(a79+a80);
-  a80=(a37*a39);
-  a83=(2.*a83);
-  a83=(a35*a83);
-  a85=(a58*a83);
-  a85=(a57*a85);
-  a80=(a80+a85);
-  a79=(a79+a80);
-  a80=(a38*a21);
-  a83=(a33*a83);
-  a83=(a16*a83);
-  a80=(a80+a83);
-  a79=(a79+a80);
-  a81=(-a81);
-  a81=(2.*a81);
-  a81=(a35*a81);
-  a83=(a33*a81);
-  a83=(a07*a83);
-  a85=(a42*a27);
-  a83=(a83-a85);
-  a79=(a79+a83);
-  a81=(a58*a81);
-  a81=(a62*a81);
-  a85=(a41*a78);
-  a81=(a81-a85);
-  a79=(a79+a81);
-  a81=(a29*a79);
-  a32=(a32+a81);
-  a39=(a44*a39);
-  a77=(2.*a77);
-  a77=(a14*a77);
-  a81=(a58*a77);
-  a81=(a57*a81);
-  a39=(a39+a81);
-  a76=(a45*a76);
-  a81=(a11*a77);
-  a81=(a10*a81);
-  a76=(a76+a81);
-  a39=(a39+a76);
-  a82=(-a82);
-  a82=(2.*a82);
-  a82=(a14*a82);
-  a81=(a11*a82);
-  a81=(a09*a81);
-  a75=(a49*a75);
-  a81=(a81-a75);
-  a39=(a39+a81);
-  a21=(a52*a21);
-  a77=(a15*a77);
-  a77=(a16*a77);
-  a21=(a21+a77);
-  a39=(a39+a21);
-  a77=(a15*a82);
-  a77=(a07*a77);
-  a27=(a55*a27);
-  a77=(a77-a27);
-  a39=(a39+a77);
-  a82=(a58*a82);
-  a82=(a62*a82);
-  a78=(a48*a78);
-  a82=(a82-a78);
-  a39=(a39+a82);
-  a82=(a74*a39);
-  a32=(a32+a82);
-  a82=casadi_sq(a04);
-  a68=(a68*a82);
-  a78=(a57*a82);
-  a27=(a65*a78);
-  a27=(a67*a27);
-  a27=(2.*a27);
-  a27=(a65*a27);
-  a68=(a68+a27);
-  a68=(a62*a68);
-  a69=(a69*a82);
-  a27=(a62*a82);
-  a75=(a65*a27);
-  a67=(a67*a75);
-  a67=(2.*a67);
-  a67=(a65*a67);
-  a69=(a69+a67);
-  a69=(a57*a69);
-  a68=(a68-a69);
-  a69=(a04*a29);
-  a67=(2.*a69);
-  a41=(a41*a67);
-  a63=(a63*a82);
-  a41=(a41+a63);
-  a27=(a58*a27);
-  a63=(a07*a82);
-  a75=(a33*a63);
-  a75=(a27+a75);
-  a75=(a35*a75);
-  a75=(2.*a75);
-  a85=(a58*a75);
-  a41=(a41+a85);
-  a41=(a57*a41);
-  a68=(a68-a41);
-  a41=casadi_sq(a29);
-  a41=(a41+a69);
-  a69=(a29*a04);
-  a41=(a41+a69);
-  a38=(a38*a41);
-  a69=(a16*a41);
-  a85=(a33*a69);
-  a86=(a57*a67);
-  a86=(a58*a86);
-  a85=(a85+a86);
-  a85=(a35*a85);
-  a85=(2.*a85);
-  a85=(a33*a85);
-  a38=(a38+a85);
-  a59=(a59*a82);
-  a38=(a38+a59);
-  a59=(a16*a82);
-  a85=(a33*a59);
-  a78=(a58*a78);
-  a85=(a85+a78);
-  a85=(a35*a85);
-  a85=(2.*a85);
-  a87=(a33*a85);
-  a38=(a38+a87);
-  a38=(a07*a38);
-  a42=(a42*a41);
-  a87=(a62*a67);
-  a87=(a58*a87);
-  a88=(a07*a41);
-  a89=(a33*a88);
-  a89=(a87+a89);
-  a35=(a35*a89);
-  a35=(2.*a35);
-  a35=(a33*a35);
-  a42=(a42+a35);
-  a40=(a40*a82);
-  a42=(a42+a40);
-  a75=(a33*a75);
-  a42=(a42+a75);
-  a42=(a16*a42);
-  a38=(a38-a42);
-  a68=(a68+a38);
-  a37=(a37*a67);
-  a36=(a36*a82);
-  a37=(a37+a36);
-  a85=(a58*a85);
-  a37=(a37+a85);
-  a37=(a62*a37);
-  a68=(a68+a37);
-  a37=(a04*a74);
-  a85=(2.*a37);
-  a48=(a48*a85);
-  a25=(a25*a67);
-  a48=(a48+a25);
-  a23=(a23*a82);
-  a48=(a48+a23);
-  a63=(a15*a63);
-  a27=(a27+a63);
-  a63=(a09*a82);
-  a63=(a11*a63);
-  a27=(a27+a63);
-  a27=(a14*a27);
-  a27=(2.*a27);
-  a63=(a58*a27);
-  a48=(a48+a63);
-  a48=(a57*a48);
-  a68=(a68-a48);
-  a48=casadi_sq(a74);
-  a63=(a29*a74);
-  a48=(a48+a63);
-  a48=(a48+a37);
-  a23=(a74*a29);
-  a48=(a48+a23);
-  a25=(a74*a04);
-  a48=(a48+a25);
-  a45=(a45*a48);
-  a63=(a63+a37);
-  a63=(a63+a23);
-  a63=(a63+a25);
-  a25=(a16*a63);
-  a25=(a15*a25);
-  a23=(a10*a48);
-  a23=(a11*a23);
-  a25=(a25+a23);
-  a23=(a57*a85);
-  a23=(a58*a23);
-  a25=(a25+a23);
-  a25=(a14*a25);
-  a25=(2.*a25);
-  a25=(a11*a25);
-  a45=(a45+a25);
-  a20=(a20*a41);
-  a45=(a45+a20);
-  a69=(a15*a69);
-  a20=(a10*a41);
-  a20=(a11*a20);
-  a69=(a69+a20);
-  a69=(a69+a86);
-  a69=(a14*a69);
-  a69=(2.*a69);
-  a86=(a11*a69);
-  a45=(a45+a86);
-  a61=(a61*a82);
-  a45=(a45+a61);
-  a59=(a15*a59);
-  a61=(a10*a82);
-  a61=(a11*a61);
-  a59=(a59+a61);
-  a59=(a59+a78);
-  a59=(a14*a59);
-  a59=(2.*a59);
-  a78=(a11*a59);
-  a45=(a45+a78);
-  a45=(a09*a45);
-  a49=(a49*a48);
-  a78=(a62*a85);
-  a78=(a58*a78);
-  a61=(a07*a63);
-  a61=(a15*a61);
-  a78=(a78+a61);
-  a48=(a09*a48);
-  a48=(a11*a48);
-  a78=(a78+a48);
-  a78=(a14*a78);
-  a78=(2.*a78);
-  a78=(a11*a78);
-  a49=(a49+a78);
-  a26=(a26*a41);
-  a49=(a49+a26);
-  a88=(a15*a88);
-  a87=(a87+a88);
-  a09=(a09*a41);
-  a09=(a11*a09);
-  a87=(a87+a09);
-  a14=(a14*a87);
-  a14=(2.*a14);
-  a87=(a11*a14);
-  a49=(a49+a87);
-  a24=(a24*a82);
-  a49=(a49+a24);
-  a24=(a11*a27);
-  a49=(a49+a24);
-  a49=(a10*a49);
-  a45=(a45-a49);
-  a68=(a68+a45);
-  a52=(a52*a63);
-  a28=(a28*a41);
-  a52=(a52+a28);
-  a69=(a15*a69);
-  a52=(a52+a69);
-  a17=(a17*a82);
-  a52=(a52+a17);
-  a17=(a15*a59);
-  a52=(a52+a17);
-  a07=(a07*a52);
-  a55=(a55*a63);
-  a30=(a30*a41);
-  a55=(a55+a30);
-  a14=(a15*a14);
-  a55=(a55+a14);
-  a64=(a64*a82);
-  a55=(a55+a64);
-  a27=(a15*a27);
-  a55=(a55+a27);
-  a55=(a16*a55);
-  a07=(a07-a55);
-  a68=(a68+a07);
-  a44=(a44*a85);
-  a19=(a19*a67);
-  a44=(a44+a19);
-  a18=(a18*a82);
-  a44=(a44+a18);
-  a59=(a58*a59);
-  a44=(a44+a59);
-  a62=(a62*a44);
-  a68=(a68+a62);
-  a68=(a12*a68);
-  a32=(a32-a68);
-  a46=(a46-a32);
-  a32=arg[8]? arg[8][12] : 0;
-  a13=(a13*a32);
-  a11=(a11*a13);
-  a10=(a10*a11);
-  a15=(a15*a13);
-  a15=(a16*a15);
-  a15=(a10+a15);
-  a13=(a58*a13);
-  a13=(a57*a13);
-  a13=(a15+a13);
-  a34=(a34*a32);
-  a33=(a33*a34);
-  a16=(a16*a33);
-  a13=(a13+a16);
-  a58=(a58*a34);
-  a58=(a57*a58);
-  a13=(a13+a58);
-  a66=(a66*a32);
-  a65=(a65*a66);
-  a57=(a57*a65);
-  a13=(a13+a57);
-  a46=(a46-a13);
-  a51=(a51*a46);
-  a13=(a05*a54);
-  a43=(a43-a13);
-  a43=(a43/a70);
-  a13=arg[3]? arg[3][1] : 0;
-  a57=arg[4]? arg[4][1] : 0;
-  a13=(a13+a57);
-  a79=(a04*a79);
-  a31=(a31+a73);
-  a31=(a31+a84);
-  a31=(a31+a72);
-  a31=(a31+a80);
-  a31=(a31+a83);
-  a31=(a29*a31);
-  a79=(a79+a31);
-  a76=(a76+a81);
-  a21=(a76+a21);
-  a21=(a21+a77);
-  a77=(a74*a21);
-  a79=(a79+a77);
-  a38=(a38+a45);
-  a38=(a38+a07);
-  a38=(a12*a38);
-  a79=(a79-a38);
-  a13=(a13-a79);
-  a15=(a15+a16);
-  a13=(a13-a15);
-  a43=(a43*a13);
-  a51=(a51-a43);
-  a43=(a05*a22);
-  a53=(a53-a43);
-  a53=(a53/a70);
-  a43=arg[3]? arg[3][2] : 0;
-  a15=arg[4]? arg[4][2] : 0;
-  a43=(a43+a15);
-  a39=(a04*a39);
-  a21=(a29*a21);
-  a39=(a39+a21);
-  a76=(a74*a76);
-  a39=(a39+a76);
-  a12=(a12*a45);
-  a39=(a39-a12);
-  a43=(a43-a39);
-  a43=(a43-a10);
-  a53=(a53*a43);
-  a51=(a51+a53);
-  a51=(a03*a51);
-  a51=(a04+a51);
-  a53=(a03*a51);
-  a53=(a02+a53);
-  a10=1.;
-  a39=arg[5]? arg[5][0] : 0;
-  a39=(a39*a03);
-  a39=(-a39);
-  a39=exp(a39);
-  a12=casadi_sq(a39);
-  a12=(a10-a12);
-  a45=arg[0]? arg[0][0] : 0;
-  a76=(a45-a53);
-  a21=(a12*a76);
-  a53=(a53+a21);
-  a53=(a01?a53:0);
-  a21=(!a01);
-  a15=(a21?a45:0);
-  a53=(a53+a15);
-  if (res[0]!=0) res[0][0]=a53;
-  a47=(a60*a47);
-  a53=casadi_sq(a05);
-  a47=(a47-a53);
-  a47=(a47/a70);
-  a47=(a47*a13);
-  a56=(a56/a70);
-  a56=(a56*a46);
-  a47=(a47-a56);
-  a54=(a60*a54);
-  a56=(a05*a71);
-  a56=(a54-a56);
-  a56=(a56/a70);
-  a56=(a56*a43);
-  a47=(a47-a56);
-  a47=(a03*a47);
-  a47=(a29+a47);
-  a56=(a03*a47);
-  a56=(a06+a56);
-  a53=arg[0]? arg[0][1] : 0;
-  a15=(a53-a56);
-  a16=(a12*a15);
-  a56=(a56+a16);
-  a56=(a01?a56:0);
-  a16=(a21?a53:0);
-  a56=(a56+a16);
-  if (res[0]!=0) res[0][1]=a56;
-  a50=(a50/a70);
-  a50=(a50*a46);
-  a05=(a71*a05);
-  a54=(a54-a05);
-  a54=(a54/a70);
-  a54=(a54*a13);
-  a50=(a50-a54);
-  a60=(a60*a22);
-  a71=casadi_sq(a71);
-  a60=(a60-a71);
-  a60=(a60/a70);
-  a60=(a60*a43);
-  a50=(a50+a60);
-  a50=(a03*a50);
-  a50=(a74+a50);
-  a60=(a03*a50);
-  a60=(a08+a60);
-  a43=arg[0]? arg[0][2] : 0;
-  a70=(a43-a60);
-  a12=(a12*a70);
-  a60=(a60+a12);
-  a60=(a01?a60:0);
-  a12=(a21?a43:0);
-  a60=(a60+a12);
-  if (res[0]!=0) res[0][2]=a60;
-  a39=(a10-a39);
-  a60=casadi_sq(a39);
-  a60=(a60/a03);
-  a76=(a60*a76);
-  a51=(a51+a76);
-  a51=(a01?a51:0);
-  a76=2.;
-  a00=(a00==a76);
-  a39=(a00?a39:0);
-  a00=(!a00);
-  a00=(a00?a10:0);
-  a39=(a39+a00);
-  a45=(a45-a02);
-  a45=(a45/a03);
-  a45=(a45-a04);
-  a45=(a39*a45);
-  a04=(a04+a45);
-  a04=(a21?a04:0);
-  a51=(a51+a04);
-  if (res[1]!=0) res[1][0]=a51;
-  a15=(a60*a15);
-  a47=(a47+a15);
-  a47=(a01?a47:0);
-  a53=(a53-a06);
-  a53=(a53/a03);
-  a53=(a53-a29);
-  a53=(a39*a53);
-  a29=(a29+a53);
-  a29=(a21?a29:0);
-  a47=(a47+a29);
-  if (res[1]!=0) res[1][1]=a47;
-  a60=(a60*a70);
-  a50=(a50+a60);
-  a01=(a01?a50:0);
-  a43=(a43-a08);
-  a43=(a43/a03);
-  a43=(a43-a74);
-  a39=(a39*a43);
-  a74=(a74+a39);
-  a21=(a21?a74:0);
-  a01=(a01+a21);
-  if (res[1]!=0) res[1][2]=a01;
-  return 0;
-}
-
-CASADI_SYMBOL_EXPORT int arm3r_velocity_estimate(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f1(arg, res, iw, w, mem);
-}
-
-CASADI_SYMBOL_EXPORT int arm3r_velocity_estimate_checkout(void) {
-  return 0;
-}
-
-CASADI_SYMBOL_EXPORT void arm3r_velocity_estimate_release(int mem) {
-}
-
-CASADI_SYMBOL_EXPORT void arm3r_velocity_estimate_incref(void) {
-}
-
-CASADI_SYMBOL_EXPORT void arm3r_velocity_estimate_decref(void) {
-}
-
-CASADI_SYMBOL_EXPORT casadi_int arm3r_velocity_estimate_n_in(void) { return 9;}
-
-CASADI_SYMBOL_EXPORT casadi_int arm3r_velocity_estimate_n_out(void) { return 2;}
-
-CASADI_SYMBOL_EXPORT casadi_real arm3r_velocity_estimate_default_in(casadi_int i) {
-  switch (i) {
-    default: return 0;
-  }
-}
-
-CASADI_SYMBOL_EXPORT const char* arm3r_velocity_estimate_name_in(casadi_int i) {
-  switch (i) {
-    case 0: return "q_meas";
-    case 1: return "q_hat";
-    case 2: return "v_hat";
-    case 3: return "tau";
-    case 4: return "r";
-    case 5: return "omega";
-    case 6: return "Ts";
-    case 7: return "estimator";
-    case 8: return "theta";
-    default: return 0;
-  }
-}
-
-CASADI_SYMBOL_EXPORT const char* arm3r_velocity_estimate_name_out(casadi_int i) {
-  switch (i) {
-    case 0: return "q_hat_next";
-    case 1: return "v_hat_next";
-    default: return 0;
-  }
-}
-
-CASADI_SYMBOL_EXPORT const casadi_int* arm3r_velocity_estimate_sparsity_in(casadi_int i) {
-  switch (i) {
-    case 0: return casadi_s0;
-    case 1: return casadi_s0;
-    case 2: return casadi_s0;
-    case 3: return casadi_s0;
-    case 4: return casadi_s0;
-    case 5: return casadi_s1;
-    case 6: return casadi_s1;
-    case 7: return casadi_s1;
-    case 8: return casadi_s2;
-    default: return 0;
-  }
-}
-
-CASADI_SYMBOL_EXPORT const casadi_int* arm3r_velocity_estimate_sparsity_out(casadi_int i) {
-  switch (i) {
-    case 0: return casadi_s0;
-    case 1: return casadi_s0;
-    default: return 0;
-  }
-}
-
-CASADI_SYMBOL_EXPORT int arm3r_velocity_estimate_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
-  if (sz_arg) *sz_arg = 9;
-  if (sz_res) *sz_res = 2;
-  if (sz_iw) *sz_iw = 0;
-  if (sz_w) *sz_w = 0;
-  return 0;
-}
-
-CASADI_SYMBOL_EXPORT int arm3r_velocity_estimate_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
-  if (sz_arg) *sz_arg = 9*sizeof(const casadi_real*);
-  if (sz_res) *sz_res = 2*sizeof(casadi_real*);
-  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
-  if (sz_w) *sz_w = 0*sizeof(casadi_real);
-  return 0;
-}
-
 /* arm3r_residual_step:(q[3],v[3],tau_prev[3],r_prev[3],integral[3],K[3],Ts,theta[13])->(integral_next[3],r[3]) */
-static int casadi_f2(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f1(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
@@ -2299,7 +1414,7 @@ static int casadi_f2(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int arm3r_residual_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f2(arg, res, iw, w, mem);
+  return casadi_f1(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int arm3r_residual_step_checkout(void) {
@@ -2386,7 +1501,7 @@ CASADI_SYMBOL_EXPORT int arm3r_residual_step_work_bytes(casadi_int *sz_arg, casa
 }
 
 /* arm3r_isolated_link:(r[3],threshold[3])->(link) */
-static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f2(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a0, a1, a2, a3, a4, a5;
   a0=arg[1]? arg[1][2] : 0;
   a1=arg[0]? arg[0][2] : 0;
@@ -2417,7 +1532,7 @@ static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int arm3r_isolated_link(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f3(arg, res, iw, w, mem);
+  return casadi_f2(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int arm3r_isolated_link_checkout(void) {
@@ -2490,7 +1605,7 @@ CASADI_SYMBOL_EXPORT int arm3r_isolated_link_work_bytes(casadi_int *sz_arg, casa
 }
 
 /* arm3r_friction:(dq[3],friction[7])->(tau_f[3]) */
-static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a0, a1, a2, a3;
   a0=arg[1]? arg[1][0] : 0;
   a1=arg[0]? arg[0][0] : 0;
@@ -2524,7 +1639,7 @@ static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int arm3r_friction(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f4(arg, res, iw, w, mem);
+  return casadi_f3(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int arm3r_friction_checkout(void) {
@@ -2597,7 +1712,7 @@ CASADI_SYMBOL_EXPORT int arm3r_friction_work_bytes(casadi_int *sz_arg, casadi_in
 }
 
 /* arm3r_threshold:(q[3],v[3],tau[3],theta[13],threshold0[3],coef_velocity[3],coef_torque[3])->(threshold[3]) */
-static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   a00=arg[4]? arg[4][0] : 0;
   a01=arg[5]? arg[5][0] : 0;
@@ -2680,7 +1795,7 @@ static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int arm3r_threshold(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f5(arg, res, iw, w, mem);
+  return casadi_f4(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int arm3r_threshold_checkout(void) {
@@ -2763,7 +1878,7 @@ CASADI_SYMBOL_EXPORT int arm3r_threshold_work_bytes(casadi_int *sz_arg, casadi_i
 }
 
 /* arm3r_momentum_theta:(q[3],v[3],theta[13])->(p[3]) */
-static int casadi_f6(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25;
@@ -2958,7 +2073,7 @@ static int casadi_f6(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int arm3r_momentum_theta(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f6(arg, res, iw, w, mem);
+  return casadi_f5(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int arm3r_momentum_theta_checkout(void) {
@@ -3033,7 +2148,7 @@ CASADI_SYMBOL_EXPORT int arm3r_momentum_theta_work_bytes(casadi_int *sz_arg, cas
 }
 
 /* arm3r_computed_torque:(q[3],v[3],q_d[3],dq_d[3],ddq_d[3],Kp[3],Kd[3],theta[13])->(tau[3]) */
-static int casadi_f7(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f6(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
@@ -3727,7 +2842,7 @@ static int casadi_f7(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int arm3r_computed_torque(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f7(arg, res, iw, w, mem);
+  return casadi_f6(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int arm3r_computed_torque_checkout(void) {
@@ -3812,7 +2927,7 @@ CASADI_SYMBOL_EXPORT int arm3r_computed_torque_work_bytes(casadi_int *sz_arg, ca
 }
 
 /* arm3r_hybrid_torque:(q[3],v[3],r[3],s_d[2],ds_d[2],f_d,xi[3],gains[4],Ts,theta[13])->(tau[3],s[2],f,xi_next[3]) */
-static int casadi_f8(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f7(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a000, a001, a002, a003, a004, a005, a006, a007, a008, a009, a010, a011;
   casadi_real a012, a013, a014, a015, a016, a017, a018, a019, a020, a021, a022, a023;
   casadi_real a024, a025, a026, a027, a028, a029, a030, a031, a032, a033, a034, a035;
@@ -4637,7 +3752,7 @@ static int casadi_f8(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int arm3r_hybrid_torque(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f8(arg, res, iw, w, mem);
+  return casadi_f7(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int arm3r_hybrid_torque_checkout(void) {
@@ -4732,7 +3847,7 @@ CASADI_SYMBOL_EXPORT int arm3r_hybrid_torque_work_bytes(casadi_int *sz_arg, casa
 }
 
 /* arm3r_identify_internal:(q[3],r[3],threshold[3],theta[13])->(estimate[6]) */
-static int casadi_f9(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f8(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27, a28, a29;
@@ -4959,7 +4074,7 @@ static int casadi_f9(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int arm3r_identify_internal(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f9(arg, res, iw, w, mem);
+  return casadi_f8(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int arm3r_identify_internal_checkout(void) {
@@ -5036,7 +4151,7 @@ CASADI_SYMBOL_EXPORT int arm3r_identify_internal_work_bytes(casadi_int *sz_arg, 
 }
 
 /* arm3r_identify_tip:(q[3],r[3],threshold[3],theta[13])->(estimate[6]) */
-static int casadi_f10(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f9(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
@@ -5305,7 +4420,7 @@ static int casadi_f10(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int arm3r_identify_tip(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f10(arg, res, iw, w, mem);
+  return casadi_f9(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int arm3r_identify_tip_checkout(void) {
@@ -5382,7 +4497,7 @@ CASADI_SYMBOL_EXPORT int arm3r_identify_tip_work_bytes(casadi_int *sz_arg, casad
 }
 
 /* arm3r_reflex_torque:(q[3],r[3],K_R[3],theta[13])->(tau[3]) */
-static int casadi_f11(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f10(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a0, a1, a2, a3, a4, a5, a6, a7, a8;
   a0=arg[0]? arg[0][0] : 0;
   a1=arg[0]? arg[0][1] : 0;
@@ -5441,7 +4556,7 @@ static int casadi_f11(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int arm3r_reflex_torque(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f11(arg, res, iw, w, mem);
+  return casadi_f10(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int arm3r_reflex_torque_checkout(void) {
@@ -5518,7 +4633,7 @@ CASADI_SYMBOL_EXPORT int arm3r_reflex_torque_work_bytes(casadi_int *sz_arg, casa
 }
 
 /* arm3r_admittance_reference:(q_ref[3],r[3],K_R[3],Ts)->(q_ref_next[3],dq_ref[3]) */
-static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f11(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a0, a1, a2, a3, a4, a5;
   a0=arg[0]? arg[0][0] : 0;
   a1=arg[3]? arg[3][0] : 0;
@@ -5549,7 +4664,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int arm3r_admittance_reference(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f12(arg, res, iw, w, mem);
+  return casadi_f11(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int arm3r_admittance_reference_checkout(void) {

@@ -81,7 +81,7 @@ def _laws(arm: PlanarArm, prefix: str) -> list[ca.Function]:
     sym = ca.SX.sym
     q, v, q_hat, v_hat, q_meas = sym("q", n), sym("v", n), sym("q_hat", n), sym("v_hat", n), sym("q_meas", n)
     tau, r, integ, K = sym("tau", n), sym("r", n), sym("integral", n), sym("K", n)
-    omega, Ts, thr, estimator = sym("omega"), sym("Ts"), sym("threshold", n), sym("estimator")
+    omega, Ts, thr = sym("omega"), sym("Ts"), sym("threshold", n)
     q_d, dq_d, ddq_d, Kp, Kd = sym("q_d", n), sym("dq_d", n), sym("ddq_d", n), sym("Kp", n), sym("Kd", n)
     friction, thr0, coef_v, coef_t = sym("friction", friction_size(n)), sym("threshold0", n), sym("a", n), sym("b", n)
     obs = laws.velocity_observer(arm, q_meas, q_hat, v_hat, tau, r, omega, Ts)
@@ -91,11 +91,6 @@ def _laws(arm: PlanarArm, prefix: str) -> list[ca.Function]:
             {"q_meas": q_meas, "q_hat": q_hat, "v_hat": v_hat, "tau": tau, "r": r, "omega": omega, "Ts": Ts,
              "theta": th},
             {"q_hat_next": obs[0], "v_hat_next": obs[1]}),
-        _fn(f"{prefix}_velocity_estimate",
-            {"q_meas": q_meas, "q_hat": q_hat, "v_hat": v_hat, "tau": tau, "r": r, "omega": omega, "Ts": Ts,
-             "estimator": estimator, "theta": th},
-            dict(zip(("q_hat_next", "v_hat_next"),
-                     laws.velocity_estimate(arm, q_meas, q_hat, v_hat, tau, r, omega, Ts, estimator), strict=True))),
         _fn(f"{prefix}_residual_step",
             {"q": q, "v": v, "tau_prev": tau, "r_prev": r, "integral": integ, "K": K, "Ts": Ts, "theta": th},
             {"integral_next": res[0], "r": res[1]}),

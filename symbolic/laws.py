@@ -9,8 +9,6 @@ library runs it:
   is a Luenberger observer of the rigid model driven by the commanded torque plus the
   residual (the current estimate of the contact torque, so that the estimate is unbiased
   while in contact), with both error poles placed at ``z = exp(-omega Ts)``.
-* :func:`velocity_estimate` - that observer or a (filtered) backward difference of the readings,
-  chosen at run time.
 * :func:`residual_step` - eq. (5), Euler-integrated: ``r_k = (1 - K Ts) r_{k-1} + K Ts tau_c``.
 * :func:`computed_torque` - the free-motion decoupling and linearising law.
 * :func:`dynamic_threshold` - the per-joint detection threshold that grows with what the
@@ -31,7 +29,6 @@ __all__ = [
     "observer_gains",
     "residual_step",
     "tangent_basis",
-    "velocity_estimate",
     "velocity_observer",
 ]
 
@@ -73,27 +70,6 @@ def velocity_observer(arm: JointSpaceModel, q_meas, q_hat, v_hat, tau, r, omega,
     l1, l2 = observer_gains(omega, Ts)
     err = q_meas - q_pred
     return q_pred + l1 * err, v_pred + l2 * err
-
-
-def velocity_estimate(arm: JointSpaceModel, q_meas, q_hat, v_hat, tau, r, omega, Ts, estimator):
-    """One sample of the controller's velocity estimate, the estimator chosen by ``estimator``.
-
-    ``estimator`` 0 is :func:`velocity_observer`; 1 the backward difference of the readings
-    (the paper's), ``v = (q_meas - q_hat) / Ts`` with ``q_hat`` the last reading; 2 that
-    difference through a first-order low-pass at ``omega``,
-    ``v += (1 - exp(-omega Ts)) ((q_meas - q_hat) / Ts - v)``. The choice is a run-time input
-    (the C layer's ``estimator``), so one generated step serves every estimator.
-
-    Returns
-    -------
-    (q_hat_new, v_hat_new) : tuple of SX
-        rad, rad/s; ``q_hat_new`` is the reading itself for the differences.
-    """
-    q_obs, v_obs = velocity_observer(arm, q_meas, q_hat, v_hat, tau, r, omega, Ts)
-    beta = ca.if_else(estimator == 2, 1 - ca.exp(-omega * Ts), 1)
-    v_diff = v_hat + beta * ((q_meas - q_hat) / Ts - v_hat)
-    observer = estimator == 0
-    return ca.if_else(observer, q_obs, q_meas), ca.if_else(observer, v_obs, v_diff)
 
 
 def residual_step(arm: JointSpaceModel, q, v, tau_prev, r_prev, integral, K, Ts):

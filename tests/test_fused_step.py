@@ -73,54 +73,24 @@ def test_fused_composition_wires_the_residual_into_the_later_laws():
     step = fused_step(list(laws.values()), "arm2r")
     names = [step.name_in(i) for i in range(step.n_in())]
     assert "r" not in names and "r_prev" in names  # the later laws read the residual's new r
-    assert "v" not in names and "threshold" not in names  # ... the estimate's new v, the law's thresholds
     members = [m if isinstance(m, str) else m[0] for m in FUSED_STEP]
     assert [m for m in members if f"{m}_" in " ".join(step.name_out(i) for i in range(step.n_out()))] == members
     rng = np.random.default_rng(1)
     args = {n: rng.normal(size=step.size_in(n)) for n in names}
     args["theta"] = load_robot("arm2r").vector()
-    args["estimator"] = 0  # the observer
-    args["coef_velocity"], args["coef_torque"] = np.abs(args["coef_velocity"]), np.abs(args["coef_torque"])
     out = step(**args)
-    qn, v = laws["velocity_observer"](args["q"], args["q_hat"], args["v_hat"], args["tau_prev"], args["r_prev"],
-                                      args["omega"], args["Ts"], args["theta"])
-    np.testing.assert_allclose(out["velocity_estimate_v_hat_next"], v, rtol=1e-14)
-    np.testing.assert_allclose(out["velocity_estimate_q_hat_next"], qn, rtol=1e-14)
-    thr = laws["threshold"](args["q"], v, args["tau"], args["theta"], args["threshold0"], args["coef_velocity"],
-                            args["coef_torque"])
-    np.testing.assert_allclose(out["threshold_threshold"], thr, rtol=1e-14)
-    integ, r = laws["residual_step"](args["q"], v, args["tau_prev"], args["r_prev"], args["integral"],
+    integ, r = laws["residual_step"](args["q"], args["v"], args["tau_prev"], args["r_prev"], args["integral"],
                                      args["K"], args["Ts"], args["theta"])
     np.testing.assert_allclose(out["residual_step_r"], r, rtol=1e-14)
     np.testing.assert_allclose(out["residual_step_integral_next"], integ, rtol=1e-14)
-    est = laws["identify_internal"](args["q"], r, thr, args["theta"])
+    est = laws["identify_internal"](args["q"], r, args["threshold"], args["theta"])
     np.testing.assert_allclose(out["identify_estimate"], est, rtol=1e-12, atol=1e-14)
     # theta folded: the same values, theta no longer read
-    entries = [(m, (m,)) if isinstance(m, str) else m for m in FUSED_STEP]
-    folded = fuse("folded", [(name, laws[alt[0]], *bind) for name, alt, *bind in entries if alt[0] in laws],
-                  {"theta": args["theta"]})
+    folded = fuse("folded", [(m, laws[m]) for m in members if m in laws], {"theta": args["theta"]})
     out2 = folded(**{**args, "theta": np.zeros(9)})
     np.testing.assert_allclose(out2["hybrid_torque_tau"], out["hybrid_torque_tau"], rtol=1e-12)
     assert not ca.depends_on(folded.call(folded.sx_in())[folded.index_out("hybrid_torque_tau")],
                              folded.sx_in(folded.index_in("theta")))
-
-
-def test_velocity_estimate_is_the_observer_or_the_filtered_difference_by_its_input():
-    """estimator 0: the observer law; 1: (q - q_hat) / Ts; 2: v + (1 - exp(-omega Ts)) ((q - q_hat) / Ts - v),
-    whatever the other branch gives (a NaN observer in a difference run stays out)."""
-    laws = {f.name().removeprefix("arm2r_"): f for f in build(load_robot("arm2r"))["laws"]}
-    est, obs = laws["velocity_estimate"], laws["velocity_observer"]
-    q, q_hat, v_hat, tau, r = np.array([0.3, -0.2]), np.array([0.29, -0.21]), np.array([1.5, -2.0]), [0.4, 0.1], [0, 0]
-    theta, omega, Ts = load_robot("arm2r").vector(), 120.0, 1e-3
-    qn, vn = obs(q, q_hat, v_hat, tau, r, omega, Ts, theta)
-    got = est(q, q_hat, v_hat, tau, r, omega, Ts, 0, theta)
-    flat = [np.asarray(x).ravel() for x in (*got, qn, vn)]
-    np.testing.assert_array_equal(np.hstack(flat[:2]), np.hstack(flat[2:]))
-    diff = (q - q_hat) / Ts
-    for estimator, beta in ((1, 1.0), (2, 1 - np.exp(-omega * Ts))):
-        q1, v1 = est(q, q_hat, v_hat, tau, r, np.nan if estimator == 1 else omega, Ts, estimator, theta)
-        np.testing.assert_array_equal(np.asarray(q1).ravel(), q)
-        np.testing.assert_allclose(np.asarray(v1).ravel(), v_hat + beta * (diff - v_hat), rtol=1e-15)
 
 
 def test_fused_step_of_the_spatial_arm_equals_the_laws_one_by_one():

@@ -47,9 +47,8 @@
 #define MAX_CONTACT_MODEL (1 + SENSORLESS_HAS_IDENTIFY_POINT)
 
 /* The outputs of the fused step (<robot>_step: the laws of codegen.generate.FUSED_STEP as one generated
- * function, sharing their common subexpressions: velocity estimate, thresholds, eq. (5), eq. (8),
- * computed torque, the hybrid law, the contact estimate), evaluated once per sample after the
- * friction torque. The call sites below take a law's result from here when its inputs
+ * function, sharing their common subexpressions), evaluated once per sample from the state as the
+ * velocity estimate leaves it. The call sites below take a law's result from here when its inputs
  * are the ones the fused step saw, and evaluate the law on its own otherwise: computed torque
  * towards q_hat (the safe hold), the hybrid law at the switch (xi reset, s_d restarted). Built with
  * -DSENSORLESS_SEPARATE_LAWS every law is evaluated on its own (the former four-function step, the
@@ -57,7 +56,7 @@
 /* The contact model of the fused step's estimate: the planar internal one where the robot has it. */
 #define FUSED_MODEL (SENSORLESS_HAS_IDENTIFY_INTERNAL ? 0 : 1)
 typedef struct {
-    casadi_real q_hat[N], v_hat[N], thr[N], integral[N], r[N], link, tau_free[N], tau_hybrid[N], s[N], f, xi[N], s_d[N];
+    casadi_real integral[N], r[N], link, tau_free[N], tau_hybrid[N], s[N], f, xi[N], s_d[N];
     casadi_real estimate[SENSORLESS_IDENT_SIZE];  /* of the robot's first contact model (FUSED_MODEL) */
     int hybrid; /* the hybrid law's outputs hold: the step began in HYBRID (same xi, same s_d) */
 } fused_results;
@@ -135,16 +134,6 @@ static int nonnegative_all(const casadi_real *x, int n) {
 /* A zero-initialised friction (v_s = 0) is "no friction"; Coulomb terms need v_s > 0. */
 static int has_friction(const sensorless_params *p) { return p->friction[2 * N] > R(0); }
 
-/* Some b_i or c_i is > 0 (with v_s > 0, check_detection): the friction law's torque is not zero. A
- * scan of 2 N coefficients, where evaluating the law costs a tanh per joint. */
-static int friction_acts(const sensorless_params *p) {
-    int i;
-    if (!has_friction(p)) return 0;
-    for (i = 0; i < 2 * N; i++)
-        if (p->friction[i] > R(0)) return 1;
-    return 0;
-}
-
 static sensorless_status check_detection(const sensorless_params *p, char *msg, int len) {
     int i;
     if (!nonnegative_all(p->friction, 2 * N + 1))
@@ -167,7 +156,7 @@ static int known_torque(const sensorless_state *s, casadi_real *known) {
     const casadi_real *arg[2] = {s->v_hat, s->p.friction};
     casadi_real *res[1] = {tau_f};
     int i;
-    if (!friction_acts(&s->p)) { /* the law would give 0 exactly: tau itself */
+    if (!has_friction(&s->p)) {
         memcpy(known, s->tau, sizeof s->tau);
         return 0;
     }
@@ -256,10 +245,8 @@ static void start(sensorless_state *s, double t, const casadi_real *q) {
     s->started = 1;
 }
 
-#ifdef SENSORLESS_SEPARATE_LAWS
 /* Advance the estimate over h seconds (one sample time, or more after missed samples); tau is the
- * torque that moved the arm as the model knows it (known_torque). The four-function step's; the
- * fused step computes the same (symbolic.laws.velocity_estimate). */
+ * torque that moved the arm as the model knows it (known_torque). */
 static int estimate_velocity(sensorless_state *s, const casadi_real *q, casadi_real h, const casadi_real *tau) {
     const sensorless_params *p = &s->p;
     int i;
@@ -282,7 +269,6 @@ static int estimate_velocity(sensorless_state *s, const casadi_real *q, casadi_r
     }
     return 0;
 }
-#endif
 
 /* s_d(t) of the hybrid phase and its derivative, t_switch seconds after the switch. */
 static void desired_s(const sensorless_params *p, casadi_real since_switch, casadi_real *s_d, casadi_real *ds_d) {
@@ -294,14 +280,14 @@ static void desired_s(const sensorless_params *p, casadi_real since_switch, casa
     }
 }
 
-#ifndef SENSORLESS_SEPARATE_LAWS
-/* Evaluate the fused step into *f (once per sample, after the friction torque: tau is the known
- * torque) and point *use at it; the velocity estimate and the thresholds go into the state and thr. */
-static int evaluate_fused(sensorless_state *s, double t, casadi_real h, const casadi_real *q,
-                          const casadi_real *tau, casadi_real *thr, fused_results *f, const fused_results **use) {
+/* Evaluate the fused step into *f (once per sample, after the velocity estimate) and point *use at it. */
+static int evaluate_fused(const sensorless_state *s, double t, casadi_real h, const casadi_real *q,
+                          const casadi_real *tau, const casadi_real *thr, fused_results *f, const fused_results **use) {
+#ifdef SENSORLESS_SEPARATE_LAWS
+    (void)s, (void)t, (void)h, (void)q, (void)tau, (void)thr, (void)f, (void)use;
+    return 0;
+#else
     const sensorless_params *p = &s->p;
-    const int dynamic = p->threshold_mode == 1; /* fixed: theta_0,i + 0 |v_i| + 0 |..| is theta_0,i exactly */
-    const casadi_real estimator = (casadi_real)p->estimator;
     casadi_real ds_d[N] = {0};
     const casadi_real *arg[SENSORLESS_STEP_SZ_ARG] = {0};
     casadi_real *res[SENSORLESS_STEP_SZ_RES] = {0};
@@ -311,20 +297,14 @@ static int evaluate_fused(sensorless_state *s, double t, casadi_real h, const ca
     memset(f->s_d, 0, sizeof f->s_d);
     if (f->hybrid) desired_s(p, (casadi_real)(t - s->t_switch), f->s_d, ds_d); /* exact in double */
     arg[SENSORLESS_STEP_IN(q)] = q;
-    arg[SENSORLESS_STEP_IN(q_hat)] = s->q_hat;
-    arg[SENSORLESS_STEP_IN(v_hat)] = s->v_hat;
-    arg[SENSORLESS_STEP_IN(omega)] = &p->observer_omega;
-    arg[SENSORLESS_STEP_IN(estimator)] = &estimator;
-    arg[SENSORLESS_STEP_IN(tau)] = s->tau;
-    arg[SENSORLESS_STEP_IN(threshold0)] = p->threshold;
-    arg[SENSORLESS_STEP_IN(coef_velocity)] = dynamic ? p->threshold_velocity : zero;
-    arg[SENSORLESS_STEP_IN(coef_torque)] = dynamic ? p->threshold_torque : zero;
+    arg[SENSORLESS_STEP_IN(v)] = s->v_hat;
     arg[SENSORLESS_STEP_IN(tau_prev)] = tau;
     arg[SENSORLESS_STEP_IN(r_prev)] = s->r;
     arg[SENSORLESS_STEP_IN(integral)] = s->integral;
     arg[SENSORLESS_STEP_IN(K)] = p->K;
     arg[SENSORLESS_STEP_IN(Ts)] = &h;
     arg[SENSORLESS_STEP_IN(theta)] = p->theta;
+    arg[SENSORLESS_STEP_IN(threshold)] = thr;
     arg[SENSORLESS_STEP_IN(q_d)] = p->q_d;
     arg[SENSORLESS_STEP_IN(dq_d)] = zero;
     arg[SENSORLESS_STEP_IN(ddq_d)] = zero;
@@ -335,9 +315,6 @@ static int evaluate_fused(sensorless_state *s, double t, casadi_real h, const ca
     arg[SENSORLESS_STEP_IN(f_d)] = &p->f_d;
     arg[SENSORLESS_STEP_IN(xi)] = s->xi;
     arg[SENSORLESS_STEP_IN(gains)] = p->gains;
-    res[SENSORLESS_STEP_OUT(velocity_estimate_q_hat_next)] = f->q_hat;
-    res[SENSORLESS_STEP_OUT(velocity_estimate_v_hat_next)] = f->v_hat;
-    res[SENSORLESS_STEP_OUT(threshold_threshold)] = f->thr;
     res[SENSORLESS_STEP_OUT(residual_step_integral_next)] = f->integral;
     res[SENSORLESS_STEP_OUT(residual_step_r)] = f->r;
     res[SENSORLESS_STEP_OUT(isolated_link_link)] = &f->link;
@@ -347,14 +324,11 @@ static int evaluate_fused(sensorless_state *s, double t, casadi_real h, const ca
     res[SENSORLESS_STEP_OUT(hybrid_torque_f)] = &f->f;
     res[SENSORLESS_STEP_OUT(hybrid_torque_xi_next)] = f->xi;
     res[SENSORLESS_STEP_OUT(identify_estimate)] = f->estimate;
-    if (SENSORLESS_STEP(arg, res, iw, w, 0) || !all_finite(f->thr, N)) return 1;
-    memcpy(s->q_hat, f->q_hat, sizeof f->q_hat);
-    memcpy(s->v_hat, f->v_hat, sizeof f->v_hat);
-    memcpy(thr, f->thr, sizeof f->thr);
+    if (SENSORLESS_STEP(arg, res, iw, w, 0)) return 1;
     *use = f;
     return 0;
-}
 #endif
+}
 
 /* Eq. (5) over h seconds with the torque held since the last accepted sample (less the model's friction). */
 static int update_residual(sensorless_state *s, const casadi_real *q, casadi_real h, const casadi_real *tau,
@@ -551,18 +525,12 @@ static int plausible_move(const sensorless_state *s, const casadi_real *q, casad
 }
 
 /* Velocity estimate, this sample's thresholds and eq. (5) of a started run, with the model's
- * friction as a known torque; the fused step's results in *f (NULL: every law on its own). */
+ * friction as a known torque; the fused step's results, when it ran, in *f. */
 static int advance(sensorless_state *s, double t, casadi_real h, const casadi_real *q, casadi_real *thr,
                    fused_results *fused, const fused_results **f) {
     casadi_real known[N];
-#ifdef SENSORLESS_SEPARATE_LAWS
-    (void)t, (void)fused;
     return known_torque(s, known) || estimate_velocity(s, q, h, known) || thresholds(s, q, thr) ||
-           update_residual(s, q, h, known, *f);
-#else
-    return known_torque(s, known) || evaluate_fused(s, t, h, q, known, thr, fused, f) ||
-           update_residual(s, q, h, known, *f);
-#endif
+           evaluate_fused(s, t, h, q, known, thr, fused, f) || update_residual(s, q, h, known, *f);
 }
 
 /* The part of the state a step changes (everything before p), as whole words: the compiler expands
