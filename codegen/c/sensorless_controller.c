@@ -134,6 +134,16 @@ static int nonnegative_all(const casadi_real *x, int n) {
 /* A zero-initialised friction (v_s = 0) is "no friction"; Coulomb terms need v_s > 0. */
 static int has_friction(const sensorless_params *p) { return p->friction[2 * N] > R(0); }
 
+/* Some b_i or c_i is > 0 (with v_s > 0, check_detection): the friction law's torque is not zero. A
+ * scan of 2 N coefficients, where evaluating the law costs a tanh per joint. */
+static int friction_acts(const sensorless_params *p) {
+    int i;
+    if (!has_friction(p)) return 0;
+    for (i = 0; i < 2 * N; i++)
+        if (p->friction[i] > R(0)) return 1;
+    return 0;
+}
+
 static sensorless_status check_detection(const sensorless_params *p, char *msg, int len) {
     int i;
     if (!nonnegative_all(p->friction, 2 * N + 1))
@@ -156,7 +166,7 @@ static int known_torque(const sensorless_state *s, casadi_real *known) {
     const casadi_real *arg[2] = {s->v_hat, s->p.friction};
     casadi_real *res[1] = {tau_f};
     int i;
-    if (!has_friction(&s->p)) {
+    if (!friction_acts(&s->p)) { /* the law would give 0 exactly: tau itself */
         memcpy(known, s->tau, sizeof s->tau);
         return 0;
     }
