@@ -53,6 +53,24 @@ int arm2r_contact_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int 
 #define arm2r_contact_SZ_RES 5
 #define arm2r_contact_SZ_IW 0
 #define arm2r_contact_SZ_W 0
+int arm2r_rk4(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int arm2r_rk4_checkout(void);
+void arm2r_rk4_release(int mem);
+void arm2r_rk4_incref(void);
+void arm2r_rk4_decref(void);
+casadi_int arm2r_rk4_n_in(void);
+casadi_int arm2r_rk4_n_out(void);
+casadi_real arm2r_rk4_default_in(casadi_int i);
+const char* arm2r_rk4_name_in(casadi_int i);
+const char* arm2r_rk4_name_out(casadi_int i);
+const casadi_int* arm2r_rk4_sparsity_in(casadi_int i);
+const casadi_int* arm2r_rk4_sparsity_out(casadi_int i);
+int arm2r_rk4_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int arm2r_rk4_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define arm2r_rk4_SZ_ARG 7
+#define arm2r_rk4_SZ_RES 1
+#define arm2r_rk4_SZ_IW 0
+#define arm2r_rk4_SZ_W 0
 int arm2r_energy(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int arm2r_energy_checkout(void);
 void arm2r_energy_release(int mem);

@@ -66,14 +66,43 @@ def _model(arm: LoadedPlanarArm, prefix: str) -> list[ca.Function]:
     friction = ca.SX.sym("friction", friction_size(arm.n))
     contact = link_contacts(arm, obstacle)
     ddq = arm.forward_dynamics(tau - friction_torque(dq, friction))
+    plant_ddq = _fn(f"{prefix}_plant_ddq", {"q": q, "dq": dq, "tau": tau, "theta": th, "friction": friction,
+                                            "payload": payload}, {"ddq": ddq})
+    contact_fn = _fn(f"{prefix}_contact", {"q": q, "dq": dq, "theta": th, "obstacle": obstacle}, contact)
     return [
-        _fn(f"{prefix}_plant_ddq", {"q": q, "dq": dq, "tau": tau, "theta": th, "friction": friction,
-                                    "payload": payload}, {"ddq": ddq}),
-        _fn(f"{prefix}_contact", {"q": q, "dq": dq, "theta": th, "obstacle": obstacle}, contact),
+        plant_ddq,
+        contact_fn,
+        _rk4(prefix, plant_ddq, contact_fn),
         _fn(f"{prefix}_energy", {"q": q, "dq": dq, "theta": th, "payload": payload}, {"E": arm.energy}),
         _fn(f"{prefix}_point", {"q": q, "theta": th},
             {"joints": ca.horzcat(*[arm.joint(k) for k in range(1, arm.n + 2)])}),
     ]
+
+
+def _rk4(prefix: str, plant_ddq: ca.Function, contact: ca.Function) -> ca.Function:
+    """``<prefix>_rk4``: one classical RK4 substep of h seconds of x = [q, dq] under eq. (1) with the
+    torque tau plus the contact torque of eq. (2) of one obstacle (its radius 0: none), the plant's
+    whole substep as one function (its stages share the parameter terms and each stage's sin/cos
+    between the contact and the dynamics). The same operations in the same order as the plant's
+    per-stage calls of ``plant_ddq`` and ``contact`` (cosim/plant/c/model.c)."""
+    n = plant_ddq.size1_in(0)
+    x, h = ca.SX.sym("x", 2 * n), ca.SX.sym("h")
+    ins = {name: ca.SX.sym(name, plant_ddq.sparsity_in(name)) for name in ("tau", "theta", "friction", "payload")}
+    obstacle = ca.SX.sym("obstacle", contact.sparsity_in("obstacle"))
+
+    def rate(xs):
+        q, dq = xs[:n], xs[n:]
+        tau_c = contact(q=q, dq=dq, theta=ins["theta"], obstacle=obstacle)["tau_c"]
+        ddq = plant_ddq(q=q, dq=dq, tau=ins["tau"] + tau_c, theta=ins["theta"], friction=ins["friction"],
+                        payload=ins["payload"])["ddq"]
+        return ca.vertcat(dq, ddq)
+
+    k1 = rate(x)
+    k2 = rate(x + 0.5 * h * k1)
+    k3 = rate(x + 0.5 * h * k2)
+    k4 = rate(x + h * k3)
+    x_next = x + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    return _fn(f"{prefix}_rk4", {"x": x, **ins, "obstacle": obstacle, "h": h}, {"x_next": x_next})
 
 
 def _laws(arm: PlanarArm, prefix: str) -> list[ca.Function]:

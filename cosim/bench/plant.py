@@ -1,7 +1,10 @@
 """Benchmark of the plant FMU's step (1 ms with its RK4 substeps): from C, from fmpy, through PlantFMU.
 
-The C replay runs twice in the same session, at the scenario's substep and at the former
-default of 1e-4 s, so the substep's saving is a measured ratio. All three replay the commanded
+The C replay runs three times in the same session: the FMU as built (one call of the generated
+``<robot>_rk4`` per substep), and its library rebuilt from the FMU's sources with
+``-DPLANT_PER_STAGE`` (each RK4 stage its own calls of the generated dynamics and contact, the
+substep before the fused one) at the scenario's substep and at the former default of 1e-4 s, so
+both savings are measured ratios (and the fused and per-stage runs must end in the same state). All three replay the commanded
 torques of a recorded ``paper`` run (so the plant goes through free motion, the collision and
 the contact phase) on the FMI 3.0 FMU with the scenario's parameters. Per step: set ``tau``,
 ``doStep``, get the Float64 outputs the master logs. The C harness (``cosim/bench/c/fmu_bench.c``)
@@ -18,10 +21,12 @@ from pathlib import Path
 import numpy as np
 from fmpy import read_model_description
 
-from codegen.build import WARNINGS
+from codegen.build import WARNINGS, compile_shared
 
 from ..master import _bind, default_plant, required_inputs
+from ..plant.build import FMI_HEADERS
 from ..plant.fmu import PlantFMU
+from ..plant.generate import DEFINITIONS, source_set
 from .timing import median, run_tool
 
 __all__ = ["bench_plant"]
@@ -35,6 +40,16 @@ def _harness(work: Path) -> Path:
     exe = work / "fmu_bench"
     run_tool(["cc", *WARNINGS, "-O2", HERE / "c" / "fmu_bench.c", "-o", exe, "-ldl"])
     return exe
+
+
+def _per_stage_binary(unzip: Path, robot: str, ident: str) -> Path:
+    """The FMU's FMI 3.0 library rebuilt from its own ``sources/`` with ``-DPLANT_PER_STAGE``: every RK4
+    stage its own calls of the generated dynamics and contact (the substep before ``<robot>_rk4``)."""
+    sources = unzip / "sources"
+    compiled = [sources / f.name for f in source_set("3.0", robot) if f.compiled]
+    flags = ["-isystem", str(FMI_HEADERS), "-Wno-unused-parameter", "-DPLANT_PER_STAGE",
+             *(f"-D{k}={v}" for k, v in DEFINITIONS.items())]
+    return compile_shared(compiled, unzip / "per_stage" / f"{ident}.so", [sources], flags)
 
 
 def bench_plant(scenario, data, work: Path, quick: bool) -> dict:
@@ -60,7 +75,7 @@ def bench_plant(scenario, data, work: Path, quick: bool) -> dict:
     binary = unzip / "binaries" / "x86_64-linux" / f"{md.coSimulation.modelIdentifier}.so"
     exe = _harness(work)
 
-    def c_replay(parameters: dict) -> dict:
+    def c_replay(parameters: dict, library: Path = binary) -> dict:
         kinds = {"Float64": "r", "Int32": "i", "Boolean": "b"}
         lines = [f"{Ts!r} {len(parameters)} {len(in_vrs)} {len(out_vrs)} {n}"]
         lines += [f"{kinds[by_name[k].type]} {by_name[k].valueReference} {float(v)!r}" for k, v in parameters.items()]
@@ -68,13 +83,19 @@ def bench_plant(scenario, data, work: Path, quick: bool) -> dict:
         lines += [" ".join(repr(x) for x in row) for row in tau.tolist()]
         inp = work / "fmu_replay.txt"
         inp.write_text("\n".join(lines) + "\n")
-        return json.loads(run_tool([exe, binary, md.guid, str(unzip / "resources") + "/", inp, repeats]))
+        return json.loads(run_tool([exe, library, md.guid, str(unzip / "resources") + "/", inp, repeats]))
 
-    former = c_replay({**scenario.plant_parameters, "integration_step": FORMER_SUBSTEP})
+    # the former substep (1e-4 s, per-stage calls), the per-stage substep at the scenario's step, and now
+    per_stage = _per_stage_binary(unzip, scenario.robot.name, md.coSimulation.modelIdentifier)
+    former = c_replay({**scenario.plant_parameters, "integration_step": FORMER_SUBSTEP}, per_stage)
+    staged = c_replay(scenario.plant_parameters, per_stage)
     c = c_replay(scenario.plant_parameters)
+    if not np.array_equal(staged["final_outputs"], c["final_outputs"]):
+        raise RuntimeError("plant benchmark: the fused RK4 substep and the per-stage one end in different states")
     c_step = median([r[0] for r in c["ns_per_step"]])
     c_do = median([r[1] for r in c["ns_per_step"]])
     former_do = median([r[1] for r in former["ns_per_step"]])
+    staged_do = median([r[1] for r in staged["ns_per_step"]])
 
     # fmpy's own API (FMU3Slave.setFloat64 / doStep / getFloat64) and the PlantFMU wrapper
     def replay_fmpy():
@@ -120,6 +141,7 @@ def bench_plant(scenario, data, work: Path, quick: bool) -> dict:
         "c_ns_per_step": c_step, "c_doStep_ns": c_do, "c_set_get_ns": c_step - c_do,
         "former_substep_s": FORMER_SUBSTEP, "c_doStep_former_substep_ns": former_do,
         "ratio_doStep_to_former_substep": c_do / former_do,
+        "c_doStep_per_stage_ns": staged_do, "ratio_doStep_to_per_stage": c_do / staged_do,
         "fmpy_ns_per_step": fmpy_ns, "ratio_fmpy_to_c": fmpy_ns / c_step,
         "plantfmu_read_ns": read_ns, "plantfmu_step_ns": step_ns,
         "plantfmu_ns_per_step": read_ns + step_ns, "ratio_plantfmu_to_c": (read_ns + step_ns) / c_step,

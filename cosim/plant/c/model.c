@@ -74,6 +74,39 @@ static void rk4(const PlantValues *v, const double theta[], double x[], double d
     for (i = 0; i < NX; i++) x[i] += dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
 }
 
+/* Built with -DPLANT_PER_STAGE every substep is rk4() (the former substep, each stage its own calls of
+ * the generated dynamics and contact: the benchmark's comparison). */
+#ifdef PLANT_PER_STAGE
+#define FUSED_SUBSTEP 0
+#else
+#define FUSED_SUBSTEP 1
+#endif
+
+/* The one obstacle present at this step (its index), -1 when none is, -2 when several are. */
+static int single_obstacle(const PlantValues *v) {
+    int k, found = -1;
+    for (k = 0; k < PLANT_N_OBSTACLES; k++) {
+        if (!obstacle_present(v, k)) continue;
+        if (found >= 0) return -2;
+        found = k;
+    }
+    return found;
+}
+
+/* One RK4 substep of dt with at most one obstacle present (index k, -1: none): the generated
+ * <robot>_rk4, the substep as one function; the same operations in the same order as rk4() (an
+ * absent obstacle is a circle of radius 0, whose contact torque is 0 exactly). */
+static void rk4_fused(const PlantValues *v, const double theta[], int k, double x[], double dt) {
+    const double friction[] = PLANT_FRICTION(v);
+    double obstacle[] = PLANT_OBSTACLE(&v->obstacle[k < 0 ? 0 : k]), next[NX];
+    const casadi_real *arg[PLANT_FN(rk4_SZ_ARG)] = {x, v->tau, theta, friction, &v->payload, obstacle, &dt};
+    casadi_real *res[PLANT_FN(rk4_SZ_RES)] = {next};
+    casadi_real w[WORK(rk4)];
+    if (k < 0) memset(obstacle, 0, sizeof obstacle); /* none: radius 0 at the origin, no stiffness */
+    (void)PLANT_FN(rk4)(arg, res, NULL, w, 0); /* cannot fail, as contact() */
+    memcpy(x, next, sizeof next);
+}
+
 static int finite_state(const double x[]) {
     int i;
     for (i = 0; i < NX; i++)
@@ -153,6 +186,7 @@ PlantStatus engine_step(Plant *p, double t, double h) {
     double theta[] = PLANT_THETA(v);
     double x[NX], dt = v->integration_step;
     size_t k, n;
+    int single = FUSED_SUBSTEP ? single_obstacle(v) : -2; /* presence is judged at the start of the step */
     if (!(dt > 0) || !isfinite(dt)) /* only a restored or deserialized state can bring this */
         return plant_error(p, "doStep: Variable integration_step must be > 0, got %g", dt);
     if (!(h / dt <= MAX_SUBSTEPS))
@@ -165,7 +199,11 @@ PlantStatus engine_step(Plant *p, double t, double h) {
     n = (size_t)ceil(h / dt * (1 - 1e-12));
     if (n < 1) n = 1;
     for (k = 0; k < n; k++) {
-        rk4(v, theta, x, k + 1 < n ? dt : h - (double)(n - 1) * dt);
+        double sub = k + 1 < n ? dt : h - (double)(n - 1) * dt;
+        if (single >= -1)
+            rk4_fused(v, theta, single, x, sub);
+        else
+            rk4(v, theta, x, sub);
         if (!finite_state(x)) {
             p->mode = PLANT_FAILED;
             return plant_error(p, "doStep: the state is not finite at t = %.9g s (substep %u of %u from t = %.9g s)",
