@@ -32,5 +32,5 @@
 #define ARM2R_STEP_SZ_ARG 19
 #define ARM2R_STEP_SZ_RES 9
 #define ARM2R_STEP_SZ_IW 0
-#define ARM2R_STEP_SZ_W 47
+#define ARM2R_STEP_SZ_W 28
 #endif

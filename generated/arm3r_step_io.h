@@ -32,5 +32,5 @@
 #define ARM3R_STEP_SZ_ARG 19
 #define ARM3R_STEP_SZ_RES 9
 #define ARM3R_STEP_SZ_IW 0
-#define ARM3R_STEP_SZ_W 90
+#define ARM3R_STEP_SZ_W 51
 #endif

@@ -7,7 +7,13 @@ Conventions: relative joint angles ``q``; base at the origin; x right, y up; gra
 
 From the kinetic and potential energy the class derives M(q) (Hessian of the kinetic
 energy in q_dot), g(q), c(q, q_dot) = M_dot q_dot - 1/2 d(q_dot^T M q_dot)/dq, the
-alpha vector of eq. (4) and the momentum p = M q_dot of eq. (3). Nothing here is typed
+alpha vector of eq. (4) and the momentum p = M q_dot of eq. (3). The kinetic energy is
+written in the relative angles (:meth:`PlanarArm.speed_squared`: the dot product of two link
+directions' derivatives is the cosine of the angle between the links), so M depends on the
+cosines of relative angles only and M_dot q_dot and the gradient share one Jacobian of
+M q_dot: the same terms in a fraction of the operations (the 2R arm's forward dynamics in 80
+operations where the absolute angles gave 255), which is what the generated C evaluates
+at every sample and every RK4 stage. Nothing here is typed
 from a closed form: every term comes out of differentiation, so the same code serves
 any n. All expressions depend on the symbolic parameter vector ``theta`` of
 :mod:`symbolic.parameters`.
@@ -80,6 +86,22 @@ class PlanarArm(JointSpaceModel):
         """Position (m) of the point at distance ``d`` (m) from joint ``k`` along link ``k``."""
         return self.joint(k, q) + d * self.direction(k, q)
 
+    def speed_squared(self, k: int, d) -> ca.SX:
+        """|v|^2 (m^2/s^2) of the point at distance ``d`` (m) along link ``k``, in relative angles.
+
+        v = sum_j b_j omega_j u'(phi_j) with b_j = l_j for the links before k and b_k = d,
+        omega_j = q_dot_1 + ... + q_dot_j, and u'(phi_i) . u'(phi_j) = cos(phi_i - phi_j) =
+        cos(q_{j+1} + ... + q_i).
+        """
+        b = [self.l[j] for j in range(k - 1)] + [d]
+        w = [b[j] * ca.sum1(self.dq[: j + 1]) for j in range(k)]
+        acc = 0
+        for i in range(k):
+            acc += w[i] ** 2
+            for j in range(i):
+                acc += 2 * w[i] * w[j] * ca.cos(ca.sum1(self.q[j + 1 : i + 1]))
+        return acc
+
     def point_jacobian(self, k: int, d) -> ca.SX:
         """Linear-velocity Jacobian J_c (2 x n) of that point, as in eqs. (9)-(10)."""
         return ca.jacobian(self.point(k, d), self.q)
@@ -94,9 +116,8 @@ class PlanarArm(JointSpaceModel):
         kinetic, potential = 0, 0
         for k in range(1, n + 1):
             pc = self.point(k, self.h[k - 1])
-            vc = ca.jtimes(pc, q, dq)
             omega = ca.sum1(dq[:k])
-            kinetic += 0.5 * self.m[k - 1] * ca.dot(vc, vc) + 0.5 * self.I[k - 1] * omega**2
+            kinetic += 0.5 * self.m[k - 1] * self.speed_squared(k, self.h[k - 1]) + 0.5 * self.I[k - 1] * omega**2
             potential += self.m[k - 1] * self.g0 * pc[1]
         extra_kinetic, extra_potential = self._extra_energy()
         kinetic, potential = kinetic + extra_kinetic, potential + extra_potential
@@ -104,9 +125,9 @@ class PlanarArm(JointSpaceModel):
         self.energy = kinetic + potential
         self.M = ca.simplify(ca.hessian(kinetic, dq)[0])
         self.g = ca.gradient(potential, q)
-        quad = ca.mtimes([dq.T, self.M, dq])
-        half_dm = 0.5 * ca.gradient(quad, q)  # 1/2 dq^T dM/dq_i dq, i = 1..n
-        mdot_dq = ca.jtimes(ca.mtimes(self.M, dq), q, dq)
+        dmdq = ca.jacobian(ca.mtimes(self.M, dq), q)  # column i: dM/dq_i dq
+        half_dm = 0.5 * ca.mtimes(dmdq.T, dq)  # 1/2 dq^T dM/dq_i dq, i = 1..n
+        mdot_dq = ca.mtimes(dmdq, dq)
         self.c = mdot_dq - half_dm
         self.alpha = self.g - half_dm  # eq. (4)
         self.p = ca.mtimes(self.M, dq)  # eq. (3)

@@ -26,6 +26,5 @@ class LoadedPlanarArm(PlanarArm):
         super().__init__(n)
 
     def _extra_energy(self) -> tuple:
-        tip = self.joint(self.n + 1)
-        v = ca.jtimes(tip, self.q, self.dq)
-        return 0.5 * self.payload * ca.dot(v, v), self.payload * self.g0 * tip[1]
+        tip = self.joint(self.n + 1)  # the point at l_n along link n
+        return 0.5 * self.payload * self.speed_squared(self.n, self.l[self.n - 1]), self.payload * self.g0 * tip[1]
