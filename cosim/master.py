@@ -185,7 +185,8 @@ def simulate(scenario: Scenario, plant_path: Path | None = None, stop_time: floa
                 if code:
                     controller.status = report.status
                     _kernel_failure(code, report, plant, controller, mark, k * Ts, rows)
-                if rows % BLOCK == 0 and rows <= steps:  # as the Python loop: not after the final row
+                # as the Python loop: not after the final row; rows nobody reads yet wait for the last flush
+                if rows % BLOCK == 0 and rows <= steps and (sink is not None or progress is not None):
                     flush()
                     if progress is not None:
                         progress((rows - 1) * Ts + Ts)

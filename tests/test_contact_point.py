@@ -62,7 +62,8 @@ def test_compiled_point_law_recovers_the_force_at_the_given_point(robot):
         r, point, Jc = _contact_torque(params, q, k, points[:, k - 1], force)
         if abs(r[k - 1]) < 10 * THRESHOLD:  # eq. (8) cannot see link k when r_k is at the noise level
             continue
-        est = dict(zip(IDENT_SPATIAL_OUTPUTS, law(q, r, np.full(n, THRESHOLD), params.vector(), points)[0], strict=True))
+        est = dict(zip(IDENT_SPATIAL_OUTPUTS, law(q, r, np.full(n, THRESHOLD), params.vector(), points)[0],
+                       strict=True))
         assert est["link"] == k
         np.testing.assert_allclose([est["point_x"], est["point_y"], est["point_z"]], point, atol=1e-12)
         sigma = np.linalg.svd(Jc[:, :k], compute_uv=False)[2]

@@ -19,6 +19,7 @@ import casadi as ca
 import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
+from test_plant_fmu import hand_contact
 
 from codegen.robot_file import load_robot
 from cosim.plant.build import build_all, fmu_path
@@ -26,8 +27,6 @@ from cosim.plant.fmu import PlantFMU
 from cosim.scenario import load_scenario
 from symbolic import PlanarArm
 from symbolic.functions import build
-
-from test_plant_fmu import hand_contact
 
 pytestmark = pytest.mark.compiler
 

@@ -196,9 +196,13 @@ def render_table(r: dict) -> str:
                      f"{xf['ratio_to_four_function']:.2f} / {xm['ratio_to_four_function']:.2f} | |")
     plant_ok = p["ratio_doStep_to_former_substep"] <= tg["plant_over_former_substep"]
     lines += [
-        f"| plant `doStep` 1 ms with the former substep {p['former_substep_s']:g} s (10 RK4 substeps), same run | "
+        f"| plant `doStep` 1 ms with the former substep {p['former_substep_s']:g} s (10 RK4 substeps, each stage "
+        f"its own calls of the generated dynamics and contact), same run | "
         f"{_t(p['c_doStep_former_substep_ns'])} | 1 | |",
-        f"| plant FMU step from C (set τ + `fmi3DoStep` 1 ms = {round(p['Ts_s'] / p['substep_s'])} RK4 substeps "
+        *([f"| same, the per-stage calls at the substep of now ({p['substep_s']:g} s), same run | "
+           f"{_t(p['c_doStep_per_stage_ns'])} | fused `<robot>_rk4` {p['ratio_doStep_to_per_stage']:.2f} of it | |"]
+          if "c_doStep_per_stage_ns" in p else []),
+        f"| plant FMU step from C (set τ + `fmi3DoStep` 1 ms = {round(p['Ts_s'] / p['substep_s'])} fused RK4 substeps "
         f"+ get {p['outputs_per_get']} outputs) | {_t(p['c_ns_per_step'])} (doStep {_t(p['c_doStep_ns'])}) | "
         f"doStep {p['ratio_doStep_to_former_substep']:.3f} | ≤ {tg['plant_over_former_substep']}: {_met(plant_ok)} |",
         f"| same, fmpy's `setFloat64` + `doStep` + `getFloat64` | {_t(p['fmpy_ns_per_step'])} | "

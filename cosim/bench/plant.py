@@ -4,9 +4,9 @@ The C replay runs three times in the same session: the FMU as built (one call of
 ``<robot>_rk4`` per substep), and its library rebuilt from the FMU's sources with
 ``-DPLANT_PER_STAGE`` (each RK4 stage its own calls of the generated dynamics and contact, the
 substep before the fused one) at the scenario's substep and at the former default of 1e-4 s, so
-both savings are measured ratios (and the fused and per-stage runs must end in the same state). All three replay the commanded
-torques of a recorded ``paper`` run (so the plant goes through free motion, the collision and
-the contact phase) on the FMI 3.0 FMU with the scenario's parameters. Per step: set ``tau``,
+both savings are measured ratios (and the fused and per-stage runs must end in the same state). All
+three replay the commanded torques of a recorded ``paper`` run (so the plant goes through free
+motion, the collision and the contact phase) on the FMI 3.0 FMU with the scenario's parameters. Per step: set ``tau``,
 ``doStep``, get the Float64 outputs the master logs. The C harness (``cosim/bench/c/fmu_bench.c``)
 loads the FMU's binary with dlopen and calls its FMI functions directly.
 """

@@ -16,9 +16,11 @@
 
 #include "sensorless_controller.h"
 
+/* The thread's CPU time: a shared machine's other processes preempting this one do not count (two
+ * readings per repeat, so the clock's own cost, a system call, is spread over STEPS steps). */
 static double now_ns(void) {
     struct timespec ts;
-    clock_gettime(CLOCK_MONOTONIC, &ts);
+    clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
     return (double)ts.tv_sec * 1e9 + (double)ts.tv_nsec;
 }
 
