@@ -7,8 +7,8 @@ Three groups, each generated into one C file by :mod:`codegen.generate`:
   for users who want the model alone;
 * ``model`` - the plant's terms with the parameter vector ``theta`` as an input
   (forward dynamics with joint friction and a payload at the tip, contact with one
-  obstacle, energy), used by the planar plant FMU (planar arms only: a spatial arm's
-  plant is a physics engine's, not ours);
+  obstacle, energy, and one RK4 substep of all of it), used by the planar plant FMU
+  (planar arms only: a spatial arm's plant is a physics engine's, not ours);
 * ``laws`` - one sample of each controller law with ``theta`` as an input, used by the
   controller library (so model mismatch is a run-time choice).
 

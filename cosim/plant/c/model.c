@@ -5,7 +5,9 @@
  * All dynamics come from the robot's generated/<robot>_model.c (CasADi, parametric in theta),
  * bound by the build's plant_variables.h (PLANT_FN(f) -> <robot>_f, PLANT_N joints):
  * plant_ddq solves M ddq = tau + tau_c - c - g - tau_f (joint friction tau_f, a payload at
- * the tip), contact gives tau_c = J_c^T n F per obstacle, energy the total energy. Nothing
+ * the tip), contact gives tau_c = J_c^T n F per obstacle, energy the total energy, and rk4
+ * is one whole RK4 substep of both with one obstacle (the substep taken whenever at most one
+ * obstacle is present; with more, every stage calls plant_ddq and contact). Nothing
  * of the model is retyped here. The engine-neutral part (modes, parameter rules, get/set, FMU
  * state) is plant_core.c; this file implements its engine hooks (model.h). */
 #include "model.h"
