@@ -5,7 +5,7 @@ This is the only place a robot file is parsed. Two kinds:
 
 * ``<name>.toml`` with ``links = [...]`` - a planar arm, :class:`symbolic.ArmParameters`;
 * ``<name>.toml`` with ``urdf = "<file>.urdf"`` (and ``tip``, optionally ``root``, ``g0``,
-  ``name``), or a ``<name>.urdf`` given directly - a fixed-base spatial arm,
+  ``name``, and a ``[friction]`` table as a planar file's, e.g. written by ``cosim identify``), or a ``<name>.urdf`` given directly - a fixed-base spatial arm,
   :class:`symbolic.spatial_parameters.SpatialParameters`: the chain of revolute joints from
   ``root`` to ``tip``. A URDF given directly uses a side file ``<name>.toml`` beside it if
   there is one, otherwise its only leaf link as the tip.
@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from symbolic.parameters import ArmParameters, ParameterError
+from symbolic.parameters import ArmParameters, ParameterError, friction_of
 from symbolic.spatial_parameters import SpatialLink, SpatialParameters
 
 __all__ = ["DEFAULT_ROBOT", "ROBOTS_DIR", "bundled_robots", "load_robot", "read_toml", "robot_path"]
@@ -32,7 +32,7 @@ __all__ = ["DEFAULT_ROBOT", "ROBOTS_DIR", "bundled_robots", "load_robot", "read_
 ROBOTS_DIR = Path(__file__).resolve().parent / "robots"
 #: The robot of a scenario or a command that names none: the paper's arm.
 DEFAULT_ROBOT = "arm2r"
-SPATIAL_KEYS = ("name", "urdf", "root", "tip", "g0")
+SPATIAL_KEYS = ("name", "urdf", "root", "tip", "g0", "friction")
 #: Joint types a chain may contain; anything else (prismatic, continuous, floating...) is refused.
 CHAIN_JOINTS = ("revolute", "fixed")
 
@@ -157,7 +157,7 @@ def _spatial(data: dict, folder: Path, source: str, stem: str) -> SpatialParamet
                              joint_limits=tuple(j["limit"][:2] for j in revolute),
                              velocity_limits=tuple(j["limit"][2] for j in revolute),
                              effort_limits=tuple(j["limit"][3] for j in revolute), name=str(data.get("name", stem)),
-                             source=source)
+                             source=source, friction=friction_of(data, len(moving), source))
 
 
 def _path_to(link: str, parent_of: dict) -> list[dict]:

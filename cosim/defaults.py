@@ -60,6 +60,8 @@ DEFAULTS: dict[str, object] = {
     "identify.q_range": 1.5,            # rad: joints stay within q_start +- q_range unless q_min/q_max say
     "identify.speed_limit": 2.0,        # rad/s
     "identify.torque_limit": 10.0,      # N m, judged with the model the controller has
+    "identify.iterations": 150,         # SLSQP iterations of the excitation's optimisation
+    "identify.limit_fraction": 0.8,     # a URDF arm: this share of each joint's range, speed and effort limit
     "identify.cutoff": 5.0,             # Hz: zero-phase low-pass of the encoder readings (50x the base)
     "identify.window": 0.1,             # s: integration window of the momentum form
     "identify.margin": 1.5,             # dynamic threshold: this times the largest validation residual

@@ -19,12 +19,11 @@ from symbolic.parameters import ArmParameters
 from symbolic.spatial_parameters import SpatialParameters
 
 from .defaults import default
-from .plant.mjcf import LINK_RADIUS
 from .reaction_config import reaction_name
 from .spatial_kinematics import chain_points
 from .summary import joint_positions
 
-__all__ = ["ReactionMeasures", "clearance", "measure", "reaction_summary"]
+__all__ = ["ReactionMeasures", "clearance", "link_thickness", "measure", "reaction_summary"]
 
 
 @dataclass(frozen=True)
@@ -80,25 +79,36 @@ class ReactionMeasures:
     rest_speed: float
 
 
-def _links(robot: ArmParameters | SpatialParameters, q: np.ndarray) -> tuple[np.ndarray, float]:
-    """Points along the chain (rows, points, 2 or 3; m) and the links' thickness around the segments
-    between them (m): a planar arm's joints (segments, as the native plant has them), a spatial arm's
-    chain from the derived kinematics with the MuJoCo plant's capsule radius."""
+def _links(robot: ArmParameters | SpatialParameters, q: np.ndarray) -> np.ndarray:
+    """Points along the chain (rows, points, 2 or 3; m): a planar arm's joints (segments, as the native
+    plant has them), a spatial arm's chain from the derived kinematics."""
     if isinstance(robot, SpatialParameters):
-        return chain_points(robot, q), LINK_RADIUS["spatial"]
-    return joint_positions(robot, q), 0.0
+        return chain_points(robot, q)
+    return joint_positions(robot, q)
+
+
+def link_thickness(scenario) -> float:
+    """The plant's link radius around the segments, m: the MuJoCo FMU's ``link_radius`` parameter (the
+    scenario's value when it sets one, else the FMU's own start value), 0 on the native plant (segments)."""
+    if scenario.engine != "mujoco":
+        return 0.0
+    if "link_radius" in scenario.plant_parameters:
+        return float(scenario.plant_parameters["link_radius"])
+    from .plant.mujoco_variables import variables
+
+    return float(next(v.start for v in variables(scenario.robot.name) if v.name == "link_radius"))
 
 
 def clearance(robot: ArmParameters | SpatialParameters, q: np.ndarray, obstacles: list[dict],
-              t: np.ndarray) -> np.ndarray:
+              t: np.ndarray, thickness: float = 0.0) -> np.ndarray:
     """Signed distance (m) from the arm's links to the nearest obstacle surface, per row of ``q``.
 
     Negative inside an obstacle (the penetration); +inf without obstacles. Links are the
-    segments between consecutive joints (thickened to capsules on a spatial arm), obstacles
+    segments between consecutive joints thickened to capsules of radius ``thickness`` (m), obstacles
     circles or spheres (``center``, ``radius``); an obstacle with ``t_end`` counts at the times
     ``t`` (s) before it only, as in the plant.
     """
-    joints, thickness = _links(robot, q)
+    joints = _links(robot, q)
     a, b = joints[:, :-1, :], joints[:, 1:, :]
     ab = b - a
     best = np.full(joints.shape[0], np.inf)
@@ -126,13 +136,14 @@ def _time_to_rest(t, speed, k_detect, rest_speed) -> float | None:
 
 
 def measure(data, robot: ArmParameters, obstacles: list[dict], strategy: str, after_release: str,
-            rest_speed: float) -> ReactionMeasures:
-    """The :class:`ReactionMeasures` of a run's columns (``data``: :class:`~cosim.run_data.RunData`)."""
+            rest_speed: float, thickness: float = 0.0) -> ReactionMeasures:
+    """The :class:`ReactionMeasures` of a run's columns (``data``: :class:`~cosim.run_data.RunData`); ``thickness``
+    is the links' radius, m (:func:`link_thickness`)."""
     t, mode = data["t"], data["command.mode"]
     force = data["contact.force"]
     active = data["contact.active"].astype(bool)
     Ts = float(t[1] - t[0]) if t.size > 1 else 0.0
-    gap = clearance(robot, data["state.q"], obstacles, t)
+    gap = clearance(robot, data["state.q"], obstacles, t, thickness)
     k_contact, k_detect = _first_index(active), _first_index(mode >= 1)
     k_switch = _first_index(mode == 2)
     k_release = None
@@ -169,5 +180,6 @@ def measure(data, robot: ArmParameters, obstacles: list[dict], strategy: str, af
 def reaction_summary(data, scenario) -> dict:
     """The ``reaction`` entry of a run's summary: :func:`measure` for a :class:`~cosim.scenario.Scenario`."""
     m = measure(data, scenario.robot, scenario.obstacles, reaction_name(scenario.raw),
-                default(scenario.raw, "controller.after_release"), scenario.controller.v_threshold)
+                default(scenario.raw, "controller.after_release"), scenario.controller.v_threshold,
+                link_thickness(scenario))
     return asdict(m)

@@ -157,6 +157,8 @@ SCHEMA = _table({
         "q_min": _vec_of(_angle), "q_max": _vec_of(_angle),          # rad, per joint
         "speed_limit": _range(0.0, 100.0, exclusive_lo=True),        # rad/s
         "torque_limit": _range(0.0, 1e4, exclusive_lo=True),         # N m
+        "limit_fraction": _range(0.0, 1.0, exclusive_lo=True),       # of a URDF arm's limits
+        "iterations": {"type": "integer", "minimum": 0, "maximum": 10000},  # of the excitation's optimiser
         "cutoff": _range(0.0, 500.0, exclusive_lo=True),             # Hz
         "window": _range(0.0, 10.0, exclusive_lo=True),              # s
         "margin": _range(1.0, 100.0),
@@ -195,17 +197,11 @@ class Scenario:
         return self.controller.Ts
 
 
-#: Scenario keys the MuJoCo plant names after MuJoCo's own joint attributes (its dry friction is a
-#: constraint of its own, so ``friction_velocity``, the native plant's smoothing, has no counterpart).
-_MUJOCO_NAMES = {"friction_viscous": "damping", "friction_coulomb": "frictionloss"}
-
-
-def _plant_parameters(robot: ArmParameters | SpatialParameters, plant: dict, obstacles: list[dict],
-                      engine: str) -> dict:
-    """FMU parameters, named as the native plant's: a planar arm's numbers (both engines take them), a spatial
-    arm's come with the MuJoCo plant's model (built from the robot file); a 3-D centre sets ``center_z``.
+def _plant_parameters(robot: ArmParameters | SpatialParameters, plant: dict, obstacles: list[dict]) -> dict:
+    """FMU parameters, named as the native plant's (one contract, both engines, joint friction included): a
+    planar arm's numbers (both engines take them), a spatial arm's come with the MuJoCo plant's model (built
+    from the robot file); a 3-D centre sets ``center_z``.
     Friction, payload and an obstacle's ``t_end`` are passed only when the scenario sets them."""
-    names = _MUJOCO_NAMES if engine == "mujoco" else {}
     out = {}
     if isinstance(robot, ArmParameters):
         for i, link in enumerate(robot.links, start=1):
@@ -213,7 +209,7 @@ def _plant_parameters(robot: ArmParameters | SpatialParameters, plant: dict, obs
         out["g0"] = robot.g0
     for key in ("q_start", "dq_start", "encoder_resolution", "friction_viscous", "friction_coulomb"):
         for i, v in enumerate(plant.get(key, []), start=1):
-            out[f"{names.get(key, key)}[{i}]"] = float(v)
+            out[f"{key}[{i}]"] = float(v)
     for key in ("integration_step", "friction_velocity", "payload"):
         if key in plant:
             out[key] = float(plant[key])
@@ -241,15 +237,18 @@ def _contact_points(robot: ArmParameters | SpatialParameters, data: dict) -> lis
     return points
 
 
-def _model_robot(robot: ArmParameters, data: dict, source: str | None) -> ArmParameters:
-    """The controller's model before mismatch: ``controller.robot`` (same robot, other values) or the plant's."""
+def _model_robot(robot: ArmParameters | SpatialParameters, data: dict,
+                 source: str | None) -> ArmParameters | SpatialParameters:
+    """The controller's model before mismatch: ``controller.robot`` (same robot and joints, other values) or the
+    plant's."""
     if "robot" not in data["controller"]:
         return robot
     try:
         model = load_robot(_robot_reference(data["controller"]["robot"], source))
     except ParameterError as exc:
         raise ScenarioError("controller.robot", f"cannot be loaded: {exc}", source) from None
-    if not isinstance(model, ArmParameters) or model.name != robot.name or model.n != robot.n:
+    same = getattr(model, "joint_names", None) == getattr(robot, "joint_names", None)
+    if type(model) is not type(robot) or model.name != robot.name or model.n != robot.n or not same:
         raise ScenarioError("controller.robot", f"must describe the plant's robot {robot.name} ({robot.n} joints) "
                             f"with other values, got {getattr(model, 'name', model)}", source)
     return model
@@ -401,7 +400,7 @@ def from_mapping(data: dict, source: str | None = None) -> Scenario:
                             f"library: {exc}", source) from None
     return Scenario(
         name=data["name"], source=source or "<mapping>", stop_time=float(data["stop_time"]), robot=robot,
-        plant_parameters=_plant_parameters(robot, plant, obstacles, default(data, "plant.engine")),
+        plant_parameters=_plant_parameters(robot, plant, obstacles),
         controller=controller, obstacles=obstacles, torque_noise=float(default(data, "plant.torque_noise")),
         seed=int(default(data, "seed")), raw=data, engine=default(data, "plant.engine"),
     )

@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 
 from .friction import JointFriction
 
-__all__ = ["ArmParameters", "Link", "ParameterError", "theta_size"]
+__all__ = ["ArmParameters", "Link", "ParameterError", "friction_of", "theta_size"]
 
 FIELDS = ("m", "l", "I", "h")
 
@@ -140,13 +140,23 @@ class ArmParameters:
                 raise ParameterError(f"links[{k}].h", f"must be <= links[{k}].l ({vals['l']}), got {vals['h']}", source)
             links.append(Link(**vals))
         g0 = _positive(data.get("g0", 9.81), "g0", source, allow_zero=True)
-        friction = None
-        if "friction" in data:
-            try:
-                friction = JointFriction.from_mapping(data["friction"], len(links))
-            except ValueError as exc:
-                raise ParameterError(*exc.args, source) from None
-        return cls(tuple(links), g0, str(data.get("name", name)), friction)
+        return cls(tuple(links), g0, str(data.get("name", name)), friction_of(data, len(links), source))
+
+
+def friction_of(data: dict, n: int, source: str | None = None) -> JointFriction | None:
+    """The ``[friction]`` table of a robot file's ``data`` for ``n`` joints, None when it has none.
+
+    Raises
+    ------
+    ParameterError
+        Naming the entry (``friction.viscous``...) and ``source``.
+    """
+    if "friction" not in data:
+        return None
+    try:
+        return JointFriction.from_mapping(data["friction"], n)
+    except ValueError as exc:
+        raise ParameterError(*exc.args, source) from None
 
 
 def theta_size(n: int) -> int:

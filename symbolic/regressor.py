@@ -39,6 +39,7 @@ import scipy.linalg
 from .arm import PlanarArm
 from .friction import friction_torque
 from .parameters import ArmParameters
+from .spatial_parameters import SpatialParameters
 
 __all__ = ["PI_FIELDS", "BaseParameters", "base_parameters", "momentum_regressor", "pi_names", "pi_of",
            "random_states", "regressor", "stack", "theta_of"]
@@ -78,37 +79,52 @@ def theta_of(pi, lengths, g0: float):
     return ca.vertcat(m, ca.DM(list(lengths)), J - s**2 / m, s / m, g0)
 
 
-def _linear_forms(robot: ArmParameters, velocity: float):
-    """(arm, pi, jacobian) where ``jacobian(expr)`` is d expr / d pi of an expression linear in pi.
+def _parametrisation(robot: ArmParameters | SpatialParameters):
+    """(arm, pi, theta(pi), a point of pi): the model over ``theta`` written in terms of the linear parameters.
 
-    ``expr`` is written over ``arm``'s symbols with ``theta`` of :func:`theta_of`; the
-    Jacobian is taken at a uniform rod per link (any point gives the same, expr being linear).
+    The point (a uniform rod per planar link, the robot file's values for a spatial arm) has
+    positive masses, where ``theta(pi)`` is defined.
     """
     n = robot.n
-    arm = PlanarArm(n)
+    if isinstance(robot, SpatialParameters):
+        from .spatial import SpatialArm
+        from .spatial_regressor import spatial_pi_of, spatial_theta_of
+
+        pi = ca.SX.sym("pi", len(spatial_pi_of(robot)))
+        return SpatialArm(robot), pi, spatial_theta_of(pi, robot.g0), spatial_pi_of(robot)
     pi = ca.SX.sym("pi", 5 * n)
     lengths = [k.l for k in robot.links]
-    theta = theta_of(pi, lengths, robot.g0)
-    friction = friction_torque(arm.dq, ca.vertcat(pi[3 * n:], velocity))
     rod = np.concatenate([np.ones(n), np.array(lengths) / 2, np.array(lengths) ** 2 / 3, np.zeros(2 * n)])
+    return PlanarArm(n), pi, theta_of(pi, lengths, robot.g0), rod
+
+
+def _linear_forms(robot: ArmParameters | SpatialParameters, velocity: float):
+    """(arm, jacobian) where ``jacobian(expr)`` is d expr / d pi of an expression linear in pi.
+
+    ``expr`` is written over ``arm``'s symbols with ``theta`` of :func:`_parametrisation`; the
+    Jacobian is taken at that function's point (any point gives the same, expr being linear).
+    The friction coefficients are the last ``2 n`` entries of ``pi``.
+    """
+    arm, pi, theta, point = _parametrisation(robot)
+    friction = friction_torque(arm.dq, ca.vertcat(pi[pi.shape[0] - 2 * robot.n:], velocity))
 
     def jacobian(expr, with_friction: bool):
         expr = arm.bind(expr, theta=theta) + (friction if with_friction else 0)
-        return ca.substitute(ca.jacobian(expr, pi), pi, ca.DM(rod))
+        return ca.substitute(ca.jacobian(expr, pi), pi, ca.DM(point))
 
     return arm, jacobian
 
 
-def regressor(robot: ArmParameters, velocity: float) -> ca.Function:
-    """``Y(q, dq, ddq)`` (n x 5n) of ``robot``'s lengths and gravity, Coulomb smoothing ``velocity`` (rad/s)."""
+def regressor(robot: ArmParameters | SpatialParameters, velocity: float) -> ca.Function:
+    """``Y(q, dq, ddq)`` (n x len(pi)) of ``robot``'s lengths and gravity, Coulomb smoothing ``velocity`` (rad/s)."""
     arm, jacobian = _linear_forms(robot, velocity)
     ddq = ca.SX.sym("ddq", robot.n)
     Y = jacobian(ca.mtimes(arm.M, ddq) + arm.c + arm.g, True)
     return ca.Function("regressor", [arm.q, arm.dq, ddq], [Y], ["q", "dq", "ddq"], ["Y"])
 
 
-def momentum_regressor(robot: ArmParameters, velocity: float) -> ca.Function:
-    """``(q, dq) -> (Y_p, Y_h)``, each n x 5n: ``p = Y_p pi`` (eq. 3) and ``alpha + tau_f = Y_h pi`` (eq. 4)."""
+def momentum_regressor(robot: ArmParameters | SpatialParameters, velocity: float) -> ca.Function:
+    """``(q, dq) -> (Y_p, Y_h)``, each n x len(pi): ``p = Y_p pi`` (eq. 3) and ``alpha + tau_f = Y_h pi`` (eq. 4)."""
     arm, jacobian = _linear_forms(robot, velocity)
     return ca.Function("momentum_regressor", [arm.q, arm.dq], [jacobian(arm.p, False), jacobian(arm.alpha, True)],
                        ["q", "dq"], ["Y_p", "Y_h"])
@@ -151,8 +167,10 @@ def stack(Y: ca.Function, states) -> np.ndarray:
     return np.vstack([np.array(Y(*s)) for s in states])
 
 
-def base_parameters(Y: ca.Function, n: int, samples: int = 100, seed: int = 0) -> BaseParameters:
-    """Base parameters of ``Y`` from QR with column pivoting of Y stacked over ``samples`` random states."""
+def base_parameters(Y: ca.Function, n: int, samples: int = 100, seed: int = 0,
+                    names: list[str] | None = None) -> BaseParameters:
+    """Base parameters of ``Y`` from QR with column pivoting of Y stacked over ``samples`` random states;
+    ``names`` of the entries of ``pi`` (default :func:`pi_names`, a planar arm's)."""
     W = stack(Y, random_states(n, samples, np.random.default_rng(seed)))
     _, R, perm = scipy.linalg.qr(W, mode="economic", pivoting=True)
     d = np.abs(np.diag(R))
@@ -162,7 +180,7 @@ def base_parameters(Y: ca.Function, n: int, samples: int = 100, seed: int = 0) -
     combination = np.zeros((rank, W.shape[1]))
     combination[np.arange(rank), perm[:rank]] = 1.0
     combination[:, perm[rank:]] = weights
-    names = pi_names(n)
+    names = names or pi_names(n)
     labels = []
     for row in combination:
         terms = [names[j] if abs(w - 1) < 1e-12 else f"{w:.6g} {names[j]}" for j, w in enumerate(row) if w != 0]

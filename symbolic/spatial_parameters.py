@@ -24,6 +24,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field, replace
 
+from .friction import JointFriction
+
 __all__ = ["LINK_FIELDS", "SpatialLink", "SpatialParameters", "spatial_theta_size"]
 
 #: The ten inertial parameters of one link, in their order within ``theta``.
@@ -82,6 +84,8 @@ class SpatialParameters:
         Robot name (the prefix of generated symbols).
     source : str, optional
         File the robot was read from, for messages.
+    friction : JointFriction, optional
+        The joints' friction the robot file states (``[friction]``, e.g. identified); None: none.
     """
 
     urdf: str = field(repr=False)
@@ -94,6 +98,7 @@ class SpatialParameters:
     effort_limits: tuple[float, ...] = ()
     name: str = field(default="arm", compare=False)
     source: str | None = field(default=None, compare=False)
+    friction: JointFriction | None = None
 
     @property
     def n(self) -> int:

@@ -103,7 +103,7 @@ def test_state_get_set_and_serialize_repeat_the_trajectory(fmus, robot, version)
 
 @pytest.mark.parametrize("version", VERSIONS)
 def test_two_instances_do_not_interfere(fmus, version):
-    other = {"q_start[1]": 1.0, "g0": 3.7, "damping[2]": 0.01}
+    other = {"q_start[1]": 1.0, "g0": 3.7, "friction_viscous[2]": 0.01}
     with opened(fmus["arm2r", version], 2, PAPER) as a:
         alone_a = run(a, 2, 0.0, 400, PUSH)
     with opened(fmus["arm2r", version], 2, other) as b:
@@ -133,8 +133,8 @@ BAD = [
     ({"contact_impedance": 1.0}, "contact_impedance"),
     ({"link_radius": 0.0}, "link_radius"),
     ({"payload": -1.0}, "payload"),
-    ({"damping[1]": -0.1}, "damping[1]"),
-    ({"frictionloss[2]": float("nan")}, "frictionloss[2]"),
+    ({"friction_viscous[1]": -0.1}, "friction_viscous[1]"),
+    ({"friction_coulomb[2]": float("nan")}, "friction_coulomb[2]"),
     ({"m[2]": 0.0}, "m[2]"),
 ]
 

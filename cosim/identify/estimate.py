@@ -35,7 +35,8 @@ from symbolic.regressor import BaseParameters
 
 from .experiment import Record
 
-__all__ = ["ConsistencyError", "LeastSquares", "Samples", "least_squares", "momentum_samples", "physical_set"]
+__all__ = ["ConsistencyError", "LeastSquares", "Samples", "friction_estimate", "inertial_rows", "least_squares",
+           "momentum_samples", "physical_set"]
 
 #: Filter order and the time (s) dropped at both ends of a record (the filter's start-up).
 ORDER, EDGE = 4, 0.5
@@ -114,12 +115,32 @@ def least_squares(base: BaseParameters, samples: Samples, n: int) -> LeastSquare
                         np.sqrt(np.mean(error.reshape(-1, n) ** 2, axis=0)))
 
 
+def inertial_rows(base: BaseParameters, beta: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """The base parameters free of friction: their rows over the inertial part of ``pi`` and their estimates.
+
+    ``pi`` ends with the ``2 n`` friction coefficients, each a base parameter of its own.
+    """
+    size = base.combination.shape[1] - 2 * n
+    inertial = np.all(base.combination[:, size:] == 0, axis=1)
+    return base.combination[inertial][:, :size], beta[inertial]
+
+
+def friction_estimate(base: BaseParameters, beta: np.ndarray, n: int) -> np.ndarray:
+    """``[b_1..b_n, c_1..c_n]`` from the friction base parameters; one below zero (a joint without friction,
+    read through noise) becomes 0."""
+    size = base.combination.shape[1] - 2 * n
+    friction = np.zeros(2 * n)
+    for row, value in zip(base.combination, beta, strict=True):
+        if np.any(row[size:] != 0):
+            friction[int(np.flatnonzero(row)[0]) - size] = max(value, 0.0)
+    return friction
+
+
 def physical_set(base: BaseParameters, beta: np.ndarray, prior: np.ndarray, lengths) -> np.ndarray:
     """The full ``pi`` nearest ``prior`` whose base projection is ``beta``, with physical links and friction.
 
-    The friction coefficients are base parameters of their own; an estimate below zero (a
-    joint without friction, read through noise) becomes 0. The inertial base parameters are
-    matched exactly.
+    The friction coefficients come from :func:`friction_estimate`. The inertial base
+    parameters are matched exactly.
 
     Raises
     ------
@@ -128,8 +149,7 @@ def physical_set(base: BaseParameters, beta: np.ndarray, prior: np.ndarray, leng
     """
     n = len(lengths)
     length = np.asarray(lengths, float)
-    inertial = np.all(base.combination[:, 3 * n:] == 0, axis=1)
-    rows, target = base.combination[inertial][:, :3 * n], beta[inertial]
+    rows, target = inertial_rows(base, beta, n)
     prior = np.asarray(prior, float)[:3 * n]
     scale = np.maximum(np.abs(prior), 1e-3 * np.max(np.abs(prior)))
 
@@ -146,7 +166,4 @@ def physical_set(base: BaseParameters, beta: np.ndarray, prior: np.ndarray, leng
     if np.min(rules(x)) < -1e-9 * np.max(np.abs(prior)) or mismatch > 1e-6:
         raise ConsistencyError("the identified base parameters admit no physically consistent robot (mass > 0, "
                                f"centre of mass on the link, inertia >= 0): {result.message}")
-    friction = np.zeros(2 * n)
-    for row, value in zip(base.combination[~inertial], beta[~inertial], strict=True):
-        friction[int(np.flatnonzero(row)[0]) - 3 * n] = max(value, 0.0)
-    return np.concatenate([x, friction])
+    return np.concatenate([x, friction_estimate(base, beta, n)])

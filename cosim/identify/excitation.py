@@ -33,12 +33,13 @@ class ExcitationError(ValueError):
 
 @dataclass(frozen=True)
 class Limits:
-    """Where the joints may go: ``q_min, q_max`` (rad, per joint), ``speed`` (rad/s), ``torque`` (N m)."""
+    """Where the joints may go: ``q_min, q_max`` (rad, per joint), ``speed`` (rad/s), ``torque`` (N m), the last
+    two one for all joints or one per joint."""
 
     q_min: np.ndarray
     q_max: np.ndarray
-    speed: float
-    torque: float
+    speed: float | np.ndarray
+    torque: float | np.ndarray
 
 
 @dataclass(frozen=True)
@@ -76,9 +77,9 @@ def stacked(Y: ca.Function, q, dq, ddq) -> np.ndarray:
 def _violations(traj: FourierExcitation, t, Y, pi, limits: Limits) -> dict[str, np.ndarray]:
     """Margins (>= 0 inside) of each limit at times t."""
     q, dq, ddq = traj.at(t)
-    tau = stacked(Y, q, dq, ddq) @ pi
+    tau = (stacked(Y, q, dq, ddq) @ pi).reshape(q.shape)
     return {"position": np.concatenate([(q - limits.q_min).ravel(), (limits.q_max - q).ravel()]),
-            "speed": (limits.speed - np.abs(dq)).ravel(), "torque": limits.torque - np.abs(tau)}
+            "speed": (limits.speed - np.abs(dq)).ravel(), "torque": (limits.torque - np.abs(tau)).ravel()}
 
 
 def check(traj: FourierExcitation, Y, pi, limits: Limits, samples: int = 400) -> None:
@@ -130,7 +131,7 @@ def random_excitation(Y: ca.Function, pi, limits: Limits, harmonics: int, omega:
 
 
 def optimise(Y: ca.Function, base: BaseParameters, pi, limits: Limits, harmonics: int, omega: float,
-             seed: int = 0, samples: int = 120) -> tuple[FourierExcitation, float]:
+             seed: int = 0, samples: int = 120, iterations: int = 150) -> tuple[FourierExcitation, float]:
     """The excitation of least ``cond(W_b)`` within ``limits``, and that condition number.
 
     Parameters
@@ -142,6 +143,8 @@ def optimise(Y: ca.Function, base: BaseParameters, pi, limits: Limits, harmonics
         L, the number of harmonics per joint.
     omega : float
         Base angular frequency, rad/s.
+    iterations : int
+        SLSQP's iteration limit (each costs about 4 p regressor stacks, p = 2 n L coefficients).
 
     Raises
     ------
@@ -163,6 +166,6 @@ def optimise(Y: ca.Function, base: BaseParameters, pi, limits: Limits, harmonics
     if np.min(margins(x0)) < -1e-9:
         raise ExcitationError(_INFEASIBLE)
     result = scipy.optimize.minimize(cost, x0, method="SLSQP", constraints=[{"type": "ineq", "fun": margins}],
-                                     options={"maxiter": 150, "ftol": 1e-6})
+                                     options={"maxiter": iterations, "ftol": 1e-6})
     best = result.x if np.min(margins(result.x)) >= -1e-9 else x0
     return traj(best), float(10 ** cost(best))

@@ -65,7 +65,7 @@ def run_excitation(scenario: Scenario, excitation: FourierExcitation, duration: 
     q_meas, tau, truth = np.zeros((steps, n)), np.zeros((steps, n)), np.zeros((steps, 2 * n))
     beta = 1 - np.exp(-VELOCITY_OMEGA * Ts)
     truth_names = [f"q[{i}]" for i in range(1, n + 1)] + [f"dq[{i}]" for i in range(1, n + 1)]
-    with PlantFMU(default_plant(robot=scenario.robot.name)) as plant:
+    with PlantFMU(default_plant(robot=scenario.robot.name, engine=scenario.engine)) as plant:
         plant.setup(params, start_time=0.0)
         plant.select(list(required_inputs(n)), [*required_outputs(n), *truth_names])
         y = plant.read()

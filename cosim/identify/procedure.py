@@ -11,19 +11,24 @@ used only to report the errors, never by the estimate.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 
 from symbolic.friction import JointFriction
 from symbolic.parameters import ArmParameters, Link
-from symbolic.regressor import BaseParameters, base_parameters, momentum_regressor, pi_of, regressor
+from symbolic.regressor import BaseParameters, base_parameters, momentum_regressor, pi_names, pi_of, regressor
+from symbolic.spatial import SpatialArm
+from symbolic.spatial_parameters import SpatialParameters
+from symbolic.spatial_regressor import spatial_pi_names, spatial_pi_of, spatial_robot_of
 
 from ..defaults import default
 from ..scenario import Scenario
 from .estimate import LeastSquares, Samples, least_squares, momentum_samples, physical_set
 from .excitation import ExcitationError, FourierExcitation, Limits, check, optimise, random_excitation
 from .experiment import Record, run_excitation
+from .spatial import spatial_limits, spatial_physical_set, spatial_prior
 from .thresholds import DynamicThreshold, fit_threshold
 
 __all__ = ["SINGULAR_CONDITION", "Identification", "RegressorError", "identify", "limits_of", "robot_of"]
@@ -45,7 +50,7 @@ class Identification:
 
     Attributes
     ----------
-    robot : ArmParameters
+    robot : ArmParameters or SpatialParameters
         The identified robot (physically consistent full set) with its friction.
     base : BaseParameters
     fit : LeastSquares
@@ -61,9 +66,11 @@ class Identification:
         The excitation and validation experiments.
     threshold : DynamicThreshold
         The dynamic threshold's coefficients fitted on the validation run.
+    truth_robot : ArmParameters or SpatialParameters
+        The plant as a robot file (payload folded into the last link), for the report only.
     """
 
-    robot: ArmParameters
+    robot: ArmParameters | SpatialParameters
     base: BaseParameters
     fit: LeastSquares
     truth: np.ndarray
@@ -75,6 +82,7 @@ class Identification:
     validation_samples: Samples
     records: tuple[Record, Record]
     threshold: DynamicThreshold
+    truth_robot: ArmParameters | SpatialParameters
 
     @property
     def validation_error(self) -> np.ndarray:
@@ -89,17 +97,24 @@ def _setting(scenario: Scenario, key: str):
 
 
 def limits_of(scenario: Scenario) -> Limits:
-    """The joint window, speed and torque limits of the scenario's ``[identify]`` table."""
+    """The joint window, speed and torque limits of the scenario's ``[identify]`` table (a spatial arm's
+    within its URDF's limits, :func:`.spatial.spatial_limits`)."""
     n = scenario.robot.n
     q0 = np.asarray(scenario.raw["plant"].get("q_start", [0.0] * n), float)
     r = float(_setting(scenario, "q_range"))
     table = scenario.raw.get("identify", {})
-    q_min = np.asarray(table.get("q_min", q0 - r), float)
-    q_max = np.asarray(table.get("q_max", q0 + r), float)
+    if isinstance(scenario.robot, SpatialParameters):
+        q_min, q_max, speed, torque = spatial_limits(scenario.robot, q0, r, float(_setting(scenario, "limit_fraction")),
+                                                     table.get("speed_limit"), table.get("torque_limit"))
+    else:
+        q_min, q_max = q0 - r, q0 + r
+        speed, torque = float(_setting(scenario, "speed_limit")), float(_setting(scenario, "torque_limit"))
+    q_min = np.asarray(table.get("q_min", q_min), float)
+    q_max = np.asarray(table.get("q_max", q_max), float)
     bad = np.flatnonzero(q_max <= q_min)
     if bad.size:
         raise ExcitationError(f"identify.q_max[{bad[0]}] must exceed identify.q_min[{bad[0]}]")
-    return Limits(q_min, q_max, float(_setting(scenario, "speed_limit")), float(_setting(scenario, "torque_limit")))
+    return Limits(q_min, q_max, speed, torque)
 
 
 def _plant_friction(scenario: Scenario) -> tuple[np.ndarray, np.ndarray, float]:
@@ -144,16 +159,15 @@ def identify(scenario: Scenario, excitation: FourierExcitation | None = None) ->
     robot, seed = scenario.robot, int(_setting(scenario, "seed"))
     viscous, coulomb, v_s = _plant_friction(scenario)
     Y, Yph = regressor(robot, v_s), momentum_regressor(robot, v_s)
-    base = base_parameters(Y, robot.n)
-    model = ArmParameters.from_mapping({"g0": robot.g0, "links": [
-        {"m": scenario.controller.theta[k], "l": robot.links[k].l, "I": scenario.controller.theta[2 * robot.n + k],
-         "h": scenario.controller.theta[3 * robot.n + k]} for k in range(robot.n)]})
-    prior = pi_of(model)
+    kind = _kind(scenario, v_s)
+    base = base_parameters(Y, robot.n, names=kind.names)
+    prior = kind.prior
     limits = limits_of(scenario)
     omega = 2 * np.pi * float(_setting(scenario, "base_frequency"))
     harmonics = int(_setting(scenario, "harmonics"))
     if excitation is None:
-        excitation, _ = optimise(Y, base, prior, limits, harmonics, omega, seed=seed)
+        excitation, _ = optimise(Y, base, prior, limits, harmonics, omega, seed=seed,
+                                 iterations=int(_setting(scenario, "iterations")))
     check(excitation, Y, prior, limits)
     validation = random_excitation(Y, prior, limits, harmonics, omega, seed=seed + 1)
     cutoff, window = float(_setting(scenario, "cutoff")), float(_setting(scenario, "window"))
@@ -165,12 +179,38 @@ def identify(scenario: Scenario, excitation: FourierExcitation | None = None) ->
         records.append(record)
         samples.append(momentum_samples(record, Yph, cutoff, window, window / 4, slowest))
     fit = _fit(base, samples[0], robot.n, float(_setting(scenario, "duration")))
-    pi = physical_set(base, fit.beta, prior, [k.l for k in robot.links])
-    truth = pi_of(robot, viscous, coulomb, float(scenario.plant_parameters.get("payload", 0)))
-    identified = robot_of(pi, robot, v_s)
+    pi = kind.physical(base, fit.beta, prior)
+    truth = kind.truth(viscous, coulomb, float(scenario.plant_parameters.get("payload", 0)))
+    identified = kind.robot_of(pi)
     threshold = fit_threshold(identified, scenario.controller, records[1], float(_setting(scenario, "margin")))
     return Identification(identified, base, fit, truth, prior, pi, excitation, validation, samples[0], samples[1],
-                          tuple(records), threshold)
+                          tuple(records), threshold, kind.robot_of(truth))
+
+
+@dataclass(frozen=True)
+class _Kind:
+    """What differs between a planar and a spatial arm's identification (the estimate does not)."""
+
+    names: list[str]
+    prior: np.ndarray
+    truth: Callable[[np.ndarray, np.ndarray, float], np.ndarray]  # (viscous, coulomb, payload) -> pi
+    physical: Callable[[BaseParameters, np.ndarray, np.ndarray], np.ndarray]  # (base, beta, prior) -> pi
+    robot_of: Callable[[np.ndarray], ArmParameters | SpatialParameters]
+
+
+def _kind(scenario: Scenario, v_s: float) -> _Kind:
+    robot, theta, n = scenario.robot, scenario.controller.theta, scenario.robot.n
+    if isinstance(robot, SpatialParameters):
+        tip = np.array(SpatialArm(robot).tip_offset()).ravel()
+        return _Kind(spatial_pi_names(n), spatial_pi_of(spatial_prior(robot, theta)),
+                     lambda b, c, p: spatial_pi_of(robot, b, c, p, tip),
+                     lambda base, beta, prior: spatial_physical_set(base, beta, prior, n),
+                     lambda pi: spatial_robot_of(pi, robot, v_s))
+    model = ArmParameters.from_mapping({"g0": robot.g0, "links": [
+        {"m": theta[k], "l": robot.links[k].l, "I": theta[2 * n + k], "h": theta[3 * n + k]} for k in range(n)]})
+    return _Kind(pi_names(n), pi_of(model), lambda b, c, p: pi_of(robot, b, c, p),
+                 lambda base, beta, prior: physical_set(base, beta, prior, [k.l for k in robot.links]),
+                 lambda pi: robot_of(pi, robot, v_s))
 
 
 def _fit(base: BaseParameters, samples: Samples, n: int, duration: float) -> LeastSquares:

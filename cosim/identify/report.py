@@ -9,6 +9,7 @@ lengths and gravity, the identified masses, centres of mass and inertias, and a
 from __future__ import annotations
 
 import json
+import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import matplotlib
@@ -19,12 +20,15 @@ import numpy as np
 
 from symbolic.parameters import ArmParameters
 from symbolic.regressor import PI_FIELDS, pi_names
+from symbolic.spatial_parameters import SpatialParameters
+from symbolic.spatial_regressor import SPATIAL_PI_FIELDS, spatial_pi_names
 
 from ..run import write_atomic
-from .procedure import Identification, robot_of
+from .procedure import Identification
 
-__all__ = ["FILES", "robot_toml", "write_identification"]
+__all__ = ["FILES", "robot_toml", "spatial_urdf", "write_identification"]
 
+#: Every identification writes these; a spatial arm's identified.toml names identified.urdf beside it.
 FILES = ("identified.toml", "identify.md", "identify.json", "validation_torque.png")
 
 
@@ -35,10 +39,38 @@ def robot_toml(robot: ArmParameters, comment: str) -> str:
     for link in robot.links:
         lines += ["[[links]]", f"m = {link.m!r}       # kg", f"l = {link.l!r}       # m",
                   f"I = {link.I!r}       # kg m^2 about the centre of mass", f"h = {link.h!r}       # m", ""]
+    lines += _friction_lines(robot)
+    return "\n".join(lines)
+
+
+def _friction_lines(robot) -> list[str]:
     f = robot.friction
-    lines += ["[friction]              # tau_f = b dq + c tanh(dq / velocity)",
-              f"viscous = {list(f.viscous)!r}  # N m s/rad", f"coulomb = {list(f.coulomb)!r}  # N m",
-              f"velocity = {f.velocity!r}  # rad/s", ""]
+    return ["[friction]              # tau_f = b dq + c tanh(dq / velocity)",
+            f"viscous = {list(f.viscous)!r}  # N m s/rad", f"coulomb = {list(f.coulomb)!r}  # N m",
+            f"velocity = {f.velocity!r}  # rad/s", ""]
+
+
+def spatial_urdf(robot: SpatialParameters) -> str:
+    """``robot``'s URDF with every moving link's inertial replaced by its values (COM, inertia about it)."""
+    tree = ET.fromstring(robot.urdf)
+    for link in robot.links:
+        el = tree.find(f"link[@name='{link.name}']")
+        for old in el.findall("inertial"):
+            el.remove(old)
+        inertial = ET.SubElement(el, "inertial")
+        ET.SubElement(inertial, "origin", {"xyz": " ".join(repr(v) for v in link.com), "rpy": "0 0 0"})
+        ET.SubElement(inertial, "mass", {"value": repr(link.mass)})
+        ixx, ixy, ixz, iyy, iyz, izz = link.inertia
+        ET.SubElement(inertial, "inertia", {"ixx": repr(ixx), "ixy": repr(ixy), "ixz": repr(ixz), "iyy": repr(iyy),
+                                            "iyz": repr(iyz), "izz": repr(izz)})
+    ET.indent(tree)
+    return ET.tostring(tree, encoding="unicode") + "\n"
+
+
+def _spatial_toml(robot: SpatialParameters, comment: str) -> str:
+    lines = [f"# {line}" for line in comment.splitlines()]
+    lines += [f'name = "{robot.name}"', 'urdf = "identified.urdf"  # the inertials identified, the rest as the plant\'s',
+              f'root = "{robot.root}"', f'tip = "{robot.tip}"', f"g0 = {robot.g0!r}", "", *_friction_lines(robot)]
     return "\n".join(lines)
 
 
@@ -53,7 +85,7 @@ def _percent(estimate, truth) -> str:
 def _markdown(ident: Identification, scenario_name: str) -> str:
     n = ident.robot.n
     truth_b = ident.base.of(ident.truth)
-    units = [u for u in PI_FIELDS.values() for _ in range(n)]
+    names, units = _names_units(ident.robot)
     L = [f"# Identification of the `{scenario_name}` plant", "",
          f"Excitation: {ident.excitation.a.shape[1]} harmonics per joint, period {ident.excitation.period:g} s, "
          f"{ident.records[0].t[-1] + ident.records[0].t[1]:g} s run; condition number of the stacked base regressor "
@@ -68,7 +100,7 @@ def _markdown(ident: Identification, scenario_name: str) -> str:
           "Only the base combinations are determined by the data; the rest is the physically consistent set nearest "
           "to the model the controller had (prior). The truth is the plant's links with the payload folded into the "
           "last link.", "", _row(["parameter", "unit", "truth", "prior", "identified", "error"]), _row(["---"] * 6)]
-    for name, unit, t, p, e in zip(pi_names(n), units, ident.truth, ident.prior, ident.identified, strict=False):
+    for name, unit, t, p, e in zip(names, units, ident.truth, ident.prior, ident.identified, strict=True):
         L.append(_row([name, unit, f"{t:.6g}", f"{p:.6g}", f"{e:.6g}", _percent(e, t)]))
     val = ident.validation_error
     rms = np.sqrt(np.mean(ident.validation_samples.tau.reshape(-1, n) ** 2, axis=0))
@@ -88,6 +120,14 @@ def _markdown(ident: Identification, scenario_name: str) -> str:
           f"threshold_velocity = {[float(f'{v:.4g}') for v in th.a]}  # N m s/rad",
           f"threshold_torque = {[float(f'{v:.4g}') for v in th.b]}", "```", ""]
     return "\n".join(L)
+
+
+def _names_units(robot) -> tuple[list[str], list[str]]:
+    """Names and units of the entries of ``pi`` of ``robot``'s kind."""
+    n = robot.n
+    if isinstance(robot, SpatialParameters):
+        return spatial_pi_names(n), [*SPATIAL_PI_FIELDS.values()] * n + ["N m s/rad"] * n + ["N m"] * n
+    return pi_names(n), [u for u in PI_FIELDS.values() for _ in range(n)]
 
 
 def _plot(ident: Identification, path: Path) -> None:
@@ -111,21 +151,25 @@ def _plot(ident: Identification, path: Path) -> None:
 def write_identification(ident: Identification, scenario_name: str, out: Path) -> dict:
     """Write :data:`FILES` into ``out`` (created); return the JSON summary."""
     out.mkdir(parents=True, exist_ok=True)
-    truth_robot = robot_of(ident.truth, ident.robot, ident.robot.friction.velocity)
+    names = _names_units(ident.robot)[0]
     summary = {
         "scenario": scenario_name, "condition_number": ident.fit.cond,
         "base": {name: {"truth": float(t), "identified": float(e), "std": float(s)} for name, t, e, s in
                  zip(ident.base.names, ident.base.of(ident.truth), ident.fit.beta, ident.fit.std, strict=True)},
         "full": {name: {"truth": float(t), "identified": float(e)} for name, t, e in
-                 zip(pi_names(ident.robot.n), ident.truth, ident.identified, strict=True)},
+                 zip(names, ident.truth, ident.identified, strict=True)},
         "validation_rms_error": ident.validation_error.tolist(), "velocity_rms_error": ident.samples.dq_error.tolist(),
-        "truth_equivalent_links": [vars(link) for link in truth_robot.links],
+        "truth_equivalent_links": [vars(link) for link in ident.truth_robot.links],
         "threshold_velocity": ident.threshold.a.tolist(), "threshold_torque": ident.threshold.b.tolist(),
         "threshold0": ident.threshold.theta0.tolist(), "margin": ident.threshold.margin,
         "validation_peak_residual": ident.threshold.peak_residual.tolist(),
     }
-    write_atomic(out / "identified.toml", robot_toml(ident.robot, f"Identified by cosim identify from the plant of "
-                                                                  f"scenario {scenario_name} (see identify.md)."))
+    comment = f"Identified by cosim identify from the plant of scenario {scenario_name} (see identify.md)."
+    if isinstance(ident.robot, SpatialParameters):
+        write_atomic(out / "identified.urdf", spatial_urdf(ident.robot))
+        write_atomic(out / "identified.toml", _spatial_toml(ident.robot, comment))
+    else:
+        write_atomic(out / "identified.toml", robot_toml(ident.robot, comment))
     write_atomic(out / "identify.md", _markdown(ident, scenario_name))
     write_atomic(out / "identify.json", json.dumps(summary, indent=2) + "\n")
     _plot(ident, out / "validation_torque.png")

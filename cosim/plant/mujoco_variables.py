@@ -9,9 +9,11 @@ native plant where it has them (a planar arm's ``m[i]``, ``l[i]``, ``I[i]``, ``h
 ``q_start[i]``, ``dq_start[i]``, ``encoder_resolution[i]``, ``integration_step`` and the
 obstacles' ``center_x/y``, ``radius``, ``stiffness``, ``damping``: a scenario written for the
 native plant runs on this one as it is), and MuJoCo's own: obstacle shape (sphere, capsule,
-box), ``center_z``, orientation, half sizes, friction; joint ``damping[i]`` and
-``frictionloss[i]`` (the native plant's viscous and Coulomb friction), a ``payload`` point mass
-at the tip, the links' capsule radius, the contact impedance and the integrator.
+box), ``center_z``, orientation, half sizes, friction; the joints' friction under the native
+plant's names ``friction_viscous[i]`` and ``friction_coulomb[i]``, which the FMU writes into
+MuJoCo's joint ``damping`` and ``frictionloss`` (the latter a dry-friction constraint, not the
+native plant's smooth ``c tanh(dq / v_s)``: README, MuJoCo plant), a ``payload`` point mass at
+the tip, the links' capsule radius, the contact impedance and the integrator.
 """
 
 from __future__ import annotations
@@ -84,9 +86,9 @@ def variables(robot: str) -> tuple[Variable, ...]:
            "nonnegative", start=0.0)
     vector("q_start", "rad", "initial angle of joint {i}", "parameter", "finite", start=0.0)
     vector("dq_start", "rad/s", "initial velocity of joint {i}", "parameter", "finite", start=0.0)
-    vector("damping", "N.m.s/rad", "viscous friction of joint {i} (MuJoCo joint damping)", "parameter",
+    vector("friction_viscous", "N.m.s/rad", "viscous friction of joint {i} (MuJoCo joint damping)", "parameter",
            "nonnegative", start=0.0)
-    vector("frictionloss", "N.m", "Coulomb friction of joint {i} (MuJoCo frictionloss)", "parameter",
+    vector("friction_coulomb", "N.m", "Coulomb friction of joint {i} (MuJoCo frictionloss, dry)", "parameter",
            "nonnegative", start=0.0)
     rows += [
         ("payload", "Real", "parameter", "kg", "point mass at the tip", "nonnegative"),

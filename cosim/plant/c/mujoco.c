@@ -2,8 +2,8 @@
  *
  * The robot's MJCF (cosim/plant/mjcf.py, in the FMU's resources/) is parsed into an mjSpec
  * when initialization ends; the parameters are written into it (a planar arm's links, the
- * obstacles' shape and pose, the links' capsule radius, the payload, joint damping and
- * friction loss, gravity, timestep, integrator) and it is compiled, so every quantity MuJoCo
+ * obstacles' shape and pose, the links' capsule radius, the payload, the joints' friction
+ * (friction_viscous as MuJoCo's damping, friction_coulomb as its frictionloss), gravity, timestep, integrator) and it is compiled, so every quantity MuJoCo
  * derives (subtree masses, bounding volumes, invweight0) follows the parameters. Absent
  * obstacle slots and their contact pairs are deleted before compiling. Each contact pair then
  * gets solref = (-k, -b), solimp = (d, d, ...) (d = contact_impedance) with k and b such that
@@ -183,8 +183,8 @@ static int set_joints(Plant *p, mjSpec *spec) {
         mjsJoint *j;
         if (!e) return 0;
         j = mjs_asJoint(e);
-        j->damping[0] = p->v.damping[i];
-        j->frictionloss = p->v.frictionloss[i];
+        j->damping[0] = p->v.friction_viscous[i];
+        j->frictionloss = p->v.friction_coulomb[i];
     }
     return 1;
 }
