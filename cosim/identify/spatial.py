@@ -10,7 +10,7 @@ by pivoted QR, least squares); this module holds only what differs for a URDF ar
   the estimate, every link *physically consistent*. Each link's 4 x 4 pseudo-inertia
   (:func:`symbolic.spatial_regressor.pseudo_inertia`) is written as ``L L^T`` with L lower
   triangular and its diagonal ``exp(d)`` (a log-Cholesky parametrisation), so every point
-  the optimiser (SLSQP, the base projection as equality constraints) visits is positive
+  the optimiser (IPOPT, the base projection as equality constraints) visits is positive
   definite: mass > 0, the inertia about the COM positive definite and its principal moments
   satisfying the triangle inequality, by construction rather than by a check after.
 """
@@ -19,8 +19,8 @@ from __future__ import annotations
 
 from dataclasses import replace
 
+import casadi as ca
 import numpy as np
-import scipy.optimize
 
 from symbolic.regressor import BaseParameters
 from symbolic.spatial_parameters import LINK_FIELDS, SpatialLink, SpatialParameters
@@ -31,6 +31,9 @@ from .estimate import ConsistencyError, friction_estimate, inertial_rows
 __all__ = ["spatial_limits", "spatial_physical_set", "spatial_prior"]
 
 _TRIL = np.tril_indices(4)
+#: The factor's diagonal stays above 1/FLOOR of the prior's: the pseudo-inertia strictly positive
+#: definite (a nearest set on the boundary would be a mass on a plane, line or point).
+FLOOR = 100.0
 
 
 def spatial_prior(robot: SpatialParameters, theta) -> SpatialParameters:
@@ -54,15 +57,15 @@ def spatial_limits(robot: SpatialParameters, q_start, q_range: float, fraction: 
     return q_min, q_max, np.minimum(v, speed if speed else np.inf), np.minimum(tau, torque if torque else np.inf)
 
 
-def _pi_of_factor(z: np.ndarray) -> np.ndarray:
-    """The ten standard parameters of one link from the 10 entries of its log-Cholesky factor."""
-    L = np.zeros((4, 4))
-    L[_TRIL] = z
-    L[np.diag_indices(4)] = np.exp(np.diag(L))
-    J = L @ L.T
+def _pi_of_factor(z):
+    """The ten standard parameters of one link (SX) from the 10 entries of its log-Cholesky factor (SX)."""
+    L = ca.SX.zeros(4, 4)
+    for entry, (i, j) in enumerate(zip(*_TRIL, strict=True)):
+        L[i, j] = ca.exp(z[entry]) if i == j else z[entry]
+    J = ca.mtimes(L, L.T)
     sigma, s, m = J[:3, :3], J[:3, 3], J[3, 3]
-    inertia = np.trace(sigma) * np.eye(3) - sigma
-    return np.array([m, *s, inertia[0, 0], inertia[0, 1], inertia[0, 2], inertia[1, 1], inertia[1, 2], inertia[2, 2]])
+    inertia = ca.trace(sigma) * ca.SX.eye(3) - sigma
+    return ca.vertcat(m, s, inertia[0, 0], inertia[0, 1], inertia[0, 2], inertia[1, 1], inertia[1, 2], inertia[2, 2])
 
 
 def _factor_of(p: np.ndarray) -> np.ndarray:
@@ -74,28 +77,32 @@ def _factor_of(p: np.ndarray) -> np.ndarray:
 def spatial_physical_set(base: BaseParameters, beta: np.ndarray, prior: np.ndarray, n: int) -> np.ndarray:
     """The full ``pi`` nearest ``prior`` (scaled per entry) whose base projection is ``beta``, every link physical.
 
+    Solved by IPOPT (CasADi's ``nlpsol``, exact derivatives) from the prior's factors, the factors'
+    diagonals bounded below by 1/:data:`FLOOR` of the prior's.
+
     Raises
     ------
     ConsistencyError
-        If the optimiser finds no consistent set that matches the inertial base parameters to 1e-6.
+        If the solver finds no consistent set that matches the inertial base parameters to 1e-6.
     """
     size = len(LINK_FIELDS)
     rows, target = inertial_rows(base, beta, n)
     prior = np.asarray(prior, float)[:size * n]
     scale = np.maximum(np.abs(prior), 1e-3 * np.max(np.abs(prior)))
-
-    def full(z):
-        return np.concatenate([_pi_of_factor(z[size * k:size * (k + 1)]) for k in range(n)])
-
-    z0 = np.concatenate([_factor_of(prior[size * k:size * (k + 1)]) for k in range(n)])
+    z = ca.SX.sym("z", size * n)
+    full = ca.vertcat(*[_pi_of_factor(z[size * k:size * (k + 1)]) for k in range(n)])
     norm = np.abs(target).clip(1e-9)
-    result = scipy.optimize.minimize(
-        lambda z: np.sum(((full(z) - prior) / scale) ** 2), z0, method="SLSQP",
-        constraints=[{"type": "eq", "fun": lambda z: (rows @ full(z) - target) / norm}],
-        options={"maxiter": 500, "ftol": 1e-14})
-    x = full(result.x)
+    problem = {"x": z, "f": ca.sumsqr((full - prior) / scale), "g": (ca.mtimes(ca.DM(rows), full) - target) / norm}
+    solver = ca.nlpsol("physical_set", "ipopt", problem, {"ipopt.print_level": 0, "print_time": 0,
+                                                        "ipopt.sb": "yes", "ipopt.tol": 1e-12})
+    z0 = np.concatenate([_factor_of(prior[size * k:size * (k + 1)]) for k in range(n)])
+    diagonal = np.tile([i == j for i, j in zip(*_TRIL, strict=True)], n)
+    low = np.where(diagonal, z0 - np.log(FLOOR), -np.inf)
+    result = solver(x0=z0, lbg=0, ubg=0, lbx=low)
+    x = np.array(ca.Function("full", [z], [full])(result["x"])).ravel()
     mismatch = np.max(np.abs(rows @ x - target) / norm)
     if mismatch > 1e-6:
         raise ConsistencyError("the identified base parameters admit no physically consistent robot found by the "
-                               f"optimiser (base parameters matched to {mismatch:.2g} only): {result.message}")
+                               f"solver (base parameters matched to {mismatch:.2g} only: "
+                               f"{solver.stats()['return_status']})")
     return np.concatenate([x, friction_estimate(base, beta, n)])
