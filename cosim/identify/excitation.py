@@ -82,7 +82,11 @@ def _violations(traj: FourierExcitation, t, Y, pi, limits: Limits) -> dict[str, 
             "speed": (limits.speed - np.abs(dq)).ravel(), "torque": (limits.torque - np.abs(tau)).ravel()}
 
 
-def check(traj: FourierExcitation, Y, pi, limits: Limits, samples: int = 400) -> None:
+#: Instants per period at which :func:`check` judges an excitation (the optimiser uses fewer).
+CHECK_SAMPLES = 400
+
+
+def check(traj: FourierExcitation, Y, pi, limits: Limits, samples: int = CHECK_SAMPLES) -> None:
     """Raise :class:`ExcitationError` naming the first limit ``traj`` leaves."""
     t = np.linspace(0, traj.period, samples, endpoint=False)
     for name, margin in _violations(traj, t, Y, pi, limits).items():
@@ -97,9 +101,13 @@ _INFEASIBLE = ("no excitation keeps every joint within its position, speed and t
 
 def _inside(margins, size: int, seed: int) -> np.ndarray:
     """Random coefficients shrunk until ``margins`` are all >= 0."""
-    x = np.random.default_rng(seed).normal(size=size)
+    return _shrunk(np.random.default_rng(seed).normal(size=size), margins, 0.7)
+
+
+def _shrunk(x: np.ndarray, margins, factor: float) -> np.ndarray:
+    """``x`` times ``factor`` as often as needed for ``margins`` to be all >= 0 (or x vanishing)."""
     while np.min(margins(x)) < 0 and np.max(np.abs(x)) > 1e-6:
-        x = 0.7 * x
+        x = factor * x
     return x
 
 
@@ -168,4 +176,7 @@ def optimise(Y: ca.Function, base: BaseParameters, pi, limits: Limits, harmonics
     result = scipy.optimize.minimize(cost, x0, method="SLSQP", constraints=[{"type": "ineq", "fun": margins}],
                                      options={"maxiter": iterations, "ftol": 1e-6})
     best = result.x if np.min(margins(result.x)) >= -1e-9 else x0
+    # between the optimiser's instants a limit may be crossed: shrink until check()'s instants pass too
+    dense = np.linspace(0, 2 * np.pi / omega, CHECK_SAMPLES, endpoint=False)
+    best = _shrunk(best, lambda x: np.concatenate(list(_violations(traj(x), dense, Y, pi, limits).values())), 0.99)
     return traj(best), float(10 ** cost(best))

@@ -11,6 +11,7 @@ used only to report the errors, never by the estimate.
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -68,6 +69,8 @@ class Identification:
         The dynamic threshold's coefficients fitted on the validation run.
     truth_robot : ArmParameters or SpatialParameters
         The plant as a robot file (payload folded into the last link), for the report only.
+    timings : dict
+        Wall time (s) of each step, in order.
     """
 
     robot: ArmParameters | SpatialParameters
@@ -83,6 +86,7 @@ class Identification:
     records: tuple[Record, Record]
     threshold: DynamicThreshold
     truth_robot: ArmParameters | SpatialParameters
+    timings: dict[str, float]
 
     @property
     def validation_error(self) -> np.ndarray:
@@ -158,6 +162,7 @@ def identify(scenario: Scenario, excitation: FourierExcitation | None = None) ->
     """
     robot, seed = scenario.robot, int(_setting(scenario, "seed"))
     viscous, coulomb, v_s = _plant_friction(scenario)
+    clock = _Clock()
     Y, Yph = regressor(robot, v_s), momentum_regressor(robot, v_s)
     kind = _kind(scenario, v_s)
     base = base_parameters(Y, robot.n, names=kind.names)
@@ -165,11 +170,13 @@ def identify(scenario: Scenario, excitation: FourierExcitation | None = None) ->
     limits = limits_of(scenario)
     omega = 2 * np.pi * float(_setting(scenario, "base_frequency"))
     harmonics = int(_setting(scenario, "harmonics"))
+    clock.lap("regressors and base parameters")
     if excitation is None:
         excitation, _ = optimise(Y, base, prior, limits, harmonics, omega, seed=seed,
                                  iterations=int(_setting(scenario, "iterations")))
     check(excitation, Y, prior, limits)
     validation = random_excitation(Y, prior, limits, harmonics, omega, seed=seed + 1)
+    clock.lap("excitation design")
     cutoff, window = float(_setting(scenario, "cutoff")), float(_setting(scenario, "window"))
     records, samples = [], []
     # the fit leaves out windows near a velocity reversal; the validation keeps every window
@@ -177,14 +184,30 @@ def identify(scenario: Scenario, excitation: FourierExcitation | None = None) ->
         record = run_excitation(scenario, traj, float(_setting(scenario, duration)), seed)
         _check_limits(record, limits)
         records.append(record)
+        clock.lap(f"co-simulated {duration.replace('_', ' ')}")
         samples.append(momentum_samples(record, Yph, cutoff, window, window / 4, slowest))
     fit = _fit(base, samples[0], robot.n, float(_setting(scenario, "duration")))
     pi = kind.physical(base, fit.beta, prior)
+    clock.lap("estimate and physical set")
     truth = kind.truth(viscous, coulomb, float(scenario.plant_parameters.get("payload", 0)))
     identified = kind.robot_of(pi)
     threshold = fit_threshold(identified, scenario.controller, records[1], float(_setting(scenario, "margin")))
+    clock.lap("dynamic threshold fit")
     return Identification(identified, base, fit, truth, prior, pi, excitation, validation, samples[0], samples[1],
-                          tuple(records), threshold, kind.robot_of(truth))
+                          tuple(records), threshold, kind.robot_of(truth), clock.laps)
+
+
+class _Clock:
+    """Wall time (s) of each step of an identification, for identify.md."""
+
+    def __init__(self):
+        self.laps: dict[str, float] = {}
+        self._last = time.perf_counter()
+
+    def lap(self, name: str) -> None:
+        now = time.perf_counter()
+        self.laps[name] = now - self._last
+        self._last = now
 
 
 @dataclass(frozen=True)

@@ -118,7 +118,9 @@ def _markdown(ident: Identification, scenario_name: str) -> str:
           f"{th.margin:g} times at every sample, with θ_0 = {', '.join(f'{v:g}' for v in th.theta0)} N m:", "",
           "```toml", "[controller]", 'robot = "identified.toml"', 'threshold_mode = "dynamic"',
           f"threshold_velocity = {[float(f'{v:.4g}') for v in th.a]}  # N m s/rad",
-          f"threshold_torque = {[float(f'{v:.4g}') for v in th.b]}", "```", ""]
+          f"threshold_torque = {[float(f'{v:.4g}') for v in th.b]}", "```", "",
+          "## Time taken", "", _row(["step", "wall time [s]"]), _row(["---"] * 2)]
+    L += [_row([name, f"{seconds:.1f}"]) for name, seconds in ident.timings.items()] + [""]
     return "\n".join(L)
 
 
@@ -162,7 +164,7 @@ def write_identification(ident: Identification, scenario_name: str, out: Path) -
         "truth_equivalent_links": [vars(link) for link in ident.truth_robot.links],
         "threshold_velocity": ident.threshold.a.tolist(), "threshold_torque": ident.threshold.b.tolist(),
         "threshold0": ident.threshold.theta0.tolist(), "margin": ident.threshold.margin,
-        "validation_peak_residual": ident.threshold.peak_residual.tolist(),
+        "validation_peak_residual": ident.threshold.peak_residual.tolist(), "timings_s": ident.timings,
     }
     comment = f"Identified by cosim identify from the plant of scenario {scenario_name} (see identify.md)."
     if isinstance(ident.robot, SpatialParameters):
