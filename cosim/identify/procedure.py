@@ -26,6 +26,7 @@ from symbolic.spatial_regressor import spatial_pi_names, spatial_pi_of, spatial_
 
 from ..defaults import default
 from ..scenario import Scenario
+from .design_cache import cached_design, design_key
 from .estimate import LeastSquares, Samples, least_squares, momentum_samples, physical_set
 from .excitation import ExcitationError, FourierExcitation, Limits, check, optimise, random_excitation
 from .experiment import Record, run_excitation
@@ -172,8 +173,11 @@ def identify(scenario: Scenario, excitation: FourierExcitation | None = None) ->
     harmonics = int(_setting(scenario, "harmonics"))
     clock.lap("regressors and base parameters")
     if excitation is None:
-        excitation, _ = optimise(Y, base, prior, limits, harmonics, omega, seed=seed,
-                                 iterations=int(_setting(scenario, "iterations")))
+        iterations = int(_setting(scenario, "iterations"))
+        key = design_key(robot.urdf if isinstance(robot, SpatialParameters) else repr(robot), limits.q_min,
+                         limits.q_max, limits.speed, limits.torque, prior, harmonics, omega, seed, iterations)
+        excitation = cached_design(key, lambda: optimise(Y, base, prior, limits, harmonics, omega, seed=seed,
+                                                         iterations=iterations)[0])
     check(excitation, Y, prior, limits)
     validation = random_excitation(Y, prior, limits, harmonics, omega, seed=seed + 1)
     clock.lap("excitation design")
