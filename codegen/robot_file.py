@@ -5,7 +5,8 @@ This is the only place a robot file is parsed. Two kinds:
 
 * ``<name>.toml`` with ``links = [...]`` - a planar arm, :class:`symbolic.ArmParameters`;
 * ``<name>.toml`` with ``urdf = "<file>.urdf"`` (and ``tip``, optionally ``root``, ``g0``,
-  ``name``, and a ``[friction]`` table as a planar file's, e.g. written by ``cosim identify``), or a ``<name>.urdf`` given directly - a fixed-base spatial arm,
+  ``name``, and a ``[friction]`` table as a planar file's, e.g. written by
+  ``cosim identify``), or a ``<name>.urdf`` given directly - a fixed-base spatial arm,
   :class:`symbolic.spatial_parameters.SpatialParameters`: the chain of revolute joints from
   ``root`` to ``tip``. A URDF given directly uses a side file ``<name>.toml`` beside it if
   there is one, otherwise its only leaf link as the tip.

@@ -220,7 +220,8 @@ def test_panda_contact_is_isolated_and_its_torque_is_the_pinocchio_jacobian(mujo
 # ---- the friction and payload parameters (plant.friction_viscous, plant.friction_coulomb, plant.payload) --
 
 def test_joint_damping_is_viscous_friction(mujoco_fmus):
-    """friction_viscous[i] b_i (MuJoCo's joint damping): the swing equals Pinocchio's forward dynamics under tau = -b dq (solve_ivp)."""
+    """friction_viscous[i] b_i (MuJoCo's joint damping): the swing equals Pinocchio's forward dynamics under
+    tau = -b dq (solve_ivp)."""
     b = np.array([0.004, 0.002])  # N m s/rad
     model, data = pinocchio_model(load_robot("arm2r"))
 
@@ -230,15 +231,16 @@ def test_joint_damping_is_viscous_friction(mujoco_fmus):
     q0 = np.array([-0.5, 0.3])
     ref = solve_ivp(f, (0.0, 2.0), np.concatenate([q0, [0.0, 0.0]]), rtol=1e-11, atol=1e-12,
                     t_eval=np.arange(1, 2001) * 1e-3)
-    ours = trajectory(mujoco_fmus["arm2r", "3.0"], starts(q0) | {"friction_viscous[1]": b[0], "friction_viscous[2]": b[1]}, 2, 2000)
+    ours = trajectory(mujoco_fmus["arm2r", "3.0"], starts(q0) | {"friction_viscous[1]": b[0],
+                                                                 "friction_viscous[2]": b[1]}, 2, 2000)
     free = trajectory(mujoco_fmus["arm2r", "3.0"], starts(q0), 2, 2000)
     assert np.max(np.abs(ours - free)) > 1e-2  # the damping matters
     assert np.max(np.abs(ours - ref.y[:2].T)) < 1e-5
 
 
 def test_frictionloss_holds_the_arm_below_its_breakaway_torque(mujoco_fmus):
-    """friction_coulomb[i] (Coulomb, N m; MuJoCo's frictionloss) above the gravity torque at q0: the arm stays (MuJoCo's friction is a
-    soft constraint, so it creeps: less than 1 mrad in 1 s); without it the arm falls."""
+    """friction_coulomb[i] (Coulomb, N m; MuJoCo's frictionloss) above the gravity torque at q0: the arm stays
+    (MuJoCo's friction is a soft constraint, so it creeps: less than 1 mrad in 1 s); without it the arm falls."""
     q0 = (0.6, 0.4)
     model, data = pinocchio_model(load_robot("arm2r"))
     g = pin.computeGeneralizedGravity(model, data, np.array(q0))

@@ -21,11 +21,11 @@ from cosim.identify.report import spatial_urdf
 from cosim.identify.spatial import spatial_physical_set
 from cosim.plant.mujoco_variables import variables
 from cosim.scenario import ScenarioError, from_mapping, scenario_path
-from tests.test_identify import _toml
 from symbolic.parameters import ParameterError
 from symbolic.regressor import base_parameters, random_states, regressor, stack
 from symbolic.spatial import SpatialArm
 from symbolic.spatial_regressor import pseudo_inertia, spatial_pi_names, spatial_pi_of, spatial_robot_of
+from tests.test_identify import _toml
 
 ROUGH = read_toml(scenario_path("panda_rough"))
 V_S = 0.01  # rad/s, the Coulomb smoothing of the model
@@ -40,7 +40,8 @@ def panda():
 
 def _perturbed(robot, rng):
     """The Panda with every link's mass, COM and inertia moved by up to 10 % (still physical), and friction."""
-    links = tuple(type(k)(k.name, k.joint, k.mass * rng.uniform(0.9, 1.1), tuple(np.array(k.com) * rng.uniform(0.9, 1.1)),
+    links = tuple(type(k)(k.name, k.joint, k.mass * rng.uniform(0.9, 1.1),
+                          tuple(np.array(k.com) * rng.uniform(0.9, 1.1)),
                           tuple(np.array(k.inertia) * rng.uniform(0.9, 1.1))) for k in robot.links)
     return type(robot)(**{**robot.__dict__, "links": links})
 
@@ -157,3 +158,35 @@ def test_the_mujoco_plant_takes_the_native_friction_names():
         assert sc.plant_parameters[f"friction_coulomb[{i}]"] == ROUGH["plant"]["friction_coulomb"][i - 1]
         assert {f"friction_viscous[{i}]", f"friction_coulomb[{i}]"} <= names
         assert f"damping[{i}]" not in names and f"frictionloss[{i}]" not in names
+
+
+#: Measured with panda_rough's plant and a two-harmonic excitation optimised for 4 iterations: condition
+#: number 432, 16 base parameters with a std under 1 % (largest error 0.36 %), friction within 4.7 %, the
+#: validation torque within 0.038 N m on every joint.
+WELL_DETERMINED, ERROR, FRICTION, TORQUE = 12, 0.01, 0.08, 0.06
+
+
+@pytest.mark.slow
+def test_a_cosimulated_mujoco_excitation_recovers_what_the_data_determine():
+    """cosim identify on panda_rough (MuJoCo plant, 10 % mismatch, friction, payload) with a cheaper excitation
+    (two harmonics, four optimiser iterations; ~2 min on a fresh cache): the base parameters whose least-squares
+    std is under 1 % of their size are within ERROR of the truth, every friction coefficient within FRICTION,
+    the validation torque within TORQUE N m on every joint and 3 % of its RMS on joints 2-6 (joints 1 and 7
+    carry little torque, and joint 7's is mostly MuJoCo's dry friction at reversals, which the smooth model
+    misses). An unoptimised excitation is refused as singular (condition number 3.7e4, measured)."""
+    from cosim.identify.procedure import identify
+
+    raw = copy.deepcopy(ROUGH)
+    raw["identify"].update(iterations=4, harmonics=2)
+    ident = identify(from_mapping(raw, "panda_rough.toml"))
+    truth = ident.base.of(ident.truth)
+    error = np.abs(ident.fit.beta - truth) / np.abs(truth)
+    friction = np.array([name.startswith(("b_", "c_")) for name in ident.base.names])
+    well = (ident.fit.std < 0.01 * np.abs(truth)) & ~friction
+    names = np.array(ident.base.names)
+    assert np.count_nonzero(well) >= WELL_DETERMINED
+    assert np.max(error[well]) < ERROR, dict(zip(names[well], error[well], strict=True))
+    assert np.max(error[friction]) < FRICTION, dict(zip(names[friction], error[friction], strict=True))
+    rms = np.sqrt(np.mean(ident.validation_samples.tau.reshape(-1, 7) ** 2, axis=0))
+    assert np.all(ident.validation_error < TORQUE), ident.validation_error
+    assert np.all(ident.validation_error[1:6] < 0.03 * rms[1:6]), ident.validation_error / rms

@@ -69,7 +69,7 @@ def spatial_urdf(robot: SpatialParameters) -> str:
 
 def _spatial_toml(robot: SpatialParameters, comment: str) -> str:
     lines = [f"# {line}" for line in comment.splitlines()]
-    lines += [f'name = "{robot.name}"', 'urdf = "identified.urdf"  # the inertials identified, the rest as the plant\'s',
+    lines += [f'name = "{robot.name}"', 'urdf = "identified.urdf"  # identified inertials, the plant\'s kinematics',
               f'root = "{robot.root}"', f'tip = "{robot.tip}"', f"g0 = {robot.g0!r}", "", *_friction_lines(robot)]
     return "\n".join(lines)
 
