@@ -160,6 +160,19 @@ def test_the_mujoco_plant_takes_the_native_friction_names():
         assert f"damping[{i}]" not in names and f"frictionloss[{i}]" not in names
 
 
+def test_the_clearance_thickness_is_the_capsule_radius_the_plant_collides_with():
+    """The reaction measures' link thickness is the MuJoCo FMU's link_radius parameter, which is the radius of
+    the capsules MuJoCo compiles from the FMU's MJCF; 0 (segments) on the native plant."""
+    from cosim.plant.mjcf import compile_model
+    from cosim.reaction_measures import link_thickness
+
+    sc = from_mapping(ROUGH, "panda_rough.toml")
+    model = compile_model("panda")
+    capsules = [model.geom_size[model.geom(f"{name}_capsule").id][0] for name in sc.robot.link_names]
+    assert link_thickness(sc) == pytest.approx(0.04) and np.allclose(capsules, link_thickness(sc), rtol=0, atol=0)
+    assert link_thickness(from_mapping(read_toml(scenario_path("paper")), "paper.toml")) == 0.0
+
+
 #: Measured with panda_rough's plant and a two-harmonic excitation optimised for 4 iterations: condition
 #: number 432, 16 base parameters with a std under 1 % (largest error 0.36 %), friction within 4.7 %, the
 #: validation torque within 0.038 N m on every joint.
