@@ -20,7 +20,6 @@ import numpy as np
 from symbolic.friction import JointFriction
 from symbolic.parameters import ArmParameters, Link
 from symbolic.regressor import BaseParameters, base_parameters, momentum_regressor, pi_names, pi_of, regressor
-from symbolic.spatial import SpatialArm
 from symbolic.spatial_parameters import SpatialParameters
 from symbolic.spatial_regressor import spatial_pi_names, spatial_pi_of, spatial_robot_of
 
@@ -184,11 +183,12 @@ def identify(scenario: Scenario, excitation: FourierExcitation | None = None) ->
     cutoff, window = float(_setting(scenario, "cutoff")), float(_setting(scenario, "window"))
     records, samples = [], []
     # the fit leaves out windows near a velocity reversal; the validation keeps every window
-    for traj, duration, slowest in ((excitation, "duration", SLOW * v_s), (validation, "validation_duration", 0.0)):
+    for traj, duration, slowest, label in ((excitation, "duration", SLOW * v_s, "excitation"),
+                                           (validation, "validation_duration", 0.0, "validation")):
         record = run_excitation(scenario, traj, float(_setting(scenario, duration)), seed)
         _check_limits(record, limits)
         records.append(record)
-        clock.lap(f"co-simulated {duration.replace('_', ' ')}")
+        clock.lap(f"co-simulated {label} run")
         samples.append(momentum_samples(record, Yph, cutoff, window, window / 4, slowest))
     fit = _fit(base, samples[0], robot.n, float(_setting(scenario, "duration")))
     pi = kind.physical(base, fit.beta, prior)
@@ -228,6 +228,8 @@ class _Kind:
 def _kind(scenario: Scenario, v_s: float) -> _Kind:
     robot, theta, n = scenario.robot, scenario.controller.theta, scenario.robot.n
     if isinstance(robot, SpatialParameters):
+        from symbolic.spatial import SpatialArm  # adam-robotics: ~1 s to import, spatial arms only
+
         tip = np.array(SpatialArm(robot).tip_offset()).ravel()
         return _Kind(spatial_pi_names(n), spatial_pi_of(spatial_prior(robot, theta)),
                      lambda b, c, p: spatial_pi_of(robot, b, c, p, tip),
