@@ -33,12 +33,13 @@ class ExcitationError(ValueError):
 
 @dataclass(frozen=True)
 class Limits:
-    """Where the joints may go: ``q_min, q_max`` (rad, per joint), ``speed`` (rad/s), ``torque`` (N m)."""
+    """Where the joints may go: ``q_min, q_max`` (rad, per joint), ``speed`` (rad/s), ``torque`` (N m), the last
+    two one for all joints or one per joint."""
 
     q_min: np.ndarray
     q_max: np.ndarray
-    speed: float
-    torque: float
+    speed: float | np.ndarray
+    torque: float | np.ndarray
 
 
 @dataclass(frozen=True)
@@ -76,12 +77,16 @@ def stacked(Y: ca.Function, q, dq, ddq) -> np.ndarray:
 def _violations(traj: FourierExcitation, t, Y, pi, limits: Limits) -> dict[str, np.ndarray]:
     """Margins (>= 0 inside) of each limit at times t."""
     q, dq, ddq = traj.at(t)
-    tau = stacked(Y, q, dq, ddq) @ pi
+    tau = (stacked(Y, q, dq, ddq) @ pi).reshape(q.shape)
     return {"position": np.concatenate([(q - limits.q_min).ravel(), (limits.q_max - q).ravel()]),
-            "speed": (limits.speed - np.abs(dq)).ravel(), "torque": limits.torque - np.abs(tau)}
+            "speed": (limits.speed - np.abs(dq)).ravel(), "torque": (limits.torque - np.abs(tau)).ravel()}
 
 
-def check(traj: FourierExcitation, Y, pi, limits: Limits, samples: int = 400) -> None:
+#: Instants per period at which :func:`check` judges an excitation (the optimiser uses fewer).
+CHECK_SAMPLES = 400
+
+
+def check(traj: FourierExcitation, Y, pi, limits: Limits, samples: int = CHECK_SAMPLES) -> None:
     """Raise :class:`ExcitationError` naming the first limit ``traj`` leaves."""
     t = np.linspace(0, traj.period, samples, endpoint=False)
     for name, margin in _violations(traj, t, Y, pi, limits).items():
@@ -96,9 +101,13 @@ _INFEASIBLE = ("no excitation keeps every joint within its position, speed and t
 
 def _inside(margins, size: int, seed: int) -> np.ndarray:
     """Random coefficients shrunk until ``margins`` are all >= 0."""
-    x = np.random.default_rng(seed).normal(size=size)
+    return _shrunk(np.random.default_rng(seed).normal(size=size), margins, 0.7)
+
+
+def _shrunk(x: np.ndarray, margins, factor: float) -> np.ndarray:
+    """``x`` times ``factor`` as often as needed for ``margins`` to be all >= 0 (or x vanishing)."""
     while np.min(margins(x)) < 0 and np.max(np.abs(x)) > 1e-6:
-        x = 0.7 * x
+        x = factor * x
     return x
 
 
@@ -130,7 +139,7 @@ def random_excitation(Y: ca.Function, pi, limits: Limits, harmonics: int, omega:
 
 
 def optimise(Y: ca.Function, base: BaseParameters, pi, limits: Limits, harmonics: int, omega: float,
-             seed: int = 0, samples: int = 120) -> tuple[FourierExcitation, float]:
+             seed: int = 0, samples: int = 120, iterations: int = 150) -> tuple[FourierExcitation, float]:
     """The excitation of least ``cond(W_b)`` within ``limits``, and that condition number.
 
     Parameters
@@ -142,6 +151,8 @@ def optimise(Y: ca.Function, base: BaseParameters, pi, limits: Limits, harmonics
         L, the number of harmonics per joint.
     omega : float
         Base angular frequency, rad/s.
+    iterations : int
+        SLSQP's iteration limit (each costs about 4 p regressor stacks, p = 2 n L coefficients).
 
     Raises
     ------
@@ -163,6 +174,9 @@ def optimise(Y: ca.Function, base: BaseParameters, pi, limits: Limits, harmonics
     if np.min(margins(x0)) < -1e-9:
         raise ExcitationError(_INFEASIBLE)
     result = scipy.optimize.minimize(cost, x0, method="SLSQP", constraints=[{"type": "ineq", "fun": margins}],
-                                     options={"maxiter": 150, "ftol": 1e-6})
+                                     options={"maxiter": iterations, "ftol": 1e-6})
     best = result.x if np.min(margins(result.x)) >= -1e-9 else x0
+    # between the optimiser's instants a limit may be crossed: shrink until check()'s instants pass too
+    dense = np.linspace(0, 2 * np.pi / omega, CHECK_SAMPLES, endpoint=False)
+    best = _shrunk(best, lambda x: np.concatenate(list(_violations(traj(x), dense, Y, pi, limits).values())), 0.99)
     return traj(best), float(10 ** cost(best))

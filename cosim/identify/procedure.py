@@ -11,19 +11,25 @@ used only to report the errors, never by the estimate.
 
 from __future__ import annotations
 
+import time
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 
 from symbolic.friction import JointFriction
 from symbolic.parameters import ArmParameters, Link
-from symbolic.regressor import BaseParameters, base_parameters, momentum_regressor, pi_of, regressor
+from symbolic.regressor import BaseParameters, base_parameters, momentum_regressor, pi_names, pi_of, regressor
+from symbolic.spatial_parameters import SpatialParameters
+from symbolic.spatial_regressor import spatial_pi_names, spatial_pi_of, spatial_robot_of
 
 from ..defaults import default
 from ..scenario import Scenario
+from .design_cache import cached_design, design_key
 from .estimate import LeastSquares, Samples, least_squares, momentum_samples, physical_set
 from .excitation import ExcitationError, FourierExcitation, Limits, check, optimise, random_excitation
 from .experiment import Record, run_excitation
+from .spatial import spatial_limits, spatial_physical_set, spatial_prior
 from .thresholds import DynamicThreshold, compensation_velocity, fit_threshold
 
 __all__ = ["SINGULAR_CONDITION", "Identification", "RegressorError", "identify", "limits_of", "robot_of"]
@@ -45,7 +51,7 @@ class Identification:
 
     Attributes
     ----------
-    robot : ArmParameters
+    robot : ArmParameters or SpatialParameters
         The identified robot (physically consistent full set) with its friction.
     base : BaseParameters
     fit : LeastSquares
@@ -64,9 +70,13 @@ class Identification:
     velocity_noise : ndarray
         RMS noise of the controller's velocity estimate on the validation run (rad/s, per joint),
         which sets the friction compensation's smoothing (:func:`.thresholds.compensation_velocity`).
+    truth_robot : ArmParameters or SpatialParameters
+        The plant as a robot file (payload folded into the last link), for the report only.
+    timings : dict
+        Wall time (s) of each step, in order.
     """
 
-    robot: ArmParameters
+    robot: ArmParameters | SpatialParameters
     base: BaseParameters
     fit: LeastSquares
     truth: np.ndarray
@@ -79,6 +89,8 @@ class Identification:
     records: tuple[Record, Record]
     threshold: DynamicThreshold
     velocity_noise: np.ndarray
+    truth_robot: ArmParameters | SpatialParameters
+    timings: dict[str, float]
 
     @property
     def validation_error(self) -> np.ndarray:
@@ -93,17 +105,24 @@ def _setting(scenario: Scenario, key: str):
 
 
 def limits_of(scenario: Scenario) -> Limits:
-    """The joint window, speed and torque limits of the scenario's ``[identify]`` table."""
+    """The joint window, speed and torque limits of the scenario's ``[identify]`` table (a spatial arm's
+    within its URDF's limits, :func:`.spatial.spatial_limits`)."""
     n = scenario.robot.n
     q0 = np.asarray(scenario.raw["plant"].get("q_start", [0.0] * n), float)
     r = float(_setting(scenario, "q_range"))
     table = scenario.raw.get("identify", {})
-    q_min = np.asarray(table.get("q_min", q0 - r), float)
-    q_max = np.asarray(table.get("q_max", q0 + r), float)
+    if isinstance(scenario.robot, SpatialParameters):
+        q_min, q_max, speed, torque = spatial_limits(scenario.robot, q0, r, float(_setting(scenario, "limit_fraction")),
+                                                     table.get("speed_limit"), table.get("torque_limit"))
+    else:
+        q_min, q_max = q0 - r, q0 + r
+        speed, torque = float(_setting(scenario, "speed_limit")), float(_setting(scenario, "torque_limit"))
+    q_min = np.asarray(table.get("q_min", q_min), float)
+    q_max = np.asarray(table.get("q_max", q_max), float)
     bad = np.flatnonzero(q_max <= q_min)
     if bad.size:
         raise ExcitationError(f"identify.q_max[{bad[0]}] must exceed identify.q_min[{bad[0]}]")
-    return Limits(q_min, q_max, float(_setting(scenario, "speed_limit")), float(_setting(scenario, "torque_limit")))
+    return Limits(q_min, q_max, speed, torque)
 
 
 def _plant_friction(scenario: Scenario) -> tuple[np.ndarray, np.ndarray, float]:
@@ -147,34 +166,84 @@ def identify(scenario: Scenario, excitation: FourierExcitation | None = None) ->
     """
     robot, seed = scenario.robot, int(_setting(scenario, "seed"))
     viscous, coulomb, v_s = _plant_friction(scenario)
+    clock = _Clock()
     Y, Yph = regressor(robot, v_s), momentum_regressor(robot, v_s)
-    base = base_parameters(Y, robot.n)
-    model = ArmParameters.from_mapping({"g0": robot.g0, "links": [
-        {"m": scenario.controller.theta[k], "l": robot.links[k].l, "I": scenario.controller.theta[2 * robot.n + k],
-         "h": scenario.controller.theta[3 * robot.n + k]} for k in range(robot.n)]})
-    prior = pi_of(model)
+    kind = _kind(scenario, v_s)
+    base = base_parameters(Y, robot.n, names=kind.names)
+    prior = kind.prior
     limits = limits_of(scenario)
     omega = 2 * np.pi * float(_setting(scenario, "base_frequency"))
     harmonics = int(_setting(scenario, "harmonics"))
+    clock.lap("regressors and base parameters")
     if excitation is None:
-        excitation, _ = optimise(Y, base, prior, limits, harmonics, omega, seed=seed)
+        iterations = int(_setting(scenario, "iterations"))
+        key = design_key(robot.urdf if isinstance(robot, SpatialParameters) else repr(robot), limits.q_min,
+                         limits.q_max, limits.speed, limits.torque, prior, harmonics, omega, seed, iterations)
+        excitation = cached_design(key, lambda: optimise(Y, base, prior, limits, harmonics, omega, seed=seed,
+                                                         iterations=iterations)[0])
     check(excitation, Y, prior, limits)
     validation = random_excitation(Y, prior, limits, harmonics, omega, seed=seed + 1)
+    clock.lap("excitation design")
     cutoff, window = float(_setting(scenario, "cutoff")), float(_setting(scenario, "window"))
     records, samples = [], []
     # the fit leaves out windows near a velocity reversal; the validation keeps every window
-    for traj, duration, slowest in ((excitation, "duration", SLOW * v_s), (validation, "validation_duration", 0.0)):
+    for traj, duration, slowest, label in ((excitation, "duration", SLOW * v_s, "excitation"),
+                                           (validation, "validation_duration", 0.0, "validation")):
         record = run_excitation(scenario, traj, float(_setting(scenario, duration)), seed)
         _check_limits(record, limits)
         records.append(record)
+        clock.lap(f"co-simulated {label} run")
         samples.append(momentum_samples(record, Yph, cutoff, window, window / 4, slowest))
     fit = _fit(base, samples[0], robot.n, float(_setting(scenario, "duration")))
-    pi = physical_set(base, fit.beta, prior, [k.l for k in robot.links])
-    truth = pi_of(robot, viscous, coulomb, float(scenario.plant_parameters.get("payload", 0)))
-    identified, noise = compensation_velocity(robot_of(pi, robot, v_s), scenario.controller, records[1], cutoff)
+    pi = kind.physical(base, fit.beta, prior)
+    clock.lap("estimate and physical set")
+    truth = kind.truth(viscous, coulomb, float(scenario.plant_parameters.get("payload", 0)))
+    identified, noise = compensation_velocity(kind.robot_of(pi), scenario.controller, records[1], cutoff)
     threshold = fit_threshold(identified, scenario.controller, records[1], float(_setting(scenario, "margin")))
+    clock.lap("dynamic threshold fit")
     return Identification(identified, base, fit, truth, prior, pi, excitation, validation, samples[0], samples[1],
-                          tuple(records), threshold, noise)
+                          tuple(records), threshold, noise, kind.robot_of(truth), clock.laps)
+
+
+class _Clock:
+    """Wall time (s) of each step of an identification, for identify.md."""
+
+    def __init__(self):
+        self.laps: dict[str, float] = {}
+        self._last = time.perf_counter()
+
+    def lap(self, name: str) -> None:
+        now = time.perf_counter()
+        self.laps[name] = now - self._last
+        self._last = now
+
+
+@dataclass(frozen=True)
+class _Kind:
+    """What differs between a planar and a spatial arm's identification (the estimate does not)."""
+
+    names: list[str]
+    prior: np.ndarray
+    truth: Callable[[np.ndarray, np.ndarray, float], np.ndarray]  # (viscous, coulomb, payload) -> pi
+    physical: Callable[[BaseParameters, np.ndarray, np.ndarray], np.ndarray]  # (base, beta, prior) -> pi
+    robot_of: Callable[[np.ndarray], ArmParameters | SpatialParameters]
+
+
+def _kind(scenario: Scenario, v_s: float) -> _Kind:
+    robot, theta, n = scenario.robot, scenario.controller.theta, scenario.robot.n
+    if isinstance(robot, SpatialParameters):
+        from symbolic.spatial import SpatialArm  # adam-robotics: ~1 s to import, spatial arms only
+
+        tip = np.array(SpatialArm(robot).tip_offset()).ravel()
+        return _Kind(spatial_pi_names(n), spatial_pi_of(spatial_prior(robot, theta)),
+                     lambda b, c, p: spatial_pi_of(robot, b, c, p, tip),
+                     lambda base, beta, prior: spatial_physical_set(base, beta, prior, n),
+                     lambda pi: spatial_robot_of(pi, robot, v_s))
+    model = ArmParameters.from_mapping({"g0": robot.g0, "links": [
+        {"m": theta[k], "l": robot.links[k].l, "I": theta[2 * n + k], "h": theta[3 * n + k]} for k in range(n)]})
+    return _Kind(pi_names(n), pi_of(model), lambda b, c, p: pi_of(robot, b, c, p),
+                 lambda base, beta, prior: physical_set(base, beta, prior, [k.l for k in robot.links]),
+                 lambda pi: robot_of(pi, robot, v_s))
 
 
 def _fit(base: BaseParameters, samples: Samples, n: int, duration: float) -> LeastSquares:
