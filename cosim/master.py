@@ -24,7 +24,6 @@ import numpy as np
 from codegen.binding import Controller
 from codegen.robot_file import DEFAULT_ROBOT
 from symbolic.identification import IDENT_OUTPUTS
-from symbolic.spatial_identification import IDENT_SPATIAL_OUTPUTS
 
 from .engines import DEFAULT_ENGINE, plant_fmu
 from .kernel import CODES, Report, build_error, load_kernel
@@ -273,6 +272,8 @@ def _materialize_estimate(data: RunData, est: np.ndarray, r: np.ndarray, a: int,
         for axis in "xyz":
             data[f"estimate.force_{axis}"][a:b] = np.nan
     else:
+        from symbolic.spatial_identification import IDENT_SPATIAL_OUTPUTS  # its import loads ADAM: spatial arms only
+
         fields = dict(zip(IDENT_SPATIAL_OUTPUTS, est.T, strict=True))
         for name in ("distance", "force_normal", "force_tangential"):
             data[f"estimate.{name}"][a:b] = np.nan

@@ -19,7 +19,6 @@ from symbolic.parameters import ArmParameters
 from symbolic.spatial_parameters import SpatialParameters
 
 from .defaults import default
-from .plant.mjcf import LINK_RADIUS
 from .reaction_config import reaction_name
 from .spatial_kinematics import chain_points
 from .summary import joint_positions
@@ -85,6 +84,8 @@ def _links(robot: ArmParameters | SpatialParameters, q: np.ndarray) -> tuple[np.
     between them (m): a planar arm's joints (segments, as the native plant has them), a spatial arm's
     chain from the derived kinematics with the MuJoCo plant's capsule radius."""
     if isinstance(robot, SpatialParameters):
+        from .plant.mjcf import LINK_RADIUS  # its import loads MuJoCo: spatial arms only
+
         return chain_points(robot, q), LINK_RADIUS["spatial"]
     return joint_positions(robot, q), 0.0
 

@@ -26,8 +26,6 @@ from codegen.robot_file import DEFAULT_ROBOT, robot_path
 
 from ..defaults import default
 from ..scenario import from_mapping
-from .procedure import identify
-from .report import write_identification
 
 __all__ = ["CACHE", "distinct_identifications", "identified_mapping", "plant_key"]
 
@@ -49,6 +47,9 @@ def _identified_folder(mapping: dict, source: str | None) -> Path:
     folder = CACHE / plant_key(mapping)
     if (folder / "identify.json").exists():
         return folder
+    from .procedure import identify  # its imports (SciPy's optimiser and signal tools) only when identifying
+    from .report import write_identification
+
     scenario = from_mapping({**mapping, "controller": {**mapping["controller"], "model": "nominal"}}, source)
     CACHE.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(dir=CACHE, prefix=".tmp-"))
