@@ -1,13 +1,16 @@
 """The paper's Figs. 2-9 drawn from one run's columns.
 
 Each ``fig*`` function takes the run's :class:`~cosim.run_data.RunData` and its summary
-and returns a matplotlib Figure; :func:`write_figures` saves them all as PNG. Phase lines
-(detection, switch) are drawn dash-dotted as in the paper. Plotting only: every number
-comes from :mod:`cosim.summary`.
+and returns a matplotlib Figure; :func:`write_figures` saves them all as PNG, side by side in
+forked processes (:mod:`cosim.figure_files`). Phase lines (detection, switch) are drawn
+dash-dotted as in the paper. The axes sit at fixed places in the figure (:data:`MARGINS`, room
+for tick labels of up to seven characters) rather than a layout engine's: its layout pass cost as
+much as drawing the figure again. Plotting only: every number comes from :mod:`cosim.summary`.
 """
 
 from __future__ import annotations
 
+from functools import partial
 from pathlib import Path
 
 import matplotlib
@@ -15,13 +18,20 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib.collections import LineCollection
 
 from symbolic.parameters import ArmParameters
 
 from .decimate import envelope
+from .figure_files import write_pngs
 from .summary import joint_positions
 
-__all__ = ["FIGURES", "write_figures"]
+__all__ = ["FIGURES", "MARGINS", "write_figures"]
+
+#: Where the axes of a time-series figure (7 x 3.4 in) sit, as fractions of the figure.
+MARGINS = {"left": 0.11, "right": 0.985, "bottom": 0.14, "top": 0.925}
+#: Resolution of the PNG files, dots per inch.
+DPI = 110
 
 _BLUE, _RED = "tab:blue", "tab:red"
 #: Joint i is drawn in colour i: blue and red as the paper's first two, then the tab cycle.
@@ -41,7 +51,8 @@ def _per_joint(ax, t, values, symbol: str, **style) -> None:
 
 
 def _axes(title: str, ylabel: str, size=(7.0, 3.4)):
-    fig, ax = plt.subplots(figsize=size, layout="constrained")
+    fig, ax = plt.subplots(figsize=size)
+    fig.subplots_adjust(**MARGINS)
     ax.set_title(title, fontsize=10)
     ax.set_xlabel("time [s]")
     ax.set_ylabel(ylabel)
@@ -57,7 +68,8 @@ def _phases(ax, summary: dict) -> None:
 
 def fig2_stroboscopic(data, summary, robot, obstacles):
     """Fig. 2: the arm every few hundred ms in free and contact motion, contact points as stars."""
-    fig, ax = plt.subplots(figsize=(6.0, 5.4), layout="constrained")
+    fig, ax = plt.subplots(figsize=(6.0, 5.4))
+    fig.subplots_adjust(left=0.12, right=0.97, bottom=0.09, top=0.95)  # the equal aspect centres the box
     t = data["t"]
     for ob in obstacles:
         ax.add_patch(plt.Circle(ob["center"], ob["radius"], color="0.85", ec="0.4", zorder=0))
@@ -68,10 +80,10 @@ def fig2_stroboscopic(data, summary, robot, obstacles):
         if len(times) == 0:
             continue
         rows = np.searchsorted(t, times).clip(0, len(t) - 1)
-        pts = joint_positions(robot, data["state.q"][rows])
-        for k in range(len(rows)):
-            ax.plot(pts[k, :, 0], pts[k, :, 1], "-o", color=color, lw=1.0, ms=2.5, alpha=0.55,
-                    label=label if k == 0 else None)
+        pts = joint_positions(robot, data["state.q"][rows])  # (poses, joints + 1, 2): one artist for all poses
+        ax.add_collection(LineCollection(pts, colors=color, lw=1.0, alpha=0.55))
+        ax.plot(pts[:, :, 0].ravel(), pts[:, :, 1].ravel(), "o", color=color, ms=2.5, alpha=0.55, ls="none")
+        ax.plot([], [], "-o", color=color, lw=1.0, ms=2.5, alpha=0.55, label=label)
         touching = rows[data["contact.active"][rows].astype(bool)]
         ax.plot(data["contact.x"][touching], data["contact.y"][touching], "*", color="k", ms=8, ls="none")
     ax.plot([], [], "*", color="k", label="contact point")
@@ -95,8 +107,8 @@ def fig3_residuals(data, summary, *_):
     else:
         for i in range(data.joints):
             color = _JOINT_COLORS[i % len(_JOINT_COLORS)]
-            ax.plot(data["t"], thr[:, i], color=color, ls=":", lw=0.8, label=f"threshold ±θ_{i + 1}(t)")
-            ax.plot(data["t"], -thr[:, i], color=color, ls=":", lw=0.8)
+            _line(ax, data["t"], thr[:, i], color=color, ls=":", lw=0.8, label=f"threshold ±θ_{i + 1}(t)")
+            _line(ax, data["t"], -thr[:, i], color=color, ls=":", lw=0.8)
     _phases(ax, summary)
     ax.legend(fontsize=8, ncol=3)
     return fig
@@ -181,11 +193,13 @@ def fig_reaction_force(data, summary, *_):
     fig, ax = _axes(f"Contact force and the reaction '{rm.get('strategy', '?')}'", "normal contact force F [N]")
     t, force = data["t"], data["contact.force"]
     active = data["contact.active"].astype(bool)
-    ax.plot(t, force, color=_BLUE, lw=0.9, label="F (plant)")
+    shown = slice(None)
     if active.any():
         t0 = t[active][0]
         episode_end = max(rm.get("t_release") or t0, t0 + 3 * (rm.get("contact_time_after_detection") or 0.0))
         ax.set_xlim(t0 - _REACTION_BEFORE, min(t[-1], max(episode_end, t0 + _REACTION_AFTER)) + _REACTION_BEFORE)
+        shown = slice(*np.searchsorted(t, ax.get_xlim()) + [0, 1])  # the line reduced within the window shown
+    _line(ax, t[shown], force[shown], color=_BLUE, lw=0.9, label="F (plant)")
     same = rm.get("t_react") == rm.get("t_detect")
     for key, label, style in (("t_detect", "detection" + (" = reaction starts" if same else ""), "-."),
                               ("t_react", "reaction starts", ":"), ("t_release", "release", "--")):
@@ -218,11 +232,6 @@ def write_figures(data, summary: dict, robot, obstacles: list[dict], out_dir: Pa
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    paths = []
-    for name, make in (FIGURES if isinstance(robot, ArmParameters) else SPATIAL_FIGURES).items():
-        fig = make(data, summary, robot, obstacles)
-        path = out_dir / f"{name}.png"
-        fig.savefig(path, dpi=110)
-        plt.close(fig)
-        paths.append(path)
-    return paths
+    makers = FIGURES if isinstance(robot, ArmParameters) else SPATIAL_FIGURES
+    return write_pngs({out_dir / f"{name}.png": partial(make, data, summary, robot, obstacles)
+                       for name, make in makers.items()}, DPI)

@@ -65,10 +65,10 @@ def fig2_stroboscopic_projections(data, summary, robot, obstacles):
 def fig7_contact_force(data, summary, *_):
     """Fig. 7 for a spatial arm: the plant's normal force and the estimate ||F|| at the known contact point."""
     fig, ax = figures._axes("Fig. 7 - contact force: plant (true) and Sect. III estimate", "F [N]")
-    ax.plot(data["t"], data["contact.force"], color=figures._BLUE, lw=0.9, label="true normal force (plant)")
+    figures._line(ax, data["t"], data["contact.force"], color=figures._BLUE, lw=0.9, label="true normal force (plant)")
     known = data["estimate.identifiable"].astype(bool) & (data["command.mode"] >= 1)
-    ax.plot(data["t"], np.where(known, estimated_force(data), np.nan), color=figures._RED, lw=0.8,
-            label="estimated ||F|| at the given contact point")
+    figures._line(ax, data["t"], np.where(known, estimated_force(data), np.nan), color=figures._RED, lw=0.8,
+                  label="estimated ||F|| at the given contact point")
     figures._phases(ax, summary)
     ax.legend(fontsize=8)
     return fig

@@ -16,11 +16,13 @@ from __future__ import annotations
 
 import contextlib
 import hashlib
+import importlib
 import json
 import math
 import os
 import subprocess
 import sys
+import threading
 import zipfile
 from importlib import metadata as importlib_metadata
 from pathlib import Path
@@ -31,7 +33,6 @@ from symbolic.parameters import ArmParameters
 
 from . import resources
 from .engines import build_hint
-from .figures import write_figures
 from .master import SimulationError, default_plant, simulate
 from .mcap_log import RunLogWriter, read_run
 from .reaction_measures import reaction_summary
@@ -179,6 +180,8 @@ def _prepare(out_dir: Path) -> None:
 
 def _finish(data, scenario: Scenario, out_dir: Path, wall: float | None, notes: list[str],
             status: dict | None = None) -> dict:
+    from .figures import write_figures  # imported while the run simulated (_import_figures)
+
     summary = {"status": "ok", **(status or {}), "scenario": scenario.name,
                **summarize(data, scenario.robot, scenario.controller.v_threshold, wall, min(scenario.controller.K)),
                "reaction": reaction_summary(data, scenario)}
@@ -267,8 +270,15 @@ def _locked_output(out_dir: Path):
         yield out_dir
 
 
+def _import_figures() -> None:
+    """Import matplotlib and the figures (~0.5 s) on another thread while the C loop simulates (it releases the
+    GIL); :func:`_finish`'s own import then waits for this one to complete, or does it if it failed."""
+    threading.Thread(target=importlib.import_module, args=(f"{__package__}.figures",), daemon=True).start()
+
+
 def _run(scenario: Scenario, out_dir: Path, plant: Path, stop_time: float | None, progress, live) -> dict:
     _prepare(out_dir)
+    _import_figures()
     meta = {"scenario": scenario_metadata(scenario, stop_time), "versions": versions(plant)}
     writer = RunLogWriter(out_dir / "run.mcap", meta, scenario.robot.n, extra=scene_topics(scenario),
                           live=live)

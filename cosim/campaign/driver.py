@@ -4,14 +4,18 @@
 per core asked for) or of any running scheduler by address, so the same campaign runs on a
 multi-machine cluster unchanged (each worker machine needs this package and the built plant
 FMU and controller library). :func:`run_campaign` submits every run not already in the
-results table, one task per run keyed by its id, retried once when it raises (and, on a
-local cluster, rescheduled once when it kills its worker), and appends a row per run as it
-completes: ``ok`` with its figures or ``failed`` with the error, never losing the campaign.
+results table in batches of up to :data:`BATCH` runs per task (a task's scheduling and result
+round trip cost as much as a 2 s run), each run retried once when it raises (:func:`run_batch`),
+and appends a row per run as its batch completes: ``ok`` with its figures or ``failed`` with the
+error, never losing the campaign. A batch that kills its worker is, on a local cluster,
+rescheduled once; then each of its runs goes again as a task of its own (rescheduled once too),
+so that only the run that crashes is recorded as failed.
 """
 
 from __future__ import annotations
 
 import asyncio
+import math
 import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
@@ -27,8 +31,13 @@ from .sampling import RunSpec
 from .table import ResultsTable, foreign_rows
 from .worker import RESULT_FIELDS, run_one
 
-__all__ = ["CampaignRun", "SchedulerError", "check_scheduler", "dask_client", "run_campaign"]
+__all__ = ["BATCH", "CampaignRun", "SchedulerError", "batch_size", "check_scheduler", "dask_client", "run_batch",
+           "run_campaign"]
 
+#: Most runs in one task.
+BATCH = 16
+#: Fewest tasks per worker (while batches hold more than one run): the last ones balance the load.
+TASKS_PER_WORKER = 4
 
 
 class SchedulerError(ValueError):
@@ -123,6 +132,37 @@ def dask_client(workers: int = 2, scheduler: str | None = None,
         yield client
 
 
+def batch_size(runs: int, workers: int) -> int:
+    """Runs per task: :data:`BATCH` at most, and at least :data:`TASKS_PER_WORKER` tasks per worker."""
+    return max(1, min(BATCH, math.ceil(runs / (TASKS_PER_WORKER * max(workers, 1)))))
+
+
+def run_batch(runner: Callable[[dict], dict], specs: list[dict]) -> list[tuple[str, dict | None, str | None]]:
+    """Run each of ``specs`` with ``runner``, each retried once when it raises.
+
+    Returns
+    -------
+    list of (run_id, result, error)
+        In the order of ``specs``: ``(run_id, result, None)`` for a run that finished, ``(run_id, None,
+        "<ExceptionType>: <message>")`` for one that raised twice.
+    """
+    out = []
+    for spec in specs:
+        for attempt in range(2):
+            try:
+                out.append((spec["run_id"], runner(spec), None))
+                break
+            except Exception as exc:
+                if attempt:
+                    out.append((spec["run_id"], None, f"{type(exc).__name__}: {exc}"))
+    return out
+
+
+def _submit(client: Client, runner, batch: list[RunSpec]):
+    key = f"cosim-run-{batch[0].run_id}" + (f"-and-{len(batch) - 1}" if len(batch) > 1 else "")
+    return client.submit(run_batch, runner, [{"run_id": s.run_id, "scenario": s.scenario} for s in batch], key=key)
+
+
 def _row(spec: RunSpec, status: str, error: str | None, result: dict | None) -> dict:
     return {"run_id": spec.run_id, "case": spec.case, "status": status, "error": error, **spec.params,
             **{k: (result or {}).get(k) for k in RESULT_FIELDS}}
@@ -155,26 +195,36 @@ def run_campaign(specs: list[RunSpec], out: Path, client: Client, resume: bool =
         done = table.open(resume)
         foreign_rows(table.path, done, {s.run_id for s in specs})
         todo = [s for s in specs if s.run_id not in done]
-        by_key = {f"cosim-run-{s.run_id}": s for s in todo}
         rows = dict(done)
         workers = len(client.scheduler_info()["workers"])
+        by_id = {s.run_id: s for s in todo}
+        size = batch_size(len(todo), workers)
         start = time.perf_counter()
-        futures = [client.submit(runner, {"run_id": s.run_id, "scenario": s.scenario}, key=key, retries=1)
-                   for key, s in by_key.items()]
+        futures = [_submit(client, runner, todo[i:i + size]) for i in range(0, len(todo), size)]
+        batches = {f.key: todo[i * size:(i + 1) * size] for i, f in enumerate(futures)}
         with tqdm(total=len(specs), initial=len(specs) - len(todo), unit="run", desc=label, disable=None) as bar:
-            for future in as_completed(futures):
-                spec = by_key[future.key]
+            pending = as_completed(futures)
+            for future in pending:
+                batch = batches.pop(future.key)
                 if future.status == "finished":
-                    result = future.result()
-                    row = _row(spec, "ok", None, result)
-                    table.append(row, result["summary"])
+                    results = future.result()
+                elif len(batch) > 1:  # it killed its worker twice: each run on its own finds the one that does
+                    for spec in batch:
+                        single = _submit(client, runner, [spec])
+                        batches[single.key] = [spec]
+                        pending.add(single)
+                    future.release()
+                    continue
                 else:
                     exc = future.exception()
-                    row = _row(spec, "failed", f"{type(exc).__name__}: {exc}", None)
-                    table.append(row)
-                rows[spec.run_id] = row
+                    results = [(batch[0].run_id, None, f"{type(exc).__name__}: {exc}")]
+                for run_id, result, error in results:
+                    spec = by_id[run_id]
+                    row = _row(spec, "failed" if error else "ok", error, result)
+                    table.append(row, None if error else result["summary"])
+                    rows[run_id] = row
                 future.release()
-                bar.update()
+                bar.update(len(results))
         wall = time.perf_counter() - start
     ordered = [rows[s.run_id] for s in specs]
     return CampaignRun(ordered, len(todo), wall, workers)
