@@ -198,7 +198,8 @@ def fig_reaction_force(data, summary, *_):
         t0 = t[active][0]
         episode_end = max(rm.get("t_release") or t0, t0 + 3 * (rm.get("contact_time_after_detection") or 0.0))
         ax.set_xlim(t0 - _REACTION_BEFORE, min(t[-1], max(episode_end, t0 + _REACTION_AFTER)) + _REACTION_BEFORE)
-        shown = slice(*np.searchsorted(t, ax.get_xlim()) + [0, 1])  # the line reduced within the window shown
+        first, last = np.searchsorted(t, ax.get_xlim())
+        shown = slice(first, last + 1)  # the line reduced within the window shown
     _line(ax, t[shown], force[shown], color=_BLUE, lw=0.9, label="F (plant)")
     same = rm.get("t_react") == rm.get("t_detect")
     for key, label, style in (("t_detect", "detection" + (" = reaction starts" if same else ""), "-."),
