@@ -3,9 +3,10 @@
 Each ``fig*`` function takes the run's :class:`~cosim.run_data.RunData` and its summary
 and returns a matplotlib Figure; :func:`write_figures` saves them all as PNG, side by side in
 forked processes (:mod:`cosim.figure_files`). Phase lines (detection, switch) are drawn
-dash-dotted as in the paper. The axes sit at fixed places in the figure (:data:`MARGINS`, room
-for tick labels of up to seven characters) rather than a layout engine's: its layout pass cost as
-much as drawing the figure again. Plotting only: every number comes from :mod:`cosim.summary`.
+dash-dotted as in the paper. The axes sit at places set here rather than by a layout engine,
+whose layout pass cost as much as drawing the figure again: fixed :data:`MARGINS`, but the left one
+fitted to the widest y tick label (:func:`_fit_left`, measured without drawing). Plotting only:
+every number comes from :mod:`cosim.summary`.
 """
 
 from __future__ import annotations
@@ -28,8 +29,11 @@ from .summary import joint_positions
 
 __all__ = ["FIGURES", "MARGINS", "write_figures"]
 
-#: Where the axes of a time-series figure (7 x 3.4 in) sit, as fractions of the figure.
+#: Where the axes of a time-series figure (7 x 3.4 in) sit, as fractions of the figure (the left one a
+#: first guess, then :func:`_fit_left`).
 MARGINS = {"left": 0.11, "right": 0.985, "bottom": 0.14, "top": 0.925}
+#: Left of the y tick labels (pt): the figure's edge to the axis label, its height, the label's pad.
+_LEFT_OF_TICK_LABELS = 3.0 + 11.7 + 4.0
 #: Resolution of the PNG files, dots per inch.
 DPI = 110
 
@@ -58,6 +62,31 @@ def _axes(title: str, ylabel: str, size=(7.0, 3.4)):
     ax.set_ylabel(ylabel)
     ax.grid(True, alpha=0.3)
     return fig, ax
+
+
+def _fit_left(fig, ax) -> None:
+    """Move the left edge of ``ax`` (the figure's only axes) to just leave room for its widest y tick label
+    and the y label, as a layout engine would, from the labels' text measured without drawing."""
+    from matplotlib.textpath import TextToPath
+
+    locs = ax.yaxis.get_majorticklocs()
+    lo, hi = sorted(ax.get_ylim())
+    shown = (locs >= lo - 1e-9 * (hi - lo)) & (locs <= hi + 1e-9 * (hi - lo))  # ticks past the limits are not drawn
+    labels = [s for s, keep in zip(ax.yaxis.get_major_formatter().format_ticks(locs), shown, strict=True) if keep]
+    ticks = ax.yaxis.get_major_ticks()[0]
+    prop = ticks.label1.get_fontproperties()
+    width = max((TextToPath().get_text_width_height_descent(s, prop, ismath="TeX" if "$" in s else False)[0]
+                 for s in labels if s), default=0.0)
+    points = _LEFT_OF_TICK_LABELS + width + ticks.get_tick_padding() + ticks.get_pad()
+    fig.subplots_adjust(left=points / 72.0 / fig.get_figwidth())
+
+
+def _fitted(make, *args):
+    """The figure ``make(*args)`` with a one-axes time-series figure's left margin fitted (:func:`_fit_left`)."""
+    fig = make(*args)
+    if len(fig.axes) == 1 and fig.axes[0].get_aspect() == "auto" and fig.get_layout_engine() is None:
+        _fit_left(fig, fig.axes[0])
+    return fig
 
 
 def _phases(ax, summary: dict) -> None:
@@ -234,5 +263,5 @@ def write_figures(data, summary: dict, robot, obstacles: list[dict], out_dir: Pa
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     makers = FIGURES if isinstance(robot, ArmParameters) else SPATIAL_FIGURES
-    return write_pngs({out_dir / f"{name}.png": partial(make, data, summary, robot, obstacles)
+    return write_pngs({out_dir / f"{name}.png": partial(_fitted, make, data, summary, robot, obstacles)
                        for name, make in makers.items()}, DPI)

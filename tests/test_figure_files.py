@@ -55,3 +55,36 @@ def test_a_figure_that_cannot_be_written_raises_its_oserror_here(tmp_path):
 def test_one_worker_per_core_at_most_one_per_figure():
     cores = len(os.sched_getaffinity(0))
     assert parallel_workers(1) == 1 and parallel_workers(100) == cores and parallel_workers(2) == min(2, cores)
+
+
+@pytest.fixture(scope="module")
+def paper_run():
+    from cosim.master import simulate
+    from cosim.reaction_measures import reaction_summary
+    from cosim.scenario import load_scenario
+    from cosim.summary import summarize
+
+    scenario = load_scenario("paper")
+    data, info = simulate(scenario, stop_time=4.0)
+    summary = summarize(data, scenario.robot, scenario.controller.v_threshold, info.wall_time_s)
+    return data, {**summary, "reaction": reaction_summary(data, scenario)}, scenario
+
+
+@pytest.mark.cosim
+def test_run_figures_axes_where_a_layout_engine_would_put_them(paper_run):
+    """The fitted left margin (no layout pass) leaves the tick labels and the y label the room that
+    matplotlib's constrained layout gives them, to 3 pixels of the 770."""
+    from cosim import figures
+
+    data, summary, scenario = paper_run
+    for name, make in figures.FIGURES.items():
+        fig = figures._fitted(make, data, summary, scenario.robot, scenario.obstacles)
+        if fig.axes[0].get_aspect() != "auto":  # Fig. 2: equal aspect, centred
+            plt.close(fig)
+            continue
+        fitted = fig.axes[0].get_position().x0
+        fig.set_layout_engine("constrained")
+        fig.canvas.draw()
+        assert fitted == pytest.approx(fig.axes[0].get_position().x0, abs=3 / 770), name
+        assert fitted > 0.06, name  # room for labels at all
+        plt.close(fig)

@@ -147,6 +147,23 @@ def _engine_rows(e: dict | None) -> list[str]:
     return rows
 
 
+def _user_parts(run: dict, campaign: dict) -> list[str]:
+    """Rows of where the prompt-to-prompt time goes (:func:`cosim.bench.user.phases`), and of a campaign's runs."""
+    rows = []
+    ph = run.get("phases")
+    if ph:
+        rows.append(f"| same, its parts in a fresh interpreter: Python start {ph['python']:.2f} s, imports "
+                    f"{ph['imports']:.2f} s, run {ph['run_log']:.2f} s with the log / {ph['run_no_log']:.2f} s "
+                    "without, "
+                    f"summary {ph['summary']:.2f} s, figures {ph['figures']:.2f} s (forked processes), report "
+                    f"{ph['report']:.3f} s | {ph['without_log_s']:.1f} s without the log | "
+                    f"{ph['without_log_realtime_factor']:.0f}× real time without the log | |")
+    if "runs_wall_s" in campaign:
+        rows.append(f"| same campaign, its runs alone (first submission to last row, batches of runs per task) | "
+                    f"{campaign['runs_wall_s']:.1f} s | {campaign['runs_phase_per_s']:.0f} runs/s | |")
+    return rows
+
+
 def render_table(r: dict) -> str:
     """The README table (markdown) from a results dictionary."""
     c, p, w, m, tg = r["controller"], r["plant"], r["runs"], r["machine"], r["targets"]
@@ -231,6 +248,7 @@ def render_table(r: dict) -> str:
             f"**{uc['runs_per_s']:.0f} runs/s** | ≥ {tg['campaign_runs_per_s']:.0f} runs/s: "
             f"{_met(uc['runs_per_s'] >= tg['campaign_runs_per_s'])} |",
         ]
+        lines += _user_parts(ur, uc)
     b = w["batch"]
     lines.append(f"| batch of {b['runs']} runs in one process, per run | {b['s_per_run_no_log']:.2f} s no log, "
                  f"{b['s_per_run_full_log']:.2f} s full log | {b['realtime_factor_no_log']:.0f}× / "
