@@ -22,12 +22,13 @@ DEFAULT_ENGINE = "native"
 
 def plant_fmu(robot: str, engine: str = DEFAULT_ENGINE, fmi_version: str = "3.0", sanitize: bool | None = None) -> Path:
     """Where ``make fmu ROBOT=<robot> [ENGINE=mujoco]`` writes the plant FMU of ``fmi_version`` (3.0 or 2.0)."""
-    from .plant import build, mujoco_build
-
-    paths = {"native": build.fmu_path, "mujoco": mujoco_build.fmu_path}
-    if engine not in paths:
+    if engine not in ENGINES:
         raise ValueError(f"engine must be one of {', '.join(ENGINES)}, got {engine!r}")
-    return paths[engine](fmi_version, sanitize, robot)
+    if engine == "mujoco":  # its build module imports MuJoCo: only for its FMU
+        from .plant.mujoco_build import fmu_path
+    else:
+        from .plant.build import fmu_path
+    return fmu_path(fmi_version, sanitize, robot)
 
 
 def build_hint(path: Path) -> str:

@@ -207,11 +207,12 @@ def scenario_metadata(scenario: Scenario, stop_time: float | None) -> dict[str, 
 def scene_topics(scenario: Scenario) -> list:
     """The 3D topics of a run (Foxglove's own schemas): the arm, obstacles and contact forces, drawn in the
     plane of a planar arm (:mod:`cosim.foxglove_scene`) or in space (:mod:`cosim.foxglove_spatial`)."""
-    from .foxglove_scene import SceneTopics
-    from .foxglove_spatial import SpatialSceneTopics
-
     if isinstance(scenario.robot, ArmParameters):
+        from .foxglove_scene import SceneTopics
+
         return [SceneTopics(scenario.robot, scenario.obstacles, scenario.sample_time)]
+    from .foxglove_spatial import SpatialSceneTopics  # SciPy's rotations: spatial arms only
+
     points = scenario.controller.to_struct().contact_point
     return [SpatialSceneTopics(scenario.robot, scenario.obstacles, scenario.sample_time, list(points))]
 
