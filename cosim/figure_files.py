@@ -28,12 +28,16 @@ __all__ = ["in_parallel", "parallel_workers", "save_png", "write_pngs"]
 _PENDING: list[Callable] = []
 
 
+#: zlib level of the PNG files: 1 encodes a figure in half the time of PIL's default 6, the file ~5 % larger.
+PNG_COMPRESS_LEVEL = 1
+
+
 def save_png(fig, path: Path, dpi: int) -> Path:
     """Save ``fig`` as the PNG ``path`` at ``dpi`` and close it; return ``path``."""
     import matplotlib.pyplot as plt
 
     try:
-        fig.savefig(path, dpi=dpi)
+        fig.savefig(path, dpi=dpi, pil_kwargs={"compress_level": PNG_COMPRESS_LEVEL})
     finally:
         plt.close(fig)
     return Path(path)

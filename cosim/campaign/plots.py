@@ -20,16 +20,14 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
-from ..figure_files import in_parallel
+from ..figure_files import in_parallel, save_png
 from .analysis import label
 
 __all__ = ["plot_breakdown", "plot_confusion", "plot_cross", "plot_delays", "plot_roc", "write_plots"]
 
 
 def _save(fig, path: Path) -> Path:
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return save_png(fig, path, 120)
 
 
 def _mark_threshold(ax, theta: float) -> None:
