@@ -1,21 +1,24 @@
 """Running a campaign's runs on ``dask.distributed``, recording each as it finishes.
 
 :func:`dask_client` gives a client of a local cluster (one single-threaded worker process
-per core asked for) or of any running scheduler by address, so the same campaign runs on a
-multi-machine cluster unchanged (each worker machine needs this package and the built plant
-FMU and controller library). :func:`run_campaign` submits every run not already in the
-results table in batches of up to :data:`BATCH` runs per task (a task's scheduling and result
-round trip cost as much as a 2 s run), each run retried once when it raises (:func:`run_batch`),
-and appends a row per run as its batch completes: ``ok`` with its figures or ``failed`` with the
-error, never losing the campaign. A batch that kills its worker is, on a local cluster,
-rescheduled once; then each of its runs goes again as a task of its own (rescheduled once too),
-so that only the run that crashes is recorded as failed.
+per core asked for, forked from this one on Linux) or of any running scheduler by address,
+so the same campaign runs on a multi-machine cluster unchanged (each worker machine needs
+this package and the built plant FMU and controller library). :func:`run_campaign` submits
+every run not already in the results table in batches of up to :data:`BATCH` runs per task
+(a task's scheduling and result round trip cost as much as a 2 s run), each run retried once
+when it raises (:func:`run_batch`), and appends a row per run as its batch completes: ``ok``
+with its figures or ``failed`` with the error, never losing the campaign. A batch that kills
+its worker is, on a local cluster, rescheduled once; then each of its runs goes again as a
+task of its own (rescheduled once too), so that only the run that crashes is recorded as
+failed.
 """
 
 from __future__ import annotations
 
 import asyncio
 import math
+import multiprocessing
+import sys
 import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
@@ -122,10 +125,11 @@ def dask_client(workers: int = 2, scheduler: str | None = None,
         return
     if workers < 1:
         raise ValueError(f"--workers must be >= 1, got {workers}")
-    # worker-saturation 1.0: a worker holds only the run it executes, so a crashing run takes no
-    # queued neighbour down with it (each crash then counts against that run alone)
+    # worker-saturation 1.0: a worker holds only the batch it executes, so a crashing run takes no
+    # queued batch down with it; workers forked from this process start with its imports and libraries
     with (dask.config.set({"distributed.scheduler.allowed-failures": 1,
-                           "distributed.scheduler.worker-saturation": 1.0}),
+                           "distributed.scheduler.worker-saturation": 1.0,
+                           "distributed.worker.multiprocessing-method": _start_method()}),
           LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                        dashboard_address=":0") as cluster,  # any free port: runs can coexist
           Client(cluster) as client):
@@ -161,6 +165,14 @@ def run_batch(runner: Callable[[dict], dict], specs: list[dict]) -> list[tuple[s
 def _submit(client: Client, runner, batch: list[RunSpec]):
     key = f"cosim-run-{batch[0].run_id}" + (f"-and-{len(batch) - 1}" if len(batch) > 1 else "")
     return client.submit(run_batch, runner, [{"run_id": s.run_id, "scenario": s.scenario} for s in batch], key=key)
+
+
+def _start_method() -> str:
+    """How the local cluster starts its worker processes: ``fork`` on Linux (a worker is up in ~0.2 s with
+    everything this process imported, the controller library loaded; ``spawn`` took ~2 s to start the
+    cluster and ~0.7 s more to import the worker's modules at the first run), else ``spawn``."""
+    return "fork" if sys.platform.startswith("linux") and "fork" in multiprocessing.get_all_start_methods() \
+        else "spawn"
 
 
 def _row(spec: RunSpec, status: str, error: str | None, result: dict | None) -> dict:
