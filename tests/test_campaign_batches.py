@@ -129,3 +129,42 @@ def test_a_run_that_kills_its_batch_worker_fails_alone(client, specs, tmp_path):
     table = read_rows(tmp_path / TABLE)
     assert sorted(r["run_id"] for r in table) == sorted(s.run_id for s in specs)
     assert {r["run_id"]: r["status"] for r in table} == {r["run_id"]: r["status"] for r in run.rows}
+
+
+INVALID = """
+name = "invalid"
+base = "paper"
+stop_time = 0.3
+seed = 3
+repeats = 10
+
+[grid]
+mismatch = [0, 2]
+
+[cases.ok]
+obstacles = [{ center = [0.4, 0.0], radius = 0.2, stiffness = 50.0 }]
+
+[cases.bad]
+obstacles = [{ center = [0.4, 0.0], radius = 0.2, stiffness = { uniform = [-20.0, -10.0] } }]
+
+[cases.worse]
+obstacles = [{ center = [0.4, 0.0], radius = -0.2, stiffness = 50.0 }]
+"""
+
+
+def test_expansion_checks_in_forked_chunks_and_names_the_first_invalid_run(tmp_path, monkeypatch):
+    from cosim.campaign import sampling
+    from cosim.scenario import ScenarioError
+
+    path = tmp_path / "invalid.toml"
+    path.write_text(INVALID)
+    campaign = load_campaign(path)
+    specs = expand(campaign, validate=False)
+    first_bad = next(i for i, s in enumerate(specs) if s.case == "bad")
+    assert first_bad == 20 and len(specs) == 80
+    in_order = sampling._first_invalid(specs, campaign.source)  # the whole campaign checked here, in order
+    monkeypatch.setattr(sampling, "VALIDATE_CHUNK", 7)  # the first bad run in the third chunk of twelve
+    with pytest.raises(ScenarioError) as err:
+        expand(campaign)
+    assert (err.value.field, err.value.rule) == in_order
+    assert "case 'bad'" in err.value.rule and str(path) in str(err.value)
