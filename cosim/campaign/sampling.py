@@ -18,13 +18,11 @@ import hashlib
 import itertools
 import json
 from dataclasses import dataclass
-from functools import partial
 
 import numpy as np
 
 from codegen.robot_file import DEFAULT_ROBOT
 
-from ..figure_files import in_parallel
 from ..scenario import ScenarioError, from_mapping
 from .campaign_file import DETECTOR, Campaign, set_key
 from .keys import build_key
@@ -101,26 +99,10 @@ def _spec(campaign: Campaign, case: str, point: dict, repeat: int, builds: dict)
     return RunSpec(run_id(scenario, builds[robot]), case, params, scenario)
 
 
-#: Runs a forked process checks at a time while a campaign is expanded (:func:`expand`).
-VALIDATE_CHUNK = 128
-
-
-def _first_invalid(specs: list[RunSpec], source: str) -> tuple[str, str] | None:
-    """(key, rule) of the first of ``specs`` whose scenario is invalid, naming its case and parameters."""
-    for spec in specs:
-        try:
-            from_mapping(spec.scenario, source)
-        except ScenarioError as exc:
-            return exc.field, f"{exc.rule} (case '{spec.case}', parameters {_canonical(spec.params)})"
-    return None
-
-
 def expand(campaign: Campaign, validate: bool = True, progress=None) -> list[RunSpec]:
     """All runs of ``campaign`` in a fixed order (case, grid point, repeat).
 
-    ``progress``, if given, is called with no argument for each run expanded. The runs' scenarios are
-    checked (``validate``) in chunks of :data:`VALIDATE_CHUNK`, side by side in forked processes
-    (:func:`cosim.figure_files.in_parallel`); the error is the first invalid run's, as checked in order.
+    ``progress``, if given, is called with no argument after each run is expanded.
 
     Raises
     ------
@@ -133,15 +115,17 @@ def expand(campaign: Campaign, validate: bool = True, progress=None) -> list[Run
     for case in campaign.cases:
         for values in itertools.product(*(campaign.grid[k] for k in keys)):
             point = dict(zip(keys, values, strict=True))
-            specs += [_spec(campaign, case, point, repeat, builds) for repeat in range(campaign.repeats)]
-    if validate:
-        chunks = [specs[i:i + VALIDATE_CHUNK] for i in range(0, len(specs), VALIDATE_CHUNK)]
-        first = next((e for e in in_parallel([partial(_first_invalid, c, campaign.source) for c in chunks]) if e), None)
-        if first is not None:
-            raise ScenarioError(*first, campaign.source)
-    if progress is not None:
-        for _ in specs:
-            progress()
+            for repeat in range(campaign.repeats):
+                spec = _spec(campaign, case, point, repeat, builds)
+                if validate:
+                    try:
+                        from_mapping(spec.scenario, campaign.source)
+                    except ScenarioError as exc:
+                        raise ScenarioError(exc.field, f"{exc.rule} (case '{case}', parameters "
+                                            f"{_canonical(spec.params)})", campaign.source) from None
+                specs.append(spec)
+                if progress is not None:
+                    progress()
     if len({s.run_id for s in specs}) < len(specs):
         raise ScenarioError("repeats", "gives identical runs: let a [random] parameter or the seed vary",
                             campaign.source)
