@@ -1,12 +1,12 @@
 """The paper's Figs. 2-9 drawn from one run's columns.
 
 Each ``fig*`` function takes the run's :class:`~cosim.run_data.RunData` and its summary
-and returns a matplotlib Figure; :func:`write_figures` saves them all as PNG, side by side in
-forked processes (:mod:`cosim.figure_files`). Phase lines (detection, switch) are drawn
-dash-dotted as in the paper. The axes sit at places set here rather than by a layout engine,
-whose layout pass cost as much as drawing the figure again: fixed :data:`MARGINS`, but the left one
-fitted to the widest y tick label (:func:`_fit_left`, measured without drawing). Plotting only:
-every number comes from :mod:`cosim.summary`.
+and returns a matplotlib Figure; :func:`write_figures` saves them all as PNG
+(:mod:`cosim.figure_files`). Phase lines (detection, switch) are drawn dash-dotted as in the
+paper. The axes sit at places set here rather than by a layout engine, whose layout pass cost
+as much as drawing the figure again: fixed :data:`MARGINS`, but the left one fitted to the
+widest y tick label (:func:`_fit_left`, measured without drawing). Plotting only: every number
+comes from :mod:`cosim.summary`.
 """
 
 from __future__ import annotations

@@ -16,13 +16,11 @@ from __future__ import annotations
 
 import contextlib
 import hashlib
-import importlib
 import json
 import math
 import os
 import subprocess
 import sys
-import threading
 import zipfile
 from importlib import metadata as importlib_metadata
 from pathlib import Path
@@ -180,7 +178,7 @@ def _prepare(out_dir: Path) -> None:
 
 def _finish(data, scenario: Scenario, out_dir: Path, wall: float | None, notes: list[str],
             status: dict | None = None) -> dict:
-    from .figures import write_figures  # imported while the run simulated (_import_figures)
+    from .figures import write_figures  # matplotlib: only once a run has data to draw
 
     summary = {"status": "ok", **(status or {}), "scenario": scenario.name,
                **summarize(data, scenario.robot, scenario.controller.v_threshold, wall, min(scenario.controller.K)),
@@ -271,15 +269,8 @@ def _locked_output(out_dir: Path):
         yield out_dir
 
 
-def _import_figures() -> None:
-    """Import matplotlib and the figures (~0.5 s) on another thread while the C loop simulates (it releases the
-    GIL); :func:`_finish`'s own import then waits for this one to complete, or does it if it failed."""
-    threading.Thread(target=importlib.import_module, args=(f"{__package__}.figures",), daemon=True).start()
-
-
 def _run(scenario: Scenario, out_dir: Path, plant: Path, stop_time: float | None, progress, live) -> dict:
     _prepare(out_dir)
-    _import_figures()
     meta = {"scenario": scenario_metadata(scenario, stop_time), "versions": versions(plant)}
     writer = RunLogWriter(out_dir / "run.mcap", meta, scenario.robot.n, extra=scene_topics(scenario),
                           live=live)

@@ -1,9 +1,7 @@
-"""Figures drawn in forked processes (cosim.figure_files): the same bytes as drawn here, in order, and a
-figure that cannot be written raises its own error in the caller."""
+"""Writing the figures (cosim.figure_files): in order, a figure that cannot be written raises its own error,
+and the run figures' axes sit where a layout engine would put them."""
 
 from __future__ import annotations
-
-import os
 
 import matplotlib
 
@@ -12,9 +10,9 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pytest
 
-from cosim.figure_files import in_parallel, parallel_workers, write_pngs
+from cosim.figure_files import write_pngs
 
-DATA = np.sin(np.linspace(0.0, 20.0, 4000))  # read by the forked workers from the parent's memory
+DATA = np.sin(np.linspace(0.0, 20.0, 4000))
 
 
 def _sine(k: int):
@@ -28,33 +26,19 @@ def _figures(folder, count=5):
     return {folder / f"f{k}.png": (lambda k=k: _sine(k)) for k in range(1, count + 1)}
 
 
-def test_forked_workers_write_the_bytes_drawn_here_in_order(tmp_path):
-    (tmp_path / "a").mkdir()
-    (tmp_path / "b").mkdir()
-    here = write_pngs(_figures(tmp_path / "a"), 80, workers=1)
-    forked = write_pngs(_figures(tmp_path / "b"), 80, workers=2)
-    assert [p.name for p in forked] == [p.name for p in here] == [f"f{k}.png" for k in range(1, 6)]
-    for a, b in zip(here, forked, strict=True):
-        assert a.read_bytes() == b.read_bytes() and a.stat().st_size > 1000
-    assert len({p.read_bytes() for p in here}) == 5  # five different figures, not one five times
+def test_figures_are_written_in_order_each_its_own(tmp_path):
+    paths = write_pngs(_figures(tmp_path), 80)
+    assert [p.name for p in paths] == [f"f{k}.png" for k in range(1, 6)]
+    assert len({p.read_bytes() for p in paths}) == 5 and all(p.stat().st_size > 1000 for p in paths)
+    assert all(p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" for p in paths)
 
 
-def test_results_come_back_from_the_workers_in_order():
-    assert in_parallel([lambda k=k: (k, os.getpid()) for k in range(6)], workers=2)[3][0] == 3
-    pids = {pid for _, pid in in_parallel([lambda k=k: (k, os.getpid()) for k in range(6)], workers=2)}
-    assert os.getpid() not in pids and len(pids) >= 1
-
-
-def test_a_figure_that_cannot_be_written_raises_its_oserror_here(tmp_path):
+def test_a_figure_that_cannot_be_written_raises_its_oserror(tmp_path):
     figures = _figures(tmp_path)
     figures[tmp_path / "missing-folder" / "f.png"] = lambda: _sine(9)
     with pytest.raises(OSError, match="missing-folder"):
-        write_pngs(figures, 80, workers=2)
-
-
-def test_one_worker_per_core_at_most_one_per_figure():
-    cores = len(os.sched_getaffinity(0))
-    assert parallel_workers(1) == 1 and parallel_workers(100) == cores and parallel_workers(2) == min(2, cores)
+        write_pngs(figures, 80)
+    assert not plt.get_fignums()  # the figure that failed is closed too
 
 
 @pytest.fixture(scope="module")

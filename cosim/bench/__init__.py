@@ -155,7 +155,7 @@ def _user_parts(run: dict, campaign: dict) -> list[str]:
         rows.append(f"| same, its parts in a fresh interpreter: Python start {ph['python']:.2f} s, imports "
                     f"{ph['imports']:.2f} s, run {ph['run_log']:.2f} s with the log / {ph['run_no_log']:.2f} s "
                     "without, "
-                    f"summary {ph['summary']:.2f} s, figures {ph['figures']:.2f} s (forked processes), report "
+                    f"summary {ph['summary']:.2f} s, figures {ph['figures']:.2f} s, report "
                     f"{ph['report']:.3f} s | {ph['without_log_s']:.1f} s without the log | "
                     f"{ph['without_log_realtime_factor']:.0f}× real time without the log | |")
     if "runs_wall_s" in campaign:

@@ -5,13 +5,11 @@ the rates against the threshold; the detection-delay histogram by struck link; t
 isolation confusion table; for every swept parameter, the free-motion noise floor and the
 rates per level; and the rates over the first two swept parameters (e.g. mismatch x K).
 Each function saves one PNG (Agg backend) and returns its path; :func:`write_plots` writes
-them all, side by side in forked processes (:mod:`cosim.figure_files`). Plotting only: every number
-comes from the analysis.
+them all. Plotting only: every number comes from the analysis.
 """
 
 from __future__ import annotations
 
-from functools import partial
 from pathlib import Path
 
 import matplotlib
@@ -20,7 +18,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
-from ..figure_files import in_parallel, save_png
+from ..figure_files import save_png
 from .analysis import label
 
 __all__ = ["plot_breakdown", "plot_confusion", "plot_cross", "plot_delays", "plot_roc", "write_plots"]
@@ -174,14 +172,8 @@ def write_plots(stats: dict, out: Path) -> dict:
     """
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    tasks = {"roc": partial(plot_roc, stats, out / "roc.png"),
-             "delays": partial(plot_delays, stats, out / "delays.png"),
-             "isolation": partial(plot_confusion, stats, out / "isolation.png")}
-    if stats["cross"]:
-        tasks["cross"] = partial(plot_cross, stats, out / "cross.png")
-    breakdown = {key: partial(plot_breakdown, stats, key, out / f"by-{key.replace('.', '-')}.png")
-                 for key in stats["breakdown"]}
-    paths = dict(zip([*tasks, *(("breakdown", key) for key in breakdown)],
-                     in_parallel([*tasks.values(), *breakdown.values()]), strict=True))
-    return {"roc": paths["roc"], "delays": paths["delays"], "isolation": paths["isolation"],
-            "cross": paths.get("cross"), "breakdown": {key: paths["breakdown", key] for key in breakdown}}
+    return {"roc": plot_roc(stats, out / "roc.png"), "delays": plot_delays(stats, out / "delays.png"),
+            "isolation": plot_confusion(stats, out / "isolation.png"),
+            "cross": plot_cross(stats, out / "cross.png") if stats["cross"] else None,
+            "breakdown": {key: plot_breakdown(stats, key, out / f"by-{key.replace('.', '-')}.png")
+                          for key in stats["breakdown"]}}
