@@ -32,7 +32,6 @@ from symbolic.parameters import ArmParameters
 from . import resources
 from .defaults import LOG_ENCODING
 from .engines import build_hint
-from .figures import write_figures
 from .master import SimulationError, default_plant, simulate
 from .mcap_log import RunLogWriter, read_run
 from .reaction_measures import reaction_summary
@@ -180,6 +179,8 @@ def _prepare(out_dir: Path) -> None:
 
 def _finish(data, scenario: Scenario, out_dir: Path, wall: float | None, notes: list[str],
             status: dict | None = None) -> dict:
+    from .figures import write_figures  # matplotlib: only once a run has data to draw
+
     summary = {"status": "ok", **(status or {}), "scenario": scenario.name,
                **summarize(data, scenario.robot, scenario.controller.v_threshold, wall, min(scenario.controller.K)),
                "reaction": reaction_summary(data, scenario)}
@@ -205,11 +206,12 @@ def scenario_metadata(scenario: Scenario, stop_time: float | None) -> dict[str, 
 def scene_topics(scenario: Scenario) -> list:
     """The 3D topics of a run (Foxglove's own schemas): the arm, obstacles and contact forces, drawn in the
     plane of a planar arm (:mod:`cosim.foxglove_scene`) or in space (:mod:`cosim.foxglove_spatial`)."""
-    from .foxglove_scene import SceneTopics
-    from .foxglove_spatial import SpatialSceneTopics
-
     if isinstance(scenario.robot, ArmParameters):
+        from .foxglove_scene import SceneTopics
+
         return [SceneTopics(scenario.robot, scenario.obstacles, scenario.sample_time)]
+    from .foxglove_spatial import SpatialSceneTopics  # SciPy's rotations: spatial arms only
+
     points = scenario.controller.to_struct().contact_point
     return [SpatialSceneTopics(scenario.robot, scenario.obstacles, scenario.sample_time, list(points))]
 

@@ -1,0 +1,74 @@
+"""Writing the figures (cosim.figure_files): in order, a figure that cannot be written raises its own error,
+and the run figures' axes sit where a layout engine would put them."""
+
+from __future__ import annotations
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+import numpy as np
+import pytest
+
+from cosim.figure_files import write_pngs
+
+DATA = np.sin(np.linspace(0.0, 20.0, 4000))
+
+
+def _sine(k: int):
+    fig, ax = plt.subplots(figsize=(3.0, 2.0))
+    ax.plot(DATA * k, lw=0.8)
+    ax.set_title(f"sine x {k}")
+    return fig
+
+
+def _figures(folder, count=5):
+    return {folder / f"f{k}.png": (lambda k=k: _sine(k)) for k in range(1, count + 1)}
+
+
+def test_figures_are_written_in_order_each_its_own(tmp_path):
+    paths = write_pngs(_figures(tmp_path), 80)
+    assert [p.name for p in paths] == [f"f{k}.png" for k in range(1, 6)]
+    assert len({p.read_bytes() for p in paths}) == 5 and all(p.stat().st_size > 1000 for p in paths)
+    assert all(p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" for p in paths)
+
+
+def test_a_figure_that_cannot_be_written_raises_its_oserror(tmp_path):
+    figures = _figures(tmp_path)
+    figures[tmp_path / "missing-folder" / "f.png"] = lambda: _sine(9)
+    with pytest.raises(OSError, match="missing-folder"):
+        write_pngs(figures, 80)
+    assert not plt.get_fignums()  # the figure that failed is closed too
+
+
+@pytest.fixture(scope="module")
+def paper_run():
+    from cosim.master import simulate
+    from cosim.reaction_measures import reaction_summary
+    from cosim.scenario import load_scenario
+    from cosim.summary import summarize
+
+    scenario = load_scenario("paper")
+    data, info = simulate(scenario, stop_time=4.0)
+    summary = summarize(data, scenario.robot, scenario.controller.v_threshold, info.wall_time_s)
+    return data, {**summary, "reaction": reaction_summary(data, scenario)}, scenario
+
+
+@pytest.mark.cosim
+def test_run_figures_axes_where_a_layout_engine_would_put_them(paper_run):
+    """The fitted left margin (no layout pass) leaves the tick labels and the y label the room that
+    matplotlib's constrained layout gives them, to 3 pixels of the 770."""
+    from cosim import figures
+
+    data, summary, scenario = paper_run
+    for name, make in figures.FIGURES.items():
+        fig = figures._fitted(make, data, summary, scenario.robot, scenario.obstacles)
+        if fig.axes[0].get_aspect() != "auto":  # Fig. 2: equal aspect, centred
+            plt.close(fig)
+            continue
+        fitted = fig.axes[0].get_position().x0
+        fig.set_layout_engine("constrained")
+        fig.canvas.draw()
+        assert fitted == pytest.approx(fig.axes[0].get_position().x0, abs=3 / 770), name
+        assert fitted > 0.06, name  # room for labels at all
+        plt.close(fig)
