@@ -17,6 +17,8 @@ import time
 
 import pytest
 from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
+from mcap.records import Schema
+from mcap_ros2.decoder import DecoderFactory
 from tornado.websocket import websocket_connect
 
 from cosim.foxglove_scene import SCENE_TOPICS
@@ -79,7 +81,12 @@ def test_live_run_is_served_over_foxglove_websocket(tmp_path):
         "foxglove.FrameTransforms"
     residual, tf = got["/controller/residual"], got["/tf/true"]
     assert len(residual) > 500 and len(tf) > 25  # 1 kHz and 50 Hz over more than half a second
-    assert set(json.loads(residual[0][2])) == {"r", "threshold"}
+    ch = channels["/controller/residual"]  # the run log's CDR message, decoded by mcap-ros2-support
+    assert ch["encoding"] == "cdr" and ch["schemaEncoding"] == "ros2msg"
+    decode = DecoderFactory().decoder_for("cdr", Schema(id=1, name=ch["schemaName"], encoding="ros2msg",
+                                                        data=ch["schema"].encode()))
+    first = decode(residual[0][2])
+    assert len(first.r) == 2 and len(first.threshold) == 2 and abs(first.r[0]) < first.threshold[0]
     frames = FrameTransforms.FromString(tf[-1][2])
     assert [f.child_frame_id for f in frames.transforms] == ["link1", "link2"]
     times = [t for t, _, _ in residual]
