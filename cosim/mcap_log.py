@@ -497,6 +497,10 @@ def read_run(path: Path) -> tuple[RunData, dict[str, dict[str, str]]]:
     """
     path = Path(path)
     with path.open("rb") as fh:
+        head = fh.read(len(MCAP0_MAGIC))  # a cut header is a prefix of the magic; anything else is no MCAP file
+        if head and head != MCAP0_MAGIC[:len(head)]:
+            raise McapError(f"{path}: does not begin with the MCAP magic")
+        fh.seek(0)
         metadata: dict[str, dict[str, str]] = {}
         try:
             reader = make_reader(fh)

@@ -25,10 +25,14 @@ __all__ = ["bench_engines", "cases"]
 
 
 def cases() -> list[tuple[str, str]]:
-    """(scenario, engine) pairs measured, the first one the reference of the ratios."""
-    spatial = [path.stem for path in sorted(SCENARIOS_DIR.glob("*.toml"))
-               if not isinstance(load_scenario(path).robot, ArmParameters)]
-    return [("paper", "native"), ("paper", "mujoco"), *((name, "mujoco") for name in spatial)]
+    """(scenario, engine) pairs measured, the first one the reference of the ratios: ``paper`` on both
+    engines, then each spatial robot once, on the first bundled scenario (by name) that has it."""
+    spatial: dict[str, str] = {}
+    for path in sorted(SCENARIOS_DIR.glob("*.toml")):
+        robot = load_scenario(path).robot
+        if not isinstance(robot, ArmParameters):
+            spatial.setdefault(robot.name, path.stem)
+    return [("paper", "native"), ("paper", "mujoco"), *((name, "mujoco") for name in spatial.values())]
 
 
 def _scenario(name: str, engine: str):

@@ -69,7 +69,7 @@ def bench_plant(scenario, data, work: Path, quick: bool) -> dict:
     repeats = 3 if quick else 5
 
     # C: dlopen the FMU's binary; the scenario's substep and the former default side by side
-    unzip = work / "fmu3"
+    unzip = work / f"fmu3-{md.coSimulation.modelIdentifier}"  # each FMU its own: no file of another left in it
     with zipfile.ZipFile(fmu) as z:
         z.extractall(unzip)
     binary = unzip / "binaries" / "x86_64-linux" / f"{md.coSimulation.modelIdentifier}.so"
@@ -86,16 +86,21 @@ def bench_plant(scenario, data, work: Path, quick: bool) -> dict:
         return json.loads(run_tool([exe, library, md.guid, str(unzip / "resources") + "/", inp, repeats]))
 
     # the former substep (1e-4 s, per-stage calls), the per-stage substep at the scenario's step, and now
-    per_stage = _per_stage_binary(unzip, scenario.robot.name, md.coSimulation.modelIdentifier)
+    # (the per-stage substep is the native plant's; another engine's former substep is its own binary's)
+    native = scenario.engine == "native"
+    per_stage = _per_stage_binary(unzip, scenario.robot.name, md.coSimulation.modelIdentifier) if native else binary
     former = c_replay({**scenario.plant_parameters, "integration_step": FORMER_SUBSTEP}, per_stage)
-    staged = c_replay(scenario.plant_parameters, per_stage)
     c = c_replay(scenario.plant_parameters)
-    if not np.array_equal(staged["final_outputs"], c["final_outputs"]):
-        raise RuntimeError("plant benchmark: the fused RK4 substep and the per-stage one end in different states")
     c_step = median([r[0] for r in c["ns_per_step"]])
     c_do = median([r[1] for r in c["ns_per_step"]])
     former_do = median([r[1] for r in former["ns_per_step"]])
-    staged_do = median([r[1] for r in staged["ns_per_step"]])
+    staged = {}
+    if native:
+        per = c_replay(scenario.plant_parameters, per_stage)
+        if not np.array_equal(per["final_outputs"], c["final_outputs"]):
+            raise RuntimeError("plant benchmark: the fused RK4 substep and the per-stage one end in different states")
+        staged_do = median([r[1] for r in per["ns_per_step"]])
+        staged = {"c_doStep_per_stage_ns": staged_do, "ratio_doStep_to_per_stage": c_do / staged_do}
 
     # fmpy's own API (FMU3Slave.setFloat64 / doStep / getFloat64) and the PlantFMU wrapper
     def replay_fmpy():
@@ -141,7 +146,7 @@ def bench_plant(scenario, data, work: Path, quick: bool) -> dict:
         "c_ns_per_step": c_step, "c_doStep_ns": c_do, "c_set_get_ns": c_step - c_do,
         "former_substep_s": FORMER_SUBSTEP, "c_doStep_former_substep_ns": former_do,
         "ratio_doStep_to_former_substep": c_do / former_do,
-        "c_doStep_per_stage_ns": staged_do, "ratio_doStep_to_per_stage": c_do / staged_do,
+        **staged,
         "fmpy_ns_per_step": fmpy_ns, "ratio_fmpy_to_c": fmpy_ns / c_step,
         "plantfmu_read_ns": read_ns, "plantfmu_step_ns": step_ns,
         "plantfmu_ns_per_step": read_ns + step_ns, "ratio_plantfmu_to_c": (read_ns + step_ns) / c_step,
