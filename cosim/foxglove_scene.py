@@ -40,9 +40,10 @@ from foxglove_schemas_protobuf.Vector3_pb2 import Vector3
 from google.protobuf.descriptor_pb2 import FileDescriptorSet
 
 from symbolic.arm import PlanarArm
+from symbolic.vectorized import evaluate
 
 from .mcap_log import MessageBlock
-from .proto_template import Template
+from .proto_template import Template, stamps
 
 __all__ = ["ARROW_M_PER_N", "BODIES_RATE_HZ", "SCENE_RATE_HZ", "SCENE_TOPICS", "WORLD", "SceneTopics", "descriptor_set",
            "link_frames"]
@@ -94,18 +95,14 @@ def _frames_function(n: int) -> ca.Function:
                         ca.horzcat(*[arm.normal(k) for k in cols])])
 
 
-@functools.cache
-def _frames_map(n: int, rows: int) -> ca.Function:
-    return _frames_function(n).map(rows)
-
-
 def link_frames(robot, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Origin (at its joint), axis and normal of each link for rows of ``q``, in the plane: three arrays
-    (rows, n, 2); m for the origins."""
+    (rows, n, 2); m for the origins. The CasADi function's instructions run once over all rows
+    (:func:`symbolic.vectorized.evaluate`)."""
     q = np.atleast_2d(np.asarray(q, dtype=float))
     rows, n = q.shape
-    outs = _frames_map(n, rows)(q.T, np.array(robot.vector()))
-    return tuple(np.array(o).reshape(2, rows, n).transpose(1, 2, 0) for o in outs)
+    outs = evaluate(_frames_function(n), q.T, np.array(robot.vector()))  # each (2 n) x rows, column-major
+    return tuple(o.reshape(n, 2, rows).transpose(2, 0, 1) for o in outs)
 
 
 def _set_world(v: Vector3, p) -> None:
@@ -194,21 +191,22 @@ class SceneTopics:
         if rows.size == 0:
             return []
         times = (data["t"][rows] * 1e9).round().astype(np.int64)
-        true = link_frames(self.robot, data["state.q"][rows])
-        meas = link_frames(self.robot, data["state.q_meas"][rows])
+        stamp = stamps(times)
+        both = link_frames(self.robot, np.concatenate([data["state.q"][rows], data["state.q_meas"][rows]]))
+        true, meas = (tuple(f[:rows.size] for f in both), tuple(f[rows.size:] for f in both))
         seq = np.arange(self._sequence, self._sequence + rows.size)
         self._sequence += rows.size
         # sequence number: the sample's, counted at the rate of the transforms since the start
         out = [MessageBlock.of_rows(self.channels[topic], times, self._template(topic).fill(
-            _poses(frames[0], frames[1]).reshape(rows.size, -1), times), seq)
+            _poses(frames[0], frames[1]).reshape(rows.size, -1), stamp), seq)
             for topic, frames in (("/tf/true", true), ("/tf/measured", meas))]
-        contact = self._contact_payloads(times, self._true_arrows(data, rows), self._estimated_arrows(data, rows, meas))
         bodies = np.flatnonzero(rows % self.bodies_stride == 0)  # once a second: through the classes
-        payloads = {"/scene/bodies": ([self._scene(self._bodies, *divmod(ns, 1_000_000_000))
-                                       for ns in times[bodies].tolist()], bodies),
-                    "/scene/contact": (contact, slice(None))}
-        return out + [MessageBlock.of_payloads(self.channels[topic], times[pick], p, seq[pick])
-                      for topic, (p, pick) in payloads.items() if p]
+        if bodies.size:
+            out.append(MessageBlock.of_payloads(self.channels["/scene/bodies"], times[bodies],
+                                                [self._scene(self._bodies, *divmod(ns, 1_000_000_000))
+                                                 for ns in times[bodies].tolist()], seq[bodies]))
+        return out + self._contact_blocks(times, stamp, seq, self._true_arrows(data, rows),
+                                          self._estimated_arrows(data, rows, meas))
 
     def _template(self, key) -> Template:
         """The :class:`~cosim.proto_template.Template` of a transforms topic, or of the contact scene with
@@ -228,17 +226,17 @@ class SceneTopics:
                 self._templates[key] = Template(contact, 6 * (key[0] + key[1]))
         return self._templates[key]
 
-    def _contact_payloads(self, times: np.ndarray, true, estimate) -> list[bytes]:
-        """``/scene/contact`` at ``times`` with the arrows (values, present) of :func:`_arrows`: each combination
-        of arrows present filled from its template."""
-        out: list[bytes] = [b""] * len(times)
+    def _contact_blocks(self, times: np.ndarray, stamp, seq: np.ndarray, true, estimate) -> list[MessageBlock]:
+        """``/scene/contact`` at ``times`` with the arrows (values, present) of :func:`_arrows`: one block per
+        combination of arrows present, filled from its template (the writer puts them in log-time order)."""
+        out = []
         for key in ((False, False), (True, False), (False, True), (True, True)):
             sel = np.flatnonzero((true[1] == key[0]) & (estimate[1] == key[1]))
             if sel.size:
                 values = np.hstack([a[0][sel] for a, on in zip((true, estimate), key, strict=True) if on]
                                    or [np.zeros((sel.size, 0))])
-                for i, m in zip(sel.tolist(), self._template(key).fill(values, times[sel]), strict=True):
-                    out[i] = m.tobytes()
+                out.append(MessageBlock.of_rows(self.channels["/scene/contact"], times[sel],
+                                                self._template(key).fill(values, stamp[sel]), seq[sel]))
         return out
 
     def _true_arrows(self, data, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

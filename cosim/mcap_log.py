@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import ctypes
 import json
+from concurrent.futures import ThreadPoolExecutor
 import struct
 import zlib
 from collections import defaultdict
@@ -181,6 +182,8 @@ class ChunkedWriter:
 
     def __init__(self, stream, chunk_size: int = CHUNK_SIZE, level: int = 3, crc: bool = True):
         self._out, self._chunk_size = stream, chunk_size
+        self._closed: list[tuple] = []  # chunks closed by the current call, written before it returns
+        self._pool: ThreadPoolExecutor | None = None
         self.set_compression(level, crc)  # level 3 is mcap.Writer's
         self._schemas: list[Schema] = []
         self._channels: list[Channel] = []
@@ -194,7 +197,7 @@ class ChunkedWriter:
         """zstd ``level`` of the chunks from now on, and whether each carries the CRC-32 of its records; without
         it (MCAP's CRC 0: none) the zstd frame carries its own checksum (xxhash, verified on decompression),
         about 5x cheaper to compute."""
-        self._compress = zstandard.ZstdCompressor(level=level, write_checksum=not crc).compress
+        self._compress = [zstandard.ZstdCompressor(level=level, write_checksum=not crc).compress for _ in range(2)]
         self._crc = crc
 
     def _reset_chunk(self) -> None:
@@ -240,6 +243,7 @@ class ChunkedWriter:
         self._size += len(rec)
         if self._size > self._chunk_size:
             self._finalize_chunk()
+            self._write_closed()
 
     def add_metadata(self, name: str, data: dict[str, str]) -> None:
         offset = self._out.tell()
@@ -304,48 +308,53 @@ class ChunkedWriter:
             if over.size:
                 self._finalize_chunk()
             a = b
-
-    def _message_indexes(self, at: int) -> tuple[dict[int, int], bytes]:
-        """The open chunk's Message Index records, to be written at file offset ``at``: one per channel, in order
-        of first appearance (the order of ``mcap.Writer``'s), and the offset of each."""
-        channels, times, offsets = (np.concatenate(c) for c in zip(*self._pending, strict=True))
-        ids, first, counts = np.unique(channels, return_index=True, return_counts=True)
-        order = np.argsort(channels, kind="stable")  # by channel, each in record order
-        pairs = np.empty((len(order), 2), dtype="<u8")
-        pairs[:, 0], pairs[:, 1] = times[order], offsets[order]
-        flat, bounds = pairs.tobytes(), np.concatenate([[0], np.cumsum(counts) * 16]).tolist()
-        found, parts = {}, []
-        for k in np.argsort(first).tolist():
-            body = flat[bounds[k]:bounds[k + 1]]
-            found[int(ids[k])] = at
-            parts.append(struct.pack("<BQHI", Opcode.MESSAGE_INDEX, 6 + len(body), int(ids[k]), len(body)) + body)
-            at += len(parts[-1])
-        return found, b"".join(parts)
+        self._write_closed()
 
     def _finalize_chunk(self) -> None:
+        """Close the open chunk; :meth:`_write_closed` writes it before the call that closed it returns."""
         if self._n == 0:
             return
-        data = b"".join(self._parts)
-        compressed = self._compress(data)
+        self._closed.append((self._parts, self._pending, self._c_start, self._c_end))
+        self._reset_chunk()
+
+    def _write_closed(self) -> None:
+        """Compress the closed chunks, two at a time when there are several (zstd and zlib release the GIL, so
+        a second thread uses the second core), and write them in order: every chunk closed by a call is on
+        the file when it returns, so a killed run loses at most the open chunk."""
+        closed, self._closed = self._closed, []
+        if len(closed) > 1 and self._pool is None:
+            self._pool = ThreadPoolExecutor(1, thread_name_prefix="mcap-zstd")
+        ahead = [self._pool.submit(self._compressed, c[0], 1) if k % 2 else None for k, c in enumerate(closed)]
+        for k, (parts, pending, c_start, c_end) in enumerate(closed):
+            done = ahead[k].result() if ahead[k] is not None else self._compressed(parts, 0)
+            self._write_chunk(*done, pending, c_start, c_end)
+
+    def _compressed(self, parts: list, thread: int) -> tuple[int, bytes, int]:
+        """Uncompressed size, compressed bytes and CRC (0: none) of a chunk's records ``parts``, by the
+        compressor of ``thread`` (0: the caller's, 1: the pool's; a compressor is not thread-safe)."""
+        data = b"".join(parts)
+        return len(data), self._compress[thread](data), zlib.crc32(data) if self._crc else 0
+
+    def _write_chunk(self, size: int, compressed: bytes, crc: int, pending: list, c_start: int, c_end: int) -> None:
         start = self._out.tell()
-        crc = zlib.crc32(data) if self._crc else 0
-        head = struct.pack("<BQQQQII4sQ", Opcode.CHUNK, 44 + len(compressed), self._c_start, self._c_end, len(data),
+        head = struct.pack("<BQQQQII4sQ", Opcode.CHUNK, 44 + len(compressed), c_start, c_end, size,
                            crc, 4, b"zstd", len(compressed))  # the bytes of mcap's Chunk record
-        self._out.write(head)
-        self._out.write(compressed)
-        offsets, index_bytes = self._message_indexes(start + len(head) + len(compressed))
-        self._out.write(index_bytes)
+        offsets, index_bytes = _message_indexes(pending, start + len(head) + len(compressed))
+        self._out.write(b"".join((head, compressed, index_bytes)))
         self._out.flush()  # a complete chunk reaches the file now: a kill loses only the open one
         self._chunk_indexes.append(ChunkIndex(
-            message_start_time=self._c_start, message_end_time=self._c_end, chunk_start_offset=start,
+            message_start_time=c_start, message_end_time=c_end, chunk_start_offset=start,
             chunk_length=len(head) + len(compressed), message_index_offsets=offsets,
             message_index_length=len(index_bytes), compression="zstd", compressed_size=len(compressed),
-            uncompressed_size=len(data)))
-        self._reset_chunk()
+            uncompressed_size=size))
 
     def finish(self) -> None:
         """Last chunk, data end, summary (schemas, channels, statistics, indexes, offsets) and footer."""
         self._finalize_chunk()
+        self._write_closed()
+        if self._pool is not None:
+            self._pool.shutdown()
+            self._pool = None
         self._out.write(self._record(DataEnd(0)))
         summary_start = self._out.tell()
         groups = [(Opcode.SCHEMA, self._schemas), (Opcode.CHANNEL, self._channels),
@@ -369,6 +378,26 @@ class ChunkedWriter:
         self._out.write(self._record(Footer(summary_start=summary_start, summary_offset_start=offset_start,
                                             summary_crc=crc)))
         self._out.write(MCAP0_MAGIC)
+
+
+def _message_indexes(pending: list, at: int) -> tuple[dict[int, int], bytes]:
+    """A chunk's Message Index records, to be written at file offset ``at``: one per channel, in order
+    of first appearance (the order of ``mcap.Writer``'s), and the offset of each."""
+    channels, times, offsets = (np.concatenate(c) if len(c) > 1 else c[0] for c in zip(*pending, strict=True))
+    order = np.argsort(channels, kind="stable")  # by channel, each in record order (a radix sort of uint16)
+    by_channel = channels[order]
+    bounds = np.flatnonzero(np.diff(by_channel)) + 1
+    lo, hi = np.concatenate([[0], bounds]), np.concatenate([bounds, [len(order)]])
+    pairs = np.empty((len(order), 2), dtype="<u8")
+    pairs[:, 0], pairs[:, 1] = times[order], offsets[order]
+    flat = pairs.tobytes()
+    found, parts = {}, []
+    for k in np.argsort(order[lo]).tolist():  # a group's first record (stable sort) is the channel's first
+        a, b, channel = int(lo[k]) * 16, int(hi[k]) * 16, int(by_channel[lo[k]])
+        found[channel] = at
+        parts.append(struct.pack("<BQHI", Opcode.MESSAGE_INDEX, 6 + b - a, channel, b - a) + flat[a:b])
+        at += len(parts[-1])
+    return found, b"".join(parts)
 
 
 def register_topics(writer, n: int) -> list[int]:

@@ -18,7 +18,7 @@ import struct
 
 import numpy as np
 
-__all__ = ["Template", "varints"]
+__all__ = ["Template", "stamps", "varints"]
 
 #: Varint width of the timestamps' seconds and nanoseconds, bytes.
 VARINT_BYTES = 5
@@ -31,6 +31,13 @@ def varints(values: np.ndarray) -> np.ndarray:
     out = (v & np.uint64(0x7F)).astype(np.uint8)
     out[:, :-1] |= 0x80
     return out
+
+
+def stamps(ns: np.ndarray) -> np.ndarray:
+    """Log times ``ns`` (rows,) as the varints of their seconds and nanoseconds, (rows, 2, 5) uint8: what
+    :meth:`Template.fill` writes, computed once for every template filled at these times."""
+    seconds, nanos = np.divmod(np.asarray(ns, dtype=np.int64), 1_000_000_000)
+    return np.stack([varints(seconds), varints(nanos)], axis=1)
 
 
 def _where(blob: bytes, pattern: bytes) -> list[int]:
@@ -73,15 +80,17 @@ class Template:
             raise ValueError("the message has no timestamp of 5-byte varints")
         self.template = np.frombuffer(blob, dtype=np.uint8)
         self._double_at = (np.array(self.doubles)[:, None] + np.arange(8)).ravel()
+        # each timestamp's seconds then nanos, in the order of stamps()
+        self._stamp_at = (np.column_stack([self.seconds, self.nanos])[:, :, None] + np.arange(VARINT_BYTES)).ravel()
 
     def fill(self, values: np.ndarray, ns: np.ndarray) -> np.ndarray:
-        """The messages of ``values`` (rows, count) at log times ``ns`` (rows,): (rows, size) uint8."""
-        rows = len(ns)
+        """The messages of ``values`` (rows, count) at log times ``ns`` (rows,, ns; or their :func:`stamps`):
+        (rows, size) uint8."""
+        stamp = ns if np.ndim(ns) == 3 else stamps(ns)
+        rows = len(stamp)
         out = np.tile(self.template, (rows, 1))
         if self.doubles:
             out[:, self._double_at] = np.ascontiguousarray(values, dtype="<f8").reshape(rows, -1).view(np.uint8)
-        seconds, nanos = np.divmod(np.asarray(ns, dtype=np.int64), 1_000_000_000)
-        for at, column in ((self.seconds, varints(seconds)), (self.nanos, varints(nanos))):
-            for a in at:
-                out[:, a:a + VARINT_BYTES] = column
+        out[:, self._stamp_at] = np.broadcast_to(stamp[:, None], (rows, len(self.seconds), 2, VARINT_BYTES)
+                                                 ).reshape(rows, -1)
         return out
