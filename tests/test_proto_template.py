@@ -7,8 +7,8 @@ import pytest
 from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
 from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
 
-from cosim.foxglove_scene import SceneTopics
-from cosim.proto_template import Template, varints
+from cosim.foxglove_scene import SceneTopics, _frames_function, link_frames
+from cosim.proto_template import Template, stamps, varints
 from cosim.scenario import load_scenario
 
 
@@ -53,6 +53,31 @@ def test_transforms_filled_are_the_classes_message(scene):
         want = scene._transforms(scene._tf_measured, *divmod(int(ns[row]), 10**9),
                                  values[row].reshape(n, 4).tolist())
         assert FrameTransforms.FromString(filled[row].tobytes()) == FrameTransforms.FromString(want)
+
+
+def test_times_encoded_once_fill_every_template_as_the_times_do(scene):
+    """The block's :func:`stamps`, shared by the transforms and the contact templates, give the same bytes as
+    each template encoding the times itself, and the classes read the times back."""
+    ns = np.array([0, 999_999_999, 12_345_678_901, 2**34 + 5])
+    shared = stamps(ns)
+    for key in ("/tf/true", (True, True), (False, False)):
+        template = scene._template(key)
+        values = np.random.default_rng(3).normal(size=(len(ns), len(template.doubles)))
+        assert np.array_equal(template.fill(values, shared), template.fill(values, ns))
+    got = [SceneUpdate.FromString(m.tobytes()).entities[1].timestamp for m in scene._template((True, True)).fill(
+        np.ones((len(ns), 12)), shared)]
+    assert [(t.seconds, t.nanos) for t in got] == [divmod(int(x), 10**9) for x in ns]
+
+
+def test_link_frames_of_the_numpy_evaluation_are_casadis(scene):
+    """The frames evaluated over all rows with numpy equal CasADi's own evaluation of the same function."""
+    q = np.random.default_rng(4).uniform(-3, 3, size=(7, scene.robot.n))
+    theta = np.array(scene.robot.vector())
+    got = link_frames(scene.robot, q)
+    for row in range(len(q)):
+        want = [np.array(o) for o in _frames_function(scene.robot.n)(q[row], theta)]  # each 2 x n
+        for g, w in zip(got, want, strict=True):
+            np.testing.assert_allclose(g[row], w.T, rtol=0, atol=1e-14)
 
 
 def test_a_message_that_does_not_hold_the_numbers_is_refused():
