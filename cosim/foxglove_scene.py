@@ -193,13 +193,13 @@ class SceneTopics:
         times = (data["t"][rows] * 1e9).round().astype(np.int64)
         stamp = stamps(times)
         both = link_frames(self.robot, np.concatenate([data["state.q"][rows], data["state.q_meas"][rows]]))
-        true, meas = (tuple(f[:rows.size] for f in both), tuple(f[rows.size:] for f in both))
+        meas = tuple(f[rows.size:] for f in both)
+        poses = _poses(both[0], both[1]).reshape(2, rows.size, -1)  # true arm, measured arm
         seq = np.arange(self._sequence, self._sequence + rows.size)
         self._sequence += rows.size
         # sequence number: the sample's, counted at the rate of the transforms since the start
-        out = [MessageBlock.of_rows(self.channels[topic], times, self._template(topic).fill(
-            _poses(frames[0], frames[1]).reshape(rows.size, -1), stamp), seq)
-            for topic, frames in (("/tf/true", true), ("/tf/measured", meas))]
+        out = [MessageBlock.of_rows(self.channels[topic], times, self._template(topic).fill(arm, stamp), seq)
+               for topic, arm in zip(("/tf/true", "/tf/measured"), poses, strict=True)]
         bodies = np.flatnonzero(rows % self.bodies_stride == 0)  # once a second: through the classes
         if bodies.size:
             out.append(MessageBlock.of_payloads(self.channels["/scene/bodies"], times[bodies],
