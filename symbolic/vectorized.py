@@ -10,6 +10,8 @@ without a numpy counterpart here raise ``NotImplementedError``; callers fall bac
 
 from __future__ import annotations
 
+import functools
+
 import casadi as ca
 import numpy as np
 
@@ -22,6 +24,20 @@ _BINARY = {ca.OP_ADD: np.add, ca.OP_SUB: np.subtract, ca.OP_MUL: np.multiply, ca
            ca.OP_ATAN2: np.arctan2, ca.OP_POW: np.power, ca.OP_CONSTPOW: np.power}
 
 
+@functools.lru_cache(maxsize=64)
+def _program(f: ca.Function) -> tuple:
+    """``f``'s instructions as ``(operation, inputs, outputs, constant)``, read from CasADi once per function
+    (a function evaluated block after block, e.g. the 3D topics' kinematics, reads them once)."""
+    program = []
+    for k in range(f.n_instructions()):
+        op = f.instruction_id(k)
+        if op not in _UNARY and op not in _BINARY and op not in (ca.OP_INPUT, ca.OP_OUTPUT, ca.OP_CONST):
+            raise NotImplementedError(f"operation {op} of {f.name()} has no numpy counterpart here")
+        program.append((op, f.instruction_input(k), f.instruction_output(k),
+                        f.instruction_constant(k) if op == ca.OP_CONST else None))
+    return tuple(program)
+
+
 def evaluate(f: ca.Function, *args) -> list[np.ndarray]:
     """Outputs of SX function ``f`` for ``rows`` points: each argument is (numel_in, rows) or a
     vector (numel_in,) shared by all points; each output comes back (numel_out, rows), column-major
@@ -30,18 +46,15 @@ def evaluate(f: ca.Function, *args) -> list[np.ndarray]:
     inputs = [np.asarray(a, dtype=float).reshape(f.numel_in(i), -1) for i, a in enumerate(args)]
     outputs = [np.zeros((f.numel_out(i), rows)) for i in range(f.n_out())]
     work: dict[int, np.ndarray | float] = {}
-    for k in range(f.n_instructions()):
-        op, src, dst = f.instruction_id(k), f.instruction_input(k), f.instruction_output(k)
+    for op, src, dst, const in _program(f):
         if op == ca.OP_INPUT:
             work[dst[0]] = inputs[src[0]][src[1]]
         elif op == ca.OP_OUTPUT:
             outputs[dst[0]][dst[1]] = work[src[0]]
         elif op == ca.OP_CONST:
-            work[dst[0]] = f.instruction_constant(k)
+            work[dst[0]] = const
         elif op in _UNARY:
             work[dst[0]] = _UNARY[op](work[src[0]])
-        elif op in _BINARY:
-            work[dst[0]] = _BINARY[op](work[src[0]], work[src[1]])
         else:
-            raise NotImplementedError(f"operation {op} of {f.name()} has no numpy counterpart here")
+            work[dst[0]] = _BINARY[op](work[src[0]], work[src[1]])
     return outputs
