@@ -16,6 +16,7 @@ logged when the FMU has them.
 from __future__ import annotations
 
 import time
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -161,12 +162,23 @@ def simulate(scenario: Scenario, plant_path: Path | None = None, stop_time: floa
     if loop == "c" and kernel is None:
         raise RuntimeError(f"the C loop (cosim.kernel) could not be built: {build_error()}")
 
-    def flush():
+    def flush(upto: int):
         nonlocal done
-        _materialize(data, raw_plant, raw_ctl, cols, done, rows)
-        done = rows
+        _materialize(data, raw_plant, raw_ctl, cols, done, upto)
+        done = upto
         if sink is not None:
-            sink(data, rows)
+            sink(data, upto)
+
+    # the C loop releases the GIL: the sink writes block k on a second thread while block k + 1 runs; each
+    # hand-over waits for the one before, so the sink sees blocks in order and a kill loses what it would
+    background = ThreadPoolExecutor(1, thread_name_prefix="sink") if kernel is not None and sink else None
+    handed = None
+
+    def hand_over():
+        nonlocal handed
+        if handed is not None:
+            handed, pending = None, handed
+            pending.result()
 
     start = time.perf_counter()
     try:
@@ -186,7 +198,11 @@ def simulate(scenario: Scenario, plant_path: Path | None = None, stop_time: floa
                     _kernel_failure(code, report, plant, controller, mark, k * Ts, rows)
                 # as the Python loop: not after the final row; rows nobody reads yet wait for the last flush
                 if rows % BLOCK == 0 and rows <= steps and (sink is not None or progress is not None):
-                    flush()
+                    hand_over()
+                    if background is None:
+                        flush(rows)
+                    else:
+                        handed = background.submit(flush, rows)
                     if progress is not None:
                         progress((rows - 1) * Ts + Ts)
                 k0 = k1
@@ -211,11 +227,16 @@ def simulate(scenario: Scenario, plant_path: Path | None = None, stop_time: floa
                 except RuntimeError as exc:
                     raise SimulationError(f"plant doStep failed: {exc}", t, rows) from None
                 if rows % BLOCK == 0:
-                    flush()
+                    flush(rows)
                     if progress is not None:
                         progress(t + Ts)
     finally:
-        flush()
+        try:
+            hand_over()
+        finally:
+            if background is not None:
+                background.shutdown()
+            flush(rows)
         if own:
             plant.close()
     wall = time.perf_counter() - start
