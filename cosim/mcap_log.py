@@ -27,7 +27,6 @@ import json
 import struct
 import zlib
 from collections import defaultdict
-from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import NamedTuple
 
@@ -182,8 +181,6 @@ class ChunkedWriter:
 
     def __init__(self, stream, chunk_size: int = CHUNK_SIZE, level: int = 3, crc: bool = True):
         self._out, self._chunk_size = stream, chunk_size
-        self._closed: list[tuple] = []  # chunks closed by the current call, written before it returns
-        self._pool: ThreadPoolExecutor | None = None
         self.set_compression(level, crc)  # level 3 is mcap.Writer's
         self._schemas: list[Schema] = []
         self._channels: list[Channel] = []
@@ -197,7 +194,7 @@ class ChunkedWriter:
         """zstd ``level`` of the chunks from now on, and whether each carries the CRC-32 of its records; without
         it (MCAP's CRC 0: none) the zstd frame carries its own checksum (xxhash, verified on decompression),
         about 5x cheaper to compute."""
-        self._compress = [zstandard.ZstdCompressor(level=level, write_checksum=not crc).compress for _ in range(2)]
+        self._compress = zstandard.ZstdCompressor(level=level, write_checksum=not crc).compress
         self._crc = crc
 
     def _reset_chunk(self) -> None:
@@ -243,7 +240,6 @@ class ChunkedWriter:
         self._size += len(rec)
         if self._size > self._chunk_size:
             self._finalize_chunk()
-            self._write_closed()
 
     def add_metadata(self, name: str, data: dict[str, str]) -> None:
         offset = self._out.tell()
@@ -308,53 +304,29 @@ class ChunkedWriter:
             if over.size:
                 self._finalize_chunk()
             a = b
-        self._write_closed()
 
     def _finalize_chunk(self) -> None:
-        """Close the open chunk; :meth:`_write_closed` writes it before the call that closed it returns."""
         if self._n == 0:
             return
-        self._closed.append((self._parts, self._pending, self._c_start, self._c_end))
-        self._reset_chunk()
-
-    def _write_closed(self) -> None:
-        """Compress the closed chunks, two at a time when there are several (zstd and zlib release the GIL, so
-        a second thread uses the second core), and write them in order: every chunk closed by a call is on
-        the file when it returns, so a killed run loses at most the open chunk."""
-        closed, self._closed = self._closed, []
-        if len(closed) > 1 and self._pool is None:
-            self._pool = ThreadPoolExecutor(1, thread_name_prefix="mcap-zstd")
-        ahead = [self._pool.submit(self._compressed, c[0], 1) if k % 2 else None for k, c in enumerate(closed)]
-        for k, (parts, pending, c_start, c_end) in enumerate(closed):
-            done = ahead[k].result() if ahead[k] is not None else self._compressed(parts, 0)
-            self._write_chunk(*done, pending, c_start, c_end)
-
-    def _compressed(self, parts: list, thread: int) -> tuple[int, bytes, int]:
-        """Uncompressed size, compressed bytes and CRC (0: none) of a chunk's records ``parts``, by the
-        compressor of ``thread`` (0: the caller's, 1: the pool's; a compressor is not thread-safe)."""
-        data = b"".join(parts)
-        return len(data), self._compress[thread](data), zlib.crc32(data) if self._crc else 0
-
-    def _write_chunk(self, size: int, compressed: bytes, crc: int, pending: list, c_start: int, c_end: int) -> None:
+        data = b"".join(self._parts)
+        compressed = self._compress(data)
         start = self._out.tell()
-        head = struct.pack("<BQQQQII4sQ", Opcode.CHUNK, 44 + len(compressed), c_start, c_end, size,
+        crc = zlib.crc32(data) if self._crc else 0
+        head = struct.pack("<BQQQQII4sQ", Opcode.CHUNK, 44 + len(compressed), self._c_start, self._c_end, len(data),
                            crc, 4, b"zstd", len(compressed))  # the bytes of mcap's Chunk record
-        offsets, index_bytes = _message_indexes(pending, start + len(head) + len(compressed))
+        offsets, index_bytes = _message_indexes(self._pending, start + len(head) + len(compressed))
         self._out.write(b"".join((head, compressed, index_bytes)))
         self._out.flush()  # a complete chunk reaches the file now: a kill loses only the open one
         self._chunk_indexes.append(ChunkIndex(
-            message_start_time=c_start, message_end_time=c_end, chunk_start_offset=start,
+            message_start_time=self._c_start, message_end_time=self._c_end, chunk_start_offset=start,
             chunk_length=len(head) + len(compressed), message_index_offsets=offsets,
             message_index_length=len(index_bytes), compression="zstd", compressed_size=len(compressed),
-            uncompressed_size=size))
+            uncompressed_size=len(data)))
+        self._reset_chunk()
 
     def finish(self) -> None:
         """Last chunk, data end, summary (schemas, channels, statistics, indexes, offsets) and footer."""
         self._finalize_chunk()
-        self._write_closed()
-        if self._pool is not None:
-            self._pool.shutdown()
-            self._pool = None
         self._out.write(self._record(DataEnd(0)))
         summary_start = self._out.tell()
         groups = [(Opcode.SCHEMA, self._schemas), (Opcode.CHANNEL, self._channels),
