@@ -305,23 +305,6 @@ class ChunkedWriter:
                 self._finalize_chunk()
             a = b
 
-    def _message_indexes(self, at: int) -> tuple[dict[int, int], bytes]:
-        """The open chunk's Message Index records, to be written at file offset ``at``: one per channel, in order
-        of first appearance (the order of ``mcap.Writer``'s), and the offset of each."""
-        channels, times, offsets = (np.concatenate(c) for c in zip(*self._pending, strict=True))
-        ids, first, counts = np.unique(channels, return_index=True, return_counts=True)
-        order = np.argsort(channels, kind="stable")  # by channel, each in record order
-        pairs = np.empty((len(order), 2), dtype="<u8")
-        pairs[:, 0], pairs[:, 1] = times[order], offsets[order]
-        flat, bounds = pairs.tobytes(), np.concatenate([[0], np.cumsum(counts) * 16]).tolist()
-        found, parts = {}, []
-        for k in np.argsort(first).tolist():
-            body = flat[bounds[k]:bounds[k + 1]]
-            found[int(ids[k])] = at
-            parts.append(struct.pack("<BQHI", Opcode.MESSAGE_INDEX, 6 + len(body), int(ids[k]), len(body)) + body)
-            at += len(parts[-1])
-        return found, b"".join(parts)
-
     def _finalize_chunk(self) -> None:
         if self._n == 0:
             return
@@ -331,10 +314,8 @@ class ChunkedWriter:
         crc = zlib.crc32(data) if self._crc else 0
         head = struct.pack("<BQQQQII4sQ", Opcode.CHUNK, 44 + len(compressed), self._c_start, self._c_end, len(data),
                            crc, 4, b"zstd", len(compressed))  # the bytes of mcap's Chunk record
-        self._out.write(head)
-        self._out.write(compressed)
-        offsets, index_bytes = self._message_indexes(start + len(head) + len(compressed))
-        self._out.write(index_bytes)
+        offsets, index_bytes = _message_indexes(self._pending, start + len(head) + len(compressed))
+        self._out.write(b"".join((head, compressed, index_bytes)))
         self._out.flush()  # a complete chunk reaches the file now: a kill loses only the open one
         self._chunk_indexes.append(ChunkIndex(
             message_start_time=self._c_start, message_end_time=self._c_end, chunk_start_offset=start,
@@ -369,6 +350,26 @@ class ChunkedWriter:
         self._out.write(self._record(Footer(summary_start=summary_start, summary_offset_start=offset_start,
                                             summary_crc=crc)))
         self._out.write(MCAP0_MAGIC)
+
+
+def _message_indexes(pending: list, at: int) -> tuple[dict[int, int], bytes]:
+    """A chunk's Message Index records, to be written at file offset ``at``: one per channel, in order
+    of first appearance (the order of ``mcap.Writer``'s), and the offset of each."""
+    channels, times, offsets = (np.concatenate(c) if len(c) > 1 else c[0] for c in zip(*pending, strict=True))
+    order = np.argsort(channels, kind="stable")  # by channel, each in record order (a radix sort of uint16)
+    by_channel = channels[order]
+    bounds = np.flatnonzero(np.diff(by_channel)) + 1
+    lo, hi = np.concatenate([[0], bounds]), np.concatenate([bounds, [len(order)]])
+    pairs = np.empty((len(order), 2), dtype="<u8")
+    pairs[:, 0], pairs[:, 1] = times[order], offsets[order]
+    flat = pairs.tobytes()
+    found, parts = {}, []
+    for k in np.argsort(order[lo]).tolist():  # a group's first record (stable sort) is the channel's first
+        a, b, channel = int(lo[k]) * 16, int(hi[k]) * 16, int(by_channel[lo[k]])
+        found[channel] = at
+        parts.append(struct.pack("<BQHI", Opcode.MESSAGE_INDEX, 6 + b - a, channel, b - a) + flat[a:b])
+        at += len(parts[-1])
+    return found, b"".join(parts)
 
 
 def register_topics(writer, n: int) -> list[int]:
