@@ -149,8 +149,9 @@ def test_same_run_twice_gives_identical_payloads(tmp_path):
 
 
 def _start(out: Path) -> subprocess.Popen:
-    return subprocess.Popen([*COSIM, "run", "paper", "--out", str(out)], stdout=subprocess.DEVNULL,
-                            stderr=subprocess.PIPE)
+    """``paper`` run long enough (400 s simulated, seconds of wall time) that a signal lands while it runs."""
+    return subprocess.Popen([*COSIM, "run", "paper", "--stop-time", "400", "--out", str(out)],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
 
 
 def _wait_for_log(out: Path, size: int = 400_000, timeout: float = 60.0) -> None:
