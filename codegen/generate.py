@@ -147,6 +147,15 @@ def _robot_header(prefix: str, laws: list[ca.Function]) -> str:
     return "\n".join(lines)
 
 
+def _scene_header(prefix: str, scene: list[ca.Function]) -> str:
+    """Binds the writer of the log's 3D topics (cosim/c/scene_rows.c) to the robot's scene functions."""
+    up = prefix.upper()
+    sizes = {k: max(getattr(f, f"sz_{k}")() for f in scene) for k in ("arg", "res", "iw", "w")}
+    return "\n".join([f"#ifndef {up}_SCENE_BINDING_H", f"#define {up}_SCENE_BINDING_H",
+                      f'#define SENSORLESS_SCENE_HEADER "{prefix}_scene.h" /* symbolic.scene_kinematics */',
+                      *(f"#define SENSORLESS_SCENE_SZ_{k.upper()} {v}" for k, v in sizes.items()), "#endif", ""])
+
+
 def fused_step(laws: list[ca.Function], prefix: str, fold_theta=None) -> ca.Function:
     """``<prefix>_step``: the :data:`FUSED_STEP` laws of ``laws`` as one function (θ folded if given)."""
     by_name = {f.name().removeprefix(f"{prefix}_"): f for f in laws}
@@ -179,7 +188,7 @@ def render_all(params: ArmParameters, prefix: str | None = None, options: dict |
         group_options = {k: v for k, v in options.items() if not (k == "casadi_int" and group in HOST_GROUPS)}
         files.update(_render(functions, f"{prefix}_{group}.c", group_options))
     files[f"{prefix}_sizes.h"] = _sizes_header(params, groups["laws"], prefix)
-    files[f"{prefix}_robot.h"] = _robot_header(prefix, groups["laws"])
+    files[f"{prefix}_robot.h"] = _robot_header(prefix, groups["laws"]) + _scene_header(prefix, groups["scene"])
     step = fused_step(groups["laws"], prefix, params.vector() if fold else None)
     files.update(_render([step], f"{prefix}_step.c", options))
     files[f"{prefix}_step_io.h"] = _step_header(prefix, step)

@@ -13,18 +13,17 @@ Foxglove draws only messages of its own schemas in 3D, so the run log carries, a
   as a green arrow from the estimated point on the measured arm (what the controller knows).
   An arrow's length is the force times :data:`ARROW_M_PER_N`; no arrow while there is none.
 
-The schemas and classes come from Foxglove's ``foxglove-schemas-protobuf`` package; the
-frames from the symbolic model's kinematics (:class:`symbolic.PlanarArm`) through one CasADi
-function evaluated for all samples of a block at once. The arm's plane is drawn upright:
-plane x -> world x, plane y (up, against gravity) -> world z, so the arm hangs down in 3D.
+The schemas and classes come from Foxglove's ``foxglove-schemas-protobuf`` package: each message is
+built once through them as a template (:mod:`cosim.proto_template`); the messages of a run are written
+in C (:mod:`cosim.scene_records`), the frames from the robot's generated kinematics
+(:mod:`symbolic.scene_kinematics`). The arm's plane is drawn upright: plane x -> world x, plane y (up,
+against gravity) -> world z, so the arm hangs down in 3D.
 """
 
 from __future__ import annotations
 
-import functools
 import math
 
-import casadi as ca
 import numpy as np
 from foxglove_schemas_protobuf.Color_pb2 import Color
 from foxglove_schemas_protobuf.CubePrimitive_pb2 import CubePrimitive
@@ -39,14 +38,12 @@ from foxglove_schemas_protobuf.SpherePrimitive_pb2 import SpherePrimitive
 from foxglove_schemas_protobuf.Vector3_pb2 import Vector3
 from google.protobuf.descriptor_pb2 import FileDescriptorSet
 
-from symbolic.arm import PlanarArm
-from symbolic.vectorized import evaluate
-
 from .mcap_log import MessageBlock
-from .proto_template import Template, stamps
+from .proto_template import Template
+from .scene_records import ARROW, POSE, Columns, SceneRecords, TemplateSlots
 
-__all__ = ["ARROW_M_PER_N", "BODIES_RATE_HZ", "SCENE_RATE_HZ", "SCENE_TOPICS", "WORLD", "SceneTopics", "descriptor_set",
-           "link_frames"]
+__all__ = ["ARROW_M_PER_N", "BODIES_RATE_HZ", "HEAD_FRACTION", "HEAD_MAX", "SCENE_RATE_HZ", "SCENE_TOPICS", "WORLD",
+           "SceneTopics", "descriptor_set"]
 
 #: Rate of the moving parts of the 3D topics (transforms, contact arrows), Hz.
 SCENE_RATE_HZ = 50.0
@@ -55,6 +52,8 @@ SCENE_RATE_HZ = 50.0
 BODIES_RATE_HZ = 1.0
 #: Length of a force arrow per newton, m.
 ARROW_M_PER_N = 0.2
+#: Head of a force arrow: this fraction of its length, at most :data:`HEAD_MAX` (m).
+HEAD_FRACTION, HEAD_MAX = 0.3, 0.03
 #: Thickness of a drawn link (the robot file gives lengths only), m.
 LINK_THICKNESS = 0.02
 #: Root frame of every transform.
@@ -85,37 +84,9 @@ def descriptor_set(message_class) -> bytes:
     return fds.SerializeToString()
 
 
-@functools.cache
-def _frames_function(n: int) -> ca.Function:
-    """(q, theta) -> (joint positions 2 x n, link directions 2 x n, link normals 2 x n) in the plane."""
-    arm = PlanarArm(n)
-    cols = range(1, n + 1)
-    return ca.Function("link_frames", [arm.q, arm.theta],
-                       [ca.horzcat(*[arm.joint(k) for k in cols]), ca.horzcat(*[arm.direction(k) for k in cols]),
-                        ca.horzcat(*[arm.normal(k) for k in cols])])
-
-
-def link_frames(robot, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Origin (at its joint), axis and normal of each link for rows of ``q``, in the plane: three arrays
-    (rows, n, 2); m for the origins. The CasADi function's instructions run once over all rows
-    (:func:`symbolic.vectorized.evaluate`)."""
-    q = np.atleast_2d(np.asarray(q, dtype=float))
-    rows, n = q.shape
-    outs = evaluate(_frames_function(n), q.T, np.array(robot.vector()))  # each (2 n) x rows, column-major
-    return tuple(o.reshape(n, 2, rows).transpose(2, 0, 1) for o in outs)
-
-
 def _set_world(v: Vector3, p) -> None:
     """``v`` = the plane point ``p`` in world coordinates (plane y is world z)."""
     v.x, v.y, v.z = float(p[0]), 0.0, float(p[1])
-
-
-def _poses(points: np.ndarray, directions: np.ndarray) -> np.ndarray:
-    """World poses of plane points facing plane directions, as (x, z, w, y) along the last axis: position
-    (x, 0, z) and the rotation taking world x to the direction (a rotation about world -y, quaternion
-    (w, 0, y, 0))."""
-    a = np.arctan2(directions[..., 1], directions[..., 0])
-    return np.stack([points[..., 0], points[..., 1], np.cos(a / 2), -np.sin(a / 2)], axis=-1)
 
 
 def _set_pose(position: Vector3, orientation: Quaternion, pose) -> None:
@@ -126,21 +97,13 @@ def _set_pose(position: Vector3, orientation: Quaternion, pose) -> None:
 _UPRIGHT = Quaternion(w=math.cos(math.pi / 4), x=math.sin(math.pi / 4), y=0.0, z=0.0)  # local z -> world -y
 
 
-def _arrows(points: np.ndarray, forces: np.ndarray, present: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Per sample, the arrow from the point along the force (N): pose (x, z, w, y), shaft length and head
-    length (rows, 6), and whether there is one (rows,)."""
-    length = ARROW_M_PER_N * np.hypot(forces[:, 0], forces[:, 1])
-    head = np.minimum(0.3 * length, 0.03)
-    return np.column_stack([_poses(points, forces), length - head, head]), present
-
-
 def _arrow(values) -> tuple:
-    """An arrow of :func:`_arrows` as :func:`_set_arrow` takes it."""
+    """An arrow's values (its pose's x, z, w, y, shaft and head length, m) as :func:`_set_arrow` takes them."""
     return list(values[:4]), values[4], values[5]
 
 
 def _set_arrow(entity: SceneEntity, arrow, color: Color) -> None:
-    """``entity`` holds ``arrow`` (from :func:`_arrows`) or no arrow."""
+    """``entity`` holds ``arrow`` (from :func:`_arrow`) or no arrow."""
     del entity.arrows[:]
     if arrow is None:
         return
@@ -173,8 +136,7 @@ class SceneTopics:
         self._sequence = 0
         self._tf_true, self._tf_measured = self._frames_message(""), self._frames_message("measured/")
         self._bodies, self._contact = self._bodies_message(), self._contact_message()
-        self._centers = np.array([ob["center"] for ob in obstacles], dtype=float).reshape(-1, 2)
-        self._templates: dict = {}
+        self._records = None
 
     def register(self, writer) -> None:
         """Schemas and channels of :data:`SCENE_TOPICS` on a :class:`~cosim.mcap_log.ChunkedWriter`."""
@@ -184,86 +146,71 @@ class SceneTopics:
                                                                    descriptor_set(cls))
         for topic, schema in SCENE_TOPICS.items():
             self.channels[topic] = writer.register_channel(topic, "protobuf", ids[schema])
+        self._records = self._records_plan()
 
     def blocks(self, data, start: int, stop: int) -> list[MessageBlock]:
-        """Messages of rows ``start:stop`` of ``data`` (those on the rate's grid), one block per topic."""
-        rows = np.arange(-(-start // self.stride) * self.stride, stop, self.stride)
-        if rows.size == 0:
-            return []
-        times = (data["t"][rows] * 1e9).round().astype(np.int64)
-        stamp = stamps(times)
-        both = link_frames(self.robot, np.concatenate([data["state.q"][rows], data["state.q_meas"][rows]]))
-        meas = tuple(f[rows.size:] for f in both)
-        poses = _poses(both[0], both[1]).reshape(2, rows.size, -1)  # true arm, measured arm
-        seq = np.arange(self._sequence, self._sequence + rows.size)
-        self._sequence += rows.size
-        # sequence number: the sample's, counted at the rate of the transforms since the start
-        out = [MessageBlock.of_rows(self.channels[topic], times, self._template(topic).fill(arm, stamp), seq)
-               for topic, arm in zip(("/tf/true", "/tf/measured"), poses, strict=True)]
-        bodies = np.flatnonzero(rows % self.bodies_stride == 0)  # once a second: through the classes
-        if bodies.size:
-            out.append(MessageBlock.of_payloads(self.channels["/scene/bodies"], times[bodies],
-                                                [self._scene(self._bodies, *divmod(ns, 1_000_000_000))
-                                                 for ns in times[bodies].tolist()], seq[bodies]))
-        return out + self._contact_blocks(times, stamp, seq, self._true_arrows(data, rows),
-                                          self._estimated_arrows(data, rows, meas))
+        """Messages of rows ``start:stop`` of ``data`` (those on the rate's grid), in log-time order, one
+        block: written in C (:class:`~cosim.scene_records.SceneRecords`, after :meth:`register`)."""
+        block, samples = self._records.block(data, start, stop, self._sequence)
+        self._sequence += samples  # sequence number: the sample's, counted at the rate of the transforms
+        return [block] if samples else []
 
-    def _template(self, key) -> Template:
-        """The :class:`~cosim.proto_template.Template` of a transforms topic, or of the contact scene with
-        ``key = (true arrow, estimated arrow)`` present, made on first use."""
-        if key not in self._templates:
-            if key in ("/tf/true", "/tf/measured"):
-                frames = self._tf_true if key == "/tf/true" else self._tf_measured
-                self._templates[key] = Template(lambda v, sec, nanos: self._transforms(
-                    frames, sec, nanos, np.reshape(v, (self.robot.n, 4)).tolist()), 4 * self.robot.n)
-            else:
-                def contact(v, sec, nanos, true=key[0], estimate=key[1]):
-                    arrows = [_arrow(v[:6]) if true else None, None]
-                    if estimate:
-                        arrows[1] = _arrow(v[6:] if true else v[:6])
-                    return self._scene(self._contact, sec, nanos, *arrows)
+    # --- what the C writer fills: templates, the values each slot takes, the columns it reads ------------
 
-                self._templates[key] = Template(contact, 6 * (key[0] + key[1]))
-        return self._templates[key]
+    #: The values of a link's pose (position x y z, quaternion x y z w: ``<name>_link_poses``) that a
+    #: planar transform holds, in the order :meth:`_transforms` takes them: the plane's two coordinates and
+    #: the rotation about world -y (the others are zero).
+    POSE_PICKS = (0, 2, 6, 4)
+    #: The values of an arrow (pose, shaft, head) a planar arrow holds, in the order of :func:`_arrow`.
+    ARROW_PICKS = (0, 2, 6, 4, 7, 8)
 
-    def _contact_blocks(self, times: np.ndarray, stamp, seq: np.ndarray, true, estimate) -> list[MessageBlock]:
-        """``/scene/contact`` at ``times`` with the arrows (values, present) of :func:`_arrows`: one block per
-        combination of arrows present, filled from its template (the writer puts them in log-time order)."""
-        out = []
-        for key in ((False, False), (True, False), (False, True), (True, True)):
-            sel = np.flatnonzero((true[1] == key[0]) & (estimate[1] == key[1]))
-            if sel.size:
-                values = np.hstack([a[0][sel] for a, on in zip((true, estimate), key, strict=True) if on]
-                                   or [np.zeros((sel.size, 0))])
-                out.append(MessageBlock.of_rows(self.channels["/scene/contact"], times[sel],
-                                                self._template(key).fill(values, stamp[sel]), seq[sel]))
-        return out
+    def _records_plan(self) -> SceneRecords:
+        return SceneRecords(self.robot, self._slots(), self._columns(), self._world_centers(),
+                            self._contact_points(), self.stride, self.bodies_stride,
+                            (ARROW_M_PER_N, HEAD_FRACTION, HEAD_MAX))
 
-    def _true_arrows(self, data, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The plant's contact force on the arm: normal to the obstacle touched (the nearest centre)."""
-        if not self.obstacles:
-            return np.zeros((rows.size, 6)), np.zeros(rows.size, dtype=bool)
-        points = np.column_stack([data["contact.x"][rows], data["contact.y"][rows]])
-        force = data["contact.force"][rows]
-        present = data["contact.active"][rows] & (force > 0)
-        gaps = points[:, None, :] - self._centers[None, :, :]
-        outward = gaps[np.arange(rows.size), np.argmin(np.linalg.norm(gaps, axis=2), axis=1)]
-        norm = np.linalg.norm(outward, axis=1)
-        present &= norm > 0
-        unit = outward / np.where(norm > 0, norm, 1.0)[:, None]
-        return _arrows(points, force[:, None] * unit, present)
+    def _columns(self) -> Columns:
+        return Columns(("contact.x", None, "contact.y"),
+                       ("estimate.distance", "estimate.force_normal", "estimate.force_tangential"))
 
-    def _estimated_arrows(self, data, rows: np.ndarray, frames) -> tuple[np.ndarray, np.ndarray]:
-        """The contact force identified from the residual (Sect. III) at its point on the measured arm."""
-        origins, axes, normals = frames
-        k = data["estimate.link"][rows].astype(int)
-        present = data["estimate.identifiable"][rows] & (k >= 1) & (k <= self.robot.n)
-        d, fn, ft = (np.where(present, data[f"estimate.{f}"][rows], 0.0)
-                     for f in ("distance", "force_normal", "force_tangential"))
-        i, j = np.arange(rows.size), np.clip(k - 1, 0, self.robot.n - 1)
-        points = origins[i, j] + d[:, None] * axes[i, j]
-        forces = fn[:, None] * normals[i, j] + ft[:, None] * axes[i, j]
-        return _arrows(points, forces, present)
+    def _world_centers(self) -> np.ndarray:
+        c = np.array([ob["center"] for ob in self.obstacles], dtype=float).reshape(-1, 2)
+        return np.column_stack([c[:, 0], np.zeros(len(c)), c[:, 1]])
+
+    def _contact_points(self) -> np.ndarray:
+        return np.zeros((self.robot.n, 3))  # the planar estimate gives its distance along the link
+
+    @staticmethod
+    def _pose(values) -> list:
+        """A link's picked values as :meth:`_transforms` takes them."""
+        return list(values)
+
+    @staticmethod
+    def _arrow(values) -> tuple:
+        """An arrow's picked values as :meth:`_scene` takes them."""
+        return _arrow(values)
+
+    def _slots(self) -> list[TemplateSlots]:
+        """The templates of ``scene_records``, in its order, each with the values its doubles take."""
+        n, per, m = self.robot.n, len(self.POSE_PICKS), len(self.ARROW_PICKS)
+        slots = []
+        for topic, frames in (("/tf/true", self._tf_true), ("/tf/measured", self._tf_measured)):
+            def transforms(v, sec, nanos, frames=frames):
+                return self._transforms(frames, sec, nanos, [self._pose(v[i * per:(i + 1) * per]) for i in range(n)])
+
+            slots.append(TemplateSlots(Template(transforms, per * n),
+                                       [POSE * k + j for k in range(n) for j in self.POSE_PICKS], self.channels[topic]))
+        slots.append(TemplateSlots(Template(lambda v, sec, nanos: self._scene(self._bodies, sec, nanos), 0), [],
+                                   self.channels["/scene/bodies"]))
+        for true, estimate in ((False, False), (True, False), (False, True), (True, True)):
+            def contact(v, sec, nanos, true=true, estimate=estimate):
+                return self._scene(self._contact, sec, nanos, self._arrow(v[:m]) if true else None,
+                                   self._arrow(v[m * true:]) if estimate else None)
+
+            picks = [ARROW * side + j for side, on in ((0, true), (1, estimate)) if on for j in self.ARROW_PICKS]
+            slots.append(TemplateSlots(Template(contact, m * (true + estimate)), picks,
+                                       self.channels["/scene/contact"]))
+        return slots
 
     @staticmethod
     def frame(k: int, prefix: str = "") -> str:

@@ -1,9 +1,10 @@
 """A spatial arm in Foxglove's 3D panel: the same four topics as a planar arm's, in full 3-D.
 
 :mod:`cosim.foxglove_scene` draws a planar arm in its plane; an arm from a URDF moves in space,
-so its frames, bodies and arrows are built here from the derived kinematics
-(:mod:`cosim.spatial_kinematics`: every link frame's origin and rotation, from the robot file
-through CasADi), on the same topics and schemas (:data:`cosim.foxglove_scene.SCENE_TOPICS`):
+so its bodies are built here from the derived kinematics (:mod:`cosim.spatial_kinematics`) and its
+frames and arrows written in C from the robot's generated kinematics (:mod:`symbolic.scene_kinematics`,
+every link frame's origin and rotation, from the robot file through CasADi), on the same topics and
+schemas (:data:`cosim.foxglove_scene.SCENE_TOPICS`):
 
 * ``/tf/true``, ``/tf/measured`` -- world -> ``link<k>`` from the true joint angles and from the
   encoder readings;
@@ -29,19 +30,13 @@ from foxglove_schemas_protobuf.Vector3_pb2 import Vector3
 from scipy.spatial.transform import Rotation
 
 from . import foxglove_scene as planar
-from .mcap_log import MessageBlock
-from .spatial_kinematics import chain_points, link_point, link_rotations
+from .scene_records import Columns
+from .spatial_kinematics import chain_points, link_rotations
 
 __all__ = ["LINK_DIAMETER", "SpatialSceneTopics"]
 
 #: Diameter of a drawn link, m (the URDF has no collision geometry to draw).
 LINK_DIAMETER = 0.06
-
-
-def _quaternions(R: np.ndarray) -> np.ndarray:
-    """(..., 3, 3) rotations as (..., 4) quaternions (x, y, z, w)."""
-    shape = R.shape[:-2]
-    return Rotation.from_matrix(R.reshape(-1, 3, 3)).as_quat().reshape(*shape, 4)
 
 
 def _along_x(directions: np.ndarray) -> np.ndarray:
@@ -52,15 +47,6 @@ def _along_x(directions: np.ndarray) -> np.ndarray:
     half = np.where(norm > 1e-12, half / np.maximum(norm, 1e-300), np.array([0.0, 0.0, 1.0]))  # -x: about z
     # q = (x cross h, x . h) for the half-way vector h
     return np.column_stack([np.zeros(len(half)), -half[:, 2], half[:, 1], half[:, 0]])
-
-
-def _arrows(points: np.ndarray, forces: np.ndarray, present: np.ndarray) -> list:
-    """Per sample: None, or (position, quaternion, shaft length, head length) of an arrow along the force."""
-    length = planar.ARROW_M_PER_N * np.linalg.norm(forces, axis=1)
-    head = np.minimum(0.3 * length, 0.03)
-    quats = _along_x(forces)
-    return [(points[i], quats[i], length[i] - head[i], head[i]) if ok else None
-            for i, ok in enumerate(present.tolist())]
 
 
 def _set_pose(pose: Pose, position, quaternion) -> None:
@@ -94,57 +80,28 @@ class SpatialSceneTopics(planar.SceneTopics):
         self._sequence = 0
         self._tf_true, self._tf_measured = self._frames_message(""), self._frames_message("measured/")
         self._bodies, self._contact = self._bodies_message(), self._contact_message()
+        self._records = None
 
-    def blocks(self, data, start: int, stop: int) -> list[MessageBlock]:
-        """Messages of rows ``start:stop`` of ``data`` (those on the rate's grid), one block per topic."""
-        rows = np.arange(-(-start // self.stride) * self.stride, stop, self.stride)
-        if rows.size == 0:
-            return []
-        times = (data["t"][rows] * 1e9).round().astype(np.int64)
-        poses = {}
-        for key in ("state.q", "state.q_meas"):
-            q = data[key][rows]
-            poses[key] = (chain_points(self.robot, q)[:, 1:-1], _quaternions(link_rotations(self.robot, q)))
-        seq = np.arange(self._sequence, self._sequence + rows.size)
-        self._sequence += rows.size
-        arrows_true, arrows_est = self._true_arrows(data, rows), self._estimated_arrows(data, rows)
-        payloads = {topic: [] for topic in planar.SCENE_TOPICS}
-        bodies = []
-        for i, (ns, row) in enumerate(zip(times.tolist(), rows.tolist(), strict=True)):
-            sec, nanos = divmod(ns, 1_000_000_000)
-            for topic, key, frames in (("/tf/true", "state.q", self._tf_true),
-                                       ("/tf/measured", "state.q_meas", self._tf_measured)):
-                origins, quats = poses[key]
-                payloads[topic].append(self._transforms(frames, sec, nanos, zip(origins[i], quats[i], strict=True)))
-            payloads["/scene/contact"].append(self._scene(self._contact, sec, nanos, arrows_true[i], arrows_est[i]))
-            if row % self.bodies_stride == 0:
-                payloads["/scene/bodies"].append(self._scene(self._bodies, sec, nanos))
-                bodies.append(i)
-        picks = {topic: bodies if topic == "/scene/bodies" else slice(None) for topic in planar.SCENE_TOPICS}
-        return [MessageBlock.of_payloads(self.channels[topic], times[picks[topic]], p, seq[picks[topic]])
-                for topic, p in payloads.items() if p]
+    POSE_PICKS = tuple(range(7))  # every value of a pose and of an arrow
+    ARROW_PICKS = tuple(range(9))
 
-    def _true_arrows(self, data, rows: np.ndarray) -> list:
-        """The plant's contact force on the arm: along the outward normal of the obstacle touched."""
-        if not self.obstacles:
-            return [None] * rows.size
-        points = np.column_stack([data[f"contact.{a}"][rows] for a in "xyz"])
-        force = data["contact.force"][rows]
-        gaps = points[:, None, :] - self._centers[None, :, :]
-        outward = gaps[np.arange(rows.size), np.argmin(np.linalg.norm(gaps, axis=2), axis=1)]
-        norm = np.linalg.norm(outward, axis=1)
-        present = data["contact.active"][rows] & (force > 0) & (norm > 0)
-        return _arrows(points, force[:, None] * outward / np.where(norm > 0, norm, 1.0)[:, None], present)
+    def _columns(self) -> Columns:
+        return Columns(("contact.x", "contact.y", "contact.z"),
+                       ("estimate.force_x", "estimate.force_y", "estimate.force_z"))
 
-    def _estimated_arrows(self, data, rows: np.ndarray, *_) -> list:
-        """The Cartesian force identified from the residual at the controller's contact point, on the measured arm."""
-        k = data["estimate.link"][rows].astype(int)
-        present = data["estimate.identifiable"][rows] & (k >= 1) & (k <= self.robot.n)
-        forces = np.column_stack([np.where(present, data[f"estimate.force_{a}"][rows], 0.0) for a in "xyz"])
-        j = np.clip(k - 1, 0, self.robot.n - 1)
-        points = np.nan_to_num(link_point(self.robot, data["state.q_meas"][rows], np.where(present, k, 0),
-                                          self._points[j]))
-        return _arrows(points, forces, present)
+    def _world_centers(self) -> np.ndarray:
+        return self._centers
+
+    def _contact_points(self) -> np.ndarray:
+        return self._points
+
+    @staticmethod
+    def _pose(values) -> tuple:
+        return values[:3], values[3:]
+
+    @staticmethod
+    def _arrow(values) -> tuple:
+        return values[:3], values[3:7], values[7], values[8]
 
     @staticmethod
     def _transforms(frames: tuple, sec: int, nanos: int, poses) -> bytes:

@@ -1,7 +1,9 @@
 """The master's inner loop in C (``cosim/c/cosim_kernel.c``), built on first use into ``build/kernel``.
 
 The same library carries the log's encoders: JSON (``cosim/c/json_rows.c``, used by
-:meth:`cosim.run_data.RunData.encode`) and CDR (``cosim/c/cdr_rows.c``, used by :mod:`cosim.cdr_log`).
+:meth:`cosim.run_data.RunData.encode`), CDR (``cosim/c/cdr_rows.c``, used by :mod:`cosim.cdr_log`) and
+the 3D topics (``cosim/c/scene_rows.c`` with the robot's generated ``<name>_scene.c``, used by
+:mod:`cosim.foxglove_scene`).
 
 The loop calls the plant FMU's own FMI functions (FMI 2.0 or 3.0, taken from the loaded
 FMU) and the controller library's ``sensorless_step``, so behaviour is that of the
@@ -25,13 +27,14 @@ import numpy as np
 from codegen.build import GENERATED, ROOT, SANITIZE, BuildError, compile_shared, robot_define
 from codegen.robot_file import DEFAULT_ROBOT
 
-__all__ = ["CDR_SOURCE", "CODES", "JSON_SOURCE", "KERNEL_SOURCE", "Kernel", "Plan", "Report", "build_error",
-           "kernel_path", "load_kernel"]
+__all__ = ["CDR_SOURCE", "CODES", "JSON_SOURCE", "KERNEL_SOURCE", "SCENE_SOURCE", "Kernel", "Plan", "Report",
+           "build_error", "kernel_path", "load_kernel"]
 
 KERNEL_SOURCE = Path(__file__).resolve().parent / "c" / "cosim_kernel.c"
 JSON_SOURCE = Path(__file__).resolve().parent / "c" / "json_rows.c"
 CDR_SOURCE = Path(__file__).resolve().parent / "c" / "cdr_rows.c"
-_SOURCES = [KERNEL_SOURCE, JSON_SOURCE, CDR_SOURCE]
+SCENE_SOURCE = Path(__file__).resolve().parent / "c" / "scene_rows.c"
+_SOURCES = [KERNEL_SOURCE, JSON_SOURCE, CDR_SOURCE, SCENE_SOURCE]
 FMI_HEADERS = Path(fmpy.__file__).resolve().parent / "c-code"  # the FMI 2.0 and 3.0 standard headers
 _HEADERS = [ROOT / "codegen" / "c" / "sensorless_controller.h",
             *(FMI_HEADERS / f"fmi{v}FunctionTypes.h" for v in (2, 3))]
@@ -62,10 +65,16 @@ def kernel_path(robot: str = DEFAULT_ROBOT) -> Path:
     """The built kernel library of ``robot`` (its structs are sized for it); the name carries the
     hash of its sources, so a change rebuilds it."""
     h = hashlib.sha256()
-    for p in [*_SOURCES, *_HEADERS, GENERATED / f"{robot}_sizes.h", GENERATED / f"{robot}_robot.h"]:
+    for p in [*_sources(robot), *_HEADERS, GENERATED / f"{robot}_sizes.h", GENERATED / f"{robot}_robot.h",
+              GENERATED / f"{robot}_scene.h"]:
         h.update(p.read_bytes())
     folder = ROOT / "build" / ("sanitize/kernel" if _sanitized() else "kernel")
     return folder / f"lib{robot}_cosim_kernel-{h.hexdigest()[:12]}.so"
+
+
+def _sources(robot: str) -> list[Path]:
+    """The kernel's C files for ``robot``: the hand-written ones and its generated scene kinematics."""
+    return [*_SOURCES, GENERATED / f"{robot}_scene.c"]
 
 
 def _build(target: Path, robot: str) -> None:
@@ -74,8 +83,8 @@ def _build(target: Path, robot: str) -> None:
     tmp = Path(tempfile.mkdtemp(prefix=".build-", dir=target.parent))
     try:
         flags = [robot_define(robot), *([*SANITIZE, "-g"] if _sanitized() else [])]
-        built = compile_shared(_SOURCES, tmp / target.name, [ROOT / "codegen" / "c", ROOT / "generated", FMI_HEADERS],
-                               flags)
+        built = compile_shared(_sources(robot), tmp / target.name,
+                               [ROOT / "codegen" / "c", ROOT / "generated", FMI_HEADERS], flags)
         os.replace(built, target)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)

@@ -36,7 +36,7 @@ from .spatial_parameters import SpatialParameters
 
 __all__ = ["GROUPS", "build", "link_tips", "model_of"]
 
-GROUPS = ("dynamics", "model", "laws")
+GROUPS = ("dynamics", "model", "laws", "scene")
 _OPTS = {"cse": True}
 
 
@@ -208,4 +208,7 @@ def build(params: ArmParameters, prefix: str | None = None) -> dict[str, list[ca
     if isinstance(arm, PlanarArm):
         groups["model"] = _model(LoadedPlanarArm(arm.n), prefix)
     groups["laws"] = _laws(arm, prefix)
+    from .scene_kinematics import scene_functions
+
+    groups["scene"] = scene_functions(arm, prefix)  # the 3D topics of the run log (cosim/c/scene_rows.c)
     return groups
