@@ -5,8 +5,8 @@ microseconds a message in Python: at 50 Hz, about as much as the CDR log of the 
 Their structure never changes
 within a run (the same links, frames and entities), only numbers do: doubles, which protobuf writes as
 8 fixed bytes, and timestamps, which it writes as varints of varying length. :class:`Template` serializes
-the message once through the caller's own code with sentinel numbers, finds where each one landed, and
-then writes the numbers of every sample there with numpy. Timestamps are written as 5-byte varints
+the message once through the caller's own code with sentinel numbers and finds where each one landed;
+the numbers of every sample are then written there in C (``cosim/c/scene_rows.c``). Timestamps are 5-byte varints
 (values below 2^35; protobuf parsers read a varint of any length up to 10 bytes, so every message has
 the same layout), and every double is written, zeros included (an explicit zero reads as the default).
 The result decodes to the message the classes would have serialized; a test compares them.
@@ -18,7 +18,7 @@ import struct
 
 import numpy as np
 
-__all__ = ["Template", "stamps", "varints"]
+__all__ = ["Template", "varints"]
 
 #: Varint width of the timestamps' seconds and nanoseconds, bytes.
 VARINT_BYTES = 5
@@ -31,13 +31,6 @@ def varints(values: np.ndarray) -> np.ndarray:
     out = (v & np.uint64(0x7F)).astype(np.uint8)
     out[:, :-1] |= 0x80
     return out
-
-
-def stamps(ns: np.ndarray) -> np.ndarray:
-    """Log times ``ns`` (rows,) as the varints of their seconds and nanoseconds, (rows, 2, 5) uint8: what
-    :meth:`Template.fill` writes, computed once for every template filled at these times."""
-    seconds, nanos = np.divmod(np.asarray(ns, dtype=np.int64), 1_000_000_000)
-    return np.stack([varints(seconds), varints(nanos)], axis=1)
 
 
 def _where(blob: bytes, pattern: bytes) -> list[int]:
@@ -59,6 +52,15 @@ class Template:
     count : int
         Doubles per message.
 
+    Attributes
+    ----------
+    template : numpy.ndarray of uint8
+        The message serialized with the sentinel numbers.
+    doubles : list of int
+        Byte offset of each number (8 bytes, little endian) in ``template``, in the order of ``values``.
+    seconds, nanos : list of int
+        Byte offsets of every timestamp's seconds and nanoseconds (:data:`VARINT_BYTES`-byte varints).
+
     Raises
     ------
     ValueError
@@ -79,18 +81,3 @@ class Template:
         if not self.seconds or len(self.seconds) != len(self.nanos):
             raise ValueError("the message has no timestamp of 5-byte varints")
         self.template = np.frombuffer(blob, dtype=np.uint8)
-        self._double_at = (np.array(self.doubles)[:, None] + np.arange(8)).ravel()
-        # each timestamp's seconds then nanos, in the order of stamps()
-        self._stamp_at = (np.column_stack([self.seconds, self.nanos])[:, :, None] + np.arange(VARINT_BYTES)).ravel()
-
-    def fill(self, values: np.ndarray, ns: np.ndarray) -> np.ndarray:
-        """The messages of ``values`` (rows, count) at log times ``ns`` (rows,, ns; or their :func:`stamps`):
-        (rows, size) uint8."""
-        stamp = ns if np.ndim(ns) == 3 else stamps(ns)
-        rows = len(stamp)
-        out = np.tile(self.template, (rows, 1))
-        if self.doubles:
-            out[:, self._double_at] = np.ascontiguousarray(values, dtype="<f8").reshape(rows, -1).view(np.uint8)
-        out[:, self._stamp_at] = np.broadcast_to(stamp[:, None], (rows, len(self.seconds), 2, VARINT_BYTES)
-                                                 ).reshape(rows, -1)
-        return out

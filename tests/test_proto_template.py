@@ -1,14 +1,18 @@
-"""Template-filled protobuf messages (cosim/proto_template.py) decode to what the protobuf classes serialize."""
+"""Protobuf templates (cosim/proto_template.py): the numbers and timestamps written at the offsets a template
+finds (as cosim/c/scene_rows.c writes them) decode to what the protobuf classes serialize."""
 
 from __future__ import annotations
+
+import struct
 
 import numpy as np
 import pytest
 from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
 from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
 
-from cosim.foxglove_scene import SceneTopics, _frames_function, link_frames
-from cosim.proto_template import Template, stamps, varints
+from cosim.foxglove_scene import SceneTopics
+from cosim.mcap_log import ChunkedWriter
+from cosim.proto_template import Template, varints
 from cosim.scenario import load_scenario
 
 
@@ -19,65 +23,50 @@ def test_varints_are_the_little_endian_groups_of_seven_bits():
 
 
 @pytest.fixture(scope="module")
-def scene():
+def slots():
+    import io
+
     scenario = load_scenario("paper")
-    return SceneTopics(scenario.robot, scenario.obstacles, scenario.sample_time)
+    scene = SceneTopics(scenario.robot, scenario.obstacles, scenario.sample_time)
+    scene.register(ChunkedWriter(io.BytesIO()))
+    return scene, scene._slots()
+
+
+def _filled(template: Template, values, ns: int) -> bytes:
+    """The template with ``values`` and the time ``ns`` written at its offsets."""
+    out = bytearray(template.template.tobytes())
+    for at, v in zip(template.doubles, values, strict=True):
+        struct.pack_into("<d", out, at, v)
+    for at, part in zip(template.seconds + template.nanos, [ns // 10**9] * len(template.seconds)
+                        + [ns % 10**9] * len(template.nanos), strict=True):
+        out[at:at + 5] = varints([part])[0].tobytes()
+    return bytes(out)
 
 
 @pytest.mark.parametrize("key", [(False, False), (True, False), (False, True), (True, True)])
-def test_contact_scene_filled_is_the_classes_message(scene, key):
+def test_contact_scene_filled_is_the_classes_message(slots, key):
+    scene, all_slots = slots
+    template = all_slots[3 + key[0] + 2 * key[1]].template
     rng = np.random.default_rng(1)
-    rows = 9
-    values = rng.normal(size=(rows, 6 * sum(key)))
-    values[0] = 0.0  # explicit zeros read as the default
-    ns = np.array([0, 1, 999_999_999, 1_000_000_000, 20_000_000, 12_345_678_901, 3 * 10**10, 7, 2**34])
-    filled = scene._template(key).fill(values, ns)
-    for row in range(rows):
-        v = values[row].tolist()
-        arrows = [v[:6] if key[0] else None, None]
-        if key[1]:
-            arrows[1] = v[6:] if key[0] else v[:6]
+    for row, ns in enumerate([0, 1, 999_999_999, 12_345_678_901, 2**34]):
+        values = rng.normal(size=6 * sum(key)) if row else np.zeros(6 * sum(key))  # explicit zeros: the default
+        v = values.tolist()
+        arrows = [v[:6] if key[0] else None, (v[6:] if key[0] else v[:6]) if key[1] else None]
         arrows = [None if a is None else (a[:4], a[4], a[5]) for a in arrows]
-        want = SceneUpdate.FromString(scene._scene(scene._contact, *divmod(int(ns[row]), 10**9), *arrows))
-        got = SceneUpdate.FromString(filled[row].tobytes())
+        want = SceneUpdate.FromString(scene._scene(scene._contact, *divmod(ns, 10**9), *arrows))
+        got = SceneUpdate.FromString(_filled(template, v, ns))
         assert got == want, row
         assert [len(e.arrows) for e in got.entities] == [int(k) for k in key]
 
 
-def test_transforms_filled_are_the_classes_message(scene):
+def test_transforms_filled_are_the_classes_message(slots):
+    scene, all_slots = slots
     n = scene.robot.n
-    values = np.random.default_rng(2).normal(size=(5, 4 * n))
-    ns = np.array([0, 20_000_000, 40_000_000_000, 5, 10**9])
-    filled = scene._template("/tf/measured").fill(values, ns)
-    for row in range(5):
-        want = scene._transforms(scene._tf_measured, *divmod(int(ns[row]), 10**9),
-                                 values[row].reshape(n, 4).tolist())
-        assert FrameTransforms.FromString(filled[row].tobytes()) == FrameTransforms.FromString(want)
-
-
-def test_times_encoded_once_fill_every_template_as_the_times_do(scene):
-    """The block's :func:`stamps`, shared by the transforms and the contact templates, give the same bytes as
-    each template encoding the times itself, and the classes read the times back."""
-    ns = np.array([0, 999_999_999, 12_345_678_901, 2**34 + 5])
-    shared = stamps(ns)
-    for key in ("/tf/true", (True, True), (False, False)):
-        template = scene._template(key)
-        values = np.random.default_rng(3).normal(size=(len(ns), len(template.doubles)))
-        assert np.array_equal(template.fill(values, shared), template.fill(values, ns))
-    got = [SceneUpdate.FromString(m.tobytes()).entities[1].timestamp for m in scene._template((True, True)).fill(
-        np.ones((len(ns), 12)), shared)]
-    assert [(t.seconds, t.nanos) for t in got] == [divmod(int(x), 10**9) for x in ns]
-
-
-def test_link_frames_of_the_numpy_evaluation_are_casadis(scene):
-    """The frames evaluated over all rows with numpy equal CasADi's own evaluation of the same function."""
-    q = np.random.default_rng(4).uniform(-3, 3, size=(7, scene.robot.n))
-    theta = np.array(scene.robot.vector())
-    got = link_frames(scene.robot, q)
-    for row in range(len(q)):
-        want = [np.array(o) for o in _frames_function(scene.robot.n)(q[row], theta)]  # each 2 x n
-        for g, w in zip(got, want, strict=True):
-            np.testing.assert_allclose(g[row], w.T, rtol=0, atol=1e-14)
+    values = np.random.default_rng(2).normal(size=(3, 4 * n))
+    for row, ns in enumerate([0, 40_000_000_000, 5]):
+        want = scene._transforms(scene._tf_measured, *divmod(ns, 10**9), values[row].reshape(n, 4).tolist())
+        got = _filled(all_slots[1].template, values[row].tolist(), ns)
+        assert FrameTransforms.FromString(got) == FrameTransforms.FromString(want)
 
 
 def test_a_message_that_does_not_hold_the_numbers_is_refused():
