@@ -177,3 +177,24 @@ def test_spatial_messages_are_pinocchios_placements_and_points():
                          np.array([data[f"estimate.force_{a}"][row] for a in "xyz"]))
             arrows += 1
     assert arrows > 3
+
+
+def test_a_plan_pointing_outside_its_template_is_refused_with_its_code():
+    """scene_records checks every template offset and pick before it writes: code -2, nothing written."""
+    robot = load_robot("arm2r")
+    data = _data(robot, np.random.default_rng(9), "xy", {"distance": (0, 0.5), "force_normal": (-5, 5),
+                                                         "force_tangential": (-2, 2)})
+    scene = SceneTopics(robot, [], 1e-3)
+    scene.register(ChunkedWriter(io.BytesIO()))
+    records = scene._records
+    for field, value in (("picks", 7 * robot.n), ("double_at", 10**6)):
+        keep = getattr(records._plan.templates[0], field)
+        array = next(a for a in records._keep if a.ctypes.data == keep)
+        saved = array[0]
+        array[0] = value
+        try:
+            with pytest.raises(RuntimeError, match=r"scene_records refused the block of rows 0:40 \(code -2\)"):
+                scene.blocks(data, 0, ROWS)
+        finally:
+            array[0] = saved
+    assert len(scene.blocks(data, 0, ROWS)[0].ends) == 4 + 3  # rows 0 (tf, tf, bodies, contact) and 20
