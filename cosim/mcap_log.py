@@ -284,9 +284,9 @@ class ChunkedWriter:
         if self._messages == 0:
             self._start = int(log_times[0])
         self._start, self._end = min(self._start, int(log_times.min())), max(self._end, int(log_times.max()))
-        ids, counts = np.unique(channels, return_counts=True)
-        for channel_id, count in zip(ids.tolist(), counts.tolist(), strict=True):
-            self._counts[channel_id] += count
+        counts = np.bincount(channels)  # channel ids are small: one pass, where np.unique sorted the block
+        for channel_id in np.flatnonzero(counts).tolist():
+            self._counts[channel_id] += int(counts[channel_id])
         self._messages += n
         a = 0
         while a < n:

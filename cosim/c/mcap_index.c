@@ -8,8 +8,8 @@
  * channel, in record order. found_channels[k] and found_at[k] receive each record's channel and its
  * offset from `at` (the file offset the first one will be written at); *n_found their number.
  *
- * No heap: a chunk holds at most MAX_CHANNELS channels. Returns the bytes written, -1 when cap is too
- * small, -2 for more channels than MAX_CHANNELS or a negative count.
+ * No heap: channel ids below MAX_CHANNELS. Returns the bytes written, -1 when cap is too small, -2 for
+ * a channel id of MAX_CHANNELS or more (the caller's numpy path takes those) or a negative count.
  */
 #include <stdint.h>
 #include <string.h>
@@ -22,21 +22,20 @@ INDEX_API long mcap_message_indexes(long n, const uint16_t *channels, const int6
                                     int64_t at, char *out, long cap, uint16_t *found_channels, int64_t *found_at,
                                     int *n_found) {
     uint16_t order[MAX_CHANNELS];
+    int16_t slot[MAX_CHANNELS]; /* channel id -> its place in order, -1 before its first record */
     long count[MAX_CHANNELS], fill[MAX_CHANNELS];
-    int k = 0, last = -1;
+    int k = 0;
     if (n < 0) return -2;
+    memset(slot, -1, sizeof slot);
     for (long i = 0; i < n; i++) {
-        int c = last >= 0 && order[last] == channels[i] ? last : -1;
-        for (int j = 0; c < 0 && j < k; j++)
-            if (order[j] == channels[i]) c = j;
+        if (channels[i] >= MAX_CHANNELS) return -2;
+        int c = slot[channels[i]];
         if (c < 0) {
-            if (k == MAX_CHANNELS) return -2;
-            c = k++;
+            c = slot[channels[i]] = (int16_t)k++;
             order[c] = channels[i];
             count[c] = 0;
         }
         count[c]++;
-        last = c;
     }
     long pos = 0;
     for (int c = 0; c < k; c++) {
@@ -55,14 +54,11 @@ INDEX_API long mcap_message_indexes(long n, const uint16_t *channels, const int6
         found_channels[c] = order[c];
         found_at[c] = at + fill[c] - INDEX_HEAD;
     }
-    last = -1;
     for (long i = 0; i < n; i++) {
-        int c = last >= 0 && order[last] == channels[i] ? last : 0;
-        while (order[c] != channels[i]) c++;
+        int c = slot[channels[i]];
         memcpy(out + fill[c], &times[i], 8);
         memcpy(out + fill[c] + 8, &offsets[i], 8);
         fill[c] += ENTRY;
-        last = c;
     }
     *n_found = k;
     return pos;
