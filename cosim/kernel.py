@@ -3,8 +3,7 @@
 The same library carries the log's encoders: JSON (``cosim/c/json_rows.c``, used by
 :meth:`cosim.run_data.RunData.encode`), CDR (``cosim/c/cdr_rows.c``, used by :mod:`cosim.cdr_log`) and
 the 3D topics (``cosim/c/scene_rows.c`` with the robot's generated ``<name>_scene.c``, used by
-:mod:`cosim.foxglove_scene`) and the chunks' message indexes (``cosim/c/mcap_index.c``, used by
-:mod:`cosim.mcap_log`).
+:mod:`cosim.foxglove_scene`).
 
 The loop calls the plant FMU's own FMI functions (FMI 2.0 or 3.0, taken from the loaded
 FMU) and the controller library's ``sensorless_step``, so behaviour is that of the
@@ -35,8 +34,7 @@ KERNEL_SOURCE = Path(__file__).resolve().parent / "c" / "cosim_kernel.c"
 JSON_SOURCE = Path(__file__).resolve().parent / "c" / "json_rows.c"
 CDR_SOURCE = Path(__file__).resolve().parent / "c" / "cdr_rows.c"
 SCENE_SOURCE = Path(__file__).resolve().parent / "c" / "scene_rows.c"
-INDEX_SOURCE = Path(__file__).resolve().parent / "c" / "mcap_index.c"
-_SOURCES = [KERNEL_SOURCE, JSON_SOURCE, CDR_SOURCE, SCENE_SOURCE, INDEX_SOURCE]
+_SOURCES = [KERNEL_SOURCE, JSON_SOURCE, CDR_SOURCE, SCENE_SOURCE]
 FMI_HEADERS = Path(fmpy.__file__).resolve().parent / "c-code"  # the FMI 2.0 and 3.0 standard headers
 _HEADERS = [ROOT / "codegen" / "c" / "sensorless_controller.h",
             *(FMI_HEADERS / f"fmi{v}FunctionTypes.h" for v in (2, 3))]

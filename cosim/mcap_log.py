@@ -356,9 +356,6 @@ def _message_indexes(pending: list, at: int) -> tuple[dict[int, int], bytes]:
     """A chunk's Message Index records, to be written at file offset ``at``: one per channel, in order
     of first appearance (the order of ``mcap.Writer``'s), and the offset of each."""
     channels, times, offsets = (np.concatenate(c) if len(c) > 1 else c[0] for c in zip(*pending, strict=True))
-    got = _message_indexes_c(channels, times, offsets, at)
-    if got is not None:
-        return got
     order = np.argsort(channels, kind="stable")  # by channel, each in record order (a radix sort of uint16)
     by_channel = channels[order]
     bounds = np.flatnonzero(np.diff(by_channel)) + 1
@@ -373,30 +370,6 @@ def _message_indexes(pending: list, at: int) -> tuple[dict[int, int], bytes]:
         parts.append(struct.pack("<BQHI", Opcode.MESSAGE_INDEX, 6 + b - a, channel, b - a) + flat[a:b])
         at += len(parts[-1])
     return found, b"".join(parts)
-
-
-def _message_indexes_c(channels: np.ndarray, times: np.ndarray, offsets: np.ndarray, at: int):
-    """:func:`_message_indexes` by the kernel library's ``mcap_message_indexes`` (one pass per record);
-    ``None`` without the library."""
-    lib = _gather_lib()
-    if lib is None:
-        return None
-    fn = lib.mcap_message_indexes
-    if fn.restype is not ctypes.c_long:
-        fn.restype = ctypes.c_long
-        fn.argtypes = [ctypes.c_long, *[ctypes.c_void_p] * 3, ctypes.c_int64, ctypes.c_void_p, ctypes.c_long,
-                       ctypes.c_void_p, ctypes.c_void_p, ctypes.POINTER(ctypes.c_int)]
-    channels, times, offsets = (np.ascontiguousarray(a, dtype=t) for a, t in ((channels, np.uint16),
-                                                                              (times, np.int64), (offsets, np.int64)))
-    n = len(channels)
-    out = np.empty(n * 16 + 15 * 256, dtype=np.uint8)
-    found_channels, found_at, count = np.empty(256, dtype=np.uint16), np.empty(256, dtype=np.int64), ctypes.c_int(0)
-    size = fn(n, channels.ctypes.data, times.ctypes.data, offsets.ctypes.data, at, out.ctypes.data, len(out),
-              found_channels.ctypes.data, found_at.ctypes.data, ctypes.byref(count))
-    if size < 0:
-        return None  # more channels than it takes: the numpy path
-    k = count.value
-    return dict(zip(found_channels[:k].tolist(), found_at[:k].tolist(), strict=True)), out[:size].tobytes()
 
 
 def register_topics(writer, n: int) -> list[int]:
