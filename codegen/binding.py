@@ -124,7 +124,7 @@ def _structs(robot: str) -> Structs:
     ] + ([("contact_point", Real * len(sz.contact_point))] if sz.contact_point else []) + [
         ("reaction", reaction_params),
         ("friction", Real * sz.friction_size), ("threshold_velocity", Real * N), ("threshold_torque", Real * N),
-        ("contact_fraction", Real), ("threshold_mode", C.c_int),
+        ("threshold_stick", Real * N), ("threshold_stick_velocity", Real * N), ("contact_fraction", Real), ("threshold_mode", C.c_int),
     ]})
     state = type("State", (C.Structure,), {"_fields_": [
         (k, Real * N) for k in ("q_hat", "v_hat", "integral", "r", "tau", "xi", "q_last")] + [
@@ -211,8 +211,9 @@ class ControllerConfig:
     Robust detection: ``threshold`` (N m) is the collision threshold theta_0 of every joint
     unless ``thresholds`` gives one per joint; ``friction`` is the model's ``[b_i, c_i, v_s]``
     (None: no friction); ``threshold_mode`` ``"dynamic"`` makes the threshold grow as
-    ``theta_0,i + a_i |v_i| + b_i |tau_i - g_i(q)|`` with ``threshold_velocity`` (a, N m s/rad)
-    and ``threshold_torque`` (b); the output's ``contact`` flag is set above
+    ``theta_0,i + D_i max(0, 1 - |v_i|/v_w,i) + a_i |v_i| + b_i |tau_i - g_i(q)|`` with
+    ``threshold_stick`` (D, N m, None: 0), ``threshold_stick_velocity`` (v_w, rad/s, None: 1),
+    ``threshold_velocity`` (a, N m s/rad) and ``threshold_torque`` (b); the output's ``contact`` flag is set above
     ``contact_fraction`` times the collision threshold.
     """
 
@@ -243,6 +244,8 @@ class ControllerConfig:
     threshold_mode: str = "fixed"
     threshold_velocity: list[float] | None = None
     threshold_torque: list[float] | None = None
+    threshold_stick: list[float] | None = None
+    threshold_stick_velocity: list[float] | None = None
     contact_fraction: float = 0.5
 
     #: Contact models by name (the C ``contact_model``); ``point`` needs a robot with the point law.
@@ -258,8 +261,10 @@ class ControllerConfig:
             return self.thresholds if self.thresholds is not None else [self.threshold] * n
         if name == "friction" and value is None:
             return [0.0] * sizes.friction_size  # v_s = 0: no friction
-        if name in ("threshold_velocity", "threshold_torque") and value is None:
+        if name in ("threshold_velocity", "threshold_torque", "threshold_stick") and value is None:
             return [0.0] * n
+        if name == "threshold_stick_velocity" and value is None:
+            return [1.0] * n  # rad/s: any v_w > 0 is neutral with D = 0
         if name == "contact_point" and value is None:
             return sizes.contact_point
         if name == "threshold_mode":

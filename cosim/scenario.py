@@ -135,10 +135,12 @@ SCHEMA = _table({
         "robot": {"type": "string"},
         "model": {"enum": ["nominal", "identified"]},
         # collision thresholds: theta_0 per joint (else `threshold` on every joint), and the dynamic
-        # bound theta_0,i + a_i |v_i| + b_i |tau_i - g_i(q)| (N m s/rad, -); contact flag level
+        # bound theta_0,i + D_i max(0, 1 - |v_i|/v_w,i) + a_i |v_i| + b_i |tau_i - g_i(q)|
+        # (N m, rad/s, N m s/rad, -); contact flag level
         "thresholds": _vec_of(_range(0.0, 1e4, exclusive_lo=True)),
         "threshold_mode": {"enum": ["fixed", "dynamic"]},
         "threshold_velocity": _vec_of(_range(0.0, 1e4)), "threshold_torque": _vec_of(_range(0.0, 1e3)),
+        "threshold_stick": _vec_of(_range(0.0, 1e4)), "threshold_stick_velocity": _vec_of(_range(0.0, 1e4, exclusive_lo=True)),
         "contact_fraction": _range(0.0, 1.0, exclusive_lo=True),
         "free_motion": _table({"q_d": _vec_of(_angle), "omega": _range(0.0, 1e4, exclusive_lo=True)},
                               ("q_d", "omega")),
@@ -285,6 +287,8 @@ def _controller(robot: ArmParameters | SpatialParameters, data: dict, reaction: 
         thresholds=_floats(c.get("thresholds")), friction=_friction_vector(model),
         threshold_mode=get("threshold_mode"), threshold_velocity=_floats(c.get("threshold_velocity")),
         threshold_torque=_floats(c.get("threshold_torque")), contact_fraction=float(get("contact_fraction")),
+        threshold_stick=_floats(c.get("threshold_stick")),
+        threshold_stick_velocity=_floats(c.get("threshold_stick_velocity")),
     )
 
 
@@ -317,7 +321,8 @@ def _check_consistency(data: dict, source: str | None) -> None:
 #: Scenario keys that hold one value per joint.
 PER_JOINT = ("plant.q_start", "plant.dq_start", "plant.encoder_resolution", "plant.friction_viscous",
              "plant.friction_coulomb", "identify.q_min", "identify.q_max", "controller.K", "controller.thresholds",
-             "controller.threshold_velocity", "controller.threshold_torque",
+             "controller.threshold_velocity", "controller.threshold_torque", "controller.threshold_stick",
+             "controller.threshold_stick_velocity",
              "controller.free_motion.q_d")
 
 

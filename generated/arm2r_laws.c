@@ -712,56 +712,72 @@ CASADI_SYMBOL_EXPORT int arm2r_friction_work_bytes(casadi_int *sz_arg, casadi_in
   return 0;
 }
 
-/* arm2r_threshold:(q[2],v[2],tau[2],theta[9],threshold0[2],coef_velocity[2],coef_torque[2])->(threshold[2]) */
+/* arm2r_threshold:(q[2],v[2],tau[2],theta[9],threshold0[2],coef_velocity[2],coef_torque[2],coef_stick[2],stick_velocity[2])->(threshold[2]) */
 static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  casadi_real a0, a1, a2, a3, a4, a5, a6, a7, a8;
-  a0=arg[4]? arg[4][0] : 0;
-  a1=arg[5]? arg[5][0] : 0;
-  a2=arg[1]? arg[1][0] : 0;
-  a2=casadi_fabs(a2);
-  a1=(a1*a2);
-  a0=(a0+a1);
-  a1=arg[6]? arg[6][0] : 0;
-  a2=arg[2]? arg[2][0] : 0;
-  a3=arg[0]? arg[0][0] : 0;
-  a4=arg[0]? arg[0][1] : 0;
-  a4=(a3+a4);
-  a4=sin(a4);
-  a5=arg[3]? arg[3][7] : 0;
-  a6=arg[3]? arg[3][1] : 0;
-  a7=arg[3]? arg[3][8] : 0;
-  a6=(a6*a7);
-  a5=(a5*a6);
-  a4=(a4*a5);
-  a3=sin(a3);
-  a5=arg[3]? arg[3][2] : 0;
-  a5=(a5*a6);
-  a5=(a3*a5);
-  a5=(a4+a5);
-  a6=arg[3]? arg[3][6] : 0;
-  a8=arg[3]? arg[3][0] : 0;
-  a8=(a8*a7);
-  a6=(a6*a8);
-  a3=(a3*a6);
-  a5=(a5+a3);
-  a2=(a2-a5);
-  a2=casadi_fabs(a2);
-  a1=(a1*a2);
-  a0=(a0+a1);
-  if (res[0]!=0) res[0][0]=a0;
-  a0=arg[4]? arg[4][1] : 0;
-  a1=arg[5]? arg[5][1] : 0;
-  a2=arg[1]? arg[1][1] : 0;
-  a2=casadi_fabs(a2);
-  a1=(a1*a2);
-  a0=(a0+a1);
-  a1=arg[6]? arg[6][1] : 0;
-  a2=arg[2]? arg[2][1] : 0;
-  a2=(a2-a4);
-  a2=casadi_fabs(a2);
-  a1=(a1*a2);
-  a0=(a0+a1);
-  if (res[0]!=0) res[0][1]=a0;
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10;
+  a00=arg[4]? arg[4][0] : 0;
+  a01=arg[7]? arg[7][0] : 0;
+  a02=0.;
+  a03=1.;
+  a04=arg[1]? arg[1][0] : 0;
+  a04=casadi_fabs(a04);
+  a05=arg[8]? arg[8][0] : 0;
+  a05=(a04/a05);
+  a05=(a03-a05);
+  a05=casadi_fmax(a02,a05);
+  a01=(a01*a05);
+  a00=(a00+a01);
+  a01=arg[5]? arg[5][0] : 0;
+  a01=(a01*a04);
+  a00=(a00+a01);
+  a01=arg[6]? arg[6][0] : 0;
+  a04=arg[2]? arg[2][0] : 0;
+  a05=arg[0]? arg[0][0] : 0;
+  a06=arg[0]? arg[0][1] : 0;
+  a06=(a05+a06);
+  a06=sin(a06);
+  a07=arg[3]? arg[3][7] : 0;
+  a08=arg[3]? arg[3][1] : 0;
+  a09=arg[3]? arg[3][8] : 0;
+  a08=(a08*a09);
+  a07=(a07*a08);
+  a06=(a06*a07);
+  a05=sin(a05);
+  a07=arg[3]? arg[3][2] : 0;
+  a07=(a07*a08);
+  a07=(a05*a07);
+  a07=(a06+a07);
+  a08=arg[3]? arg[3][6] : 0;
+  a10=arg[3]? arg[3][0] : 0;
+  a10=(a10*a09);
+  a08=(a08*a10);
+  a05=(a05*a08);
+  a07=(a07+a05);
+  a04=(a04-a07);
+  a04=casadi_fabs(a04);
+  a01=(a01*a04);
+  a00=(a00+a01);
+  if (res[0]!=0) res[0][0]=a00;
+  a00=arg[4]? arg[4][1] : 0;
+  a01=arg[7]? arg[7][1] : 0;
+  a04=arg[1]? arg[1][1] : 0;
+  a04=casadi_fabs(a04);
+  a07=arg[8]? arg[8][1] : 0;
+  a07=(a04/a07);
+  a03=(a03-a07);
+  a02=casadi_fmax(a02,a03);
+  a01=(a01*a02);
+  a00=(a00+a01);
+  a01=arg[5]? arg[5][1] : 0;
+  a01=(a01*a04);
+  a00=(a00+a01);
+  a01=arg[6]? arg[6][1] : 0;
+  a04=arg[2]? arg[2][1] : 0;
+  a04=(a04-a06);
+  a04=casadi_fabs(a04);
+  a01=(a01*a04);
+  a00=(a00+a01);
+  if (res[0]!=0) res[0][1]=a00;
   return 0;
 }
 
@@ -782,7 +798,7 @@ CASADI_SYMBOL_EXPORT void arm2r_threshold_incref(void) {
 CASADI_SYMBOL_EXPORT void arm2r_threshold_decref(void) {
 }
 
-CASADI_SYMBOL_EXPORT casadi_int arm2r_threshold_n_in(void) { return 7;}
+CASADI_SYMBOL_EXPORT casadi_int arm2r_threshold_n_in(void) { return 9;}
 
 CASADI_SYMBOL_EXPORT casadi_int arm2r_threshold_n_out(void) { return 1;}
 
@@ -801,6 +817,8 @@ CASADI_SYMBOL_EXPORT const char* arm2r_threshold_name_in(casadi_int i) {
     case 4: return "threshold0";
     case 5: return "coef_velocity";
     case 6: return "coef_torque";
+    case 7: return "coef_stick";
+    case 8: return "stick_velocity";
     default: return 0;
   }
 }
@@ -821,6 +839,8 @@ CASADI_SYMBOL_EXPORT const casadi_int* arm2r_threshold_sparsity_in(casadi_int i)
     case 4: return casadi_s0;
     case 5: return casadi_s0;
     case 6: return casadi_s0;
+    case 7: return casadi_s0;
+    case 8: return casadi_s0;
     default: return 0;
   }
 }
@@ -833,7 +853,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* arm2r_threshold_sparsity_out(casadi_int i
 }
 
 CASADI_SYMBOL_EXPORT int arm2r_threshold_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
-  if (sz_arg) *sz_arg = 7;
+  if (sz_arg) *sz_arg = 9;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
   if (sz_w) *sz_w = 0;
@@ -841,7 +861,7 @@ CASADI_SYMBOL_EXPORT int arm2r_threshold_work(casadi_int *sz_arg, casadi_int* sz
 }
 
 CASADI_SYMBOL_EXPORT int arm2r_threshold_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
-  if (sz_arg) *sz_arg = 7*sizeof(const casadi_real*);
+  if (sz_arg) *sz_arg = 9*sizeof(const casadi_real*);
   if (sz_res) *sz_res = 1*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
   if (sz_w) *sz_w = 0*sizeof(casadi_real);

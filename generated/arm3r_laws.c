@@ -1080,84 +1080,108 @@ CASADI_SYMBOL_EXPORT int arm3r_friction_work_bytes(casadi_int *sz_arg, casadi_in
   return 0;
 }
 
-/* arm3r_threshold:(q[3],v[3],tau[3],theta[13],threshold0[3],coef_velocity[3],coef_torque[3])->(threshold[3]) */
+/* arm3r_threshold:(q[3],v[3],tau[3],theta[13],threshold0[3],coef_velocity[3],coef_torque[3],coef_stick[3],stick_velocity[3])->(threshold[3]) */
 static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
+  casadi_real a12, a13;
   a00=arg[4]? arg[4][0] : 0;
+  a01=arg[7]? arg[7][0] : 0;
+  a02=0.;
+  a03=1.;
+  a04=arg[1]? arg[1][0] : 0;
+  a04=casadi_fabs(a04);
+  a05=arg[8]? arg[8][0] : 0;
+  a05=(a04/a05);
+  a05=(a03-a05);
+  a05=casadi_fmax(a02,a05);
+  a01=(a01*a05);
+  a00=(a00+a01);
   a01=arg[5]? arg[5][0] : 0;
-  a02=arg[1]? arg[1][0] : 0;
-  a02=casadi_fabs(a02);
-  a01=(a01*a02);
+  a01=(a01*a04);
   a00=(a00+a01);
   a01=arg[6]? arg[6][0] : 0;
-  a02=arg[2]? arg[2][0] : 0;
-  a03=arg[0]? arg[0][0] : 0;
-  a04=arg[0]? arg[0][1] : 0;
-  a04=(a03+a04);
-  a05=arg[0]? arg[0][2] : 0;
-  a05=(a04+a05);
-  a05=sin(a05);
-  a06=arg[3]? arg[3][11] : 0;
-  a07=arg[3]? arg[3][2] : 0;
-  a08=arg[3]? arg[3][12] : 0;
-  a07=(a07*a08);
-  a06=(a06*a07);
-  a05=(a05*a06);
-  a04=sin(a04);
-  a06=arg[3]? arg[3][4] : 0;
-  a06=(a06*a07);
-  a06=(a04*a06);
+  a04=arg[2]? arg[2][0] : 0;
+  a05=arg[0]? arg[0][0] : 0;
+  a06=arg[0]? arg[0][1] : 0;
   a06=(a05+a06);
-  a03=sin(a03);
-  a09=arg[3]? arg[3][3] : 0;
-  a07=(a09*a07);
-  a07=(a03*a07);
+  a07=arg[0]? arg[0][2] : 0;
   a07=(a06+a07);
-  a10=arg[3]? arg[3][10] : 0;
-  a11=arg[3]? arg[3][1] : 0;
-  a11=(a11*a08);
-  a10=(a10*a11);
-  a04=(a04*a10);
-  a07=(a07+a04);
-  a09=(a09*a11);
-  a09=(a03*a09);
-  a07=(a07+a09);
-  a09=arg[3]? arg[3][9] : 0;
-  a11=arg[3]? arg[3][0] : 0;
-  a11=(a11*a08);
-  a09=(a09*a11);
-  a03=(a03*a09);
-  a07=(a07+a03);
-  a02=(a02-a07);
-  a02=casadi_fabs(a02);
-  a01=(a01*a02);
+  a07=sin(a07);
+  a08=arg[3]? arg[3][11] : 0;
+  a09=arg[3]? arg[3][2] : 0;
+  a10=arg[3]? arg[3][12] : 0;
+  a09=(a09*a10);
+  a08=(a08*a09);
+  a07=(a07*a08);
+  a06=sin(a06);
+  a08=arg[3]? arg[3][4] : 0;
+  a08=(a08*a09);
+  a08=(a06*a08);
+  a08=(a07+a08);
+  a05=sin(a05);
+  a11=arg[3]? arg[3][3] : 0;
+  a09=(a11*a09);
+  a09=(a05*a09);
+  a09=(a08+a09);
+  a12=arg[3]? arg[3][10] : 0;
+  a13=arg[3]? arg[3][1] : 0;
+  a13=(a13*a10);
+  a12=(a12*a13);
+  a06=(a06*a12);
+  a09=(a09+a06);
+  a11=(a11*a13);
+  a11=(a05*a11);
+  a09=(a09+a11);
+  a11=arg[3]? arg[3][9] : 0;
+  a13=arg[3]? arg[3][0] : 0;
+  a13=(a13*a10);
+  a11=(a11*a13);
+  a05=(a05*a11);
+  a09=(a09+a05);
+  a04=(a04-a09);
+  a04=casadi_fabs(a04);
+  a01=(a01*a04);
   a00=(a00+a01);
   if (res[0]!=0) res[0][0]=a00;
   a00=arg[4]? arg[4][1] : 0;
+  a01=arg[7]? arg[7][1] : 0;
+  a04=arg[1]? arg[1][1] : 0;
+  a04=casadi_fabs(a04);
+  a09=arg[8]? arg[8][1] : 0;
+  a09=(a04/a09);
+  a09=(a03-a09);
+  a09=casadi_fmax(a02,a09);
+  a01=(a01*a09);
+  a00=(a00+a01);
   a01=arg[5]? arg[5][1] : 0;
-  a02=arg[1]? arg[1][1] : 0;
-  a02=casadi_fabs(a02);
-  a01=(a01*a02);
+  a01=(a01*a04);
   a00=(a00+a01);
   a01=arg[6]? arg[6][1] : 0;
-  a02=arg[2]? arg[2][1] : 0;
-  a06=(a06+a04);
-  a02=(a02-a06);
-  a02=casadi_fabs(a02);
-  a01=(a01*a02);
+  a04=arg[2]? arg[2][1] : 0;
+  a08=(a08+a06);
+  a04=(a04-a08);
+  a04=casadi_fabs(a04);
+  a01=(a01*a04);
   a00=(a00+a01);
   if (res[0]!=0) res[0][1]=a00;
   a00=arg[4]? arg[4][2] : 0;
-  a01=arg[5]? arg[5][2] : 0;
-  a02=arg[1]? arg[1][2] : 0;
-  a02=casadi_fabs(a02);
+  a01=arg[7]? arg[7][2] : 0;
+  a04=arg[1]? arg[1][2] : 0;
+  a04=casadi_fabs(a04);
+  a08=arg[8]? arg[8][2] : 0;
+  a08=(a04/a08);
+  a03=(a03-a08);
+  a02=casadi_fmax(a02,a03);
   a01=(a01*a02);
   a00=(a00+a01);
+  a01=arg[5]? arg[5][2] : 0;
+  a01=(a01*a04);
+  a00=(a00+a01);
   a01=arg[6]? arg[6][2] : 0;
-  a02=arg[2]? arg[2][2] : 0;
-  a02=(a02-a05);
-  a02=casadi_fabs(a02);
-  a01=(a01*a02);
+  a04=arg[2]? arg[2][2] : 0;
+  a04=(a04-a07);
+  a04=casadi_fabs(a04);
+  a01=(a01*a04);
   a00=(a00+a01);
   if (res[0]!=0) res[0][2]=a00;
   return 0;
@@ -1180,7 +1204,7 @@ CASADI_SYMBOL_EXPORT void arm3r_threshold_incref(void) {
 CASADI_SYMBOL_EXPORT void arm3r_threshold_decref(void) {
 }
 
-CASADI_SYMBOL_EXPORT casadi_int arm3r_threshold_n_in(void) { return 7;}
+CASADI_SYMBOL_EXPORT casadi_int arm3r_threshold_n_in(void) { return 9;}
 
 CASADI_SYMBOL_EXPORT casadi_int arm3r_threshold_n_out(void) { return 1;}
 
@@ -1199,6 +1223,8 @@ CASADI_SYMBOL_EXPORT const char* arm3r_threshold_name_in(casadi_int i) {
     case 4: return "threshold0";
     case 5: return "coef_velocity";
     case 6: return "coef_torque";
+    case 7: return "coef_stick";
+    case 8: return "stick_velocity";
     default: return 0;
   }
 }
@@ -1219,6 +1245,8 @@ CASADI_SYMBOL_EXPORT const casadi_int* arm3r_threshold_sparsity_in(casadi_int i)
     case 4: return casadi_s0;
     case 5: return casadi_s0;
     case 6: return casadi_s0;
+    case 7: return casadi_s0;
+    case 8: return casadi_s0;
     default: return 0;
   }
 }
@@ -1231,7 +1259,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* arm3r_threshold_sparsity_out(casadi_int i
 }
 
 CASADI_SYMBOL_EXPORT int arm3r_threshold_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
-  if (sz_arg) *sz_arg = 7;
+  if (sz_arg) *sz_arg = 9;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
   if (sz_w) *sz_w = 0;
@@ -1239,7 +1267,7 @@ CASADI_SYMBOL_EXPORT int arm3r_threshold_work(casadi_int *sz_arg, casadi_int* sz
 }
 
 CASADI_SYMBOL_EXPORT int arm3r_threshold_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
-  if (sz_arg) *sz_arg = 7*sizeof(const casadi_real*);
+  if (sz_arg) *sz_arg = 9*sizeof(const casadi_real*);
   if (sz_res) *sz_res = 1*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
   if (sz_w) *sz_w = 0*sizeof(casadi_real);

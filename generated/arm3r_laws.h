@@ -103,7 +103,7 @@ const casadi_int* arm3r_threshold_sparsity_in(casadi_int i);
 const casadi_int* arm3r_threshold_sparsity_out(casadi_int i);
 int arm3r_threshold_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int arm3r_threshold_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define arm3r_threshold_SZ_ARG 7
+#define arm3r_threshold_SZ_ARG 9
 #define arm3r_threshold_SZ_RES 1
 #define arm3r_threshold_SZ_IW 0
 #define arm3r_threshold_SZ_W 0

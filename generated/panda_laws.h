@@ -103,7 +103,7 @@ const casadi_int* panda_threshold_sparsity_in(casadi_int i);
 const casadi_int* panda_threshold_sparsity_out(casadi_int i);
 int panda_threshold_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int panda_threshold_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define panda_threshold_SZ_ARG 7
+#define panda_threshold_SZ_ARG 9
 #define panda_threshold_SZ_RES 1
 #define panda_threshold_SZ_IW 0
 #define panda_threshold_SZ_W 0

@@ -113,6 +113,7 @@ def _laws(arm: PlanarArm, prefix: str) -> list[ca.Function]:
     omega, Ts, thr = sym("omega"), sym("Ts"), sym("threshold", n)
     q_d, dq_d, ddq_d, Kp, Kd = sym("q_d", n), sym("dq_d", n), sym("ddq_d", n), sym("Kp", n), sym("Kd", n)
     friction, thr0, coef_v, coef_t = sym("friction", friction_size(n)), sym("threshold0", n), sym("a", n), sym("b", n)
+    coef_s, v_w = sym("stick", n), sym("stick_velocity", n)
     obs = laws.velocity_observer(arm, q_meas, q_hat, v_hat, tau, r, omega, Ts)
     res = laws.residual_step(arm, q, v, tau, r, integ, K, Ts)
     out = [
@@ -127,8 +128,8 @@ def _laws(arm: PlanarArm, prefix: str) -> list[ca.Function]:
         _fn(f"{prefix}_friction", {"dq": v, "friction": friction}, {"tau_f": friction_torque(v, friction)}),
         _fn(f"{prefix}_threshold",
             {"q": q, "v": v, "tau": tau, "theta": th, "threshold0": thr0, "coef_velocity": coef_v,
-             "coef_torque": coef_t},
-            {"threshold": laws.dynamic_threshold(arm, q, v, tau, thr0, coef_v, coef_t)}),
+             "coef_torque": coef_t, "coef_stick": coef_s, "stick_velocity": v_w},
+            {"threshold": laws.dynamic_threshold(arm, q, v, tau, thr0, coef_v, coef_t, coef_s, v_w)}),
         _fn(f"{prefix}_momentum_theta", {"q": q, "v": v, "theta": th}, {"p": arm.bind(arm.p, q=q, dq=v)}),
         _fn(f"{prefix}_computed_torque",
             {"q": q, "v": v, "q_d": q_d, "dq_d": dq_d, "ddq_d": ddq_d, "Kp": Kp, "Kd": Kd, "theta": th},

@@ -95,16 +95,21 @@ def computed_torque(arm: JointSpaceModel, q, v, q_d, dq_d, ddq_d, Kp, Kd):
     return ca.mtimes(M, ddq_d + Kd * (dq_d - v) + Kp * (q_d - q)) + cg
 
 
-def dynamic_threshold(arm: JointSpaceModel, q, v, tau, threshold0, coef_velocity, coef_torque):
-    """Per-joint threshold ``theta_i = theta_0,i + a_i |v_i| + b_i |tau_i - g_i(q)|`` (N m).
+def dynamic_threshold(arm: JointSpaceModel, q, v, tau, threshold0, coef_velocity, coef_torque, coef_stick,
+                      stick_velocity):
+    """Per-joint threshold ``theta_i = theta_0,i + D_i max(0, 1 - |v_i|/v_w,i) + a_i |v_i| + b_i |tau_i - g_i(q)|`` (N m).
 
     A model error shows in the residual in proportion to the motion: a friction or inertia
     error grows with speed (``a_i``, N m s/rad), a mass or gravity error with the torque
-    that is not holding the arm against gravity (``b_i``, dimensionless). With ``a, b >= 0``
-    the threshold never falls below ``theta_0``.
+    that is not holding the arm against gravity (``b_i``, dimensionless). Near standstill the
+    Coulomb term's sign is not known (its compensation fades out, the joint sticks and slips):
+    ``D_i`` (N m) raises the bound there alone, falling linearly to nothing at
+    ``|v_i| = v_w,i`` (``stick_velocity``, rad/s, > 0), so the floor need not stay high while
+    the joint moves. With ``D, a, b >= 0`` the threshold never falls below ``theta_0``.
     """
     g = arm.bind(arm.g, q=q)
-    return threshold0 + coef_velocity * ca.fabs(v) + coef_torque * ca.fabs(tau - g)
+    stick = coef_stick * ca.fmax(0, 1 - ca.fabs(v) / stick_velocity)
+    return threshold0 + stick + coef_velocity * ca.fabs(v) + coef_torque * ca.fabs(tau - g)
 
 
 def tangent_basis(r_hat) -> ca.SX:

@@ -104,25 +104,35 @@ def test_the_dynamic_threshold_law_never_falls_below_theta0():
     rng = np.random.default_rng(4)
     theta0 = np.array([0.02, 0.03, 0.01])
     for _ in range(200):
-        q, v, tau = rng.uniform(-3, 3, 3), rng.uniform(-5, 5, 3), rng.uniform(-5, 5, 3)
-        a, b = rng.uniform(0, 0.1, 3), rng.uniform(0, 1, 3)
-        thr = np.array(law(q, v, tau, robot.vector(), theta0, a, b)).ravel()
+        q, v, tau = rng.uniform(-3, 3, 3), rng.uniform(-0.3, 0.3, 3) * rng.choice([1, 20], 3), rng.uniform(-5, 5, 3)
+        a, b, stick, v_w = rng.uniform(0, 0.1, 3), rng.uniform(0, 1, 3), rng.uniform(0, 0.05, 3), rng.uniform(0.01, 1, 3)
+        thr = np.array(law(q, v, tau, robot.vector(), theta0, a, b, stick, v_w)).ravel()
         assert np.all(thr >= theta0)
         g = np.array(gravity(q)).ravel()
-        assert thr == pytest.approx(theta0 + a * np.abs(v) + b * np.abs(tau - g), rel=1e-12)
+        standstill = stick * np.maximum(0.0, 1.0 - np.abs(v) / v_w)
+        assert thr == pytest.approx(theta0 + standstill + a * np.abs(v) + b * np.abs(tau - g), rel=1e-12)
+
+
+def test_the_standstill_term_is_its_full_height_at_rest_half_at_half_its_width_and_nothing_beyond():
+    robot = load_robot("arm2r")
+    law = next(f for f in build(robot)["laws"] if f.name() == "arm2r_threshold")
+    theta0, stick, v_w, zero = np.array([0.02, 0.03]), np.array([0.01, 0.004]), np.array([0.1, 0.05]), np.zeros(2)
+    for v, expected in (([0.0, 0.0], [0.03, 0.034]), ([-0.05, 0.025], [0.025, 0.032]), ([0.1, -0.2], [0.02, 0.03])):
+        thr = np.array(law([0.3, -0.2], v, zero, robot.vector(), theta0, zero, zero, stick, v_w)).ravel()
+        assert thr == pytest.approx(expected, abs=1e-15)
 
 
 @pytest.mark.cosim
 def test_the_step_reports_dynamic_thresholds_never_below_theta0_and_the_contact_level():
     raw = _rough(threshold_mode="dynamic", threshold_velocity=[0.01, 0.005], threshold_torque=[0.5, 0.2],
-                 contact_fraction=0.5)
+                 threshold_stick=[0.01, 0.01], threshold_stick_velocity=[0.1, 0.1], contact_fraction=0.5)
     raw["stop_time"] = 2.0
     data, _ = simulate(from_mapping(raw, "dyn.toml"))
     thr = data["residual.threshold"]
     assert np.all(thr >= 0.02) and np.max(thr) > 0.03  # it grows with the motion and never falls below theta_0
     out = Controller(from_mapping(raw, "dyn.toml").controller)
     out.step(0.0, [0.0, 0.0])
-    assert list(out.output.threshold) == [0.02, 0.02]  # at rest: theta_0
+    assert list(out.output.threshold) == pytest.approx([0.03, 0.03], abs=1e-15)  # at rest: theta_0 + D
 
 
 def test_a_controller_friction_without_smoothing_velocity_is_refused():

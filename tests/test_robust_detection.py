@@ -19,7 +19,7 @@ import pytest
 from codegen.robot_file import read_toml
 from cosim.identify import cache
 from cosim.identify.experiment import Record
-from cosim.identify.thresholds import NOISE_VELOCITIES, bound, velocity_noise
+from cosim.identify.thresholds import NOISE_VELOCITIES, bound, stick_shape, velocity_noise
 from cosim.master import simulate
 from cosim.scenario import from_mapping, scenario_path
 from cosim.summary import summarize
@@ -30,10 +30,25 @@ def test_the_fitted_bound_is_the_least_floor_and_slope_over_the_margin_times_the
     # line itself scaled (any other vertex of the program costs more), and no floor falls below theta_0
     v = np.column_stack([np.linspace(-2.0, 2.0, 801), np.linspace(0.0, 1.0, 801)])
     r = np.column_stack([0.012 + 0.004 * np.abs(v[:, 0]), np.full(801, 0.005)])
-    floor, a = bound(r, v, np.array([0.01, 0.02]), 1.5)
+    floor, stick, _, a = bound(r, v, np.array([0.01, 0.02]), 1.5)
     assert floor == pytest.approx([0.018, 0.02], abs=1e-12)
     assert a == pytest.approx([0.006, 0.0], abs=1e-12)
+    assert stick == pytest.approx([0.0, 0.0], abs=1e-12)
     assert np.all(floor[None, :] + a[None, :] * np.abs(v) >= 1.5 * np.abs(r) - 1e-12)
+
+
+def test_a_residual_high_only_at_standstill_raises_the_bound_there_alone():
+    # 0.02 N m within 0.05 rad/s of rest, 0.008 N m elsewhere: with the standstill term of width 0.05 rad/s the
+    # least-mean bound is 1.5 x 0.008 = 0.012 N m plus D = 0.018 N m at rest (covering 0.03 N m at v = 0, and
+    # at the edge of the band the residual's shape, of the same width, is the term's); a wider term costs more
+    v = np.linspace(-2.0, 2.0, 4001)[:, None]
+    r = np.where(np.abs(v) < 0.05, 0.008 + 0.012 * (1 - np.abs(v) / 0.05), 0.008)
+    floor, stick, v_w, a = bound(r, v, np.array([0.01]), 1.5, widths=(0.05, 0.1, 0.2))
+    assert (floor[0], stick[0], v_w[0], a[0]) == pytest.approx((0.012, 0.018, 0.05, 0.0), abs=1e-9)
+    theta = floor + stick * stick_shape(v, v_w) + a * np.abs(v)
+    assert np.all(theta >= 1.5 * r - 1e-12)
+    # without the term (width 0: a floor alone) the bound covers the standstill peak at every speed
+    assert bound(r, v, np.array([0.01]), 1.5)[0][0] > 0.012
 
 
 def test_the_velocity_noise_is_the_estimates_rms_about_the_filtered_encoders():

@@ -153,6 +153,8 @@ static sensorless_status check_detection(const sensorless_params *p, char *msg, 
             return fail(msg, len, "friction", "needs v_s > 0 when some b_i or c_i is > 0");
     if (!nonnegative_all(p->threshold_velocity, N) || !nonnegative_all(p->threshold_torque, N))
         return fail(msg, len, "threshold_velocity, threshold_torque", "must be >= 0 and finite");
+    if (!nonnegative_all(p->threshold_stick, N) || !positive_all(p->threshold_stick_velocity, N))
+        return fail(msg, len, "threshold_stick, threshold_stick_velocity", "must be >= 0, > 0 and finite");
     if (!(p->contact_fraction >= R(0)) || !(p->contact_fraction <= R(1)))
         return fail(msg, len, "contact_fraction", "must be in [0, 1] (0: no contact level)");
     if (p->threshold_mode < 0 || p->threshold_mode > 1) return fail(msg, len, "threshold_mode", "must be 0 or 1");
@@ -176,11 +178,12 @@ static int known_torque(const sensorless_state *s, casadi_real *known) {
 }
 
 /* The collision threshold of each joint at this sample: theta_0,i, or the generated dynamic bound
- * theta_0,i + a_i |v_i| + b_i |tau_i - g_i(q)| (never below theta_0,i: a_i, b_i >= 0). */
+ * theta_0,i + D_i max(0, 1 - |v_i|/v_w,i) + a_i |v_i| + b_i |tau_i - g_i(q)| (never below theta_0,i:
+ * D_i, a_i, b_i >= 0). */
 static int thresholds(const sensorless_state *s, const casadi_real *q, casadi_real *thr) {
     const sensorless_params *p = &s->p;
-    const casadi_real *arg[7] = {q, s->v_hat, s->tau, p->theta, p->threshold, p->threshold_velocity,
-                                 p->threshold_torque};
+    const casadi_real *arg[9] = {q, s->v_hat, s->tau, p->theta, p->threshold, p->threshold_velocity,
+                                 p->threshold_torque, p->threshold_stick, p->threshold_stick_velocity};
     casadi_real *res[1] = {thr};
     if (p->threshold_mode == 0) {
         memcpy(thr, p->threshold, sizeof p->threshold);

@@ -117,6 +117,8 @@ typedef struct sensorless_params {
     casadi_real friction[SENSORLESS_FRICTION_SIZE]; /* [b_i N m s/rad, c_i N m, v_s rad/s]; v_s = 0: none */
     casadi_real threshold_velocity[SENSORLESS_N]; /* a_i of theta_i = theta_0,i + a_i|v_i| + b_i|tau_i - g_i|, >= 0 */
     casadi_real threshold_torque[SENSORLESS_N];   /* b_i, dimensionless, >= 0 */
+    casadi_real threshold_stick[SENSORLESS_N];    /* D_i of the term D_i max(0, 1 - |v_i|/v_w,i) near standstill, N m, >= 0 */
+    casadi_real threshold_stick_velocity[SENSORLESS_N]; /* v_w,i, rad/s, > 0 */
     casadi_real contact_fraction;        /* contact flag above contact_fraction * theta_i(t), in [0, 1]; 0: no flag */
     int threshold_mode;                  /* 0: fixed theta_0,i; 1: dynamic theta_i(t) */
 } sensorless_params;

@@ -31,8 +31,9 @@ __all__ = ["CACHE", "distinct_identifications", "identified_mapping", "plant_key
 
 CACHE = Path(__file__).resolve().parents[2] / "build" / "identify-cache"
 #: Version of what an identification computes: part of the key, so a cache written by an older method
-#: (2: the compensation's smoothing and the threshold's fitted floors) is never read as this one's.
-METHOD = 2
+#: (2: the compensation's smoothing and the threshold's fitted floors; 3: the standstill term) is never
+#: read as this one's.
+METHOD = 3
 #: Controller keys the identification depends on (its prior, and the residual its threshold fit replays).
 _CONTROLLER_KEYS = ("mass_scale", "inertia_scale", "sample_time", "K", "threshold", "thresholds", "observer_omega")
 
@@ -77,7 +78,8 @@ def identified_mapping(mapping: dict, source: str | None = None) -> dict:
     c["mass_scale"] = c["inertia_scale"] = 1.0
     if default(mapping, "controller.threshold_mode") == "dynamic" and "threshold_velocity" not in c:
         fitted = json.loads((folder / "identify.json").read_text())
-        for key in ("thresholds", "threshold_velocity", "threshold_torque"):
+        for key in ("thresholds", "threshold_velocity", "threshold_torque", "threshold_stick",
+                    "threshold_stick_velocity"):
             c[key] = fitted[key]
     return out
 

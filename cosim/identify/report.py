@@ -120,11 +120,14 @@ def _markdown(ident: Identification, scenario_name: str) -> str:
           "## Dynamic threshold", "",
           f"The residual the identified robot leaves on the validation run peaks at "
           f"{', '.join(f'{v:.3g}' for v in th.peak_residual)} N m (joints 1..{n}). The bound "
-          f"θ_i = θ_0,i + a_i |v̂_i| covering it {th.margin:g} times at every sample, with floors θ_0,i of at least "
+          f"θ_i = θ_0,i + D_i max(0, 1 − |v̂_i|/v_w,i) + a_i |v̂_i| covering it {th.margin:g} times at every sample "
+          "with the least mean, with floors θ_0,i of at least "
           f"{', '.join(f'{v:g}' for v in th.theta0)} N m (the torque term of the law is left at 0: it would rise "
           "with the controller's push against an obstacle):", "",
           "```toml", "[controller]", 'robot = "identified.toml"', 'threshold_mode = "dynamic"',
           f"thresholds = {[float(f'{v:.4g}') for v in th.floor]}  # N m",
+          f"threshold_stick = {[float(f'{v:.4g}') for v in th.stick]}  # N m",
+          f"threshold_stick_velocity = {[float(f'{v:.4g}') for v in th.stick_velocity]}  # rad/s",
           f"threshold_velocity = {[float(f'{v:.4g}') for v in th.a]}  # N m s/rad",
           f"threshold_torque = {[0.0] * n}", "```", "",
           "## Time taken", "", _row(["step", "wall time [s]"]), _row(["---"] * 2)]
@@ -171,7 +174,8 @@ def write_identification(ident: Identification, scenario_name: str, out: Path) -
         "validation_rms_error": ident.validation_error.tolist(), "velocity_rms_error": ident.samples.dq_error.tolist(),
         "truth_equivalent_links": [vars(link) for link in ident.truth_robot.links],
         "thresholds": ident.threshold.floor.tolist(), "threshold_velocity": ident.threshold.a.tolist(),
-        "threshold_torque": [0.0] * ident.robot.n,
+        "threshold_torque": [0.0] * ident.robot.n, "threshold_stick": ident.threshold.stick.tolist(),
+        "threshold_stick_velocity": ident.threshold.stick_velocity.tolist(),
         "threshold0": ident.threshold.theta0.tolist(), "margin": ident.threshold.margin,
         "velocity_noise": ident.velocity_noise.tolist(), "compensation_velocity": ident.robot.friction.velocity,
         "validation_peak_residual": ident.threshold.peak_residual.tolist(), "timings_s": ident.timings,

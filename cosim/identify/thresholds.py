@@ -18,16 +18,21 @@ model's and the plant's friction on joint 2 differing by 0.04 N m while v_hat_2 
 zero-phase filtered encoders), so the compensation fades out where the sign of the
 velocity is not known, and the error there is bounded by ``c_i``.
 
-*Dynamic threshold.* Per joint, the floor ``theta_0,i >= theta_0`` and the velocity
-coefficient ``a_i >= 0`` of
+*Dynamic threshold.* Per joint, the floor ``theta_0,i >= theta_0``, the standstill term
+``D_i >= 0`` and the velocity coefficient ``a_i >= 0`` of
 
-.. math:: \\theta_i(t) = \\theta_{0,i} + a_i |\\hat v_i|
+.. math:: \\theta_i(t) = \\theta_{0,i} + D_i \\max(0, 1 - |\\hat v_i| / v_{w,i}) + a_i |\\hat v_i|
 
 are the smallest (in the mean of the bound, a linear program) such that
 ``theta_i(t) >= margin |r_i(t)|`` at every sample: the bound covers the worst validation
 residual ``margin`` times (default 1.5, ``identify.margin``). The floor covers what the model
-leaves at low speed (the faded Coulomb term, quantisation through the observer), the
-velocity term what grows with speed (viscous and inertial errors). The law's torque term
+leaves at any speed (quantisation through the observer), the standstill term what it leaves
+only near ``v_hat_i = 0`` (the faded Coulomb compensation, stick and slip at a reversal), the
+velocity term what grows with speed (viscous and inertial errors). Without the standstill
+term the floor had to cover the reversals, and so stayed high while the joint moved (the
+robust campaign's median delay 32 ms). Its width ``v_w,i`` is the one of
+:data:`STICK_WIDTHS` (in units of the compensation's smoothing v_c, where ``tanh`` has
+turned over) whose program has the least mean bound. The law's torque term
 ``b_i |tau_i - g_i(q)|`` is not fitted (``b = 0``): while an obstacle holds the arm the
 controller pushes against it, ``tau - g`` grows with the contact torque itself, and the
 bound rises with the very torque it should detect (measured: with the fitted ``b_1`` of up
@@ -52,17 +57,21 @@ from symbolic.parameters import ArmParameters
 from .estimate import EDGE, filtered_velocity
 from .experiment import Record
 
-__all__ = ["NOISE_VELOCITIES", "DynamicThreshold", "bound", "compensation_velocity", "fit_threshold", "replay_residual",
+__all__ = ["NOISE_VELOCITIES", "STICK_WIDTHS", "DynamicThreshold", "bound", "compensation_velocity", "fit_threshold", "replay_residual", "stick_shape",
            "velocity_noise"]
 
 #: The compensation's smoothing velocity v_c in RMS noises of the velocity estimate (at 3, pure
 #: noise moves ``tanh(v_hat / v_c)`` by 0.32 RMS: the compensated term no longer flips sign).
 NOISE_VELOCITIES = 3.0
+#: Candidate widths v_w of the standstill term, in compensation smoothing velocities v_c (at 2 v_c the
+#: compensated Coulomb term has 96 % of its full value).
+STICK_WIDTHS = (1.0, 2.0, 4.0, 8.0)
 
 
 @dataclass(frozen=True)
 class DynamicThreshold:
-    """Per joint: the fitted floor ``floor`` (N m, >= ``theta0``) and ``a`` (N m s/rad), with the ``margin`` they cover.
+    """Per joint: the fitted floor ``floor`` (N m, >= ``theta0``), ``stick`` D (N m) over ``stick_velocity``
+    v_w (rad/s) and ``a`` (N m s/rad), with the ``margin`` they cover.
 
     ``theta0`` is the scenario's threshold (N m), the lowest floor allowed; ``peak_residual``
     the largest |r_i| on the validation run (N m).
@@ -70,6 +79,8 @@ class DynamicThreshold:
 
     theta0: np.ndarray
     floor: np.ndarray
+    stick: np.ndarray
+    stick_velocity: np.ndarray
     a: np.ndarray
     margin: float
     peak_residual: np.ndarray
@@ -116,28 +127,54 @@ def compensation_velocity(robot: ArmParameters, config: ControllerConfig, record
 
 def fit_threshold(robot: ArmParameters, config: ControllerConfig, record: Record, margin: float,
                   skip: float = 0.5) -> DynamicThreshold:
-    """Floors and velocity coefficients of the dynamic threshold from ``record`` (the first ``skip`` s left out)."""
+    """The dynamic threshold's coefficients from ``record`` (the first ``skip`` s left out).
+
+    The standstill widths are tried at :data:`STICK_WIDTHS` times the robot's compensation
+    smoothing velocity v_c (``robot.friction.velocity``, rad/s).
+    """
     r, v = replay_residual(robot, config, record)
     keep = slice(round(skip / (record.t[1] - record.t[0])), None)
     theta0 = np.asarray(config.thresholds if config.thresholds is not None else [config.threshold] * robot.n)
-    floor, a = bound(r[keep], v[keep], theta0, margin)
-    return DynamicThreshold(theta0, floor, a, margin, np.max(np.abs(r[keep]), axis=0))
+    widths = [w * robot.friction.velocity for w in STICK_WIDTHS] if robot.friction.velocity > 0 else ()
+    floor, stick, v_w, a = bound(r[keep], v[keep], theta0, margin, widths)
+    return DynamicThreshold(theta0, floor, stick, v_w, a, margin, np.max(np.abs(r[keep]), axis=0))
 
 
-def bound(r: np.ndarray, v: np.ndarray, theta0: np.ndarray, margin: float) -> tuple[np.ndarray, np.ndarray]:
-    """Per joint the floor (N m, >= ``theta0``) and ``a`` (N m s/rad) of the least mean bound over ``margin |r|``.
+def stick_shape(v: np.ndarray, v_w) -> np.ndarray:
+    """``max(0, 1 - |v| / v_w)``: the standstill term's shape (1 at rest, 0 from ``|v| = v_w`` on)."""
+    return np.maximum(0.0, 1.0 - np.abs(v) / v_w)
 
-    ``r`` (N m) and ``v`` (rad/s) are samples x n; the linear program minimises the mean of
-    ``floor_i + a_i |v_i|`` over the samples subject to it covering ``margin |r_i|`` at each.
+
+def _least_bound(need: np.ndarray, v: np.ndarray, v_w: float | None) -> tuple[np.ndarray, float]:
+    """(extra floor, D, a) of the least mean bound over ``need`` (N m) at speeds ``v``, and that mean (D = 0: no v_w)."""
+    hard = need > 0
+    X = np.column_stack([np.ones(len(need)), stick_shape(v, v_w or 1.0), np.abs(v)])
+    limits = [(0, None), (0, None if v_w else 0), (0, None)]
+    res = scipy.optimize.linprog(X.mean(axis=0), A_ub=-X[hard], b_ub=-need[hard], bounds=limits, method="highs")
+    if not res.success:
+        return np.array([np.max(need), 0.0, 0.0]), np.inf
+    return res.x, float(res.fun)
+
+
+def bound(r: np.ndarray, v: np.ndarray, theta0: np.ndarray, margin: float, widths=()):
+    """Per joint the floor, D, v_w and a of the least mean bound over ``margin |r|``.
+
+    ``r`` (N m) and ``v`` (rad/s) are samples x n; for each width v_w in ``widths`` (rad/s) the
+    linear program minimises the mean of ``floor_i + D_i max(0, 1 - |v_i|/v_w) + a_i |v_i|``
+    over the samples subject to it covering ``margin |r_i|`` at each (floor >= ``theta0``,
+    D, a >= 0), and the width of the least mean is kept; with no ``widths``, D = 0 (v_w reported as 1 rad/s).
+
+    Returns
+    -------
+    (floor N m, D N m, v_w rad/s, a N m s/rad), each of length n.
     """
-    extra, a = np.zeros(r.shape[1]), np.zeros(r.shape[1])
-    for i in range(r.shape[1]):
+    n = r.shape[1]
+    floor, stick, v_w, a = np.array(theta0, float), np.zeros(n), np.full(n, float(widths[0]) if widths else 1.0), np.zeros(n)
+    for i in range(n):
         need = margin * np.abs(r[:, i]) - theta0[i]
-        hard = need > 0
-        if not np.any(hard):
+        if not np.any(need > 0):
             continue
-        X = np.column_stack([np.ones(len(need)), np.abs(v[:, i])])
-        res = scipy.optimize.linprog(X.mean(axis=0), A_ub=-X[hard], b_ub=-need[hard], bounds=[(0, None)] * 2,
-                                     method="highs")
-        extra[i], a[i] = res.x if res.success else (np.max(need), 0.0)
-    return theta0 + extra, a
+        fits = [(*_least_bound(need, v[:, i], w), w or 1.0) for w in (widths or [None])]
+        x, _, v_w[i] = min(fits, key=lambda f: f[1])
+        floor[i], stick[i], a[i] = theta0[i] + x[0], x[1], x[2]
+    return floor, stick, v_w, a
