@@ -6,7 +6,8 @@ edits the base, ``[grid]`` lists values whose every combination is run, ``[rando
 gives distributions drawn afresh for each run (``{choice = [...]}`` or
 ``{uniform = [lo, hi]}``, lo/hi scalars or equal-length lists), and ``[cases.<name>]``
 place obstacles (their fields may be distributions too) so that link 1 or link 2 is
-struck. Keys are dotted scenario keys (``controller.K``) or ``mismatch``: the controller's
+struck: by ``center``, or as a strike (``link``, ``along``, ``path_fraction``: where the
+obstacle's surface meets the planned path, :mod:`.contact_timing`). Keys are dotted scenario keys (``controller.K``) or ``mismatch``: the controller's
 masses and inertias off by that percentage from the plant's. A case without obstacles,
 ``none``, is part of every campaign (added if absent) to count false alarms. The file is
 checked against :data:`SCHEMA`; every fault raises :class:`~cosim.scenario.ScenarioError`
@@ -71,7 +72,12 @@ def _table(props: dict, required: tuple = ()) -> dict:
     return {"type": "object", "properties": props, "additionalProperties": False, "required": list(required)}
 
 
-_obstacle = _table({k: {} for k in ("center", "radius", "stiffness", "damping")}, ("center", "radius", "stiffness"))
+#: An obstacle is given by its centre, or as a strike (:func:`.contact_timing.strike_center`): the point ``along``
+#: (share of the link's length) of ``link`` meets its surface at ``path_fraction`` of the planned path.
+STRIKE = ("link", "along", "path_fraction")
+_obstacle = {**_table({k: {} for k in ("center", "radius", "stiffness", "damping", *STRIKE)}, ("radius", "stiffness")),
+             "oneOf": [{"required": ["center"], "not": {"anyOf": [{"required": [k]} for k in STRIKE]}},
+                       {"required": list(STRIKE), "not": {"required": ["center"]}}]}
 
 SCHEMA = _table({
     "name": {"type": "string", "pattern": NAME_PATTERN},

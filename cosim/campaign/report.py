@@ -64,16 +64,21 @@ def _scorecard(card: dict) -> list[str]:
     body = [[f"`{line['level']}`", cell(line, "false_alarm_rate", f" ({line['false_alarms']}/{line['free_runs']})"),
              cell(line, "detection_rate", f" ({line['detected']}/{line['contact_runs']}, "
                                           f"{line['early_alarms']} early)"),
-             cell(line, "isolation", f" ({line['isolated']}/{line['detected']})"), cell(line, "median_delay", "")]
+             cell(line, "isolation", f" ({line['isolated']}/{line['detected']})"), cell(line, "median_delay", ""),
+             f"{line['sub_threshold']} ({line['sub_threshold_detected']} detected); "
+             f"{_pct(line['collision_detection_rate'])} of the others"]
             for line in card["levels"]]
     if t:
         body.append(["target", *(f"{'≤' if TARGET_KEYS[k] == 'max' else '≥'} {fmt[k](t[k])}" if k in t else "—"
-                                 for k in TARGET_KEYS)])
+                                 for k in TARGET_KEYS), "—"])
     return [f"## By `{card['group']}`, against the targets", "",
             f"Detected: declared at or after the first contact and within {window * 1e3:g} ms of it; isolation over "
             "those; false alarms over the runs that never touched an obstacle. In bold: short of the target.", "",
             *_table([card["group"], "false alarms", f"detected within {window * 1e3:g} ms", "isolation",
-                     "median delay"], body), ""]
+                     "median delay", f"contacts below θ₀ within {window * 1e3:g} ms"], body),
+            f"Contacts below θ₀: the plant's true contact torque stayed under the threshold θ₀ on every joint for the "
+            f"whole {window * 1e3:g} ms (not a collision by the paper's definition); they remain in the detection rate, "
+            "and the rate over the other contacts is given beside them.", ""]
 
 
 def _roc(s: dict, figures: dict) -> list[str]:

@@ -14,6 +14,7 @@ another robot or build.
 from __future__ import annotations
 
 import copy
+import functools
 import hashlib
 import itertools
 import json
@@ -21,10 +22,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from codegen.robot_file import DEFAULT_ROBOT
+from codegen.robot_file import DEFAULT_ROBOT, load_robot, robot_path
 
 from ..scenario import ScenarioError, from_mapping
-from .campaign_file import DETECTOR, Campaign, set_key
+from .campaign_file import DETECTOR, STRIKE, Campaign, set_key
+from .contact_timing import strike_center
 from .keys import build_key
 
 __all__ = ["RunSpec", "expand", "run_id"]
@@ -82,6 +84,28 @@ def _rng(campaign: Campaign, case: str, point: dict, repeat: int) -> np.random.G
     return np.random.default_rng([campaign.seed, int.from_bytes(key[:8], "little")])
 
 
+@functools.cache
+def _robot(name: str):
+    return load_robot(robot_path(name))
+
+
+def _place_strike(scenario: dict, obstacle: dict, source: str) -> None:
+    """Replace a strike's ``link``, ``along``, ``path_fraction`` in ``obstacle`` by the ``center`` they give."""
+    if "center" in obstacle:
+        return
+    link, along, fraction = (obstacle.pop(k) for k in STRIKE)
+    robot = _robot(scenario.get("robot", DEFAULT_ROBOT))
+    if not (isinstance(link, int) and 1 <= link <= robot.n and 0 <= along <= 1 and 0 < fraction < 1):
+        raise ScenarioError("cases.obstacles", f"a strike needs link in 1..{robot.n}, along in [0, 1] and "
+                            f"path_fraction in (0, 1); got {link}, {along}, {fraction}", source)
+    try:
+        obstacle["center"] = strike_center(robot, scenario["plant"]["q_start"],
+                                           scenario["controller"]["free_motion"]["q_d"], link, along, fraction,
+                                           obstacle["radius"])
+    except ValueError as exc:
+        raise ScenarioError("cases.obstacles", str(exc), source) from None
+
+
 def _spec(campaign: Campaign, case: str, point: dict, repeat: int, builds: dict) -> RunSpec:
     rng = _rng(campaign, case, point, repeat)
     params = dict(point)
@@ -93,6 +117,8 @@ def _spec(campaign: Campaign, case: str, point: dict, repeat: int, builds: dict)
     scenario.setdefault("plant", {})["obstacles"] = obstacles
     for key, value in params.items():
         set_key(scenario, key, value)
+    for ob in obstacles:
+        _place_strike(scenario, ob, campaign.source)
     robot = scenario.get("robot", DEFAULT_ROBOT)
     if robot not in builds:  # one digest of each file per expansion
         builds[robot] = build_key(scenario)

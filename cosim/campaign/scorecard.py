@@ -4,7 +4,13 @@ The campaign-wide headline mixes the levels; when they are detectors compared on
 draws, a reader needs each one's false alarms, detection, isolation and delay side by side,
 and beside what was asked of them (``[analysis] targets``). A contact run counts as
 *detected* here only if the collision was declared at or after the first contact and within
-the contact window (100 ms); isolation is over the runs so detected. Pure numpy, no I/O.
+the contact window (100 ms); isolation is over the runs so detected. A contact whose true contact
+torque stayed below the threshold θ_0 throughout the window (``contact_peak`` < 1) is not a
+collision by the paper's definition (Sect. II: a collision is the residual, which follows the
+contact torque, rising above the threshold); it stays in the detection rate as a miss if
+missed, and is counted apart (``sub_threshold``, and the rate over the others,
+``collision_detection_rate``) so a reader sees how many misses no detector at θ_0 could avoid.
+Pure numpy, no I/O.
 """
 
 from __future__ import annotations
@@ -25,9 +31,14 @@ def _line(rows, window: float) -> dict:
     in_window = [r for r in after if r["detection_delay"] <= window]
     alarms = sum(r["t_detect"] is not None for r in free)
     correct = sum(r["isolated_link"] == r["true_link"] for r in in_window)
+    hit = {id(r) for r in in_window}
+    weak = [r for r in contact if r.get("contact_peak") is not None and r["contact_peak"] < 1]
+    collisions = [r for r in contact if not (r.get("contact_peak") is not None and r["contact_peak"] < 1)]
     return {"free_runs": len(free), "false_alarms": alarms, "false_alarm_rate": _rate(alarms, len(free)),
             "contact_runs": len(contact), "detected": len(in_window), "detection_rate": _rate(len(in_window),
                                                                                                len(contact)),
+            "sub_threshold": len(weak), "sub_threshold_detected": sum(id(r) in hit for r in weak),
+            "collision_detection_rate": _rate(sum(id(r) in hit for r in collisions), len(collisions)),
             "early_alarms": sum(r["t_detect"] is not None and r["t_detect"] < r["t_first_contact"] for r in contact),
             "isolated": correct, "isolation": _rate(correct, len(in_window)),
             "median_delay": float(np.median([r["detection_delay"] for r in in_window])) if in_window else None}

@@ -7,7 +7,10 @@ the plant FMU is opened at the first run and reset for each later one, :func:`wo
 and the two residual peaks that let any threshold be judged offline without re-running:
 ``r_peak_free``, the largest ``max_i |r_i|`` before the first contact (the whole run if
 there is none), and ``r_peak_contact``, the largest one in the :data:`CONTACT_WINDOW` after
-it. At threshold θ the run alarms falsely iff ``r_peak_free > θ`` and detects the contact
+it; and ``contact_peak``, the plant's true contact torque in that window, ``max |tau_c,i| / theta_0,i``
+(below 1 the contact never pushed as hard as the threshold: not a collision by the paper's
+definition, Sect. II, "the rising of one or more residuals above a fixed threshold"; the
+scorecard counts those apart). At threshold θ the run alarms falsely iff ``r_peak_free > θ`` and detects the contact
 (within the window) iff ``r_peak_contact > θ``. With per-joint or dynamic thresholds the
 peaks are of ``|r_i| / θ_i(t)`` times the scalar threshold, so the sweep scales the whole
 threshold function. A run with ``controller.model = "identified"`` is identified first
@@ -34,7 +37,7 @@ __all__ = ["CONTACT_WINDOW", "RESULT_FIELDS", "residual_peaks", "run_one", "work
 CONTACT_WINDOW = 0.1
 #: The per-run figures :func:`run_one` returns besides the summary (times in s, torques in N m).
 RESULT_FIELDS = ("t_first_contact", "true_link", "t_detect", "detection_delay", "isolated_link", "false_alarms",
-                 "r_peak_free", "r_peak_contact", "wall_time_s")
+                 "r_peak_free", "r_peak_contact", "contact_peak", "wall_time_s")
 
 
 #: The plant FMU instances of this worker process, by FMU path and thread (a worker with several
@@ -119,6 +122,10 @@ def run_one(spec: dict) -> dict:
     # residuals relative to each joint's threshold at each sample, in units of the scalar threshold: with
     # one fixed threshold the residual itself, with per-joint or dynamic ones what a scaled threshold sees
     relative = data["residual.r"] / data["residual.threshold"] * scenario.controller.threshold
-    free, contact = residual_peaks(data["t"], relative, data["contact.active"].astype(bool))
+    active = data["contact.active"].astype(bool)
+    free, contact = residual_peaks(data["t"], relative, active)
+    c = scenario.controller
+    theta0 = np.asarray(c.thresholds if c.thresholds is not None else [c.threshold] * scenario.robot.n)
+    strength = residual_peaks(data["t"], data["contact.tau_contact"] / theta0, active)[1]
     result = {k: summary[k] for k in RESULT_FIELDS if k in summary}
-    return {**result, "r_peak_free": free, "r_peak_contact": contact, "summary": summary}
+    return {**result, "r_peak_free": free, "r_peak_contact": contact, "contact_peak": strength, "summary": summary}
