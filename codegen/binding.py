@@ -124,7 +124,8 @@ def _structs(robot: str) -> Structs:
     ] + ([("contact_point", Real * len(sz.contact_point))] if sz.contact_point else []) + [
         ("reaction", reaction_params),
         ("friction", Real * sz.friction_size), ("threshold_velocity", Real * N), ("threshold_torque", Real * N),
-        ("threshold_stick", Real * N), ("threshold_stick_velocity", Real * N), ("contact_fraction", Real), ("threshold_mode", C.c_int),
+        ("threshold_stick", Real * N), ("threshold_stick_velocity", Real * N),
+        ("contact_fraction", Real), ("threshold_mode", C.c_int),
     ]})
     state = type("State", (C.Structure,), {"_fields_": [
         (k, Real * N) for k in ("q_hat", "v_hat", "integral", "r", "tau", "xi", "q_last")] + [

@@ -97,7 +97,7 @@ def computed_torque(arm: JointSpaceModel, q, v, q_d, dq_d, ddq_d, Kp, Kd):
 
 def dynamic_threshold(arm: JointSpaceModel, q, v, tau, threshold0, coef_velocity, coef_torque, coef_stick,
                       stick_velocity):
-    """Per-joint threshold ``theta_i = theta_0,i + D_i max(0, 1 - |v_i|/v_w,i) + a_i |v_i| + b_i |tau_i - g_i(q)|`` (N m).
+    """Per-joint threshold ``theta_i = theta_0,i + D_i max(0, 1 - |v_i|/v_w,i) + a_i |v_i| + b_i |tau_i - g_i|`` (N m).
 
     A model error shows in the residual in proportion to the motion: a friction or inertia
     error grows with speed (``a_i``, N m s/rad), a mass or gravity error with the torque

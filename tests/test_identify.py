@@ -105,7 +105,8 @@ def test_the_dynamic_threshold_law_never_falls_below_theta0():
     theta0 = np.array([0.02, 0.03, 0.01])
     for _ in range(200):
         q, v, tau = rng.uniform(-3, 3, 3), rng.uniform(-0.3, 0.3, 3) * rng.choice([1, 20], 3), rng.uniform(-5, 5, 3)
-        a, b, stick, v_w = rng.uniform(0, 0.1, 3), rng.uniform(0, 1, 3), rng.uniform(0, 0.05, 3), rng.uniform(0.01, 1, 3)
+        a, b = rng.uniform(0, 0.1, 3), rng.uniform(0, 1, 3)
+        stick, v_w = rng.uniform(0, 0.05, 3), rng.uniform(0.01, 1, 3)
         thr = np.array(law(q, v, tau, robot.vector(), theta0, a, b, stick, v_w)).ravel()
         assert np.all(thr >= theta0)
         g = np.array(gravity(q)).ravel()

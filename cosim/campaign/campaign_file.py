@@ -7,11 +7,12 @@ gives distributions drawn afresh for each run (``{choice = [...]}`` or
 ``{uniform = [lo, hi]}``, lo/hi scalars or equal-length lists), and ``[cases.<name>]``
 place obstacles (their fields may be distributions too) so that link 1 or link 2 is
 struck: by ``center``, or as a strike (``link``, ``along``, ``path_fraction``: where the
-obstacle's surface meets the planned path, :mod:`.contact_timing`). Keys are dotted scenario keys (``controller.K``) or ``mismatch``: the controller's
-masses and inertias off by that percentage from the plant's. A case without obstacles,
-``none``, is part of every campaign (added if absent) to count false alarms. The file is
-checked against :data:`SCHEMA`; every fault raises :class:`~cosim.scenario.ScenarioError`
-naming the key and the file.
+obstacle's surface meets the planned path, :mod:`.contact_timing`). Keys are dotted
+scenario keys (``controller.K``) or ``mismatch``: the controller's masses and inertias off
+by that percentage from the plant's. A case without obstacles, ``none``, is part of every
+campaign (added if absent) to count false alarms. The file is checked against
+:data:`SCHEMA`; every fault raises :class:`~cosim.scenario.ScenarioError` naming the key
+and the file.
 """
 
 from __future__ import annotations

@@ -45,11 +45,15 @@ class StrikeTiming:
         The link (1-based) it touches first.
     depth : float
         How far (m) the goal pose's nearest link reaches inside the obstacle's surface (< 0: it stays outside).
+    clearance : float or None
+        Smallest gap (m) between the obstacle's surface and any other link up to the first contact (an
+        obstacle at the elbow touches both links at once, and the plant may name either).
     """
 
     t_contact: float | None
     link: int | None
     depth: float
+    clearance: float | None = None
 
 
 def planned_path(q_start, q_d, omega: float, t: np.ndarray) -> np.ndarray:
@@ -101,10 +105,12 @@ def _distances(robot: ArmParameters, q: np.ndarray, center) -> np.ndarray:
 def contact_timing(robot: ArmParameters, q_start, q_d, omega: float, stop_time: float, obstacle: dict) -> StrikeTiming:
     """The planned first contact with ``obstacle`` (``center`` m, ``radius`` m) within ``stop_time`` s."""
     t = np.arange(0.0, stop_time + STEP / 2, STEP)
-    inside = _distances(robot, planned_path(q_start, q_d, omega, t), obstacle["center"]) < obstacle["radius"]
+    gaps = _distances(robot, planned_path(q_start, q_d, omega, t), obstacle["center"]) - obstacle["radius"]
     depth = obstacle["radius"] - float(np.min(_distances(robot, np.atleast_2d(q_d), obstacle["center"])))
-    hits = np.flatnonzero(inside.any(axis=1))
+    hits = np.flatnonzero((gaps < 0).any(axis=1))
     if hits.size == 0:
         return StrikeTiming(None, None, depth)
     k = hits[0]
-    return StrikeTiming(float(t[k]), int(np.flatnonzero(inside[k])[0]) + 1, depth)
+    link = int(np.argmin(gaps[k]))
+    others = np.delete(gaps[: k + 1], link, axis=1)
+    return StrikeTiming(float(t[k]), link + 1, depth, float(others.min()) if others.size else None)

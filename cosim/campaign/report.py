@@ -76,9 +76,9 @@ def _scorecard(card: dict) -> list[str]:
             "those; false alarms over the runs that never touched an obstacle. In bold: short of the target.", "",
             *_table([card["group"], "false alarms", f"detected within {window * 1e3:g} ms", "isolation",
                      "median delay", f"contacts below θ₀ within {window * 1e3:g} ms"], body),
-            f"Contacts below θ₀: the plant's true contact torque stayed under the threshold θ₀ on every joint for the "
-            f"whole {window * 1e3:g} ms (not a collision by the paper's definition); they remain in the detection rate, "
-            "and the rate over the other contacts is given beside them.", ""]
+            f"Contacts below θ₀: the plant's true contact torque stayed under the threshold θ₀ on every joint for "
+            f"the whole {window * 1e3:g} ms (not a collision by the paper's definition); they remain in the "
+            "detection rate, and the rate over the other contacts is given beside them.", ""]
 
 
 def _roc(s: dict, figures: dict) -> list[str]:

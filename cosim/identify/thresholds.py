@@ -57,7 +57,8 @@ from symbolic.parameters import ArmParameters
 from .estimate import EDGE, filtered_velocity
 from .experiment import Record
 
-__all__ = ["NOISE_VELOCITIES", "STICK_WIDTHS", "DynamicThreshold", "bound", "compensation_velocity", "fit_threshold", "replay_residual", "stick_shape",
+__all__ = ["NOISE_VELOCITIES", "STICK_WIDTHS", "DynamicThreshold", "bound", "compensation_velocity", "fit_threshold",
+           "replay_residual", "stick_shape",
            "velocity_noise"]
 
 #: The compensation's smoothing velocity v_c in RMS noises of the velocity estimate (at 3, pure
@@ -146,7 +147,10 @@ def stick_shape(v: np.ndarray, v_w) -> np.ndarray:
 
 
 def _least_bound(need: np.ndarray, v: np.ndarray, v_w: float | None) -> tuple[np.ndarray, float]:
-    """(extra floor, D, a) of the least mean bound over ``need`` (N m) at speeds ``v``, and that mean (D = 0: no v_w)."""
+    """(extra floor, D, a) of the least mean bound over ``need`` (N m) at speeds ``v``, and that mean.
+
+    Without a width ``v_w`` (rad/s), D is held at 0.
+    """
     hard = need > 0
     X = np.column_stack([np.ones(len(need)), stick_shape(v, v_w or 1.0), np.abs(v)])
     limits = [(0, None), (0, None if v_w else 0), (0, None)]
@@ -169,7 +173,8 @@ def bound(r: np.ndarray, v: np.ndarray, theta0: np.ndarray, margin: float, width
     (floor N m, D N m, v_w rad/s, a N m s/rad), each of length n.
     """
     n = r.shape[1]
-    floor, stick, v_w, a = np.array(theta0, float), np.zeros(n), np.full(n, float(widths[0]) if widths else 1.0), np.zeros(n)
+    floor, stick, a = np.array(theta0, float), np.zeros(n), np.zeros(n)
+    v_w = np.full(n, float(widths[0]) if widths else 1.0)
     for i in range(n):
         need = margin * np.abs(r[:, i]) - theta0[i]
         if not np.any(need > 0):
