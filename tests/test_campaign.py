@@ -155,6 +155,9 @@ def test_contacts_detected_within_tens_of_ms_and_isolated(finished):
     for r in hits:
         assert 0.0 < r["detection_delay"] < 0.05 and r["isolated_link"] == r["true_link"]
         assert r["r_peak_contact"] > 0.05
+        # the exact model's residual is the contact torque through a first-order lag: in the same window its peak
+        # cannot exceed the true torque's (contact_peak, in units of theta_0 = 0.02 N m) by more than the noise
+        assert r["contact_peak"] > 1 and 0.02 * r["contact_peak"] > r["r_peak_contact"] - 0.005
 
 
 def test_report_files(campaign, finished):
@@ -269,7 +272,8 @@ def _row(i: int, struck: int, isolated: int, delay: float | None) -> dict:
     return {"run_id": f"r{i}", "case": f"link{struck}", "status": "ok", "error": "", "true_link": struck,
             "t_first_contact": t_contact, "isolated_link": isolated, "false_alarms": 0,
             "t_detect": None if delay is None else 0.5 + delay, "detection_delay": delay,
-            "r_peak_free": 0.01, "r_peak_contact": 0.05 if struck else None, "wall_time_s": 0.1}
+            "r_peak_free": 0.01, "r_peak_contact": 0.05 if struck else None, "contact_peak": 3.0 if struck else None,
+            "wall_time_s": 0.1}
 
 
 def test_statistics_report_and_plots_cover_every_link_of_a_three_joint_arm(tmp_path):

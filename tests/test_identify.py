@@ -136,6 +136,13 @@ def test_the_step_reports_dynamic_thresholds_never_below_theta0_and_the_contact_
     assert list(out.output.threshold) == pytest.approx([0.03, 0.03], abs=1e-15)  # at rest: theta_0 + D
 
 
+def test_a_standstill_term_without_a_positive_width_is_refused():
+    config = from_mapping(_rough(), "f.toml").controller
+    config.threshold_stick, config.threshold_stick_velocity = [0.01, 0.01], [0.1, 0.0]
+    with pytest.raises(ControllerError, match="threshold_stick_velocity"):
+        Controller(config)
+
+
 def test_a_controller_friction_without_smoothing_velocity_is_refused():
     config = from_mapping(_rough(), "f.toml").controller
     config.friction = [0.01, 0.01, 0.02, 0.02, 0.0]
