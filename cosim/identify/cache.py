@@ -31,9 +31,9 @@ __all__ = ["CACHE", "distinct_identifications", "identified_mapping", "plant_key
 
 CACHE = Path(__file__).resolve().parents[2] / "build" / "identify-cache"
 #: Version of what an identification computes: part of the key, so a cache written by an older method
-#: (2: the compensation's smoothing and the threshold's fitted floors; 3: the standstill term) is never
-#: read as this one's.
-METHOD = 3
+#: (2: the compensation's smoothing and the threshold's fitted floors; 3: the standstill term; 4: its
+#: height at least the Coulomb coefficient) is never read as this one's.
+METHOD = 4
 #: Controller keys the identification depends on (its prior, and the residual its threshold fit replays).
 _CONTROLLER_KEYS = ("mass_scale", "inertia_scale", "sample_time", "K", "threshold", "thresholds", "observer_omega")
 

@@ -32,7 +32,13 @@ velocity term what grows with speed (viscous and inertial errors). Without the s
 term the floor had to cover the reversals, and so stayed high while the joint moved (the
 robust campaign's median delay 32 ms). Its width ``v_w,i`` is the one of
 :data:`STICK_WIDTHS` (in units of the compensation's smoothing v_c, where ``tanh`` has
-turned over) whose program has the least mean bound. The law's torque term
+turned over) whose program has the least mean. Its height is at least the identified
+Coulomb coefficient, ``D_i >= c_i``: at rest the compensation has faded to nothing while the
+plant's friction may be anywhere in ``[-c_i, c_i]``, which the model cannot explain whether or
+not the validation run happened to dwell there (it rarely does: its joints keep moving). In the
+robust campaign joint 2 creeps through whole runs; with ``D_2`` fitted to 0-0.0026 N m its
+residual sat at -0.011 N m before contact, and rose over theta_2 in three link-1 hits. The
+law's torque term
 ``b_i |tau_i - g_i(q)|`` is not fitted (``b = 0``): while an obstacle holds the arm the
 controller pushes against it, ``tau - g`` grows with the contact torque itself, and the
 bound rises with the very torque it should detect (measured: with the fitted ``b_1`` of up
@@ -137,7 +143,8 @@ def fit_threshold(robot: ArmParameters, config: ControllerConfig, record: Record
     keep = slice(round(skip / (record.t[1] - record.t[0])), None)
     theta0 = np.asarray(config.thresholds if config.thresholds is not None else [config.threshold] * robot.n)
     widths = [w * robot.friction.velocity for w in STICK_WIDTHS] if robot.friction.velocity > 0 else ()
-    floor, stick, v_w, a = bound(r[keep], v[keep], theta0, margin, widths)
+    coulomb = np.asarray(robot.friction.coulomb) if widths else np.zeros(robot.n)
+    floor, stick, v_w, a = bound(r[keep], v[keep], theta0, margin, widths, coulomb)
     return DynamicThreshold(theta0, floor, stick, v_w, a, margin, np.max(np.abs(r[keep]), axis=0))
 
 
@@ -146,27 +153,31 @@ def stick_shape(v: np.ndarray, v_w) -> np.ndarray:
     return np.maximum(0.0, 1.0 - np.abs(v) / v_w)
 
 
-def _least_bound(need: np.ndarray, v: np.ndarray, v_w: float | None) -> tuple[np.ndarray, float]:
+def _least_bound(need: np.ndarray, v: np.ndarray, v_w: float | None, d_min: float) -> tuple[np.ndarray, float]:
     """(extra floor, D, a) of the least mean bound over ``need`` (N m) at speeds ``v``, and that mean.
 
-    Without a width ``v_w`` (rad/s), D is held at 0.
+    D is at least ``d_min`` (N m); without a width ``v_w`` (rad/s) it is held at 0.
     """
-    hard = need > 0
     X = np.column_stack([np.ones(len(need)), stick_shape(v, v_w or 1.0), np.abs(v)])
-    limits = [(0, None), (0, None if v_w else 0), (0, None)]
+    limits = [(0, None), (d_min, None) if v_w else (0, 0), (0, None)]
+    hard = need > 0
+    if not np.any(hard):  # nothing to cover: the least bound is at the lower limits
+        x = np.array([lo for lo, _ in limits], float)
+        return x, float(X.mean(axis=0) @ x)
     res = scipy.optimize.linprog(X.mean(axis=0), A_ub=-X[hard], b_ub=-need[hard], bounds=limits, method="highs")
     if not res.success:
-        return np.array([np.max(need), 0.0, 0.0]), np.inf
+        return np.array([np.max(need), d_min if v_w else 0.0, 0.0]), np.inf
     return res.x, float(res.fun)
 
 
-def bound(r: np.ndarray, v: np.ndarray, theta0: np.ndarray, margin: float, widths=()):
+def bound(r: np.ndarray, v: np.ndarray, theta0: np.ndarray, margin: float, widths=(), stick_min=None):
     """Per joint the floor, D, v_w and a of the least mean bound over ``margin |r|``.
 
     ``r`` (N m) and ``v`` (rad/s) are samples x n; for each width v_w in ``widths`` (rad/s) the
     linear program minimises the mean of ``floor_i + D_i max(0, 1 - |v_i|/v_w) + a_i |v_i|``
     over the samples subject to it covering ``margin |r_i|`` at each (floor >= ``theta0``,
-    D, a >= 0), and the width of the least mean is kept; with no ``widths``, D = 0 (v_w reported as 1 rad/s).
+    D >= ``stick_min`` (N m per joint, default 0), a >= 0), and the width of the least mean is
+    kept; with no ``widths``, D = 0 (v_w reported as 1 rad/s).
 
     Returns
     -------
@@ -175,11 +186,10 @@ def bound(r: np.ndarray, v: np.ndarray, theta0: np.ndarray, margin: float, width
     n = r.shape[1]
     floor, stick, a = np.array(theta0, float), np.zeros(n), np.zeros(n)
     v_w = np.full(n, float(widths[0]) if widths else 1.0)
+    d_min = np.zeros(n) if stick_min is None else np.asarray(stick_min, float)
     for i in range(n):
         need = margin * np.abs(r[:, i]) - theta0[i]
-        if not np.any(need > 0):
-            continue
-        fits = [(*_least_bound(need, v[:, i], w), w or 1.0) for w in (widths or [None])]
+        fits = [(*_least_bound(need, v[:, i], w, d_min[i]), w or 1.0) for w in (widths or [None])]
         x, _, v_w[i] = min(fits, key=lambda f: f[1])
         floor[i], stick[i], a[i] = theta0[i] + x[0], x[1], x[2]
     return floor, stick, v_w, a
