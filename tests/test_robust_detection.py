@@ -51,6 +51,17 @@ def test_a_residual_high_only_at_standstill_raises_the_bound_there_alone():
     assert bound(r, v, np.array([0.01]), 1.5)[0][0] > 0.012
 
 
+def test_the_standstill_term_is_at_least_the_coulomb_coefficient_even_with_nothing_to_cover():
+    # a residual under theta_0 / margin everywhere: nothing to cover, yet at rest the faded compensation may leave
+    # up to c_i, so D_i = c_i (0.015 N m) at the narrowest width (the least mean), the floor theta_0 and a = 0
+    v = np.linspace(-2.0, 2.0, 4001)[:, None]
+    floor, stick, v_w, a = bound(np.full_like(v, 0.005), v, np.array([0.02]), 1.5, (0.05, 0.1), stick_min=[0.015])
+    assert (floor[0], stick[0], v_w[0], a[0]) == pytest.approx((0.02, 0.015, 0.05, 0.0), abs=1e-12)
+    # with something to cover at rest beyond c_i, D grows past it (the first test's residual: D = 0.018 N m)
+    r = np.where(np.abs(v) < 0.05, 0.008 + 0.012 * (1 - np.abs(v) / 0.05), 0.008)
+    assert bound(r, v, np.array([0.01]), 1.5, (0.05,), stick_min=[0.01])[1][0] == pytest.approx(0.018, abs=1e-9)
+
+
 def test_the_velocity_noise_is_the_estimates_rms_about_the_filtered_encoders():
     t = np.arange(10000) * 1e-3
     q = np.column_stack([0.5 * np.sin(2 * np.pi * 0.2 * t), 0.3 * np.cos(2 * np.pi * 0.3 * t)])
