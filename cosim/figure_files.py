@@ -1,15 +1,20 @@
 """Matplotlib figures written as PNG files: one ``savefig`` and one PNG setting for every figure of a run
-and of a campaign.
+and of a campaign, and a run's figures drawn by two processes.
 
 PIL encodes a run's figure in ~40 ms at its default zlib level 6 and in ~20 ms at level 1, the file
-~5 % larger (measured on ``fig3_residuals.png``), so :data:`PNG_COMPRESS_LEVEL` is 1. Drawing the
-figures side by side in processes forked from the run's (the data read copy-on-write) was measured
-and not kept: on this project's 2-core VM the forked drawers took 2-2.5x a figure's serial time for
-their first figures, and nine figures took as long forked as serially (1.1 s both) or longer.
+~5 % larger (measured on ``fig3_residuals.png``), so :data:`PNG_COMPRESS_LEVEL` is 1. Drawing is
+matplotlib's Python (ticks, text layout, artists), ~0.1 s of one core per figure whatever the data,
+so :func:`write_pngs` can hand every second figure to a process forked from the caller's (the data
+read copy-on-write, nothing sent): on two cores the nine figures of a run take about the time of
+five. The fork inherits the caller's state as is, so the caller must run no other threads
+that the child could need (a run's log writer has finished by then).
 """
 
 from __future__ import annotations
 
+import contextlib
+import os
+import pickle
 from collections.abc import Callable
 from pathlib import Path
 
@@ -30,7 +35,69 @@ def save_png(fig, path: Path, dpi: int) -> Path:
     return Path(path)
 
 
-def write_pngs(figures: dict[Path, Callable], dpi: int) -> list[Path]:
+def _draw(items, dpi: int) -> None:
+    for path, make in items:
+        save_png(make(), Path(path), dpi)
+
+
+def _failure(exc: BaseException) -> bytes:
+    """``exc`` pickled for the parent (as a RuntimeError naming it if it does not pickle)."""
+    try:
+        return pickle.dumps(exc)
+    except Exception:  # an exception holding unpicklable state
+        return pickle.dumps(RuntimeError(f"drawing the figures failed: {type(exc).__name__}: {exc}"))
+
+
+def _forked(items, dpi: int) -> Callable[[], None]:
+    """Draw ``items`` in a forked child; return the function that waits for it and raises its error."""
+    read, write = os.pipe()
+    pid = os.fork()
+    if pid == 0:  # the child: draw, report, and leave without the parent's exit handlers
+        code = 0
+        try:
+            os.close(read)
+            try:
+                _draw(items, dpi)
+                payload = b""
+            except BaseException as exc:  # every error goes back to the parent, Ctrl-C too
+                payload, code = _failure(exc), 1
+            with os.fdopen(write, "wb") as fh:
+                fh.write(payload)
+        finally:
+            os._exit(code)
+    os.close(write)
+
+    def wait() -> None:
+        with os.fdopen(read, "rb") as fh:
+            payload = fh.read()
+        _, status = os.waitpid(pid, 0)
+        if payload:
+            raise pickle.loads(payload)
+        if status != 0:
+            raise RuntimeError(f"the process drawing figures {', '.join(Path(p).name for p, _ in items)} ended "
+                               f"with wait status {status}")
+
+    return wait
+
+
+def write_pngs(figures: dict[Path, Callable], dpi: int, fork: bool = False) -> list[Path]:
     """Draw every figure of ``figures`` (PNG path -> function returning a matplotlib Figure) into its file at
-    ``dpi`` dots per inch; return the paths in the order of ``figures``."""
-    return [save_png(make(), Path(path), dpi) for path, make in figures.items()]
+    ``dpi`` dots per inch; return the paths in the order of ``figures``.
+
+    ``fork`` draws every second figure in a child process forked from this one (POSIX only), the rest here;
+    an error of either (the first of this process's own, else the child's) is raised here, of its own type,
+    once both have finished.
+    """
+    items = [(Path(path), make) for path, make in figures.items()]
+    if not fork or len(items) < 2 or not hasattr(os, "fork"):
+        _draw(items, dpi)
+        return [path for path, _ in items]
+    wait = _forked(items[1::2], dpi)
+    try:
+        _draw(items[0::2], dpi)
+    except BaseException:
+        with contextlib.suppress(BaseException):  # this process's own error is the one raised
+            wait()
+        raise
+    wait()
+    return [path for path, _ in items]

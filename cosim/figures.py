@@ -264,4 +264,4 @@ def write_figures(data, summary: dict, robot, obstacles: list[dict], out_dir: Pa
     out_dir.mkdir(parents=True, exist_ok=True)
     makers = FIGURES if isinstance(robot, ArmParameters) else SPATIAL_FIGURES
     return write_pngs({out_dir / f"{name}.png": partial(_fitted, make, data, summary, robot, obstacles)
-                       for name, make in makers.items()}, DPI)
+                       for name, make in makers.items()}, DPI, fork=True)

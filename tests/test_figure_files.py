@@ -33,12 +33,41 @@ def test_figures_are_written_in_order_each_its_own(tmp_path):
     assert all(p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" for p in paths)
 
 
-def test_a_figure_that_cannot_be_written_raises_its_oserror(tmp_path):
+@pytest.mark.parametrize("fork", [False, True])
+def test_a_figure_that_cannot_be_written_raises_its_oserror(tmp_path, fork):
     figures = _figures(tmp_path)
-    figures[tmp_path / "missing-folder" / "f.png"] = lambda: _sine(9)
+    figures[tmp_path / "missing-folder" / "f.png"] = lambda: _sine(9)  # the 6th: the forked child's with fork
     with pytest.raises(OSError, match="missing-folder"):
-        write_pngs(figures, 80)
+        write_pngs(figures, 80, fork=fork)
     assert not plt.get_fignums()  # the figure that failed is closed too
+
+
+def test_forked_figures_are_the_serial_ones_in_order(tmp_path):
+    """Half the figures drawn in a forked child: the same files, byte for byte, in the same order."""
+    for folder in ("serial", "forked"):
+        (tmp_path / folder).mkdir()
+    serial = write_pngs(_figures(tmp_path / "serial", 7), 80)
+    forked = write_pngs(_figures(tmp_path / "forked", 7), 80, fork=True)
+    assert [p.name for p in forked] == [p.name for p in serial] == [f"f{k}.png" for k in range(1, 8)]
+    assert [p.read_bytes() for p in forked] == [p.read_bytes() for p in serial]
+
+
+def test_forked_child_error_reaches_the_caller_with_its_type(tmp_path):
+    """An error in a figure the child draws is raised in the caller as the error it was (here a ValueError),
+    after this process drew its own figures; its own error comes first when both fail."""
+    figures = _figures(tmp_path, 4)
+    paths = list(figures)
+
+    def bad():
+        raise ValueError("no such column: contact.q")
+
+    figures[paths[1]] = bad  # every second figure is the child's
+    with pytest.raises(ValueError, match="contact.q"):
+        write_pngs(figures, 80, fork=True)
+    assert paths[0].exists() and paths[2].exists()  # this process's figures were written
+    figures[paths[0]] = lambda: (_ for _ in ()).throw(KeyError("own"))
+    with pytest.raises(KeyError, match="own"):
+        write_pngs(figures, 80, fork=True)
 
 
 @pytest.fixture(scope="module")
