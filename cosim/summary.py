@@ -53,13 +53,15 @@ def joint_positions(robot: ArmParameters, q: np.ndarray) -> np.ndarray:
     return out.reshape(n + 1, 2, rows).transpose(2, 0, 1)
 
 
-def true_contact_distance(robot: ArmParameters, data) -> np.ndarray:
-    """Distance (m) of the plant's contact point from the joint of the link in contact (NaN if none)."""
-    joints = joint_positions(robot, data["state.q"])
-    link = data["contact.link"].astype(int)
+def true_contact_distance(robot: ArmParameters, data, use: np.ndarray | None = None) -> np.ndarray:
+    """Distance (m) of the plant's contact point from the joint of the link in contact (NaN if none), at the
+    rows ``use`` (a boolean mask) or all; the kinematics are evaluated at those rows only."""
+    use = slice(None) if use is None else use
+    joints = joint_positions(robot, data["state.q"][use])
+    link = data["contact.link"][use].astype(int)
     rows = np.arange(len(link))
     base = joints[rows, np.clip(link - 1, 0, robot.n - 1)]
-    point = np.stack([data["contact.x"], data["contact.y"]], axis=1)
+    point = np.stack([data["contact.x"][use], data["contact.y"][use]], axis=1)
     d = np.linalg.norm(point - base, axis=1)
     return np.where(link > 0, d, np.nan)
 
@@ -93,7 +95,7 @@ def _contact_estimate(robot: ArmParameters, data, v_threshold: float) -> dict:
            "force_estimated": float(np.median(f_est)), "force_error": float(np.median(np.abs(f_est - f_true)))}
     if isinstance(robot, SpatialParameters):  # the contact point is given, not estimated: no distance
         return out | {"distance_error": None}
-    d_true = true_contact_distance(robot, data)[use]
+    d_true = true_contact_distance(robot, data, use)
     d_est = data["estimate.distance"][use]
     return out | {"distance_true": float(np.median(d_true)), "distance_estimated": float(np.median(d_est)),
                   "distance_error": float(np.median(np.abs(d_est - d_true)))}
@@ -133,17 +135,17 @@ def _contact_estimate_hybrid(robot: ArmParameters, data, t_switch, Ts: float) ->
     f_true, f_est = data["contact.force"], estimated_force(data)
     width = max(1, round(ESTIMATE_AVERAGE / Ts))
 
-    def rel(est, true):
-        return float(np.median(np.abs(est[use] - true[use]) / true[use]))
+    def rel(est, true, at=use):  # ``true`` given at every row, or (``at=slice(None)``) at the rows used only
+        return float(np.median(np.abs(est[use] - true[at]) / true[at]))
 
     out = {"samples": int(use.sum()), "average_s": width * Ts, "force_true": float(np.median(f_true[use])),
            "force_rel_error": rel(f_est, f_true), "force_rel_error_averaged": rel(_moving_mean(f_est, use, width),
                                                                                 f_true)}
     if isinstance(robot, SpatialParameters):
         return out
-    d_true, d_est = true_contact_distance(robot, data), data["estimate.distance"]
-    return out | {"distance_true": float(np.median(d_true[use])), "distance_rel_error": rel(d_est, d_true),
-                  "distance_rel_error_averaged": rel(_moving_mean(d_est, use, width), d_true)}
+    d_true, d_est, every = true_contact_distance(robot, data, use), data["estimate.distance"], slice(None)
+    return out | {"distance_true": float(np.median(d_true)), "distance_rel_error": rel(d_est, d_true, every),
+                  "distance_rel_error_averaged": rel(_moving_mean(d_est, use, width), d_true, every)}
 
 
 def _hybrid(data, t_switch) -> dict | None:
