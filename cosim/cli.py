@@ -11,7 +11,9 @@ message says which `make` target builds it), 130 interrupted. Errors are one lin
 from __future__ import annotations
 
 import argparse
+import os
 import sys
+import threading
 import time
 import traceback
 from pathlib import Path
@@ -255,5 +257,21 @@ def main(argv: list[str] | None = None) -> int:
     return code
 
 
+def entry() -> None:
+    """The console script (and ``python -m cosim.cli``): :func:`main`, then the process ends at once.
+
+    The interpreter's own teardown (a last garbage collection over every object of matplotlib, CasADi and
+    the run's data) took 0.1-0.5 s after the last line was printed. By then every file a command writes is
+    closed, so with no other thread alive the output is flushed and the process leaves with ``os._exit``
+    (exit handlers skipped); otherwise (a Dask cluster's threads) it exits as usual.
+    """
+    code = main()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    if threading.active_count() == 1:
+        os._exit(code)
+    sys.exit(code)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    entry()
