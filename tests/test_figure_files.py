@@ -62,7 +62,7 @@ def test_forked_child_error_reaches_the_caller_with_its_type(tmp_path):
         raise ValueError("no such column: contact.q")
 
     figures[paths[1]] = bad  # every second figure is the child's
-    with pytest.raises(ValueError, match="contact.q"):
+    with pytest.raises(ValueError, match=r"contact\.q"):
         write_pngs(figures, 80, fork=True)
     assert paths[0].exists() and paths[2].exists()  # this process's figures were written
     figures[paths[0]] = lambda: (_ for _ in ()).throw(KeyError("own"))
