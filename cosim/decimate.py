@@ -14,8 +14,11 @@ import numpy as np
 
 __all__ = ["BINS", "envelope"]
 
-#: Slices per line: more than the pixel columns of the widest figure (7 in at 110 dpi = 770).
-BINS = 1000
+#: Slices per line: over twice the pixel columns of the widest figure (7 in at 110 dpi = 770). The slices
+#: do not line up with the columns, so a column's edge cuts a slice: with 1000 the reduced line fell up to
+#: 3 pixels short of a column's extreme on steep flanks (6 % of the columns), with 2000 at most 1 pixel
+#: (tests/test_decimate.py).
+BINS = 2000
 
 
 def envelope(t: np.ndarray, y: np.ndarray, bins: int = BINS) -> tuple[np.ndarray, np.ndarray]:

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from codegen.robot_file import load_robot
-from cosim.decimate import envelope
+from cosim.decimate import BINS, envelope
 from cosim.summary import _joints_function
 from symbolic.arm import PlanarArm
 from symbolic.vectorized import evaluate
@@ -40,7 +40,7 @@ def test_envelope_keeps_every_extreme_and_gap_of_a_long_line():
     y[1234] = 5.0  # a one-sample spike
     y[50_000:50_010] = np.nan  # a gap
     td, yd = envelope(t, y)
-    assert len(td) <= 5000 and np.all(np.diff(td) > 0)
+    assert len(td) <= 5 * BINS and np.all(np.diff(td) > 0)
     assert np.nanmax(yd) == 5.0 and np.nanmin(yd) == np.nanmin(y)
     assert np.isnan(yd).any() and td[np.isnan(yd)][0] == t[50_000]
     # every kept sample is a real one, and each slice's range is kept
