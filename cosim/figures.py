@@ -24,16 +24,18 @@ from matplotlib.collections import LineCollection
 from symbolic.parameters import ArmParameters
 
 from .decimate import envelope
-from .figure_files import DPI, write_pngs
+from .figure_files import write_pngs
 from .summary import joint_positions
 
-__all__ = ["DPI", "FIGURES", "MARGINS", "figure_makers", "write_figures"]
+__all__ = ["FIGURES", "MARGINS", "write_figures"]
 
 #: Where the axes of a time-series figure (7 x 3.4 in) sit, as fractions of the figure (the left one a
 #: first guess, then :func:`_fit_left`).
 MARGINS = {"left": 0.11, "right": 0.985, "bottom": 0.14, "top": 0.925}
 #: Left of the y tick labels (pt): the figure's edge to the axis label, its height, the label's pad.
 _LEFT_OF_TICK_LABELS = 3.0 + 11.7 + 4.0
+#: Resolution of the PNG files, dots per inch.
+DPI = 110
 
 _BLUE, _RED = "tab:blue", "tab:red"
 #: Joint i is drawn in colour i: blue and red as the paper's first two, then the tab cycle.
@@ -253,19 +255,13 @@ FIGURES = {
 }
 
 
-def figure_makers(data, summary: dict, robot, obstacles: list[dict], out_dir: Path) -> dict[Path, partial]:
-    """``out_dir/<name>.png`` -> the function drawing it, for every figure of :data:`FIGURES` (a spatial arm's:
-    :data:`cosim.figures_spatial.SPATIAL_FIGURES`); creates ``out_dir``."""
+def write_figures(data, summary: dict, robot, obstacles: list[dict], out_dir: Path) -> list[Path]:
+    """Save every figure of :data:`FIGURES` (a spatial arm's: :data:`cosim.figures_spatial.SPATIAL_FIGURES`) as
+    ``out_dir/<name>.png``; return the paths."""
     from .figures_spatial import SPATIAL_FIGURES
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     makers = FIGURES if isinstance(robot, ArmParameters) else SPATIAL_FIGURES
-    return {out_dir / f"{name}.png": partial(_fitted, make, data, summary, robot, obstacles)
-            for name, make in makers.items()}
-
-
-def write_figures(data, summary: dict, robot, obstacles: list[dict], out_dir: Path) -> list[Path]:
-    """Save every figure of :func:`figure_makers` as PNG, half of them in a forked process
-    (:class:`cosim.figure_files.ForkedDrawer`); return the paths."""
-    return write_pngs(figure_makers(data, summary, robot, obstacles, out_dir), DPI, fork=True)
+    return write_pngs({out_dir / f"{name}.png": partial(_fitted, make, data, summary, robot, obstacles)
+                       for name, make in makers.items()}, DPI, fork=True)

@@ -22,7 +22,6 @@ import os
 import subprocess
 import sys
 import zipfile
-from functools import partial
 from importlib import metadata as importlib_metadata
 from pathlib import Path
 
@@ -33,7 +32,6 @@ from symbolic.parameters import ArmParameters
 from . import resources
 from .defaults import LOG_ENCODING
 from .engines import build_hint
-from .figure_files import DPI, ForkedDrawer
 from .master import SimulationError, default_plant, simulate
 from .mcap_log import RunLogWriter, read_run
 from .reaction_measures import reaction_summary
@@ -179,21 +177,14 @@ def _prepare(out_dir: Path) -> None:
         raise OutputDirError(f"output folder {out_dir} is not writable: {exc.strerror or exc}") from None
 
 
-def _figure_makers(data, scenario: Scenario, folder: Path):
-    """The run's figures as a function of its summary (:func:`cosim.figures.figure_makers`)."""
-    from .figures import figure_makers  # matplotlib: only once a run has data to draw
-
-    return lambda summary: figure_makers(data, summary, scenario.robot, scenario.obstacles, folder)
-
-
 def _finish(data, scenario: Scenario, out_dir: Path, wall: float | None, notes: list[str],
             status: dict | None = None) -> dict:
-    # a child forked now imports matplotlib while the summary is computed here, then draws half the figures
-    with ForkedDrawer(partial(_figure_makers, data, scenario, out_dir / "figures"), DPI) as drawer:
-        summary = {"status": "ok", **(status or {}), "scenario": scenario.name,
-                   **summarize(data, scenario.robot, scenario.controller.v_threshold, wall,
-                               min(scenario.controller.K)), "reaction": reaction_summary(data, scenario)}
-        figures = drawer.draw(summary)
+    from .figures import write_figures  # matplotlib: only once a run has data to draw
+
+    summary = {"status": "ok", **(status or {}), "scenario": scenario.name,
+               **summarize(data, scenario.robot, scenario.controller.v_threshold, wall, min(scenario.controller.K)),
+               "reaction": reaction_summary(data, scenario)}
+    figures = write_figures(data, summary, scenario.robot, scenario.obstacles, out_dir / "figures")
     write_atomic(out_dir / "report.md", render(summary, scenario.name, [p.name for p in figures], notes))
     write_atomic(out_dir / "summary.json", json.dumps(summary, indent=2) + "\n")
     return summary

@@ -3,8 +3,6 @@ and the run figures' axes sit where a layout engine would put them."""
 
 from __future__ import annotations
 
-import os
-
 import matplotlib
 
 matplotlib.use("Agg")
@@ -12,7 +10,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pytest
 
-from cosim.figure_files import ForkedDrawer, write_pngs
+from cosim.figure_files import write_pngs
 
 DATA = np.sin(np.linspace(0.0, 20.0, 4000))
 
@@ -103,42 +101,3 @@ def test_run_figures_axes_where_a_layout_engine_would_put_them(paper_run):
         assert fitted == pytest.approx(fig.axes[0].get_position().x0, abs=3 / 770), name
         assert fitted > 0.06, name  # room for labels at all
         plt.close(fig)
-
-
-def test_forked_drawer_draws_figures_of_the_argument_sent_after_the_fork(tmp_path):
-    """The child is forked before the argument exists (a run's summary): the figures it draws are those of
-    the argument sent later, the same files as drawn serially."""
-    def load():
-        return lambda k: {tmp_path / f"forked-{i}.png": (lambda i=i: _sine(k * i)) for i in range(1, 5)}
-
-    with ForkedDrawer(load, 80) as drawer:
-        argument = 3  # computed here while the child waits
-        paths = drawer.draw(argument)
-    assert [p.name for p in paths] == [f"forked-{i}.png" for i in range(1, 5)]
-    serial = write_pngs({tmp_path / f"serial-{i}.png": (lambda i=i: _sine(3 * i)) for i in range(1, 5)}, 80)
-    assert [p.read_bytes() for p in paths] == [p.read_bytes() for p in serial]
-
-
-def test_forked_drawer_left_without_drawing_ends_its_child(tmp_path):
-    with pytest.raises(ZeroDivisionError):
-        with ForkedDrawer(lambda: lambda _: _figures(tmp_path), 80) as drawer:
-            pid = drawer.pid
-            raise ZeroDivisionError("the summary failed")
-    assert pid and drawer.pid is None
-    with pytest.raises(ChildProcessError):
-        os.waitpid(pid, os.WNOHANG)  # reaped: no child left behind
-    assert not list(tmp_path.glob("*.png"))
-
-
-def test_forked_drawer_child_that_fails_to_load_reports_it(tmp_path):
-    """An import that fails in the child only (here: by its pid) is raised here once this process drew."""
-    parent = os.getpid()
-
-    def load():
-        if os.getpid() != parent:
-            raise ImportError("no module named matplotlib (child)")
-        return lambda _: _figures(tmp_path, 2)
-
-    with pytest.raises(ImportError, match="child"), ForkedDrawer(load, 80) as drawer:
-        drawer.draw(None)
-    assert (tmp_path / "f1.png").exists()  # this process's own figure
