@@ -5,9 +5,13 @@ PIL encodes a run's figure in ~40 ms at its default zlib level 6 and in ~20 ms a
 ~5 % larger (measured on ``fig3_residuals.png``), so :data:`PNG_COMPRESS_LEVEL` is 1. Drawing is
 matplotlib's Python (ticks, text layout, artists), ~0.1 s of one core per figure whatever the data,
 so :func:`write_pngs` can hand every second figure to a process forked from the caller's (the data
-read copy-on-write, nothing sent): on two cores the nine figures of a run take about the time of
-five. The fork inherits the caller's state as is, so the caller must run no other threads
-that the child could need (a run's log writer has finished by then).
+read copy-on-write, nothing sent). The nine figures of a 200 s ``paper`` run, drawn in fresh processes,
+took 1.2-1.4 s of CPU serially and 0.8 s here beside 0.7 s in the child forked: that is the wall time
+with a second core free; on a machine busy with other sessions the kernel's per-session share of the
+cores leaves the wall time as it was (measured at load 5-10). The former drawback, each process paying
+its first figure's one-off costs, remains (~0.15 s of the 0.8). A fork copies the calling thread only
+(a lock another thread held would stay held in the child), so with any other thread running
+(``cosim run --live``'s server) every figure is drawn here.
 """
 
 from __future__ import annotations
@@ -15,6 +19,7 @@ from __future__ import annotations
 import contextlib
 import os
 import pickle
+import threading
 from collections.abc import Callable
 from pathlib import Path
 
@@ -84,12 +89,13 @@ def write_pngs(figures: dict[Path, Callable], dpi: int, fork: bool = False) -> l
     """Draw every figure of ``figures`` (PNG path -> function returning a matplotlib Figure) into its file at
     ``dpi`` dots per inch; return the paths in the order of ``figures``.
 
-    ``fork`` draws every second figure in a child process forked from this one (POSIX only), the rest here;
+    ``fork`` draws every second figure in a child process forked from this one (POSIX only, and only when no
+    other thread runs), the rest here;
     an error of either (the first of this process's own, else the child's) is raised here, of its own type,
     once both have finished.
     """
     items = [(Path(path), make) for path, make in figures.items()]
-    if not fork or len(items) < 2 or not hasattr(os, "fork"):
+    if not fork or len(items) < 2 or not hasattr(os, "fork") or threading.active_count() > 1:
         _draw(items, dpi)
         return [path for path, _ in items]
     wait = _forked(items[1::2], dpi)

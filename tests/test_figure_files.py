@@ -101,3 +101,23 @@ def test_run_figures_axes_where_a_layout_engine_would_put_them(paper_run):
         assert fitted == pytest.approx(fig.axes[0].get_position().x0, abs=3 / 770), name
         assert fitted > 0.06, name  # room for labels at all
         plt.close(fig)
+
+
+def test_no_fork_while_another_thread_runs(tmp_path, monkeypatch):
+    """A fork copies only the calling thread: with another one running (a live view's server) every figure
+    is drawn here."""
+    import threading
+
+    def refuse():
+        raise AssertionError("forked while another thread ran")
+
+    monkeypatch.setattr("os.fork", refuse)
+    stop = threading.Event()
+    other = threading.Thread(target=stop.wait)
+    other.start()
+    try:
+        paths = write_pngs(_figures(tmp_path, 3), 80, fork=True)
+    finally:
+        stop.set()
+        other.join()
+    assert all(p.exists() for p in paths)
