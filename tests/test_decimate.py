@@ -10,8 +10,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from cosim.decimate import BINS, envelope
-from cosim.figure_files import DPI
-from cosim.figures import MARGINS
+from cosim.figures import DPI, MARGINS
 
 T = np.arange(200_001) * 1e-3  # a 200 s run at 1 kHz
 RNG = np.random.default_rng(7)
