@@ -18,10 +18,9 @@ import numpy as np
 
 from symbolic.spatial_parameters import SpatialParameters
 
-from .obstacles import _segment_distance
 from .spatial_kinematics import chain_points, link_point
 
-__all__ = ["Strike", "sphere_on_path"]
+__all__ = ["Strike", "sphere_on_path", "time_on_path"]
 
 #: Poses sampled along the path to check that the chosen link is the first one struck.
 _SAMPLES = 200
@@ -51,6 +50,14 @@ class Strike:
     clearance: float
 
 
+def _segments_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Distance (m) from point ``p`` to each segment ``a[...]``-``b[...]`` (arrays of shape (..., 3))."""
+    ab, ap = b - a, p - a
+    length2 = np.einsum("...i,...i", ab, ab)
+    s = np.clip(np.einsum("...i,...i", ap, ab) / np.where(length2 > 0, length2, 1.0), 0.0, 1.0)
+    return np.linalg.norm(ap - s[..., None] * ab, axis=-1)
+
+
 def sphere_on_path(robot: SpatialParameters, q_start, q_d, link: int, offset, radius: float,
                    fraction: float = 0.6, link_radius: float = 0.0) -> Strike:
     """The sphere of ``radius`` (m) that ``offset`` (m, ``link``'s frame) touches at ``fraction`` of the path.
@@ -73,11 +80,29 @@ def sphere_on_path(robot: SpatialParameters, q_start, q_d, link: int, offset, ra
     normal = motion / np.linalg.norm(motion)
     center = points[-1] + (radius + link_radius) * normal
     chain = chain_points(robot, path[:-1])
-    clearance = min(_segment_distance(center, pose[k], pose[k + 1]) for pose in chain
-                    for k in range(1, robot.n + 1) if k != link) - radius - link_radius
+    others = [k for k in range(1, robot.n + 1) if k != link]
+    clearance = float(_segments_distance(center, chain[:, others], chain[:, [k + 1 for k in others]]).min()
+                      - radius - link_radius)
     if clearance <= 0:
         raise ValueError(f"another link meets the sphere before link {link} does (clearance {clearance:.4f} m)")
     at_strike = np.repeat(path[-1:], 3, axis=0)
     axes = link_point(robot, at_strike, link, np.eye(3)) - link_point(robot, at_strike, link, np.zeros(3))
     surface = np.asarray(offset, dtype=float) + link_radius * (axes @ normal)  # row i: the link's axis i, R e_i
     return Strike(center, surface, normal, float(clearance))
+
+
+def time_on_path(fraction: float, omega: float) -> float:
+    """Time (s) from rest at which the arm is ``fraction`` of the way along its path at bandwidth ``omega`` (rad/s).
+
+    Solves ``1 - (1 + w t) exp(-w t) = fraction`` (the critically damped profile above) by bisection; the
+    left side increases with t, so the root is unique.
+    """
+    if not 0.0 <= fraction < 1.0:
+        raise ValueError(f"fraction must be in [0, 1), got {fraction}")
+    lo, hi = 0.0, 1.0
+    while 1.0 - (1.0 + hi) * np.exp(-hi) < fraction:
+        hi *= 2.0
+    for _ in range(100):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if 1.0 - (1.0 + mid) * np.exp(-mid) < fraction else (lo, mid)
+    return 0.5 * (lo + hi) / omega

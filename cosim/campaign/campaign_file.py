@@ -6,7 +6,8 @@ edits the base, ``[grid]`` lists values whose every combination is run, ``[rando
 gives distributions drawn afresh for each run (``{choice = [...]}`` or
 ``{uniform = [lo, hi]}``, lo/hi scalars or equal-length lists), and ``[cases.<name>]``
 place obstacles (their fields may be distributions too) so that link 1 or link 2 is
-struck. Keys are dotted scenario keys (``controller.K``) or ``mismatch``: the controller's
+struck (or ``strike = {link, along, fraction}`` in place of a centre: :mod:`.strikes`
+places the sphere on the run's path). Keys are dotted scenario keys (``controller.K``) or ``mismatch``: the controller's
 masses and inertias off by that percentage from the plant's. A case without obstacles,
 ``none``, is part of every campaign (added if absent) to count false alarms. The file is
 checked against :data:`SCHEMA`; every fault raises :class:`~cosim.scenario.ScenarioError`
@@ -71,7 +72,12 @@ def _table(props: dict, required: tuple = ()) -> dict:
     return {"type": "object", "properties": props, "additionalProperties": False, "required": list(required)}
 
 
-_obstacle = _table({k: {} for k in ("center", "radius", "stiffness", "damping")}, ("center", "radius", "stiffness"))
+_strike = _table({"link": {"type": "integer", "minimum": 1}, "along": {}, "fraction": {}},
+                 ("link", "along", "fraction"))
+# an obstacle has a centre, or a strike that places it on the path (.strikes)
+_obstacle = {**_table({k: {} for k in ("center", "radius", "stiffness", "damping")} | {"strike": _strike},
+                      ("radius", "stiffness")),
+             "oneOf": [{"required": ["center"]}, {"required": ["strike"]}]}
 
 SCHEMA = _table({
     "name": {"type": "string", "pattern": NAME_PATTERN},
@@ -197,6 +203,20 @@ def _check_distribution(value, field: str, source: str) -> None:
             raise ScenarioError(field, f"uniform needs lo <= hi, got {lo} and {hi}", source)
 
 
+def _check_strike(strike: dict, field: str, source: str) -> None:
+    """``along`` within [0, 1] and ``fraction`` within (0, 1), as numbers or as distributions' bounds."""
+    for key, lo, hi in (("along", 0.0, 1.0), ("fraction", 0.0, 1.0)):
+        value = strike[key]
+        if isinstance(value, dict):
+            _check_distribution(value, f"{field}.{key}", source)
+            values = value.get("choice") or value["uniform"]
+        else:
+            values = [value]
+        if not all(isinstance(v, int | float) and lo <= v <= hi for v in values) or (key == "fraction" and 0 in values):
+            raise ScenarioError(f"{field}.{key}", f"must be a number in {'(0' if key == 'fraction' else '[0'}, 1] "
+                                f"or a distribution of such numbers, got {value}", source)
+
+
 def set_key(mapping: dict, key: str, value) -> None:
     """Set a dotted scenario key (or :data:`MISMATCH`, a percentage) in a scenario mapping."""
     if key == MISMATCH:
@@ -257,7 +277,9 @@ def parse_campaign(data: dict, source: str = "<campaign>", path: Path | None = N
     for name, obstacles in cases.items():
         for i, ob in enumerate(obstacles):
             for field, value in ob.items():
-                if isinstance(value, dict):
+                if field == "strike":
+                    _check_strike(value, f"cases.{name}.obstacles[{i}].strike", source)
+                elif isinstance(value, dict):
                     _check_distribution(value, f"cases.{name}.obstacles[{i}].{field}", source)
     th = {**DEFAULT_THRESHOLDS, **data.get("analysis", {}).get("thresholds", {})}
     if th["min"] >= th["max"]:

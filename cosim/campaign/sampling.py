@@ -1,7 +1,8 @@
 """Expanding a campaign into run specifications: seeded, deterministic, and stable under edits.
 
 Runs are the product cases x grid points x ``repeats``. Each run draws its ``[random]``
-parameters, its obstacles' distributed fields and its scenario ``seed`` (torque noise) from
+parameters, its obstacles' distributed fields (a ``strike`` is placed on the run's path by
+:mod:`.strikes` once the run's parameters are set) and its scenario ``seed`` (torque noise) from
 a generator seeded by the campaign seed and a hash of (case, grid point, repeat index), so
 adding a grid value or a case leaves every other run's draws, and therefore its id,
 unchanged; runs that differ only in the ``detector`` draw the same values. A run's id is a
@@ -26,6 +27,7 @@ from codegen.robot_file import DEFAULT_ROBOT
 from ..scenario import ScenarioError, from_mapping
 from .campaign_file import DETECTOR, Campaign, set_key
 from .keys import build_key
+from .strikes import STRIKE, place_strike
 
 __all__ = ["RunSpec", "expand", "run_id"]
 
@@ -76,6 +78,13 @@ def _draw(rng: np.random.Generator, value):
     return np.asarray(x).tolist()
 
 
+def _draw_field(rng: np.random.Generator, field: str, value):
+    """An obstacle field's draw; a ``strike`` table's fields each drawn in turn (sorted by name)."""
+    if field == STRIKE:
+        return {k: _draw(rng, value[k]) for k in sorted(value)}
+    return _draw(rng, value)
+
+
 def _rng(campaign: Campaign, case: str, point: dict, repeat: int) -> np.random.Generator:
     point = {k: v for k, v in point.items() if k != DETECTOR}  # detectors are compared on the same draws
     key = hashlib.sha256(_canonical([case, point, repeat]).encode()).digest()
@@ -86,13 +95,15 @@ def _spec(campaign: Campaign, case: str, point: dict, repeat: int, builds: dict)
     rng = _rng(campaign, case, point, repeat)
     params = dict(point)
     params.update({key: _draw(rng, campaign.random[key]) for key in sorted(campaign.random)})
-    obstacles = [{field: _draw(rng, ob[field]) for field in sorted(ob)} for ob in campaign.cases[case]]
+    obstacles = [{field: _draw_field(rng, field, ob[field]) for field in sorted(ob)} for ob in campaign.cases[case]]
     params.setdefault("seed", int(rng.integers(SEED_RANGE)))
     scenario = copy.deepcopy(campaign.base)
     scenario["name"] = f"{campaign.name}-{case}"
-    scenario.setdefault("plant", {})["obstacles"] = obstacles
+    scenario.setdefault("plant", {})["obstacles"] = []
     for key, value in params.items():
         set_key(scenario, key, value)
+    scenario["plant"]["obstacles"] = [place_strike(scenario, ob, f"cases.{case}.obstacles[{i}]", campaign.source)
+                                      if STRIKE in ob else ob for i, ob in enumerate(obstacles)]
     robot = scenario.get("robot", DEFAULT_ROBOT)
     if robot not in builds:  # one digest of each file per expansion
         builds[robot] = build_key(scenario)
