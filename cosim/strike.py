@@ -38,8 +38,8 @@ class Strike:
         The struck point on the link's surface, m, in the link's frame: the contact point to give the
         controller (``controller.contact_point.offset``).
     normal : ndarray
-        Unit direction from the struck point to the centre at the strike pose (the point's direction
-        of motion there); the contact force on the arm is along ``-normal``.
+        Unit direction from the struck point to the centre at the strike pose (the part of the point's
+        motion across the link there); the contact force on the arm is along ``-normal``.
     clearance : float
         Smallest distance (m) from the sphere's surface of any other link before the strike pose.
     """
@@ -63,12 +63,17 @@ def sphere_on_path(robot: SpatialParameters, q_start, q_d, link: int, offset, ra
     """The sphere of ``radius`` (m) that ``offset`` (m, ``link``'s frame) touches at ``fraction`` of the path.
 
     ``link_radius`` (m) is the thickness of the plant's links around their joint-to-joint segments (a
-    capsule's radius): the sphere then touches the link's surface, ``link_radius`` ahead of ``offset``.
+    capsule's radius): the sphere then touches the link's surface, ``link_radius`` ahead of ``offset``
+    (a point on the segment) along the part of its motion across the link, the capsule's normal there.
+    Along the motion itself, a centre ahead of a link moving partly lengthwise lies nearer the segment than
+    ``radius + link_radius``: the capsule was already in the sphere before the strike (on the Panda's link
+    4 from the start of the path).
 
     Raises
     ------
     ValueError
-        If another link meets the sphere first (clearance <= 0) or the point does not move there.
+        If another link meets the sphere first (clearance <= 0), the link's own capsule does (elsewhere
+        than at the point: the point's motion is not normal to the link), or the point does not move there.
     """
     q_start, q_d = np.asarray(q_start, dtype=float), np.asarray(q_d, dtype=float)
     s = np.linspace(0.0, fraction, _SAMPLES + 1)
@@ -77,7 +82,12 @@ def sphere_on_path(robot: SpatialParameters, q_start, q_d, link: int, offset, ra
     motion = points[-1] - points[-2]
     if not np.linalg.norm(motion) > 0:
         raise ValueError(f"link {link}'s point does not move at {fraction:g} of the path from q_start to q_d")
-    normal = motion / np.linalg.norm(motion)
+    ends = chain_points(robot, path[-1:])[0, [link, link + 1]]
+    axis = (ends[1] - ends[0]) / max(np.linalg.norm(ends[1] - ends[0]), 1e-300)
+    normal = motion - (motion @ axis) * axis  # across the link: the capsule's surface normal at the point
+    if not np.linalg.norm(normal) > 1e-9 * np.linalg.norm(motion):
+        raise ValueError(f"link {link}'s point moves along its link at {fraction:g} of the path")
+    normal /= np.linalg.norm(normal)
     center = points[-1] + (radius + link_radius) * normal
     chain = chain_points(robot, path[:-1])
     others = [k for k in range(1, robot.n + 1) if k != link]
@@ -85,6 +95,10 @@ def sphere_on_path(robot: SpatialParameters, q_start, q_d, link: int, offset, ra
                       - radius - link_radius)
     if clearance <= 0:
         raise ValueError(f"another link meets the sphere before link {link} does (clearance {clearance:.4f} m)")
+    own = _segments_distance(center, chain[:, link], chain[:, link + 1]) - radius - link_radius
+    if own.min() <= 0:
+        raise ValueError(f"link {link}'s capsule meets the sphere at {s[int(np.argmax(own <= 0))]:.3f} of the path, "
+                         f"before the point does at {fraction:g}")
     at_strike = np.repeat(path[-1:], 3, axis=0)
     axes = link_point(robot, at_strike, link, np.eye(3)) - link_point(robot, at_strike, link, np.zeros(3))
     surface = np.asarray(offset, dtype=float) + link_radius * (axes @ normal)  # row i: the link's axis i, R e_i

@@ -18,11 +18,14 @@ import pytest
 from cosim.campaign import expand, load_campaign, parse_campaign
 from cosim.campaign.strikes import segment_end
 from cosim.scenario import ScenarioError, from_mapping
-from cosim.spatial_kinematics import chain_points
-from cosim.strike import time_on_path
+from cosim.spatial_kinematics import chain_points, link_point
+from cosim.strike import sphere_on_path, time_on_path
 
 CAMPAIGN = Path(__file__).resolve().parents[1] / "cosim" / "campaigns" / "robust_panda.toml"
 AFTER_CONTACT = 0.2   # s that each contact run must keep after its first contact
+#: s by which the first contact on panda_rough came later than on the ideal path in the campaign (at most
+#: 0.42 s over its contact runs with the identified model: MuJoCo's dry friction holds joint 1 back)
+FRICTION_LAG = 0.45
 LINK_RADIUS = 0.04    # m: the MuJoCo plant's capsules (cosim.plant.mjcf.LINK_RADIUS)
 STEPS = 2000          # poses along the whole path: < 0.6 ms apart (0.37 omega of it per second at most)
 
@@ -64,12 +67,28 @@ def test_every_strike_is_met_first_by_its_link_with_time_left(specs):
         sc = spec.scenario
         fraction, links = _first_touch(robot, np.array(sc["plant"]["q_start"]),
                                        np.array(sc["controller"]["free_motion"]["q_d"]), sc["plant"]["obstacles"][0])
-        assert links == [link], (spec.case, spec.params, fraction, links)
+        assert links == [link] and 0.3 - 1.0 / STEPS <= fraction <= 0.7 + 1.0 / STEPS, (spec.case, fraction, links)
         t_contact = time_on_path(fraction, sc["controller"]["free_motion"]["omega"])
         latest = max(latest, t_contact)
-        assert sc["stop_time"] - t_contact >= AFTER_CONTACT, (spec.case, spec.params, t_contact)
+        assert sc["stop_time"] - t_contact >= AFTER_CONTACT + FRICTION_LAG, (spec.case, spec.params, t_contact)
     assert latest > 1.0  # the draws do reach late in the path (fractions up to 0.7 at the slowest omega)
-    assert {spec.case for spec in contact} == {"link2", "link4", "link7"}
+    assert {spec.case for spec in contact} == {"link2", "link4", "link6"}
+
+
+@pytest.mark.parametrize(("link", "along", "fraction"), [(4, 0.25, 0.5), (4, 0.8, 0.4), (2, 0.5, 0.6)])
+def test_the_struck_link_meets_the_sphere_first_where_the_point_does(link, along, fraction):
+    """The sphere touches the link's capsule first at ``fraction`` of the path and at the chosen point: before
+    the fix the centre lay ahead along the point's motion, which on link 4 has a part along the link, and
+    the capsule was inside the sphere from the start of the path."""
+    sc = load_campaign(CAMPAIGN).base
+    robot = from_mapping(sc).robot
+    q_start, q_d = np.array(sc["plant"]["q_start"]), np.array(sc["controller"]["free_motion"]["q_d"])
+    point = along * segment_end(robot, link)
+    strike = sphere_on_path(robot, q_start, q_d, link, point, 0.03, fraction, LINK_RADIUS)
+    first, links = _first_touch(robot, q_start, q_d, {"center": strike.center, "radius": 0.03})
+    assert links == [link] and first == pytest.approx(fraction, abs=1.5 / STEPS)
+    at = link_point(robot, q_start + fraction * (q_d - q_start), link, point)[0]
+    assert np.linalg.norm(at - strike.center) == pytest.approx(0.03 + LINK_RADIUS, abs=1e-12)
 
 
 def test_draws_are_reproducible(specs):
@@ -103,7 +122,7 @@ def _campaign(strike: dict, base: str = "panda_rough") -> dict:
 
 
 @pytest.mark.parametrize(("strike", "base", "field", "message"), [
-    ({"link": 5, "along": 0.5, "fraction": 0.5}, "panda_rough", "cases.hit.obstacles[0].strike",
+    ({"link": 6, "along": 0.9, "fraction": 0.5}, "panda_rough", "cases.hit.obstacles[0].strike",
      "another link meets the sphere"),
     ({"link": 9, "along": 0.5, "fraction": 0.5}, "panda_rough", "cases.hit.obstacles[0].strike.link",
      "links 1..7"),

@@ -7,8 +7,9 @@ gives distributions drawn afresh for each run (``{choice = [...]}`` or
 ``{uniform = [lo, hi]}``, lo/hi scalars or equal-length lists), and ``[cases.<name>]``
 place obstacles (their fields may be distributions too) so that link 1 or link 2 is
 struck (or ``strike = {link, along, fraction}`` in place of a centre: :mod:`.strikes`
-places the sphere on the run's path). Keys are dotted scenario keys (``controller.K``) or ``mismatch``: the controller's
-masses and inertias off by that percentage from the plant's. A case without obstacles,
+places the sphere on the run's path). Keys are dotted scenario keys (``controller.K``)
+or ``mismatch``: the controller's masses and inertias off by that percentage from the
+plant's. A case without obstacles,
 ``none``, is part of every campaign (added if absent) to count false alarms. The file is
 checked against :data:`SCHEMA`; every fault raises :class:`~cosim.scenario.ScenarioError`
 naming the key and the file.
