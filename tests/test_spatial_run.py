@@ -262,7 +262,8 @@ def test_contact_on_three_links_is_detected_and_isolated(scenario, link):
 def test_contact_through_the_last_joint_axis_is_attributed_to_the_link_before(scenario):
     """Eq. (8)'s limit, measured: the plant's own J_c^T F has no component on the last joint (the normal of a
     frictionless contact on its coaxial capsule passes through the joint axis), so the residual cannot name
-    the last link and the most distal one it sees is the one before."""
+    the last link: it names the most distal joint on which the true contact torque exceeds the threshold (with
+    the sphere across the flange from the struck point, joint 4: joint 6 gets only 0.13 N m)."""
     from cosim.master import simulate
 
     _mujoco_fmu(ROBOT)
@@ -274,7 +275,8 @@ def test_contact_through_the_last_joint_axis_is_attributed_to_the_link_before(sc
     tau_c = np.abs(data["contact.tau_contact"][active])
     assert tau_c[:, n - 1].max() < 1e-9 * tau_c.max()
     summary = summarize(data, sc.robot, sc.controller.v_threshold, None, min(sc.controller.K))
-    assert summary["isolated_link"] == n - 1
+    seen = [i + 1 for i in range(n) if tau_c[:, i].max() > sc.controller.threshold]
+    assert summary["isolated_link"] == max(seen) < n
 
 
 @pytest.mark.cosim
