@@ -72,7 +72,7 @@ def test_every_strike_is_met_first_by_its_link_with_time_left(specs):
         latest = max(latest, t_contact)
         assert sc["stop_time"] - t_contact >= AFTER_CONTACT + FRICTION_LAG, (spec.case, spec.params, t_contact)
     assert latest > 1.0  # the draws do reach late in the path (fractions up to 0.7 at the slowest omega)
-    assert {spec.case for spec in contact} == {"link2", "link4", "link6"}
+    assert {spec.case for spec in contact} == {"link2", "link4"}
 
 
 @pytest.mark.parametrize(("link", "along", "fraction"), [(4, 0.25, 0.5), (4, 0.8, 0.4), (2, 0.5, 0.6)])
