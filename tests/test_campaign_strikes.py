@@ -14,9 +14,10 @@ import pytest
 from codegen.robot_file import load_robot, robot_path
 from cosim.campaign import parse_campaign
 from cosim.campaign.campaign_file import load_campaign
-from cosim.campaign.contact_timing import contact_timing, path_time, planned_path, strike_center
+from cosim.campaign.contact_timing import contact_timing, planned_path, strike_center
 from cosim.campaign.sampling import expand
 from cosim.scenario import ScenarioError
+from cosim.strike import time_on_path
 from cosim.summary import joint_positions
 
 ROBUST = "cosim/campaigns/robust.toml"
@@ -27,10 +28,9 @@ LAG = 0.5
 AFTER = 0.2
 
 
-def test_the_path_time_is_where_the_profile_has_covered_the_fraction():
+def test_the_planned_path_has_covered_the_fraction_at_its_time():
     for fraction, omega in ((0.3, 2.5), (0.5, 3.5), (0.9, 2.9)):
-        t = path_time(fraction, omega)
-        assert 1 - (1 + omega * t) * np.exp(-omega * t) == pytest.approx(fraction, abs=1e-12)
+        t = time_on_path(fraction, omega)
         q = planned_path([0.0, 0.0], [1.5, -0.1], omega, np.array([t]))[0]
         assert q == pytest.approx(fraction * np.array([1.5, -0.1]), abs=1e-12)
 
@@ -43,7 +43,7 @@ def test_a_strike_puts_the_obstacle_surface_on_the_chosen_point_at_the_chosen_fr
     joints = joint_positions(robot, fraction * q_d)[0]
     point = joints[link - 1] + along * (joints[link] - joints[link - 1])
     assert np.linalg.norm(center - point) == pytest.approx(radius, abs=1e-12)
-    omega, t_strike = 3.0, path_time(fraction, 3.0)
+    omega, t_strike = 3.0, time_on_path(fraction, 3.0)
     timing = contact_timing(robot, q_start, q_d, omega, 2.0, {"center": center.tolist(), "radius": radius})
     assert timing.link == link
     assert t_strike - 0.01 <= timing.t_contact <= t_strike + 1e-3  # touching on the path's 1 ms grid
@@ -67,13 +67,14 @@ def test_every_contact_run_of_the_robust_campaign_strikes_its_link_early_and_cle
 
 
 def test_an_obstacle_with_both_a_centre_and_a_strike_is_refused_naming_it():
-    ob = {"center": [0.1, 0.0], "link": 1, "along": 0.5, "path_fraction": 0.3, "radius": 0.03, "stiffness": 100.0}
+    ob = {"center": [0.1, 0.0], "strike": {"link": 1, "along": 0.5, "fraction": 0.3}, "radius": 0.03,
+          "stiffness": 100.0}
     with pytest.raises(ScenarioError, match=r"cases\.hit\.obstacles"):
         parse_campaign({"name": "t", "base": "paper", "repeats": 1, "cases": {"hit": {"obstacles": [ob]}}})
 
 
 def test_a_strike_on_a_link_the_robot_does_not_have_is_refused_naming_it():
-    ob = {"link": 3, "along": 0.5, "path_fraction": 0.3, "radius": 0.03, "stiffness": 100.0}
+    ob = {"strike": {"link": 3, "along": 0.5, "fraction": 0.3}, "radius": 0.03, "stiffness": 100.0}
     campaign = parse_campaign({"name": "t", "base": "paper", "repeats": 1, "cases": {"hit": {"obstacles": [ob]}}})
-    with pytest.raises(ScenarioError, match=r"cases\.obstacles.*link in 1\.\.2"):
+    with pytest.raises(ScenarioError, match=r"cases\.hit\.obstacles\[0\]\.strike\.link.*links 1\.\.2"):
         expand(campaign)

@@ -9,8 +9,8 @@ path is ``q(t) = q_d + (q_start - q_d)(1 + omega t) exp(-omega t)``. Along it
 :func:`contact_timing` finds the first time a link segment comes within an obstacle's radius
 and how far the goal pose ``q_d`` would reach into it; :func:`strike_center` places an
 obstacle so that a chosen point of a chosen link meets its surface at a chosen fraction of
-the path (a campaign obstacle given by ``link``, ``along`` and ``path_fraction`` instead of a
-``center``, :mod:`.sampling`). A strike early on the path is a collision while the arm still
+the path (a campaign obstacle given by ``strike = {link, along, fraction}`` instead of a
+``center``, :mod:`.strikes`). A strike early on the path is a collision while the arm still
 moves, with the rest of the run to detect it: the plant lags the plan by what the motion
 controller does not compensate (joint friction: 0.3-0.4 rad on joint 1 at 0.02 N m Coulomb
 friction in the robust campaign), so a strike at the end of the plan may come at the very end
@@ -25,9 +25,10 @@ import numpy as np
 
 from symbolic.parameters import ArmParameters
 
+from ..strike import segments_distance
 from ..summary import joint_positions
 
-__all__ = ["StrikeTiming", "contact_timing", "path_time", "planned_path", "strike_center"]
+__all__ = ["StrikeTiming", "contact_timing", "planned_path", "strike_center"]
 
 #: Time step of the planned path, s.
 STEP = 1e-3
@@ -63,16 +64,6 @@ def planned_path(q_start, q_d, omega: float, t: np.ndarray) -> np.ndarray:
     return q_d + profile[:, None] * (q_start - q_d)
 
 
-def path_time(fraction: float, omega: float) -> float:
-    """The time (s) at which the planned path has covered ``fraction`` (in [0, 1)) of the way to ``q_d``."""
-    # 1 - (1 + x) exp(-x) = fraction, x = omega t: increasing in x, bracketed by [0, 50]
-    lo, hi = 0.0, 50.0
-    for _ in range(60):
-        mid = (lo + hi) / 2
-        lo, hi = (mid, hi) if 1 - (1 + mid) * np.exp(-mid) < fraction else (lo, mid)
-    return (lo + hi) / 2 / omega
-
-
 def strike_center(robot: ArmParameters, q_start, q_d, link: int, along: float, fraction: float,
                   radius: float) -> list[float]:
     """Centre (m) of the obstacle of ``radius`` whose surface the point ``along`` (share of its length from its
@@ -96,10 +87,7 @@ def strike_center(robot: ArmParameters, q_start, q_d, link: int, along: float, f
 def _distances(robot: ArmParameters, q: np.ndarray, center) -> np.ndarray:
     """Distance (m) from ``center`` to each link segment at each row of ``q``: rows x n."""
     joints = joint_positions(robot, q)  # rows x (n + 1) x 2
-    a, b = joints[:, :-1], joints[:, 1:]
-    ab, ap = b - a, np.asarray(center, float) - a
-    s = np.clip(np.sum(ap * ab, axis=2) / np.maximum(np.sum(ab * ab, axis=2), 1e-300), 0.0, 1.0)
-    return np.linalg.norm(ap - s[..., None] * ab, axis=2)
+    return segments_distance(np.asarray(center, float), joints[:, :-1], joints[:, 1:])
 
 
 def contact_timing(robot: ArmParameters, q_start, q_d, omega: float, stop_time: float, obstacle: dict) -> StrikeTiming:
