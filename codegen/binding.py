@@ -130,7 +130,7 @@ def _structs(robot: str) -> Structs:
         (k, Real * N) for k in ("q_hat", "v_hat", "integral", "r", "tau", "xi", "q_last")] + [
         (k, Real) for k in ("t_prev", "t_detect", "t_switch", "quiet_time")] + [
         (k, C.c_int) for k in ("mode", "detected_link", "started", "marker")] + [
-        ("reaction", reaction_state), ("p", params), ("history", history)]})
+        ("reaction", reaction_state), ("p", params), ("friction_on", C.c_int), ("history", history)]})
     output = type("Output", (_OutputBase,), {
         "__doc__": "One sample's outputs (sensorless_output); arrays are ctypes arrays, see ``as_dict``.",
         "_fields_": [(k, Real * N) for k in ("tau", "r", "dq_est", "s", "s_d")] + [

@@ -39,7 +39,11 @@ SANITIZE = ["-fsanitize=address,undefined", "-fno-omit-frame-pointer", "-fno-san
 #: The hand-written controller layer, compiled with each robot's generated laws into its library.
 CONTROLLER_SOURCES = (CSRC / "sensorless_controller.c", CSRC / "sensorless_reaction.c")
 #: Flags added for the fused step's generated file only (after the common ones, so -O3 wins over -O2).
-STEP_FLAGS = ["-O3"]
+#: Without jump threading GCC merges each angle's sin and cos into one sincos call (the threading
+#: copies the code after CasADi's ``arg[i] ? arg[i][j] : 0`` tests, so the two calls land on different
+#: paths: 2 sin + 2 cos + 1 sincos for the 2R arm's three angles instead of 3 sincos); the values are
+#: the same bits (sincos is sin and cos in one call).
+STEP_FLAGS = ["-O3", "-fno-thread-jumps"]
 #: Variants of the library the benchmark and the tests compare with the default one, each
 #: (flags of every file, flags of the fused step's file alone): ``separate`` evaluates every law
 #: on its own (the former four-function step), ``fast`` compiles the fused step's file alone with

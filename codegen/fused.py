@@ -21,7 +21,28 @@ from __future__ import annotations
 
 import casadi as ca
 
-__all__ = ["fuse", "io_names"]
+__all__ = ["fuse", "io_names", "velocity_estimate"]
+
+#: The observer's inputs under the names the step's other members give them (the reading ``q``,
+#: the torque and the residual of the last sample).
+_OBSERVER_NAMES = {"q_meas": "q", "tau": "tau_prev", "r": "r_prev"}
+
+
+def velocity_estimate(observer: ca.Function, name: str) -> ca.Function:
+    """The observer as the step's first member: ``v`` (rad/s), the velocity the later members read.
+
+    ``v`` is the observer's ``v_hat_next`` when the input ``observe`` is 1, else the input
+    ``v_given`` (the estimate the controller layer computed itself: another estimator, or the
+    observer evaluated on its own for a threshold that needs ``v`` first), selected exactly (CasADi's
+    ``if_else``, no arithmetic on the value). ``q_hat_next`` (rad) is the observer's.
+    """
+    names = [_OBSERVER_NAMES.get(observer.name_in(i), observer.name_in(i)) for i in range(observer.n_in())]
+    ins = [ca.SX.sym(key, observer.sparsity_in(i)) for i, key in enumerate(names)]
+    q_hat_next, v_hat_next = observer.call(ins)
+    v_given, observe = ca.SX.sym("v_given", observer.sparsity_out(1)), ca.SX.sym("observe")
+    v = ca.if_else(observe, v_hat_next, v_given)
+    return ca.Function(name, [*ins, v_given, observe], [q_hat_next, v], [*names, "v_given", "observe"],
+                       ["q_hat_next", "v"])
 
 
 def fuse(name: str, members: list[ca.Function], fold: dict | None = None) -> ca.Function:

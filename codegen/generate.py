@@ -38,7 +38,7 @@ from symbolic.friction import FRICTION_LAYOUT, friction_size
 from symbolic.functions import build
 from symbolic.parameters import ArmParameters, ParameterError
 
-from .fused import fuse, io_names
+from .fused import fuse, io_names, velocity_estimate
 from .robot_file import bundled_robots, load_robot
 
 __all__ = ["CODEGEN_OPTIONS", "FUSED_STEP", "HOST_GROUPS", "fused_step", "generate", "main", "render_all"]
@@ -55,6 +55,7 @@ HOST_GROUPS = ("dynamics",)
 #: model of a spatial arm; the other model is evaluated on its own when a run selects it).
 #: Adding a generated law to the step is one line here.
 FUSED_STEP = (
+    "velocity_estimate",
     "residual_step",
     "isolated_link",
     "computed_torque",
@@ -150,6 +151,7 @@ def _robot_header(prefix: str, laws: list[ca.Function]) -> str:
 def fused_step(laws: list[ca.Function], prefix: str, fold_theta=None) -> ca.Function:
     """``<prefix>_step``: the :data:`FUSED_STEP` laws of ``laws`` as one function (θ folded if given)."""
     by_name = {f.name().removeprefix(f"{prefix}_"): f for f in laws}
+    by_name["velocity_estimate"] = velocity_estimate(by_name["velocity_observer"], f"{prefix}_velocity_estimate")
     entries = [(entry, (entry,)) if isinstance(entry, str) else entry for entry in FUSED_STEP]
     members = [(name, by_name[next(a for a in alternatives if a in by_name)]) for name, alternatives in entries]
     return fuse(f"{prefix}_step", members, None if fold_theta is None else {"theta": fold_theta})

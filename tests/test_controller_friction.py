@@ -5,6 +5,7 @@ nonzero coefficient must still act, by the law's torque."""
 
 from __future__ import annotations
 
+import ctypes as C
 import dataclasses
 
 import numpy as np
@@ -48,3 +49,35 @@ def test_a_nonzero_viscous_coefficient_enters_the_residual_as_its_torque(reading
     shift = viscous[late, 0] - plain[late, 0]
     assert np.abs(shift).max() > 0.5 * b * np.abs(v1[late]).max()
     np.testing.assert_allclose(shift, b * v1[late], atol=0.2 * b * np.abs(v1[late]).max())
+
+
+def test_the_friction_decision_is_taken_when_the_parameters_are_set(readings):
+    """The library decides once, in sensorless_init, whether the friction law acts (state.friction_on):
+    a state set up with zero friction and then set up again with b_1 > 0 evaluates the law (the residuals
+    of a controller set up with that friction from the start, bit for bit), and back again."""
+    cfg, q = readings
+    zero = dataclasses.replace(cfg, friction=[0.0, 0.0, 0.0, 0.0, 0.05])
+    viscous = dataclasses.replace(cfg, friction=[0.05, 0.0, 0.0, 0.0, 0.05])
+    ctl = Controller(zero)
+    assert ctl.state.friction_on == 0
+
+    def reinit(config):
+        params = config.to_struct()
+        assert ctl.lib.sensorless_init(C.byref(ctl._state), C.byref(params), None, 0) == 0
+        return np.array([list(ctl.step(k * cfg.Ts, qk).r) for k, qk in enumerate(q)])
+
+    on = reinit(viscous)
+    assert ctl.state.friction_on == 1
+    np.testing.assert_array_equal(on, _residuals(viscous, q))
+    assert not np.array_equal(on, _residuals(zero, q))
+    off = reinit(zero)
+    assert ctl.state.friction_on == 0
+    np.testing.assert_array_equal(off, _residuals(zero, q))
+
+
+def test_a_state_whose_friction_flag_is_not_0_or_1_is_refused(readings):
+    cfg, q = readings
+    ctl = Controller(cfg)
+    ctl.step(0.0, q[0])
+    ctl.state.friction_on = 2
+    assert ctl.step(cfg.Ts, q[1], strict=False) is not None and ctl.status == 7  # SENSORLESS_ERR_STATE

@@ -50,11 +50,17 @@ def _replay(cfg, library, q) -> dict[str, np.ndarray]:
     return np.array(rows)
 
 
-@pytest.mark.parametrize(("estimator", "contact_model"), [("observer", "internal"), ("observer", "tip"),
-                                                          ("difference", "internal"), ("filtered", "tip")])
-def test_fused_step_equals_the_laws_one_by_one(variants, readings, estimator, contact_model):
+@pytest.mark.parametrize(("estimator", "contact_model", "threshold_mode"),
+                         [("observer", "internal", "fixed"), ("observer", "tip", "fixed"),
+                          ("difference", "internal", "fixed"), ("filtered", "tip", "fixed"),
+                          ("observer", "internal", "dynamic")])
+def test_fused_step_equals_the_laws_one_by_one(variants, readings, estimator, contact_model, threshold_mode):
+    """The observer inside the step (fixed threshold) or on its own first (the dynamic threshold reads
+    its estimate), and the other estimators' estimate given to the step: the laws' outputs bit for bit."""
     scenario, q = readings
-    cfg = dataclasses.replace(scenario.controller, estimator=estimator, contact_model=contact_model)
+    cfg = dataclasses.replace(scenario.controller, estimator=estimator, contact_model=contact_model,
+                              threshold_mode=threshold_mode, threshold_velocity=[0.05, 0.05],
+                              threshold_torque=[0.02, 0.02])
     fused, separate = _replay(cfg, None, q), _replay(cfg, variants["separate"], q)
     if estimator == "observer":
         assert {Mode.FREE, Mode.COLLISION, Mode.HYBRID} <= set(fused[:, MODE].astype(int).tolist())
@@ -78,8 +84,10 @@ def test_fused_composition_wires_the_residual_into_the_later_laws():
     rng = np.random.default_rng(1)
     args = {n: rng.normal(size=step.size_in(n)) for n in names}
     args["theta"] = load_robot("arm2r").vector()
+    args["observe"] = 0.0  # the later laws read v_given
     out = step(**args)
-    integ, r = laws["residual_step"](args["q"], args["v"], args["tau_prev"], args["r_prev"], args["integral"],
+    np.testing.assert_array_equal(out["velocity_estimate_v"], args["v_given"])
+    integ, r = laws["residual_step"](args["q"], args["v_given"], args["tau_prev"], args["r_prev"], args["integral"],
                                      args["K"], args["Ts"], args["theta"])
     np.testing.assert_allclose(out["residual_step_r"], r, rtol=1e-14)
     np.testing.assert_allclose(out["residual_step_integral_next"], integ, rtol=1e-14)
@@ -87,10 +95,34 @@ def test_fused_composition_wires_the_residual_into_the_later_laws():
     np.testing.assert_allclose(out["identify_estimate"], est, rtol=1e-12, atol=1e-14)
     # theta folded: the same values, theta no longer read
     folded = fuse("folded", [(m, laws[m]) for m in members if m in laws], {"theta": args["theta"]})
-    out2 = folded(**{**args, "theta": np.zeros(9)})
+    out2 = folded(**{k: v for k, v in {**args, "v": args["v_given"], "theta": np.zeros(9)}.items()
+                     if k in folded.name_in()})
     np.testing.assert_allclose(out2["hybrid_torque_tau"], out["hybrid_torque_tau"], rtol=1e-12)
     assert not ca.depends_on(folded.call(folded.sx_in())[folded.index_out("hybrid_torque_tau")],
                              folded.sx_in(folded.index_in("theta")))
+
+
+def test_fused_step_observes_the_velocity_with_the_observer_law_and_feeds_it_to_the_laws():
+    """observe = 1: the step's v is the observer law's v_hat_next, bit for bit, over random states, and
+    the residual, the hybrid law and the contact estimate read it (each against the law on its own)."""
+    params = load_robot("arm2r")
+    laws = {f.name().removeprefix("arm2r_"): f for f in build(params)["laws"]}
+    step = fused_step(list(laws.values()), "arm2r")
+    rng = np.random.default_rng(7)
+    for _ in range(20):
+        args = {n: rng.normal(size=step.size_in(n)) for n in step.name_in()}
+        args.update(theta=params.vector(), observe=1.0, Ts=1e-3, omega=120.0, q_hat=args["q"] + 1e-3 * args["q_hat"])
+        out = step(**args)
+        q_hat, v = laws["velocity_observer"](args["q"], args["q_hat"], args["v_hat"], args["tau_prev"], args["r_prev"],
+                                             args["omega"], args["Ts"], args["theta"])
+        np.testing.assert_array_equal(out["velocity_estimate_v"], v)
+        np.testing.assert_array_equal(out["velocity_estimate_q_hat_next"], q_hat)
+        integ, r = laws["residual_step"](args["q"], v, args["tau_prev"], args["r_prev"], args["integral"], args["K"],
+                                         args["Ts"], args["theta"])
+        np.testing.assert_array_equal(out["residual_step_r"], r)
+        tau = laws["hybrid_torque"](args["q"], v, r, args["s_d"], args["ds_d"], args["f_d"], args["xi"], args["gains"],
+                                    args["Ts"], args["theta"])[0]
+        np.testing.assert_allclose(out["hybrid_torque_tau"], tau, rtol=1e-12, atol=1e-12)
 
 
 def test_fused_step_of_the_spatial_arm_equals_the_laws_one_by_one():

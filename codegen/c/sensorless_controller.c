@@ -56,6 +56,7 @@
 /* The contact model of the fused step's estimate: the planar internal one where the robot has it. */
 #define FUSED_MODEL (SENSORLESS_HAS_IDENTIFY_INTERNAL ? 0 : 1)
 typedef struct {
+    casadi_real q_hat[N], v[N]; /* the observer's, when the step computed it (observer_in_step) */
     casadi_real integral[N], r[N], link, tau_free[N], tau_hybrid[N], s[N], f, xi[N], s_d[N];
     casadi_real estimate[SENSORLESS_IDENT_SIZE];  /* of the robot's first contact model (FUSED_MODEL) */
     int hybrid; /* the hybrid law's outputs hold: the step began in HYBRID (same xi, same s_d) */
@@ -134,8 +135,8 @@ static int nonnegative_all(const casadi_real *x, int n) {
 /* A zero-initialised friction (v_s = 0) is "no friction"; Coulomb terms need v_s > 0. */
 static int has_friction(const sensorless_params *p) { return p->friction[2 * N] > R(0); }
 
-/* Some b_i or c_i is > 0 (with v_s > 0, check_detection): the friction law's torque is not zero. A
- * scan of 2 N coefficients, where evaluating the law costs a tanh per joint. */
+/* Some b_i or c_i is > 0 (with v_s > 0, check_detection): the friction law's torque is not zero.
+ * Decided once, by sensorless_init (state.friction_on): p is constant after it. */
 static int friction_acts(const sensorless_params *p) {
     int i;
     if (!has_friction(p)) return 0;
@@ -166,7 +167,7 @@ static int known_torque(const sensorless_state *s, casadi_real *known) {
     const casadi_real *arg[2] = {s->v_hat, s->p.friction};
     casadi_real *res[1] = {tau_f};
     int i;
-    if (!friction_acts(&s->p)) { /* the law would give 0 exactly: tau itself */
+    if (!s->friction_on) { /* the law would give 0 exactly: tau itself */
         memcpy(known, s->tau, sizeof s->tau);
         return 0;
     }
@@ -243,6 +244,7 @@ sensorless_status sensorless_init(sensorless_state *s, const sensorless_params *
     if (st != SENSORLESS_OK) return st;
     memset(s, 0, sizeof *s);
     s->p = *p;
+    s->friction_on = friction_acts(p);
     s->marker = STATE_MARKER;
     return SENSORLESS_OK;
 }
@@ -290,14 +292,29 @@ static void desired_s(const sensorless_params *p, casadi_real since_switch, casa
     }
 }
 
-/* Evaluate the fused step into *f (once per sample, after the velocity estimate) and point *use at it. */
-static int evaluate_fused(const sensorless_state *s, double t, casadi_real h, const casadi_real *q,
-                          const casadi_real *tau, const casadi_real *thr, fused_results *f, const fused_results **use) {
+/* The fused step computes the velocity observer itself, in the same function as the laws that read
+ * its estimate: the observer is the estimator and no law needs the new estimate before the step (a
+ * fixed threshold; the dynamic one reads v, so the observer is then evaluated on its own first). */
+static int observer_in_step(const sensorless_params *p) {
 #ifdef SENSORLESS_SEPARATE_LAWS
-    (void)s, (void)t, (void)h, (void)q, (void)tau, (void)thr, (void)f, (void)use;
+    (void)p;
+    return 0;
+#else
+    return p->estimator == SENSORLESS_VEL_OBSERVER && p->threshold_mode == 0;
+#endif
+}
+
+/* Evaluate the fused step into *f (once per sample, after the velocity estimate unless observe, the
+ * step's own observer then giving it) and point *use at it. */
+static int evaluate_fused(const sensorless_state *s, double t, casadi_real h, const casadi_real *q,
+                          const casadi_real *tau, const casadi_real *thr, int observe, fused_results *f,
+                          const fused_results **use) {
+#ifdef SENSORLESS_SEPARATE_LAWS
+    (void)s, (void)t, (void)h, (void)q, (void)tau, (void)thr, (void)observe, (void)f, (void)use;
     return 0;
 #else
     const sensorless_params *p = &s->p;
+    const casadi_real observe_flag = (casadi_real)observe;
     casadi_real ds_d[N] = {0};
     const casadi_real *arg[SENSORLESS_STEP_SZ_ARG] = {0};
     casadi_real *res[SENSORLESS_STEP_SZ_RES] = {0};
@@ -307,7 +324,11 @@ static int evaluate_fused(const sensorless_state *s, double t, casadi_real h, co
     memset(f->s_d, 0, sizeof f->s_d);
     if (f->hybrid) desired_s(p, (casadi_real)(t - s->t_switch), f->s_d, ds_d); /* exact in double */
     arg[SENSORLESS_STEP_IN(q)] = q;
-    arg[SENSORLESS_STEP_IN(v)] = s->v_hat;
+    arg[SENSORLESS_STEP_IN(q_hat)] = s->q_hat;
+    arg[SENSORLESS_STEP_IN(v_hat)] = s->v_hat;
+    arg[SENSORLESS_STEP_IN(omega)] = &p->observer_omega;
+    arg[SENSORLESS_STEP_IN(v_given)] = s->v_hat;
+    arg[SENSORLESS_STEP_IN(observe)] = &observe_flag;
     arg[SENSORLESS_STEP_IN(tau_prev)] = tau;
     arg[SENSORLESS_STEP_IN(r_prev)] = s->r;
     arg[SENSORLESS_STEP_IN(integral)] = s->integral;
@@ -325,6 +346,8 @@ static int evaluate_fused(const sensorless_state *s, double t, casadi_real h, co
     arg[SENSORLESS_STEP_IN(f_d)] = &p->f_d;
     arg[SENSORLESS_STEP_IN(xi)] = s->xi;
     arg[SENSORLESS_STEP_IN(gains)] = p->gains;
+    res[SENSORLESS_STEP_OUT(velocity_estimate_q_hat_next)] = f->q_hat;
+    res[SENSORLESS_STEP_OUT(velocity_estimate_v)] = f->v;
     res[SENSORLESS_STEP_OUT(residual_step_integral_next)] = f->integral;
     res[SENSORLESS_STEP_OUT(residual_step_r)] = f->r;
     res[SENSORLESS_STEP_OUT(isolated_link_link)] = &f->link;
@@ -450,7 +473,8 @@ static int identify(const sensorless_state *s, const casadi_real *q, const casad
     const casadi_real *arg[5] = {q, s->r, thr, s->p.theta, 0};
     casadi_real *res[1] = {est};
     if (f && s->p.contact_model == FUSED_MODEL) {
-        memcpy(est, f->estimate, sizeof f->estimate);
+        int i;
+        for (i = 0; i < SENSORLESS_IDENT_SIZE; i++) est[i] = f->estimate[i]; /* a memcpy here is rep movs */
         return 0;
     }
 #if SENSORLESS_HAS_IDENTIFY_POINT
@@ -504,7 +528,9 @@ static int time_resolves(double t, casadi_real Ts) { return fabs(t) * DBL_EPSILO
 static int valid_state(const sensorless_state *s) {
     const sensorless_params *p = &s->p;
     if (s->marker != STATE_MARKER || s->mode < SENSORLESS_FREE || s->mode > SENSORLESS_HYBRID) return 0;
-    if ((s->started != 0 && s->started != 1) || s->detected_link < 0 || s->detected_link > N) return 0;
+    if ((s->started != 0 && s->started != 1) || (s->friction_on != 0 && s->friction_on != 1) ||
+        s->detected_link < 0 || s->detected_link > N)
+        return 0;
     if (p->estimator < 0 || p->estimator > 2 || p->contact_model < 0 || p->contact_model > MAX_CONTACT_MODEL ||
         p->max_missed < 0 || p->threshold_mode < 0 || p->threshold_mode > 1)
         return 0;
@@ -539,8 +565,15 @@ static int plausible_move(const sensorless_state *s, const casadi_real *q, casad
 static int advance(sensorless_state *s, double t, casadi_real h, const casadi_real *q, casadi_real *thr,
                    fused_results *fused, const fused_results **f) {
     casadi_real known[N];
-    return known_torque(s, known) || estimate_velocity(s, q, h, known) || thresholds(s, q, thr) ||
-           evaluate_fused(s, t, h, q, known, thr, fused, f) || update_residual(s, q, h, known, *f);
+    int in_step = observer_in_step(&s->p);
+    if (known_torque(s, known) || (!in_step && estimate_velocity(s, q, h, known)) || thresholds(s, q, thr) ||
+        evaluate_fused(s, t, h, q, known, thr, in_step, fused, f))
+        return 1;
+    if (in_step) { /* the step's observer: the estimate the laws saw */
+        memcpy(s->q_hat, fused->q_hat, sizeof s->q_hat);
+        memcpy(s->v_hat, fused->v, sizeof s->v_hat);
+    }
+    return update_residual(s, q, h, known, *f);
 }
 
 /* The part of the state a step changes (everything before p), as whole words: the compiler expands
@@ -564,6 +597,16 @@ static void restore_prefix(sensorless_state *s, const state_prefix *saved) {
     memcpy(dst + PREFIX_WORDS * sizeof(double), &saved->w[PREFIX_WORDS], PREFIX_BYTES % sizeof(double));
 }
 
+/* Zero the outputs that only some modes write (s, s_d, f_d: HYBRID; the estimate: not in FREE); an
+ * accepted step writes every other field. Field by field: a memset of the whole struct is a string
+ * instruction on x86 (rep stos), the costliest instruction of the step. */
+static void clear_mode_outputs(sensorless_output *out) {
+    memset(out->s, 0, sizeof out->s);
+    memset(out->s_d, 0, sizeof out->s_d);
+    out->f_d = R(0);
+    memset(out->estimate, 0, sizeof out->estimate);
+}
+
 sensorless_status sensorless_step(sensorless_state *s, double t, const casadi_real *q, sensorless_output *out) {
     state_prefix saved; /* the rollback copy: what a step changes */
     sensorless_status st;
@@ -582,7 +625,7 @@ sensorless_status sensorless_step(sensorless_state *s, double t, const casadi_re
         if (!plausible_move(s, q, h)) return SENSORLESS_ERR_INPUT;
     }
     save_prefix(&saved, s);
-    memset(out, 0, sizeof *out);
+    clear_mode_outputs(out);
     if (!s->started) {
         start(s, t, q);
         failed = thresholds(s, q, thr);
@@ -591,6 +634,7 @@ sensorless_status sensorless_step(sensorless_state *s, double t, const casadi_re
     }
     if (failed) {
         restore_prefix(s, &saved);
+        memset(out, 0, sizeof *out);
         return SENSORLESS_ERR_NUMERIC;
     }
     st = supervise(s, t, h, thr, f) ? SENSORLESS_ERR_NUMERIC : command(s, t, h, q, out, f);

@@ -138,6 +138,8 @@ typedef struct sensorless_state {
                                            write is refused (ERR_STATE) */
     sensorless_reaction_state reaction;
     sensorless_params p;                /* outside the rollback copy, as is the history */
+    int friction_on;                    /* some b_i or c_i of p.friction is > 0: the friction law acts;
+                                           decided once by sensorless_init (0 or 1) */
     sensorless_history history;
 } sensorless_state;
 

@@ -191,6 +191,7 @@ def c_header(robot: str = DEFAULT_ROBOT) -> str:
         f"#define PLANT_THETA(v) {{{', '.join(theta)}}}",
         "/* obstacle = [c_x, c_y, rho, K_c, D_c] of symbolic.contact */",
         f"#define PLANT_OBSTACLE(o) {{{', '.join(obstacle)}}}",
+        f"#define PLANT_OBSTACLE_SIZE {len(obstacle)}",
         f"/* friction = {FRICTION_LAYOUT} of symbolic.friction */",
         f"#define PLANT_FRICTION(v) {{{', '.join(friction)}}}",
     ]

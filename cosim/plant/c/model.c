@@ -95,16 +95,19 @@ static int single_obstacle(const PlantValues *v) {
     return found;
 }
 
-/* One RK4 substep of dt with at most one obstacle present (index k, -1: none): the generated
- * <robot>_rk4, the substep as one function; the same operations in the same order as rk4() (an
- * absent obstacle is a circle of radius 0, whose contact torque is 0 exactly). */
+/* No obstacle: a circle of radius 0 at the origin without stiffness, whose contact torque is 0 exactly. */
+static const double no_obstacle[PLANT_OBSTACLE_SIZE];
+
+/* One RK4 substep of dt with at most one obstacle present (index k, -1: none, no_obstacle): the
+ * generated <robot>_rk4, the substep as one function; the same operations in the same order as rk4(). */
 static void rk4_fused(const PlantValues *v, const double theta[], int k, double x[], double dt) {
     const double friction[] = PLANT_FRICTION(v);
-    double obstacle[] = PLANT_OBSTACLE(&v->obstacle[k < 0 ? 0 : k]), next[NX];
-    const casadi_real *arg[PLANT_FN(rk4_SZ_ARG)] = {x, v->tau, theta, friction, &v->payload, obstacle, &dt};
+    const double obstacle[] = PLANT_OBSTACLE(&v->obstacle[k < 0 ? 0 : k]);
+    double next[NX];
+    const casadi_real *arg[PLANT_FN(rk4_SZ_ARG)] = {x, v->tau, theta, friction, &v->payload,
+                                                    k < 0 ? no_obstacle : obstacle, &dt};
     casadi_real *res[PLANT_FN(rk4_SZ_RES)] = {next};
     casadi_real w[WORK(rk4)];
-    if (k < 0) memset(obstacle, 0, sizeof obstacle); /* none: radius 0 at the origin, no stiffness */
     (void)PLANT_FN(rk4)(arg, res, NULL, w, 0); /* cannot fail, as contact() */
     memcpy(x, next, sizeof next);
 }
