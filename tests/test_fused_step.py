@@ -119,6 +119,7 @@ def test_fused_step_observes_the_velocity_with_the_observer_law_and_feeds_it_to_
         np.testing.assert_array_equal(out["velocity_estimate_q_hat_next"], q_hat)
         integ, r = laws["residual_step"](args["q"], v, args["tau_prev"], args["r_prev"], args["integral"], args["K"],
                                          args["Ts"], args["theta"])
+        np.testing.assert_array_equal(out["residual_step_integral_next"], integ)
         np.testing.assert_array_equal(out["residual_step_r"], r)
         tau = laws["hybrid_torque"](args["q"], v, r, args["s_d"], args["ds_d"], args["f_d"], args["xi"], args["gains"],
                                     args["Ts"], args["theta"])[0]

@@ -188,7 +188,7 @@ def render_table(r: dict) -> str:
         f"{fl['transcendental']} sin/cos/sqrt/exp | lower bound ≈ "
         + (f"{_t(c['lower_bound_ns'])} ({c['c_ns_per_step'] / c['lower_bound_ns']:.1f}× above)"
            if c.get("lower_bound_ns") else "n/a") + " | |",
-        f"| same, as generated now: the observer and the fused step (CSE across the laws) | "
+        f"| same, as generated now: the fused step, observer included (CSE across the laws) | "
         f"{c['flops_fused_step']['arithmetic']} + {c['flops_fused_step']['transcendental']} | lower bound ≈ "
         + (_t(c["lower_bound_fused_ns"]) if c.get("lower_bound_fused_ns") else "n/a") + " | |",
     ]
@@ -198,7 +198,8 @@ def render_table(r: dict) -> str:
     lines += [
         f"| former four-function step (every law its own generated function), same run | "
         f"{_t(v['four_function']['ns_per_step'])} | 1 | |",
-        f"| fused step (`<robot>_step`: residual, eq. (8), laws, identification as one function; θ an input) | "
+        f"| fused step (`<robot>_step`: observer, residual, eq. (8), laws, identification as one function; "
+        f"θ an input) | "
         f"{_t(v['fused']['ns_per_step'])} | {v['fused']['ratio_to_four_function']:.2f} | ≤ "
         f"{tg['fused_over_four_function']}: {_met(fused_ok)} |",
         f"| fused step, its generated file alone with `-O3 -march=native -ffast-math` (outputs within 1e-12 of "

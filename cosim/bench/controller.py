@@ -327,8 +327,8 @@ def bench_controller(scenario, data, work: Path, quick: bool) -> dict:
             ctl.step(t0 + j * Ts, qw_lists[j])
 
     ct_ns = time_per_call(ctypes_loop, WINDOW, reps * 4)
-    # as generated: the observer (at q_hat, v_hat: nothing in common with the rest) and the fused step
-    flops, fused = flop_count(per_step), flop_count([laws["velocity_observer"], fused_step(list(laws.values()), robot)])
+    # as generated: the fused step, the observer inside it (at q_hat, v_hat: only theta's terms in common)
+    flops, fused = flop_count(per_step), flop_count([fused_step(list(laws.values()), robot)])
     mhz = cpu_mhz()
 
     def bound_ns(ops):  # scalar code: 2 arithmetic operations per cycle, ~20 cycles per libm call
