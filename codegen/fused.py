@@ -21,28 +21,43 @@ from __future__ import annotations
 
 import casadi as ca
 
-__all__ = ["fuse", "io_names", "velocity_estimate"]
+__all__ = ["collision_threshold", "fuse", "io_names", "selecting", "velocity_estimate"]
 
-#: The observer's inputs under the names the step's other members give them (the reading ``q``,
-#: the torque and the residual of the last sample).
-_OBSERVER_NAMES = {"q_meas": "q", "tau": "tau_prev", "r": "r_prev"}
+
+def selecting(law: ca.Function, name: str, chosen: str, given: str, flag: str,
+              rename: dict[str, str] | None = None) -> ca.Function:
+    """``law`` as a member of the step whose output ``chosen`` is the law's when the input ``flag`` is 1,
+    else the input ``given`` (the value the controller layer has already), selected exactly (CasADi's
+    ``if_else``: no arithmetic on the value, a non-finite unselected branch is not propagated).
+
+    ``rename`` maps the law's input and output names to the step's; ``given`` is a new input unless
+    the law has an input of that name.
+    """
+    rename = rename or {}
+    ins = {rename.get(law.name_in(i), law.name_in(i)): ca.SX.sym(rename.get(law.name_in(i), law.name_in(i)),
+                                                                 law.sparsity_in(i)) for i in range(law.n_in())}
+    outs = dict(zip((rename.get(law.name_out(i), law.name_out(i)) for i in range(law.n_out())),
+                    law.call(list(ins.values())), strict=True))
+    if given not in ins:
+        ins[given] = ca.SX.sym(given, outs[chosen].sparsity())
+    ins[flag] = ca.SX.sym(flag)
+    outs[chosen] = ca.if_else(ins[flag], outs[chosen], ins[given])
+    return ca.Function(name, list(ins.values()), list(outs.values()), list(ins), list(outs))
 
 
 def velocity_estimate(observer: ca.Function, name: str) -> ca.Function:
-    """The observer as the step's first member: ``v`` (rad/s), the velocity the later members read.
+    """The observer as the step's first member: ``v`` (rad/s), the velocity the later members read, is the
+    observer's ``v_hat_next`` when ``observe`` is 1, else ``v_given`` (the estimate the controller layer
+    computed itself: another estimator); ``q_hat_next`` (rad) is the observer's. Its inputs take the
+    names the later members give them (the reading ``q``, the last sample's torque and residual)."""
+    return selecting(observer, name, "v", "v_given", "observe",
+                     {"q_meas": "q", "tau": "tau_prev", "r": "r_prev", "v_hat_next": "v"})
 
-    ``v`` is the observer's ``v_hat_next`` when the input ``observe`` is 1, else the input
-    ``v_given`` (the estimate the controller layer computed itself: another estimator, or the
-    observer evaluated on its own for a threshold that needs ``v`` first), selected exactly (CasADi's
-    ``if_else``, no arithmetic on the value). ``q_hat_next`` (rad) is the observer's.
-    """
-    names = [_OBSERVER_NAMES.get(observer.name_in(i), observer.name_in(i)) for i in range(observer.n_in())]
-    ins = [ca.SX.sym(key, observer.sparsity_in(i)) for i, key in enumerate(names)]
-    q_hat_next, v_hat_next = observer.call(ins)
-    v_given, observe = ca.SX.sym("v_given", observer.sparsity_out(1)), ca.SX.sym("observe")
-    v = ca.if_else(observe, v_hat_next, v_given)
-    return ca.Function(name, [*ins, v_given, observe], [q_hat_next, v], [*names, "v_given", "observe"],
-                       ["q_hat_next", "v"])
+
+def collision_threshold(law: ca.Function, name: str) -> ca.Function:
+    """The dynamic threshold law as a member: ``threshold`` (N m), what eq. (8) and the contact estimate
+    read, is the law's at the step's ``v`` when ``dynamic`` is 1, else the fixed ``threshold0``."""
+    return selecting(law, name, "threshold", "threshold0", "dynamic")
 
 
 def fuse(name: str, members: list[ca.Function], fold: dict | None = None) -> ca.Function:

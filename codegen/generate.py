@@ -38,7 +38,7 @@ from symbolic.friction import FRICTION_LAYOUT, friction_size
 from symbolic.functions import build
 from symbolic.parameters import ArmParameters, ParameterError
 
-from .fused import fuse, io_names, velocity_estimate
+from .fused import collision_threshold, fuse, io_names, velocity_estimate
 from .robot_file import bundled_robots, load_robot
 
 __all__ = ["CODEGEN_OPTIONS", "FUSED_STEP", "HOST_GROUPS", "fused_step", "generate", "main", "render_all"]
@@ -52,10 +52,13 @@ HOST_GROUPS = ("dynamics",)
 #: The laws the controller's fused step (``<name>_step``, :mod:`codegen.fused`) computes in one
 #: function, in order; an entry ``(name, (law, ...))`` is the first of those laws the robot has,
 #: its outputs named after ``name`` (the contact estimate: the planar internal model, else the tip
-#: model of a spatial arm; the other model is evaluated on its own when a run selects it).
+#: model of a spatial arm; the other model is evaluated on its own when a run selects it). The first
+#: two select between a law and what the layer has (:func:`codegen.fused.selecting`): the observer's
+#: velocity or another estimator's, the dynamic threshold or the fixed one.
 #: Adding a generated law to the step is one line here.
 FUSED_STEP = (
     "velocity_estimate",
+    "collision_threshold",
     "residual_step",
     "isolated_link",
     "computed_torque",
@@ -152,6 +155,7 @@ def fused_step(laws: list[ca.Function], prefix: str, fold_theta=None) -> ca.Func
     """``<prefix>_step``: the :data:`FUSED_STEP` laws of ``laws`` as one function (θ folded if given)."""
     by_name = {f.name().removeprefix(f"{prefix}_"): f for f in laws}
     by_name["velocity_estimate"] = velocity_estimate(by_name["velocity_observer"], f"{prefix}_velocity_estimate")
+    by_name["collision_threshold"] = collision_threshold(by_name["threshold"], f"{prefix}_collision_threshold")
     entries = [(entry, (entry,)) if isinstance(entry, str) else entry for entry in FUSED_STEP]
     members = [(name, by_name[next(a for a in alternatives if a in by_name)]) for name, alternatives in entries]
     return fuse(f"{prefix}_step", members, None if fold_theta is None else {"theta": fold_theta})

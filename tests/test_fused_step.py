@@ -55,8 +55,8 @@ def _replay(cfg, library, q) -> dict[str, np.ndarray]:
                           ("difference", "internal", "fixed"), ("filtered", "tip", "fixed"),
                           ("observer", "internal", "dynamic")])
 def test_fused_step_equals_the_laws_one_by_one(variants, readings, estimator, contact_model, threshold_mode):
-    """The observer inside the step (fixed threshold) or on its own first (the dynamic threshold reads
-    its estimate), and the other estimators' estimate given to the step: the laws' outputs bit for bit."""
+    """The observer inside the step, the other estimators' estimate given to it, the fixed threshold or the
+    dynamic one (inside the step, at the new estimate): the outputs of the laws one by one, bit for bit."""
     scenario, q = readings
     cfg = dataclasses.replace(scenario.controller, estimator=estimator, contact_model=contact_model,
                               threshold_mode=threshold_mode, threshold_velocity=[0.05, 0.05],
@@ -84,43 +84,51 @@ def test_fused_composition_wires_the_residual_into_the_later_laws():
     rng = np.random.default_rng(1)
     args = {n: rng.normal(size=step.size_in(n)) for n in names}
     args["theta"] = load_robot("arm2r").vector()
-    args["observe"] = 0.0  # the later laws read v_given
+    args["observe"] = args["dynamic"] = 0.0  # the later laws read v_given and threshold0
     out = step(**args)
     np.testing.assert_array_equal(out["velocity_estimate_v"], args["v_given"])
+    np.testing.assert_array_equal(out["collision_threshold_threshold"], args["threshold0"])
     integ, r = laws["residual_step"](args["q"], args["v_given"], args["tau_prev"], args["r_prev"], args["integral"],
                                      args["K"], args["Ts"], args["theta"])
     np.testing.assert_allclose(out["residual_step_r"], r, rtol=1e-14)
     np.testing.assert_allclose(out["residual_step_integral_next"], integ, rtol=1e-14)
-    est = laws["identify_internal"](args["q"], r, args["threshold"], args["theta"])
+    est = laws["identify_internal"](args["q"], r, args["threshold0"], args["theta"])
     np.testing.assert_allclose(out["identify_estimate"], est, rtol=1e-12, atol=1e-14)
     # theta folded: the same values, theta no longer read
     folded = fuse("folded", [(m, laws[m]) for m in members if m in laws], {"theta": args["theta"]})
-    out2 = folded(**{k: v for k, v in {**args, "v": args["v_given"], "theta": np.zeros(9)}.items()
-                     if k in folded.name_in()})
+    given = {"v": args["v_given"], "threshold": args["threshold0"], "theta": np.zeros(9)}
+    out2 = folded(**{k: v for k, v in {**args, **given}.items() if k in folded.name_in()})
     np.testing.assert_allclose(out2["hybrid_torque_tau"], out["hybrid_torque_tau"], rtol=1e-12)
     assert not ca.depends_on(folded.call(folded.sx_in())[folded.index_out("hybrid_torque_tau")],
                              folded.sx_in(folded.index_in("theta")))
 
 
 def test_fused_step_observes_the_velocity_with_the_observer_law_and_feeds_it_to_the_laws():
-    """observe = 1: the step's v is the observer law's v_hat_next, bit for bit, over random states, and
-    the residual, the hybrid law and the contact estimate read it (each against the law on its own)."""
+    """observe = dynamic = 1: the step's v is the observer law's v_hat_next and its threshold the dynamic
+    law's at that v, bit for bit, over random states, and the residual, the hybrid law and eq. (8) read
+    them (each against the law on its own)."""
     params = load_robot("arm2r")
     laws = {f.name().removeprefix("arm2r_"): f for f in build(params)["laws"]}
     step = fused_step(list(laws.values()), "arm2r")
     rng = np.random.default_rng(7)
     for _ in range(20):
         args = {n: rng.normal(size=step.size_in(n)) for n in step.name_in()}
-        args.update(theta=params.vector(), observe=1.0, Ts=1e-3, omega=120.0, q_hat=args["q"] + 1e-3 * args["q_hat"])
+        args.update(theta=params.vector(), observe=1.0, dynamic=1.0, Ts=1e-3, omega=120.0,
+                    q_hat=args["q"] + 1e-3 * args["q_hat"], threshold0=np.abs(args["threshold0"]),
+                    coef_velocity=np.abs(args["coef_velocity"]), coef_torque=np.abs(args["coef_torque"]))
         out = step(**args)
         q_hat, v = laws["velocity_observer"](args["q"], args["q_hat"], args["v_hat"], args["tau_prev"], args["r_prev"],
                                              args["omega"], args["Ts"], args["theta"])
         np.testing.assert_array_equal(out["velocity_estimate_v"], v)
         np.testing.assert_array_equal(out["velocity_estimate_q_hat_next"], q_hat)
+        thr = laws["threshold"](args["q"], v, args["tau"], args["theta"], args["threshold0"], args["coef_velocity"],
+                                args["coef_torque"])
+        np.testing.assert_array_equal(out["collision_threshold_threshold"], thr)
         integ, r = laws["residual_step"](args["q"], v, args["tau_prev"], args["r_prev"], args["integral"], args["K"],
                                          args["Ts"], args["theta"])
         np.testing.assert_array_equal(out["residual_step_integral_next"], integ)
         np.testing.assert_array_equal(out["residual_step_r"], r)
+        np.testing.assert_array_equal(out["isolated_link_link"], laws["isolated_link"](r, thr))
         tau = laws["hybrid_torque"](args["q"], v, r, args["s_d"], args["ds_d"], args["f_d"], args["xi"], args["gains"],
                                     args["Ts"], args["theta"])[0]
         np.testing.assert_allclose(out["hybrid_torque_tau"], tau, rtol=1e-12, atol=1e-12)

@@ -53,10 +53,16 @@
  * towards q_hat (the safe hold), the hybrid law at the switch (xi reset, s_d restarted). Built with
  * -DSENSORLESS_SEPARATE_LAWS every law is evaluated on its own (the former four-function step, the
  * benchmark's comparison). */
+#ifdef SENSORLESS_SEPARATE_LAWS
+#define FUSED_BUILD 0
+#else
+#define FUSED_BUILD 1
+#endif
 /* The contact model of the fused step's estimate: the planar internal one where the robot has it. */
 #define FUSED_MODEL (SENSORLESS_HAS_IDENTIFY_INTERNAL ? 0 : 1)
 typedef struct {
     casadi_real q_hat[N], v[N]; /* the observer's, when the step computed it (observer_in_step) */
+    casadi_real thr[N];         /* this sample's collision threshold, fixed or dynamic */
     casadi_real integral[N], r[N], link, tau_free[N], tau_hybrid[N], s[N], f, xi[N], s_d[N];
     casadi_real estimate[SENSORLESS_IDENT_SIZE];  /* of the robot's first contact model (FUSED_MODEL) */
     int hybrid; /* the hybrid law's outputs hold: the step began in HYBRID (same xi, same s_d) */
@@ -293,28 +299,27 @@ static void desired_s(const sensorless_params *p, casadi_real since_switch, casa
 }
 
 /* The fused step computes the velocity observer itself, in the same function as the laws that read
- * its estimate: the observer is the estimator and no law needs the new estimate before the step (a
- * fixed threshold; the dynamic one reads v, so the observer is then evaluated on its own first). */
+ * its estimate (and the dynamic threshold, which reads it too), when the observer is the estimator. */
 static int observer_in_step(const sensorless_params *p) {
 #ifdef SENSORLESS_SEPARATE_LAWS
     (void)p;
     return 0;
 #else
-    return p->estimator == SENSORLESS_VEL_OBSERVER && p->threshold_mode == 0;
+    return p->estimator == SENSORLESS_VEL_OBSERVER;
 #endif
 }
 
 /* Evaluate the fused step into *f (once per sample, after the velocity estimate unless observe, the
- * step's own observer then giving it) and point *use at it. */
+ * step's own observer then giving it), this sample's thresholds into thr, and point *use at f. */
 static int evaluate_fused(const sensorless_state *s, double t, casadi_real h, const casadi_real *q,
-                          const casadi_real *tau, const casadi_real *thr, int observe, fused_results *f,
+                          const casadi_real *tau, casadi_real *thr, int observe, fused_results *f,
                           const fused_results **use) {
 #ifdef SENSORLESS_SEPARATE_LAWS
     (void)s, (void)t, (void)h, (void)q, (void)tau, (void)thr, (void)observe, (void)f, (void)use;
     return 0;
 #else
     const sensorless_params *p = &s->p;
-    const casadi_real observe_flag = (casadi_real)observe;
+    const casadi_real observe_flag = (casadi_real)observe, dynamic_flag = (casadi_real)p->threshold_mode;
     casadi_real ds_d[N] = {0};
     const casadi_real *arg[SENSORLESS_STEP_SZ_ARG] = {0};
     casadi_real *res[SENSORLESS_STEP_SZ_RES] = {0};
@@ -329,13 +334,17 @@ static int evaluate_fused(const sensorless_state *s, double t, casadi_real h, co
     arg[SENSORLESS_STEP_IN(omega)] = &p->observer_omega;
     arg[SENSORLESS_STEP_IN(v_given)] = s->v_hat;
     arg[SENSORLESS_STEP_IN(observe)] = &observe_flag;
+    arg[SENSORLESS_STEP_IN(tau)] = s->tau;
+    arg[SENSORLESS_STEP_IN(threshold0)] = p->threshold;
+    arg[SENSORLESS_STEP_IN(coef_velocity)] = p->threshold_velocity;
+    arg[SENSORLESS_STEP_IN(coef_torque)] = p->threshold_torque;
+    arg[SENSORLESS_STEP_IN(dynamic)] = &dynamic_flag;
     arg[SENSORLESS_STEP_IN(tau_prev)] = tau;
     arg[SENSORLESS_STEP_IN(r_prev)] = s->r;
     arg[SENSORLESS_STEP_IN(integral)] = s->integral;
     arg[SENSORLESS_STEP_IN(K)] = p->K;
     arg[SENSORLESS_STEP_IN(Ts)] = &h;
     arg[SENSORLESS_STEP_IN(theta)] = p->theta;
-    arg[SENSORLESS_STEP_IN(threshold)] = thr;
     arg[SENSORLESS_STEP_IN(q_d)] = p->q_d;
     arg[SENSORLESS_STEP_IN(dq_d)] = zero;
     arg[SENSORLESS_STEP_IN(ddq_d)] = zero;
@@ -348,6 +357,7 @@ static int evaluate_fused(const sensorless_state *s, double t, casadi_real h, co
     arg[SENSORLESS_STEP_IN(gains)] = p->gains;
     res[SENSORLESS_STEP_OUT(velocity_estimate_q_hat_next)] = f->q_hat;
     res[SENSORLESS_STEP_OUT(velocity_estimate_v)] = f->v;
+    res[SENSORLESS_STEP_OUT(collision_threshold_threshold)] = f->thr;
     res[SENSORLESS_STEP_OUT(residual_step_integral_next)] = f->integral;
     res[SENSORLESS_STEP_OUT(residual_step_r)] = f->r;
     res[SENSORLESS_STEP_OUT(isolated_link_link)] = &f->link;
@@ -357,7 +367,8 @@ static int evaluate_fused(const sensorless_state *s, double t, casadi_real h, co
     res[SENSORLESS_STEP_OUT(hybrid_torque_f)] = &f->f;
     res[SENSORLESS_STEP_OUT(hybrid_torque_xi_next)] = f->xi;
     res[SENSORLESS_STEP_OUT(identify_estimate)] = f->estimate;
-    if (SENSORLESS_STEP(arg, res, iw, w, 0)) return 1;
+    if (SENSORLESS_STEP(arg, res, iw, w, 0) || !all_finite(f->thr, N)) return 1;
+    memcpy(thr, f->thr, sizeof f->thr);
     *use = f;
     return 0;
 #endif
@@ -566,8 +577,8 @@ static int advance(sensorless_state *s, double t, casadi_real h, const casadi_re
                    fused_results *fused, const fused_results **f) {
     casadi_real known[N];
     int in_step = observer_in_step(&s->p);
-    if (known_torque(s, known) || (!in_step && estimate_velocity(s, q, h, known)) || thresholds(s, q, thr) ||
-        evaluate_fused(s, t, h, q, known, thr, in_step, fused, f))
+    if (known_torque(s, known) || (!in_step && estimate_velocity(s, q, h, known)) ||
+        (!FUSED_BUILD && thresholds(s, q, thr)) || evaluate_fused(s, t, h, q, known, thr, in_step, fused, f))
         return 1;
     if (in_step) { /* the step's observer: the estimate the laws saw */
         memcpy(s->q_hat, fused->q_hat, sizeof s->q_hat);
