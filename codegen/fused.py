@@ -21,7 +21,43 @@ from __future__ import annotations
 
 import casadi as ca
 
-__all__ = ["fuse", "io_names"]
+__all__ = ["collision_threshold", "fuse", "io_names", "selecting", "velocity_estimate"]
+
+
+def selecting(law: ca.Function, name: str, chosen: str, given: str, flag: str,
+              rename: dict[str, str] | None = None) -> ca.Function:
+    """``law`` as a member of the step whose output ``chosen`` is the law's when the input ``flag`` is 1,
+    else the input ``given`` (the value the controller layer has already), selected exactly (CasADi's
+    ``if_else``: no arithmetic on the value, a non-finite unselected branch is not propagated).
+
+    ``rename`` maps the law's input and output names to the step's; ``given`` is a new input unless
+    the law has an input of that name.
+    """
+    rename = rename or {}
+    ins = {rename.get(law.name_in(i), law.name_in(i)): ca.SX.sym(rename.get(law.name_in(i), law.name_in(i)),
+                                                                 law.sparsity_in(i)) for i in range(law.n_in())}
+    outs = dict(zip((rename.get(law.name_out(i), law.name_out(i)) for i in range(law.n_out())),
+                    law.call(list(ins.values())), strict=True))
+    if given not in ins:
+        ins[given] = ca.SX.sym(given, outs[chosen].sparsity())
+    ins[flag] = ca.SX.sym(flag)
+    outs[chosen] = ca.if_else(ins[flag], outs[chosen], ins[given])
+    return ca.Function(name, list(ins.values()), list(outs.values()), list(ins), list(outs))
+
+
+def velocity_estimate(observer: ca.Function, name: str) -> ca.Function:
+    """The observer as the step's first member: ``v`` (rad/s), the velocity the later members read, is the
+    observer's ``v_hat_next`` when ``observe`` is 1, else ``v_given`` (the estimate the controller layer
+    computed itself: another estimator); ``q_hat_next`` (rad) is the observer's. Its inputs take the
+    names the later members give them (the reading ``q``, the last sample's torque and residual)."""
+    return selecting(observer, name, "v", "v_given", "observe",
+                     {"q_meas": "q", "tau": "tau_prev", "r": "r_prev", "v_hat_next": "v"})
+
+
+def collision_threshold(law: ca.Function, name: str) -> ca.Function:
+    """The dynamic threshold law as a member: ``threshold`` (N m), what eq. (8) and the contact estimate
+    read, is the law's at the step's ``v`` when ``dynamic`` is 1, else the fixed ``threshold0``."""
+    return selecting(law, name, "threshold", "threshold0", "dynamic")
 
 
 def fuse(name: str, members: list[ca.Function], fold: dict | None = None) -> ca.Function:
