@@ -31,7 +31,7 @@ const casadi_int* arm3r_step_sparsity_in(casadi_int i);
 const casadi_int* arm3r_step_sparsity_out(casadi_int i);
 int arm3r_step_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int arm3r_step_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define arm3r_step_SZ_ARG 27
+#define arm3r_step_SZ_ARG 29
 #define arm3r_step_SZ_RES 12
 #define arm3r_step_SZ_IW 0
 #define arm3r_step_SZ_W 0

@@ -31,7 +31,7 @@ const casadi_int* panda_step_sparsity_in(casadi_int i);
 const casadi_int* panda_step_sparsity_out(casadi_int i);
 int panda_step_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int panda_step_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define panda_step_SZ_ARG 27
+#define panda_step_SZ_ARG 29
 #define panda_step_SZ_RES 12
 #define panda_step_SZ_IW 0
 #define panda_step_SZ_W 0

@@ -115,14 +115,15 @@ def test_fused_step_observes_the_velocity_with_the_observer_law_and_feeds_it_to_
         args = {n: rng.normal(size=step.size_in(n)) for n in step.name_in()}
         args.update(theta=params.vector(), observe=1.0, dynamic=1.0, Ts=1e-3, omega=120.0,
                     q_hat=args["q"] + 1e-3 * args["q_hat"], threshold0=np.abs(args["threshold0"]),
-                    coef_velocity=np.abs(args["coef_velocity"]), coef_torque=np.abs(args["coef_torque"]))
+                    coef_velocity=np.abs(args["coef_velocity"]), coef_torque=np.abs(args["coef_torque"]),
+                    coef_stick=np.abs(args["coef_stick"]), stick_velocity=0.1 + np.abs(args["stick_velocity"]))
         out = step(**args)
         q_hat, v = laws["velocity_observer"](args["q"], args["q_hat"], args["v_hat"], args["tau_prev"], args["r_prev"],
                                              args["omega"], args["Ts"], args["theta"])
         np.testing.assert_array_equal(out["velocity_estimate_v"], v)
         np.testing.assert_array_equal(out["velocity_estimate_q_hat_next"], q_hat)
         thr = laws["threshold"](args["q"], v, args["tau"], args["theta"], args["threshold0"], args["coef_velocity"],
-                                args["coef_torque"])
+                                args["coef_torque"], args["coef_stick"], args["stick_velocity"])
         np.testing.assert_array_equal(out["collision_threshold_threshold"], thr)
         integ, r = laws["residual_step"](args["q"], v, args["tau_prev"], args["r_prev"], args["integral"], args["K"],
                                          args["Ts"], args["theta"])

@@ -341,6 +341,8 @@ static int evaluate_fused(const sensorless_state *s, double t, casadi_real h, co
     arg[SENSORLESS_STEP_IN(threshold0)] = p->threshold;
     arg[SENSORLESS_STEP_IN(coef_velocity)] = p->threshold_velocity;
     arg[SENSORLESS_STEP_IN(coef_torque)] = p->threshold_torque;
+    arg[SENSORLESS_STEP_IN(coef_stick)] = p->threshold_stick;
+    arg[SENSORLESS_STEP_IN(stick_velocity)] = p->threshold_stick_velocity;
     arg[SENSORLESS_STEP_IN(dynamic)] = &dynamic_flag;
     arg[SENSORLESS_STEP_IN(tau_prev)] = tau;
     arg[SENSORLESS_STEP_IN(r_prev)] = s->r;
