@@ -23,10 +23,42 @@ import threading
 from collections.abc import Callable
 from pathlib import Path
 
-__all__ = ["PNG_COMPRESS_LEVEL", "save_png", "write_pngs"]
+__all__ = ["PNG_COMPRESS_LEVEL", "save_png", "sheet", "write_pngs"]
 
 #: zlib level of the PNG files.
 PNG_COMPRESS_LEVEL = 1
+
+#: The one-axes figures :func:`sheet` hands out again, by size (in); each process has its own.
+_SHEETS: dict = {}
+
+
+def sheet(size: tuple[float, float]):
+    """A figure of ``size`` (width, height in inches) with one axes, as ``(fig, ax)``, reused from the last
+    call of the same size once cleared of what was drawn on it (lines, patches, collections, texts, legend,
+    limits, colour cycle), so that its axes, ticks and tick labels are not created again (~a third of a
+    time-series figure's drawing). It is not one of pyplot's figures: :func:`save_png` leaves it open.
+    The PNG of a figure drawn on it is the same, byte for byte, as on a fresh one
+    (``tests/test_figure_files.py``)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig, ax = _SHEETS.get(size, (None, None))
+    if fig is None or fig.get_layout_engine() is not None or len(fig.axes) != 1:
+        fig = Figure(figsize=size)
+        FigureCanvasAgg(fig)
+        ax = fig.add_subplot()
+        _SHEETS[size] = fig, ax
+        return fig, ax
+    for artist in (*ax.lines, *ax.patches, *ax.collections, *ax.texts, *ax.images):
+        artist.remove()
+    if ax.get_legend() is not None:
+        ax.get_legend().remove()
+    ax.relim()
+    ax.set_xlim(0.0, 1.0)
+    ax.set_ylim(0.0, 1.0)
+    ax.set_autoscale_on(True)
+    ax.set_prop_cycle(None)
+    return fig, ax
 
 
 def save_png(fig, path: Path, dpi: int) -> Path:

@@ -24,7 +24,7 @@ from matplotlib.collections import LineCollection
 from symbolic.parameters import ArmParameters
 
 from .decimate import envelope
-from .figure_files import write_pngs
+from .figure_files import sheet, write_pngs
 from .summary import joint_positions
 
 __all__ = ["FIGURES", "MARGINS", "write_figures"]
@@ -55,7 +55,7 @@ def _per_joint(ax, t, values, symbol: str, **style) -> None:
 
 
 def _axes(title: str, ylabel: str, size=(7.0, 3.4)):
-    fig, ax = plt.subplots(figsize=size)
+    fig, ax = sheet(size)
     fig.subplots_adjust(**MARGINS)
     ax.set_title(title, fontsize=10)
     ax.set_xlabel("time [s]")

@@ -121,3 +121,28 @@ def test_no_fork_while_another_thread_runs(tmp_path, monkeypatch):
         stop.set()
         other.join()
     assert all(p.exists() for p in paths)
+
+
+@pytest.mark.cosim
+def test_a_reused_sheet_draws_the_png_of_a_fresh_figure(paper_run, tmp_path, monkeypatch):
+    """Every run figure drawn on reused axes (cosim.figure_files.sheet, after the other figures in
+    reverse order left their lines, legends, limits and left margin on it) is the PNG, byte for byte,
+    of the same figure on a fresh pyplot figure; and the sheet is cleared, not piled up."""
+    from cosim import figure_files, figures
+
+    data, summary, scenario = paper_run
+
+    def draw(name, make, mode):
+        path = tmp_path / f"{name}-{mode}.png"
+        figure_files.save_png(figures._fitted(make, data, summary, scenario.robot, scenario.obstacles), path, 80)
+        return path.read_bytes()
+
+    backwards = {name: draw(name, make, "backwards") for name, make in reversed(figures.FIGURES.items())}
+    again = {name: draw(name, make, "again") for name, make in figures.FIGURES.items()}
+    _, ax = figure_files.sheet((7.0, 3.4))
+    assert not ax.lines and ax.get_legend() is None and ax.get_xlim() == (0.0, 1.0)
+    monkeypatch.setattr(figures, "sheet", lambda size: plt.subplots(figsize=size))
+    fresh = {name: draw(name, make, "fresh") for name, make in figures.FIGURES.items()}
+    assert len(set(fresh.values())) == len(fresh)  # the figures differ at all
+    for name in fresh:
+        assert backwards[name] == again[name] == fresh[name], name
