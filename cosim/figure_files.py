@@ -117,22 +117,27 @@ def _forked(items, dpi: int) -> Callable[[], None]:
     return wait
 
 
-def write_pngs(figures: dict[Path, Callable], dpi: int, fork: bool = False) -> list[Path]:
+def write_pngs(figures: dict[Path, Callable], dpi: int, fork: bool = False, first: Path | None = None) -> list[Path]:
     """Draw every figure of ``figures`` (PNG path -> function returning a matplotlib Figure) into its file at
     ``dpi`` dots per inch; return the paths in the order of ``figures``.
 
     ``fork`` draws every second figure in a child process forked from this one (POSIX only, and only when no
     other thread runs), the rest here;
     an error of either (the first of this process's own, else the child's) is raised here, of its own type,
-    once both have finished.
+    once both have finished. ``first`` (one of the paths) is then drawn here before the fork, so that the
+    child inherits what a process's first figure loads once (fonts, text layout and mathtext caches, the
+    reused axes of :func:`sheet`: ~0.25 s of CPU that each process paid), and the others are shared out.
     """
     items = [(Path(path), make) for path, make in figures.items()]
     if not fork or len(items) < 2 or not hasattr(os, "fork") or threading.active_count() > 1:
         _draw(items, dpi)
         return [path for path, _ in items]
-    wait = _forked(items[1::2], dpi)
+    ahead = [item for item in items if first is not None and item[0] == Path(first)]
+    _draw(ahead, dpi)
+    rest = [item for item in items if item not in ahead]
+    wait = _forked(rest[1::2], dpi)
     try:
-        _draw(items[0::2], dpi)
+        _draw(rest[0::2], dpi)
     except BaseException:
         with contextlib.suppress(BaseException):  # this process's own error is the one raised
             wait()

@@ -37,6 +37,10 @@ _LEFT_OF_TICK_LABELS = 3.0 + 11.7 + 4.0
 #: Resolution of the PNG files, dots per inch.
 DPI = 110
 
+#: The figure drawn before the others are shared out with a forked process (:func:`cosim.figure_files.write_pngs`):
+#: a time-series one with mathtext in its legend, so that it loads all a first figure loads.
+FIRST = "fig3_residuals"
+
 _BLUE, _RED = "tab:blue", "tab:red"
 #: Joint i is drawn in colour i: blue and red as the paper's first two, then the tab cycle.
 _JOINT_COLORS = (_BLUE, _RED, "tab:green", "tab:purple", "tab:orange", "tab:brown", "tab:pink", "tab:olive")
@@ -264,4 +268,4 @@ def write_figures(data, summary: dict, robot, obstacles: list[dict], out_dir: Pa
     out_dir.mkdir(parents=True, exist_ok=True)
     makers = FIGURES if isinstance(robot, ArmParameters) else SPATIAL_FIGURES
     return write_pngs({out_dir / f"{name}.png": partial(_fitted, make, data, summary, robot, obstacles)
-                       for name, make in makers.items()}, DPI, fork=True)
+                       for name, make in makers.items()}, DPI, fork=True, first=out_dir / f"{FIRST}.png")

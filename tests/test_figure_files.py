@@ -52,6 +52,31 @@ def test_forked_figures_are_the_serial_ones_in_order(tmp_path):
     assert [p.read_bytes() for p in forked] == [p.read_bytes() for p in serial]
 
 
+def test_the_first_figure_is_drawn_here_before_the_fork(tmp_path):
+    """``first`` is drawn by this process before any other figure (so the child inherits what it loaded), the
+    rest shared out between both processes; the files are the serial ones, in the order given."""
+    import os
+    import time
+
+    def logged(path, k):
+        path.with_suffix(".who").write_text(f"{os.getpid()} {time.monotonic_ns()}")
+        return _sine(k)
+
+    for folder in ("serial", "forked"):
+        (tmp_path / folder).mkdir()
+    serial = write_pngs(_figures(tmp_path / "serial"), 80)
+    figures = {path: (lambda path=path, k=k: logged(path, k))
+               for k, path in enumerate(_figures(tmp_path / "forked"), start=1)}
+    first = tmp_path / "forked" / "f3.png"
+    forked = write_pngs(figures, 80, fork=True, first=first)
+    assert [p.name for p in forked] == [p.name for p in serial]
+    assert [p.read_bytes() for p in forked] == [p.read_bytes() for p in serial]
+    who = {p.name: tuple(map(int, p.with_suffix(".who").read_text().split())) for p in forked}
+    assert who["f3.png"][0] == os.getpid()
+    assert who["f3.png"][1] < min(when for name, (_, when) in who.items() if name != "f3.png")
+    assert sorted(pid == os.getpid() for pid, _ in who.values()) == [False, False, True, True, True]
+
+
 def test_forked_child_error_reaches_the_caller_with_its_type(tmp_path):
     """An error in a figure the child draws is raised in the caller as the error it was (here a ValueError),
     after this process drew its own figures; its own error comes first when both fail."""
