@@ -63,7 +63,9 @@ def check_plant(path: Path) -> None:
 
     The required variables are checked when the FMU is bound (:mod:`cosim.master`).
     """
-    from fmpy import platform, platform_tuple, read_model_description, supported_platforms
+    from fmpy import platform, platform_tuple, supported_platforms
+
+    from .plant.fmu import model_description
 
     path = Path(path)
     if not path.is_file():
@@ -75,7 +77,7 @@ def check_plant(path: Path) -> None:
         if "modelDescription.xml" not in zf.namelist():
             raise PlantFileError(f"plant {path} is not an FMU: it has no modelDescription.xml")
     try:
-        md = read_model_description(str(path))
+        md = model_description(path)
     except Exception as exc:  # fmpy raises bare Exceptions with multi-line validation reports
         detail = " ".join(str(exc).split())
         raise PlantFileError(f"plant FMU {path}: modelDescription.xml is not valid: {detail[:300]}") from None

@@ -21,6 +21,7 @@ instance, and drops those of instances already closed.
 from __future__ import annotations
 
 import ctypes
+import functools
 import itertools
 import shutil
 import weakref
@@ -41,9 +42,22 @@ from fmpy.fmi2 import (
 from fmpy.fmi3 import FMU3Slave, fmi3Boolean
 from fmpy.logging import addLoggerProxy
 
-__all__ = ["PlantError", "PlantFMU"]
+__all__ = ["PlantError", "PlantFMU", "model_description"]
 
 _KIND = {"Real": "real", "Float64": "real", "Integer": "int", "Int32": "int", "Boolean": "bool"}
+
+
+def model_description(path: str | Path):
+    """The ``modelDescription.xml`` of the FMU ``path`` as fmpy reads it, read once per version of the file (its
+    size and modification time), so that checking a plant and opening it read it once (~4 ms); treat it as
+    read-only, it is shared."""
+    stat = Path(path).stat()
+    return _model_description(str(Path(path).resolve()), stat.st_size, stat.st_mtime_ns)
+
+
+@functools.lru_cache(maxsize=8)
+def _model_description(path: str, size: int, mtime_ns: int):
+    return read_model_description(path)
 
 
 class PlantError(RuntimeError):
@@ -94,7 +108,7 @@ class PlantFMU:
     def __init__(self, path: str | Path, instance_name: str = "plant", unzip_dir: str | Path | None = None,
                  logging: bool = False):
         self.path = Path(path)
-        self.model_description = read_model_description(str(self.path))
+        self.model_description = model_description(self.path)
         md = self.model_description
         self.fmi_version = md.fmiVersion
         if md.coSimulation is None:
