@@ -8,8 +8,11 @@ so :func:`write_pngs` can hand every second figure to a process forked from the 
 read copy-on-write, nothing sent). The nine figures of a 200 s ``paper`` run, drawn in fresh processes,
 took 1.2-1.4 s of CPU serially and 0.8 s here beside 0.7 s in the child forked: that is the wall time
 with a second core free; on a machine busy with other sessions the kernel's per-session share of the
-cores leaves the wall time as it was (measured at load 5-10). The former drawback, each process paying
-its first figure's one-off costs, remains (~0.15 s of the 0.8). A fork copies the calling thread only
+cores leaves the wall time as it was (measured at load 5-10). So that the child does not pay a first
+figure's one-off costs again, one figure (``first``) is drawn before the fork and the child inherits what
+it loaded; and the time-series figures are drawn on one reused axes (:func:`sheet`), their axes and tick
+objects not created again (the nine figures 1.07-1.25 s of CPU before, 0.80-0.94 s after, in one warm
+process; the PNGs byte-identical). A fork copies the calling thread only
 (a lock another thread held would stay held in the child), so with any other thread running
 (``cosim run --live``'s server) every figure is drawn here.
 """
