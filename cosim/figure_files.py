@@ -8,8 +8,11 @@ so :func:`write_pngs` can hand every second figure to a process forked from the 
 read copy-on-write, nothing sent). The nine figures of a 200 s ``paper`` run, drawn in fresh processes,
 took 1.2-1.4 s of CPU serially and 0.8 s here beside 0.7 s in the child forked: that is the wall time
 with a second core free; on a machine busy with other sessions the kernel's per-session share of the
-cores leaves the wall time as it was (measured at load 5-10). The former drawback, each process paying
-its first figure's one-off costs, remains (~0.15 s of the 0.8). A fork copies the calling thread only
+cores leaves the wall time as it was (measured at load 5-10). So that the child does not pay a first
+figure's one-off costs again, one figure (``first``) is drawn before the fork and the child inherits what
+it loaded; and the time-series figures are drawn on one reused axes (:func:`sheet`), their axes and tick
+objects not created again (the nine figures 1.07-1.25 s of CPU before, 0.80-0.94 s after, in one warm
+process; the PNGs byte-identical). A fork copies the calling thread only
 (a lock another thread held would stay held in the child), so with any other thread running
 (``cosim run --live``'s server) every figure is drawn here.
 """
@@ -23,10 +26,42 @@ import threading
 from collections.abc import Callable
 from pathlib import Path
 
-__all__ = ["PNG_COMPRESS_LEVEL", "save_png", "write_pngs"]
+__all__ = ["PNG_COMPRESS_LEVEL", "save_png", "sheet", "write_pngs"]
 
 #: zlib level of the PNG files.
 PNG_COMPRESS_LEVEL = 1
+
+#: The one-axes figures :func:`sheet` hands out again, by size (in); each process has its own.
+_SHEETS: dict = {}
+
+
+def sheet(size: tuple[float, float]):
+    """A figure of ``size`` (width, height in inches) with one axes, as ``(fig, ax)``, reused from the last
+    call of the same size once cleared of what was drawn on it (lines, patches, collections, texts, legend,
+    limits, colour cycle), so that its axes, ticks and tick labels are not created again (~a third of a
+    time-series figure's drawing). It is not one of pyplot's figures: :func:`save_png` leaves it open.
+    The PNG of a figure drawn on it is the same, byte for byte, as on a fresh one
+    (``tests/test_figure_files.py``)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig, ax = _SHEETS.get(size, (None, None))
+    if fig is None or fig.get_layout_engine() is not None or len(fig.axes) != 1:
+        fig = Figure(figsize=size)
+        FigureCanvasAgg(fig)
+        ax = fig.add_subplot()
+        _SHEETS[size] = fig, ax
+        return fig, ax
+    for artist in (*ax.lines, *ax.patches, *ax.collections, *ax.texts, *ax.images):
+        artist.remove()
+    if ax.get_legend() is not None:
+        ax.get_legend().remove()
+    ax.relim()
+    ax.set_xlim(0.0, 1.0)
+    ax.set_ylim(0.0, 1.0)
+    ax.set_autoscale_on(True)
+    ax.set_prop_cycle(None)
+    return fig, ax
 
 
 def save_png(fig, path: Path, dpi: int) -> Path:
@@ -85,22 +120,27 @@ def _forked(items, dpi: int) -> Callable[[], None]:
     return wait
 
 
-def write_pngs(figures: dict[Path, Callable], dpi: int, fork: bool = False) -> list[Path]:
+def write_pngs(figures: dict[Path, Callable], dpi: int, fork: bool = False, first: Path | None = None) -> list[Path]:
     """Draw every figure of ``figures`` (PNG path -> function returning a matplotlib Figure) into its file at
     ``dpi`` dots per inch; return the paths in the order of ``figures``.
 
     ``fork`` draws every second figure in a child process forked from this one (POSIX only, and only when no
     other thread runs), the rest here;
     an error of either (the first of this process's own, else the child's) is raised here, of its own type,
-    once both have finished.
+    once both have finished. ``first`` (one of the paths) is then drawn here before the fork, so that the
+    child inherits what a process's first figure loads once (fonts, text layout and mathtext caches, the
+    reused axes of :func:`sheet`: ~0.25 s of CPU that each process paid), and the others are shared out.
     """
     items = [(Path(path), make) for path, make in figures.items()]
     if not fork or len(items) < 2 or not hasattr(os, "fork") or threading.active_count() > 1:
         _draw(items, dpi)
         return [path for path, _ in items]
-    wait = _forked(items[1::2], dpi)
+    ahead = [item for item in items if first is not None and item[0] == Path(first)]
+    _draw(ahead, dpi)
+    rest = [item for item in items if item not in ahead]
+    wait = _forked(rest[1::2], dpi)
     try:
-        _draw(items[0::2], dpi)
+        _draw(rest[0::2], dpi)
     except BaseException:
         with contextlib.suppress(BaseException):  # this process's own error is the one raised
             wait()

@@ -24,7 +24,7 @@ from matplotlib.collections import LineCollection
 from symbolic.parameters import ArmParameters
 
 from .decimate import envelope
-from .figure_files import write_pngs
+from .figure_files import sheet, write_pngs
 from .summary import joint_positions
 
 __all__ = ["FIGURES", "MARGINS", "write_figures"]
@@ -36,6 +36,10 @@ MARGINS = {"left": 0.11, "right": 0.985, "bottom": 0.14, "top": 0.925}
 _LEFT_OF_TICK_LABELS = 3.0 + 11.7 + 4.0
 #: Resolution of the PNG files, dots per inch.
 DPI = 110
+
+#: The figure drawn before the others are shared out with a forked process (:func:`cosim.figure_files.write_pngs`):
+#: a time-series one with mathtext in its legend, so that it loads all a first figure loads.
+FIRST = "fig3_residuals"
 
 _BLUE, _RED = "tab:blue", "tab:red"
 #: Joint i is drawn in colour i: blue and red as the paper's first two, then the tab cycle.
@@ -55,7 +59,7 @@ def _per_joint(ax, t, values, symbol: str, **style) -> None:
 
 
 def _axes(title: str, ylabel: str, size=(7.0, 3.4)):
-    fig, ax = plt.subplots(figsize=size)
+    fig, ax = sheet(size)
     fig.subplots_adjust(**MARGINS)
     ax.set_title(title, fontsize=10)
     ax.set_xlabel("time [s]")
@@ -264,4 +268,4 @@ def write_figures(data, summary: dict, robot, obstacles: list[dict], out_dir: Pa
     out_dir.mkdir(parents=True, exist_ok=True)
     makers = FIGURES if isinstance(robot, ArmParameters) else SPATIAL_FIGURES
     return write_pngs({out_dir / f"{name}.png": partial(_fitted, make, data, summary, robot, obstacles)
-                       for name, make in makers.items()}, DPI, fork=True)
+                       for name, make in makers.items()}, DPI, fork=True, first=out_dir / f"{FIRST}.png")

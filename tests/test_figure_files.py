@@ -52,6 +52,31 @@ def test_forked_figures_are_the_serial_ones_in_order(tmp_path):
     assert [p.read_bytes() for p in forked] == [p.read_bytes() for p in serial]
 
 
+def test_the_first_figure_is_drawn_here_before_the_fork(tmp_path):
+    """``first`` is drawn by this process before any other figure (so the child inherits what it loaded), the
+    rest shared out between both processes; the files are the serial ones, in the order given."""
+    import os
+    import time
+
+    def logged(path, k):
+        path.with_suffix(".who").write_text(f"{os.getpid()} {time.monotonic_ns()}")
+        return _sine(k)
+
+    for folder in ("serial", "forked"):
+        (tmp_path / folder).mkdir()
+    serial = write_pngs(_figures(tmp_path / "serial"), 80)
+    figures = {path: (lambda path=path, k=k: logged(path, k))
+               for k, path in enumerate(_figures(tmp_path / "forked"), start=1)}
+    first = tmp_path / "forked" / "f3.png"
+    forked = write_pngs(figures, 80, fork=True, first=first)
+    assert [p.name for p in forked] == [p.name for p in serial]
+    assert [p.read_bytes() for p in forked] == [p.read_bytes() for p in serial]
+    who = {p.name: tuple(map(int, p.with_suffix(".who").read_text().split())) for p in forked}
+    assert who["f3.png"][0] == os.getpid()
+    assert who["f3.png"][1] < min(when for name, (_, when) in who.items() if name != "f3.png")
+    assert sorted(pid == os.getpid() for pid, _ in who.values()) == [False, False, True, True, True]
+
+
 def test_forked_child_error_reaches_the_caller_with_its_type(tmp_path):
     """An error in a figure the child draws is raised in the caller as the error it was (here a ValueError),
     after this process drew its own figures; its own error comes first when both fail."""
@@ -121,3 +146,28 @@ def test_no_fork_while_another_thread_runs(tmp_path, monkeypatch):
         stop.set()
         other.join()
     assert all(p.exists() for p in paths)
+
+
+@pytest.mark.cosim
+def test_a_reused_sheet_draws_the_png_of_a_fresh_figure(paper_run, tmp_path, monkeypatch):
+    """Every run figure drawn on reused axes (cosim.figure_files.sheet, after the other figures in
+    reverse order left their lines, legends, limits and left margin on it) is the PNG, byte for byte,
+    of the same figure on a fresh pyplot figure; and the sheet is cleared, not piled up."""
+    from cosim import figure_files, figures
+
+    data, summary, scenario = paper_run
+
+    def draw(name, make, mode):
+        path = tmp_path / f"{name}-{mode}.png"
+        figure_files.save_png(figures._fitted(make, data, summary, scenario.robot, scenario.obstacles), path, 80)
+        return path.read_bytes()
+
+    backwards = {name: draw(name, make, "backwards") for name, make in reversed(figures.FIGURES.items())}
+    again = {name: draw(name, make, "again") for name, make in figures.FIGURES.items()}
+    _, ax = figure_files.sheet((7.0, 3.4))
+    assert not ax.lines and ax.get_legend() is None and ax.get_xlim() == (0.0, 1.0)
+    monkeypatch.setattr(figures, "sheet", lambda size: plt.subplots(figsize=size))
+    fresh = {name: draw(name, make, "fresh") for name, make in figures.FIGURES.items()}
+    assert len(set(fresh.values())) == len(fresh)  # the figures differ at all
+    for name in fresh:
+        assert backwards[name] == again[name] == fresh[name], name
