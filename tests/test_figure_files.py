@@ -34,7 +34,7 @@ def test_figures_are_written_in_order_each_its_own(tmp_path):
 
 
 @pytest.mark.parametrize("fork", [False, True])
-def test_a_figure_that_cannot_be_written_raises_its_oserror(tmp_path, fork):
+def test_a_figure_that_cannot_be_written_raises_its_oserror(tmp_path, fork, alone):
     figures = _figures(tmp_path)
     figures[tmp_path / "missing-folder" / "f.png"] = lambda: _sine(9)  # the 6th: the forked child's with fork
     with pytest.raises(OSError, match="missing-folder"):
@@ -42,7 +42,7 @@ def test_a_figure_that_cannot_be_written_raises_its_oserror(tmp_path, fork):
     assert not plt.get_fignums()  # the figure that failed is closed too
 
 
-def test_forked_figures_are_the_serial_ones_in_order(tmp_path):
+def test_forked_figures_are_the_serial_ones_in_order(tmp_path, alone):
     """Half the figures drawn in a forked child: the same files, byte for byte, in the same order."""
     for folder in ("serial", "forked"):
         (tmp_path / folder).mkdir()
@@ -52,7 +52,14 @@ def test_forked_figures_are_the_serial_ones_in_order(tmp_path):
     assert [p.read_bytes() for p in forked] == [p.read_bytes() for p in serial]
 
 
-def test_the_first_figure_is_drawn_here_before_the_fork(tmp_path):
+@pytest.fixture
+def alone(monkeypatch):
+    """write_pngs forks only while no other thread runs; a suite leaves some behind (dask's offload thread,
+    tqdm's monitor: daemons), so the tests that need the fork see this thread alone."""
+    monkeypatch.setattr("cosim.figure_files.threading.active_count", lambda: 1)
+
+
+def test_the_first_figure_is_drawn_here_before_the_fork(tmp_path, alone):
     """``first`` is drawn by this process before any other figure (so the child inherits what it loaded), the
     rest shared out between both processes; the files are the serial ones, in the order given."""
     import os
@@ -77,7 +84,7 @@ def test_the_first_figure_is_drawn_here_before_the_fork(tmp_path):
     assert sorted(pid == os.getpid() for pid, _ in who.values()) == [False, False, True, True, True]
 
 
-def test_forked_child_error_reaches_the_caller_with_its_type(tmp_path):
+def test_forked_child_error_reaches_the_caller_with_its_type(tmp_path, alone):
     """An error in a figure the child draws is raised in the caller as the error it was (here a ValueError),
     after this process drew its own figures; its own error comes first when both fail."""
     figures = _figures(tmp_path, 4)
