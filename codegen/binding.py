@@ -254,12 +254,16 @@ class ControllerConfig:
     #: threshold_mode names as scenarios spell them, and their C values.
     THRESHOLD_MODES: ClassVar[dict[str, int]] = {"fixed": 0, "dynamic": 1}
 
+    def joint_thresholds(self, n: int) -> list[float]:
+        """theta_0,i of each of the ``n`` joints (N m): ``thresholds`` if given, else ``threshold`` for all."""
+        return list(self.thresholds) if self.thresholds is not None else [self.threshold] * n
+
     def _struct_value(self, name: str, sizes: RobotSizes):
         """The value of the C field ``name``: names mapped to codes, absent vectors to their neutral value."""
         n = sizes.n
         value = getattr(self, name, None)
         if name == "threshold":
-            return self.thresholds if self.thresholds is not None else [self.threshold] * n
+            return self.joint_thresholds(n)
         if name == "friction" and value is None:
             return [0.0] * sizes.friction_size  # v_s = 0: no friction
         if name in ("threshold_velocity", "threshold_torque", "threshold_stick") and value is None:

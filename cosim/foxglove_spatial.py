@@ -71,16 +71,9 @@ class SpatialSceneTopics(planar.SceneTopics):
 
     def __init__(self, robot, obstacles: list[dict], sample_time: float, contact_point,
                  rate_hz: float = planar.SCENE_RATE_HZ):
-        self.robot, self.obstacles = robot, obstacles
         self._points = np.asarray(contact_point, dtype=float).reshape(robot.n, 3)
         self._centers = np.array([ob["center"] for ob in obstacles], dtype=float).reshape(-1, 3)
-        self.stride = max(1, round(1.0 / (rate_hz * sample_time)))
-        self.bodies_stride = self.stride * max(1, round(rate_hz / planar.BODIES_RATE_HZ))
-        self.channels: dict[str, int] = {}
-        self._sequence = 0
-        self._tf_true, self._tf_measured = self._frames_message(""), self._frames_message("measured/")
-        self._bodies, self._contact = self._bodies_message(), self._contact_message()
-        self._records = None
+        super().__init__(robot, obstacles, sample_time, rate_hz)
 
     POSE_PICKS = tuple(range(7))  # every value of a pose and of an arrow
     ARROW_PICKS = tuple(range(9))

@@ -19,14 +19,15 @@ from symbolic.spatial_parameters import SpatialParameters
 from .spatial_kinematics import chain_points
 from .summary import joint_positions
 
-__all__ = ["obstacle_fault"]
+__all__ = ["obstacle_fault", "segments_distance"]
 
 
-def _segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
-    """Distance (m) from point ``p`` to the segment ``a``-``b``."""
-    ab = b - a
-    s = 0.0 if not ab.any() else float(np.clip(np.dot(p - a, ab) / np.dot(ab, ab), 0.0, 1.0))
-    return float(np.linalg.norm(p - (a + s * ab)))
+def segments_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Distance (m) from point ``p`` to each segment ``a[...]``-``b[...]`` (arrays of shape (..., d), d = 2 or 3)."""
+    ab, ap = b - a, p - a
+    length2 = np.einsum("...i,...i", ab, ab)
+    s = np.clip(np.einsum("...i,...i", ap, ab) / np.where(length2 > 0, length2, 1.0), 0.0, 1.0)
+    return np.linalg.norm(ap - s[..., None] * ab, axis=-1)
 
 
 def _links(robot: ArmParameters | SpatialParameters, q_start) -> tuple[np.ndarray, list]:
@@ -54,7 +55,7 @@ def obstacle_fault(robot: ArmParameters | SpatialParameters, q_start, obstacle: 
         return (f"contains the robot's base (its centre is {base:.4f} m from the base, its radius {radius:g} m): "
                 "a force through the joint axis has no torque to detect")
     for k, (a, b) in enumerate(links):
-        d = _segment_distance(center, a, b)
+        d = float(segments_distance(center, a, b))
         if d < radius:
             return (f"contains link {k + 1} at the start pose plant.q_start (the link passes {d:.4f} m from "
                     f"its centre, radius {radius:g} m): the run would start in contact")

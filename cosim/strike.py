@@ -18,9 +18,10 @@ import numpy as np
 
 from symbolic.spatial_parameters import SpatialParameters
 
+from .obstacles import segments_distance
 from .spatial_kinematics import chain_points, link_point
 
-__all__ = ["Strike", "segments_distance", "sphere_on_path", "time_on_path"]
+__all__ = ["Strike", "sphere_on_path", "time_on_path"]
 
 #: Poses sampled along the path to check that the chosen link is the first one struck.
 _SAMPLES = 200
@@ -48,14 +49,6 @@ class Strike:
     offset: np.ndarray
     normal: np.ndarray
     clearance: float
-
-
-def segments_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Distance (m) from point ``p`` to each segment ``a[...]``-``b[...]`` (arrays of shape (..., d), d = 2 or 3)."""
-    ab, ap = b - a, p - a
-    length2 = np.einsum("...i,...i", ab, ab)
-    s = np.clip(np.einsum("...i,...i", ap, ab) / np.where(length2 > 0, length2, 1.0), 0.0, 1.0)
-    return np.linalg.norm(ap - s[..., None] * ab, axis=-1)
 
 
 def sphere_on_path(robot: SpatialParameters, q_start, q_d, link: int, offset, radius: float,

@@ -25,7 +25,7 @@ import numpy as np
 
 from symbolic.parameters import ArmParameters
 
-from ..strike import segments_distance
+from ..obstacles import segments_distance
 from ..summary import joint_positions
 
 __all__ = ["StrikeTiming", "contact_timing", "planned_path", "strike_center"]

@@ -33,7 +33,7 @@ def _line(rows, window: float) -> dict:
     correct = sum(r["isolated_link"] == r["true_link"] for r in in_window)
     hit = {id(r) for r in in_window}
     weak = [r for r in contact if r.get("contact_peak") is not None and r["contact_peak"] < 1]
-    collisions = [r for r in contact if not (r.get("contact_peak") is not None and r["contact_peak"] < 1)]
+    collisions = [r for r in contact if all(r is not w for w in weak)]
     return {"free_runs": len(free), "false_alarms": alarms, "false_alarm_rate": _rate(alarms, len(free)),
             "contact_runs": len(contact), "detected": len(in_window), "detection_rate": _rate(len(in_window),
                                                                                                len(contact)),

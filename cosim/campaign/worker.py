@@ -124,8 +124,7 @@ def run_one(spec: dict) -> dict:
     relative = data["residual.r"] / data["residual.threshold"] * scenario.controller.threshold
     active = data["contact.active"].astype(bool)
     free, contact = residual_peaks(data["t"], relative, active)
-    c = scenario.controller
-    theta0 = np.asarray(c.thresholds if c.thresholds is not None else [c.threshold] * scenario.robot.n)
+    theta0 = np.asarray(scenario.controller.joint_thresholds(scenario.robot.n))
     strength = residual_peaks(data["t"], data["contact.tau_contact"] / theta0, active)[1]
     result = {k: summary[k] for k in RESULT_FIELDS if k in summary}
     return {**result, "r_peak_free": free, "r_peak_contact": contact, "contact_peak": strength, "summary": summary}

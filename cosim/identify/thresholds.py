@@ -141,7 +141,7 @@ def fit_threshold(robot: ArmParameters, config: ControllerConfig, record: Record
     """
     r, v = replay_residual(robot, config, record)
     keep = slice(round(skip / (record.t[1] - record.t[0])), None)
-    theta0 = np.asarray(config.thresholds if config.thresholds is not None else [config.threshold] * robot.n)
+    theta0 = np.asarray(config.joint_thresholds(robot.n))
     widths = [w * robot.friction.velocity for w in STICK_WIDTHS] if robot.friction.velocity > 0 else ()
     coulomb = np.asarray(robot.friction.coulomb) if widths else np.zeros(robot.n)
     floor, stick, v_w, a = bound(r[keep], v[keep], theta0, margin, widths, coulomb)
