@@ -29,6 +29,7 @@ __all__ = [
     "observer_gains",
     "residual_step",
     "tangent_basis",
+    "threshold_basis",
     "velocity_observer",
 ]
 
@@ -108,8 +109,20 @@ def dynamic_threshold(arm: JointSpaceModel, q, v, tau, threshold0, coef_velocity
     the joint moves. With ``D, a, b >= 0`` the threshold never falls below ``theta_0``.
     """
     g = arm.bind(arm.g, q=q)
-    stick = coef_stick * ca.fmax(0, 1 - ca.fabs(v) / stick_velocity)
-    return threshold0 + stick + coef_velocity * ca.fabs(v) + coef_torque * ca.fabs(tau - g)
+    basis = threshold_basis(v, stick_velocity)
+    return threshold0 + coef_stick * basis[:, 1] + coef_velocity * basis[:, 2] + coef_torque * ca.fabs(tau - g)
+
+
+def threshold_basis(v, stick_velocity) -> ca.SX:
+    """Per joint (rows) the terms ``[1, max(0, 1 - |v_i|/v_w,i), |v_i|]`` that :func:`dynamic_threshold`
+    weighs by ``theta_0,i``, ``D_i`` and ``a_i``.
+
+    The threshold is linear in these coefficients, so the identification's linear program
+    (:mod:`cosim.identify.thresholds`) fits them over exactly these columns.
+    """
+    v = ca.SX(v)
+    absv = ca.fabs(v)
+    return ca.horzcat(ca.SX.ones(v.numel()), ca.fmax(0, 1 - absv / stick_velocity), absv)
 
 
 def tangent_basis(r_hat) -> ca.SX:

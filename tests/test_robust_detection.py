@@ -16,13 +16,14 @@ import copy
 import numpy as np
 import pytest
 
-from codegen.robot_file import read_toml
+from codegen.robot_file import load_robot, read_toml
 from cosim.identify import cache
 from cosim.identify.experiment import Record
-from cosim.identify.thresholds import NOISE_VELOCITIES, bound, stick_shape, velocity_noise
+from cosim.identify.thresholds import NOISE_VELOCITIES, basis, bound, stick_shape, velocity_noise
 from cosim.master import simulate
 from cosim.scenario import from_mapping, scenario_path
 from cosim.summary import summarize
+from symbolic.functions import build
 
 
 def test_the_fitted_bound_is_the_least_floor_and_slope_over_the_margin_times_the_residual():
@@ -60,6 +61,21 @@ def test_the_standstill_term_is_at_least_the_coulomb_coefficient_even_with_nothi
     # with something to cover at rest beyond c_i, D grows past it (the first test's residual: D = 0.018 N m)
     r = np.where(np.abs(v) < 0.05, 0.008 + 0.012 * (1 - np.abs(v) / 0.05), 0.008)
     assert bound(r, v, np.array([0.01]), 1.5, (0.05,), stick_min=[0.01])[1][0] == pytest.approx(0.018, abs=1e-9)
+
+
+@pytest.mark.parametrize("robot_name", ["arm2r", "arm3r"])
+def test_the_fitted_columns_are_the_generated_threshold_laws_terms(robot_name):
+    # the linear program fits theta_0, D and a over basis(); the generated law (b = 0) weighs exactly these columns
+    robot = load_robot(robot_name)
+    law = next(f for f in build(robot)["laws"] if f.name() == f"{robot.name}_threshold")
+    rng = np.random.default_rng(3)
+    n = robot.n
+    q, tau = rng.normal(size=n), rng.normal(size=n)
+    coefs, v_w = rng.uniform(0.001, 0.1, (3, n)), rng.uniform(0.01, 0.1, n)
+    v = v_w * np.resize([0.4, -1.5, -0.7], n)  # inside and outside the standstill band
+    theta = np.array(law(q, v, tau, robot.vector(), coefs[0], coefs[2], np.zeros(n), coefs[1], v_w)).ravel()
+    assert theta == pytest.approx(np.einsum("ij,ji->i", basis(v, v_w), coefs), rel=1e-15, abs=0)
+    assert basis(v, v_w)[:2, 1] == pytest.approx([0.6, 0.0], abs=1e-15)
 
 
 def test_the_velocity_noise_is_the_estimates_rms_about_the_filtered_encoders():

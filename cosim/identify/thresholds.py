@@ -52,18 +52,21 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass
 
+import casadi as ca
 import numpy as np
 import scipy.optimize
 
 from codegen.binding import ControllerConfig
 from symbolic.friction import JointFriction
 from symbolic.functions import build
+from symbolic.laws import threshold_basis
 from symbolic.parameters import ArmParameters
 
 from .estimate import EDGE, filtered_velocity
 from .experiment import Record
 
-__all__ = ["NOISE_VELOCITIES", "STICK_WIDTHS", "DynamicThreshold", "bound", "compensation_velocity", "fit_threshold",
+__all__ = ["NOISE_VELOCITIES", "STICK_WIDTHS", "DynamicThreshold", "basis", "bound", "compensation_velocity",
+           "fit_threshold",
            "replay_residual", "stick_shape",
            "velocity_noise"]
 
@@ -148,9 +151,29 @@ def fit_threshold(robot: ArmParameters, config: ControllerConfig, record: Record
     return DynamicThreshold(theta0, floor, stick, v_w, a, margin, np.max(np.abs(r[keep]), axis=0))
 
 
+def _basis_function() -> ca.Function:
+    """The generated law's terms of one joint (:func:`symbolic.laws.threshold_basis`) as a function of (v, v_w)."""
+    v, v_w = ca.SX.sym("v"), ca.SX.sym("stick_velocity")
+    return ca.Function("threshold_basis", [v, v_w], [threshold_basis(v, v_w)])
+
+
+_BASIS = _basis_function()
+
+
+def basis(v: np.ndarray, v_w) -> np.ndarray:
+    """Columns ``[1, max(0, 1 - |v|/v_w), |v|]`` (shape ``v.shape + (3,)``) of the threshold law at speeds ``v``.
+
+    ``v`` in rad/s, ``v_w`` (rad/s, > 0) a scalar or broadcast against ``v``.
+    """
+    v = np.asarray(v, float)
+    flat_v, flat_w = (np.broadcast_to(x, v.shape).reshape(1, -1) for x in (v, np.asarray(v_w, float)))
+    columns = np.asarray(_BASIS.map(flat_v.shape[1])(flat_v, flat_w))  # 1 x (3 samples), row by row
+    return columns.reshape(-1, 3).reshape(v.shape + (3,))
+
+
 def stick_shape(v: np.ndarray, v_w) -> np.ndarray:
     """``max(0, 1 - |v| / v_w)``: the standstill term's shape (1 at rest, 0 from ``|v| = v_w`` on)."""
-    return np.maximum(0.0, 1.0 - np.abs(v) / v_w)
+    return basis(v, v_w)[..., 1]
 
 
 def _least_bound(need: np.ndarray, v: np.ndarray, v_w: float | None, d_min: float) -> tuple[np.ndarray, float]:
@@ -158,7 +181,7 @@ def _least_bound(need: np.ndarray, v: np.ndarray, v_w: float | None, d_min: floa
 
     D is at least ``d_min`` (N m); without a width ``v_w`` (rad/s) it is held at 0.
     """
-    X = np.column_stack([np.ones(len(need)), stick_shape(v, v_w or 1.0), np.abs(v)])
+    X = basis(v, v_w or 1.0)
     limits = [(0, None), (d_min, None) if v_w else (0, 0), (0, None)]
     hard = need > 0
     if not np.any(hard):  # nothing to cover: the least bound is at the lower limits
