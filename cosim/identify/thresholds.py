@@ -168,7 +168,7 @@ def basis(v: np.ndarray, v_w) -> np.ndarray:
     v = np.asarray(v, float)
     flat_v, flat_w = (np.broadcast_to(x, v.shape).reshape(1, -1) for x in (v, np.asarray(v_w, float)))
     columns = np.asarray(_BASIS.map(flat_v.shape[1])(flat_v, flat_w))  # 1 x (3 samples), row by row
-    return columns.reshape(-1, 3).reshape(v.shape + (3,))
+    return columns.reshape((*v.shape, 3))
 
 
 def stick_shape(v: np.ndarray, v_w) -> np.ndarray:
