@@ -22,6 +22,7 @@ from __future__ import annotations
 import contextlib
 import os
 import pickle
+import sys
 import threading
 from collections.abc import Callable
 from pathlib import Path
@@ -33,6 +34,20 @@ PNG_COMPRESS_LEVEL = 1
 
 #: The one-axes figures :func:`sheet` hands out again, by size (in); each process has its own.
 _SHEETS: dict = {}
+
+
+def _own_fonts() -> None:
+    """In a forked child: forget the mathtext parses the parent cached. Each holds the parent's FreeType
+    font objects, whose font file shares its offset with the parent's: two processes reading glyphs
+    through them at once fail with ``FT_Load_Glyph ... invalid outline``. Matplotlib itself forgets its
+    other cached fonts in a forked child (``font_manager._get_font``), so the child opens its own."""
+    mathtext = sys.modules.get("matplotlib.mathtext")
+    if mathtext is not None:
+        mathtext.MathTextParser._parse_cached.cache_clear()
+
+
+if hasattr(os, "register_at_fork"):
+    os.register_at_fork(after_in_child=_own_fonts)
 
 
 def sheet(size: tuple[float, float]):

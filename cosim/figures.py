@@ -27,7 +27,7 @@ from .decimate import envelope
 from .figure_files import sheet, write_pngs
 from .summary import joint_positions
 
-__all__ = ["FIGURES", "MARGINS", "write_figures"]
+__all__ = ["FIGURES", "MARGINS", "figure_makers", "write_figures"]
 
 #: Where the axes of a time-series figure (7 x 3.4 in) sit, as fractions of the figure (the left one a
 #: first guess, then :func:`_fit_left`).
@@ -259,13 +259,19 @@ FIGURES = {
 }
 
 
-def write_figures(data, summary: dict, robot, obstacles: list[dict], out_dir: Path) -> list[Path]:
-    """Save every figure of :data:`FIGURES` (a spatial arm's: :data:`cosim.figures_spatial.SPATIAL_FIGURES`) as
-    ``out_dir/<name>.png``; return the paths."""
+def figure_makers(data, summary: dict, robot, obstacles: list[dict], out_dir: Path) -> dict:
+    """Every figure of a run, in order, as ``out_dir/<name>.png`` -> the function that draws it: those of
+    :data:`FIGURES` (a spatial arm's: :data:`cosim.figures_spatial.SPATIAL_FIGURES`)."""
     from .figures_spatial import SPATIAL_FIGURES
 
+    makers = FIGURES if isinstance(robot, ArmParameters) else SPATIAL_FIGURES
+    return {Path(out_dir) / f"{name}.png": partial(_fitted, make, data, summary, robot, obstacles)
+            for name, make in makers.items()}
+
+
+def write_figures(data, summary: dict, robot, obstacles: list[dict], out_dir: Path) -> list[Path]:
+    """Save every figure of :func:`figure_makers` as ``out_dir/<name>.png``; return the paths."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    makers = FIGURES if isinstance(robot, ArmParameters) else SPATIAL_FIGURES
-    return write_pngs({out_dir / f"{name}.png": partial(_fitted, make, data, summary, robot, obstacles)
-                       for name, make in makers.items()}, DPI, fork=True, first=out_dir / f"{FIRST}.png")
+    return write_pngs(figure_makers(data, summary, robot, obstacles, out_dir), DPI, fork=True,
+                      first=out_dir / f"{FIRST}.png")

@@ -29,7 +29,7 @@ from codegen.binding import Controller, ControllerError
 from codegen.build import library_path
 from symbolic.parameters import ArmParameters
 
-from . import resources
+from . import figure_processes, resources
 from .defaults import LOG_ENCODING
 from .engines import build_hint
 from .master import SimulationError, default_plant, simulate
@@ -180,13 +180,17 @@ def _prepare(out_dir: Path) -> None:
 
 
 def _finish(data, scenario: Scenario, out_dir: Path, wall: float | None, notes: list[str],
-            status: dict | None = None) -> dict:
-    from .figures import write_figures  # matplotlib: only once a run has data to draw
-
+            status: dict | None = None, drawers=None) -> dict:
+    """Summary, figures (by ``drawers``, a :class:`~cosim.figure_processes.FigureProcesses`, if given) and report."""
     summary = {"status": "ok", **(status or {}), "scenario": scenario.name,
                **summarize(data, scenario.robot, scenario.controller.v_threshold, wall, min(scenario.controller.K)),
                "reaction": reaction_summary(data, scenario)}
-    figures = write_figures(data, summary, scenario.robot, scenario.obstacles, out_dir / "figures")
+    if drawers is not None:
+        figures = drawers.write(data, summary, out_dir / "figures")
+    else:
+        from .figures import write_figures  # matplotlib: only once a run has data to draw
+
+        figures = write_figures(data, summary, scenario.robot, scenario.obstacles, out_dir / "figures")
     write_atomic(out_dir / "report.md", render(summary, scenario.name, [p.name for p in figures], notes))
     write_atomic(out_dir / "summary.json", json.dumps(summary, indent=2) + "\n")
     return summary
@@ -257,7 +261,8 @@ def run_scenario(scenario: Scenario, out_dir: Path, plant: Path | None = None, s
         except OSError as exc:
             raise OutputDirError(f"output folder {out_dir}: its old files cannot be removed: "
                                  f"{exc.strerror or exc}") from None
-        return _run(scenario, out_dir, plant, stop_time, progress, live, log_encoding)
+        with figure_processes.started(scenario, stop) as drawers:  # they get ready while the run simulates
+            return _run(scenario, out_dir, plant, stop_time, progress, live, log_encoding, drawers)
 
 
 @contextlib.contextmanager
@@ -274,7 +279,7 @@ def _locked_output(out_dir: Path):
 
 
 def _run(scenario: Scenario, out_dir: Path, plant: Path, stop_time: float | None, progress, live,
-         log_encoding: str) -> dict:
+         log_encoding: str, drawers=None) -> dict:
     _prepare(out_dir)
     meta = {"scenario": scenario_metadata(scenario, stop_time), "versions": versions(plant)}
     writer = RunLogWriter(out_dir / "run.mcap", meta, scenario.robot.n, extra=scene_topics(scenario),
@@ -311,7 +316,7 @@ def _run(scenario: Scenario, out_dir: Path, plant: Path, stop_time: float | None
     if info.degenerate_steps:
         notes.append(f"{info.degenerate_steps} hybrid steps had ||r|| ~ 0 and held position")
     try:
-        return _finish(data, scenario, out_dir, info.wall_time_s, notes)
+        return _finish(data, scenario, out_dir, info.wall_time_s, notes, drawers=drawers)
     except OSError as exc:
         message = f"writing the figures and report into {out_dir} failed: {exc.strerror or exc}"
         _write_failed_summary(out_dir, {"status": "failed", "error": message})

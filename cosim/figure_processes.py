@@ -1,0 +1,245 @@
+"""A run's figures drawn by two processes forked before the run, which get ready while it simulates.
+
+Of ``cosim run paper --stop-time 200`` from prompt to prompt, drawing the nine figures was the largest
+part, and a third of it was what any process pays once before its first figure: importing matplotlib,
+loading fonts, mathtext and PIL, creating the reused axes of :func:`cosim.figure_files.sheet`. The
+simulation keeps one core busy (the C loop, the log written on a second thread) and leaves the other
+mostly idle, so :func:`started` forks a drawer before the run; it imports :mod:`cosim.figures`, draws
+one figure of made-up data into memory (:func:`_warm_up`), and forks a second drawer that inherits all
+of it. Once the run has its summary, :meth:`FigureProcesses.write` copies the run's columns into memory
+both drawers share (an anonymous shared mapping made before the fork, sized for the run: nothing is
+pickled), sends them the summary, and waits until both have written their figures and exited; the
+command returns only then. The figures are the same functions on the same numbers as
+:func:`cosim.figures.write_figures`, and the PNGs byte-identical (``tests/test_figure_processes.py``).
+
+A fork copies the calling thread only (a lock another thread holds stays held in the child), so with
+another thread running (``cosim run --live``'s server) no drawer is forked; nor when the copy of the
+columns would not fit in memory beside the run. Then, and for a drawer that ended without an answer,
+the figures are drawn in this process as before; an error a drawer raised is raised here with its own
+type. ``--debug`` logs which path was taken and why.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import logging
+import mmap
+import os
+import pickle
+import threading
+from pathlib import Path
+
+import numpy as np
+
+from . import resources
+from .run_data import RunData
+
+__all__ = ["FigureProcesses", "started"]
+
+log = logging.getLogger(__name__)
+
+#: Drawers forked before the run (the machine's two cores: the run's and the other).
+DRAWERS = 2
+#: Byte alignment of each column in the shared mapping (as numpy's own allocations, for SIMD loops).
+_ALIGN = 64
+
+
+def _layout(data: RunData) -> list[tuple[str, str, tuple, int]]:
+    """(column, dtype, shape, byte offset) of each column of ``data`` laid out one after the other, aligned."""
+    out, offset = [], 0
+    for name, column in data.items():
+        out.append((name, column.dtype.str, column.shape, offset))
+        offset += -(-column.nbytes // _ALIGN) * _ALIGN
+    return out
+
+
+def _size(layout) -> int:
+    _, dtype, shape, offset = layout[-1]
+    return offset + int(np.prod(shape)) * np.dtype(dtype).itemsize
+
+
+def _columns(shared, layout) -> RunData:
+    return RunData({name: np.ndarray(shape, dtype, buffer=shared, offset=offset)
+                    for name, dtype, shape, offset in layout})
+
+
+def _warm_up(robot) -> None:
+    """Draw the first figure (:data:`cosim.figures.FIRST`) of made-up data into memory, as PNG: what a process
+    loads for its first figure is then loaded (matplotlib, fonts, mathtext, PIL, the reused axes)."""
+    from . import figures
+
+    data = RunData.allocate(2000, robot.n)
+    data["t"][:] = np.arange(2000) * 1e-3
+    data["residual.r"][:] = np.sin(np.outer(data["t"], np.arange(1, robot.n + 1)))
+    data["residual.threshold"][:] = 0.5
+    fig = figures._fitted(figures.FIGURES[figures.FIRST], data, {"t_detect": 0.5, "t_switch": 1.0}, robot, [])
+    fig.savefig(io.BytesIO(), dpi=figures.DPI, format="png")
+
+
+def _share(items: list, k: int) -> list:
+    """The figures drawer ``k`` draws: every :data:`DRAWERS`-th one."""
+    return items[k::DRAWERS]
+
+
+def _draw(share, figures_) -> None:
+    from .figure_files import save_png
+
+    for path, make in share:
+        save_png(make(), path, figures_.DPI)
+
+
+def _copy_in(shared, layout, data: RunData) -> None:
+    for (name, *_), column in zip(layout, _columns(shared, layout).values(), strict=True):
+        column[...] = data[name]
+
+
+def _serve(k: int, request_fd: int, answer_fd: int, shared, robot, obstacles) -> None:
+    """Drawer ``k``: wait for the request (layout, summary, folder), draw its share, answer, return.
+    An empty request (the run failed, or was interrupted) ends it without drawing."""
+    from . import figures
+
+    with os.fdopen(request_fd, "rb") as fh:
+        request = fh.read()
+    if not request:
+        return
+    layout, summary, out_dir = pickle.loads(request)
+    try:
+        data = _columns(shared, layout)
+        makers = figures.figure_makers(data, summary, robot, obstacles, Path(out_dir))
+        _draw(_share(list(makers.items()), k), figures)
+        answer = pickle.dumps(("ok", [str(path) for path in makers]))
+    except BaseException as exc:  # every error goes back to the parent, Ctrl-C too
+        from .figure_files import _failure
+
+        answer = pickle.dumps(("error", _failure(exc)))
+    with os.fdopen(answer_fd, "wb") as fh:
+        fh.write(answer)
+
+
+def _drawer(pipes: list, shared, robot, obstacles) -> None:
+    """The first drawer's process: get ready, fork the second, serve; never returns."""
+    code = 1
+    try:
+        for request, answer in pipes:  # the parent's ends
+            os.close(request[1])
+            os.close(answer[0])
+        _warm_up(robot)
+        k = 0
+        second = os.fork()
+        if second == 0:
+            k = 1
+        mine, other = pipes[k], pipes[1 - k]
+        os.close(other[0][0])
+        os.close(other[1][1])
+        _serve(k, mine[0][0], mine[1][1], shared, robot, obstacles)
+        if second:
+            os.waitpid(second, 0)
+        code = 0
+    except BaseException:  # nothing to print: the parent draws what got no answer
+        pass
+    finally:
+        os._exit(code)
+
+
+class FigureProcesses:
+    """The drawers forked by :func:`started`; :meth:`write` hands them the run."""
+
+    def __init__(self, robot, obstacles, capacity: int):
+        self.robot, self.obstacles = robot, obstacles
+        self.shared = mmap.mmap(-1, capacity)  # anonymous and shared: the drawers see what is copied in
+        pipes = [(os.pipe(), os.pipe()) for _ in range(DRAWERS)]
+        self.pid = os.fork()
+        if self.pid == 0:
+            _drawer(pipes, self.shared, robot, obstacles)
+        self.requests = [request[1] for request, _ in pipes]
+        self.answers = [answer[0] for _, answer in pipes]
+        for request, answer in pipes:
+            os.close(request[0])
+            os.close(answer[1])
+
+    def write(self, data: RunData, summary: dict, out_dir: Path) -> list[Path]:
+        """Draw the figures of ``data`` and ``summary`` into ``out_dir`` (as :func:`cosim.figures.write_figures`);
+        return the paths once every file is written."""
+        out_dir = Path(out_dir)
+        out_dir.mkdir(parents=True, exist_ok=True)
+        layout = _layout(data)
+        if _size(layout) <= len(self.shared):
+            _copy_in(self.shared, layout, data)
+            request = pickle.dumps((layout, summary, str(out_dir)))
+        else:
+            log.debug("figures: the run's columns (%d bytes) outgrew the shared memory; drawn here", _size(layout))
+            request = b""
+        for fd in self.requests:
+            with contextlib.suppress(BrokenPipeError), os.fdopen(fd, "wb") as fh:  # a drawer that died: no reader
+                fh.write(request)
+        self.requests = []
+        answers = self._answers()
+        errors = [pickle.loads(answer[1]) for answer in answers if answer is not None and answer[0] == "error"]
+        if errors:
+            raise errors[0]
+        missing = [k for k, answer in enumerate(answers) if answer is None]
+        if not missing:
+            return [Path(path) for path in answers[0][1]]
+        return self._draw_here(data, summary, out_dir, missing)
+
+    def _answers(self) -> list:
+        """Each drawer's answer (None: it ended without one); every drawer has exited when this returns."""
+        answers = []
+        for fd in self.answers:
+            with os.fdopen(fd, "rb") as fh:
+                payload = fh.read()
+            answers.append(pickle.loads(payload) if payload else None)
+        self.answers = []
+        self.close()
+        return answers
+
+    def _draw_here(self, data, summary, out_dir: Path, missing: list[int]) -> list[Path]:
+        """Draw here the shares of the drawers ``missing`` (that gave no answer); the paths of every figure in order."""
+        from . import figures
+
+        log.debug("figures: drawer(s) %s gave no answer; their figures drawn here", missing)
+        items = list(figures.figure_makers(data, summary, self.robot, self.obstacles, out_dir).items())
+        for k in missing:
+            _draw(_share(items, k), figures)
+        return [path for path, _ in items]
+
+    def close(self) -> None:
+        """End the drawers (without drawing, if :meth:`write` was not called) and wait for them."""
+        for fd in self.requests + self.answers:
+            with contextlib.suppress(OSError):
+                os.close(fd)
+        self.requests, self.answers = [], []
+        if self.pid:
+            with contextlib.suppress(ChildProcessError):
+                os.waitpid(self.pid, 0)
+            self.pid = 0
+        self.shared.close()
+
+
+@contextlib.contextmanager
+def started(scenario, stop_time: float):
+    """:class:`FigureProcesses` for a run of ``scenario`` to ``stop_time`` (s), or None where the figures are to be
+    drawn in this process (no ``fork``, another thread running, not enough memory for the shared columns);
+    the drawers are ended and waited for on leaving."""
+    need = resources.needs(stop_time, scenario.sample_time)
+    one = RunData.allocate(1, scenario.robot.n)
+    capacity = need.rows * sum(column.nbytes for column in one.values()) + _ALIGN * len(one)
+    threads = [t.name for t in threading.enumerate() if t is not threading.current_thread()]
+    why = None
+    if not hasattr(os, "fork"):
+        why = "no fork on this platform"
+    elif threads:
+        why = f"other threads run ({', '.join(threads)}): a fork would copy this one only"
+    elif capacity > resources.MEMORY_SHARE * resources.available_memory() - need.memory:
+        why = f"{resources.size(capacity)} of shared columns would not fit in memory beside the run"
+    if why is not None:
+        log.debug("figures drawn in this process: %s", why)
+        yield None
+        return
+    processes = FigureProcesses(scenario.robot, scenario.obstacles, capacity)
+    log.debug("figures: %d drawers forked before the run (%s shared)", DRAWERS, resources.size(capacity))
+    try:
+        yield processes
+    finally:
+        processes.close()
