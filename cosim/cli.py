@@ -11,6 +11,7 @@ message says which `make` target builds it), 130 interrupted. Errors are one lin
 from __future__ import annotations
 
 import argparse
+import logging
 import os
 import sys
 import threading
@@ -50,6 +51,7 @@ def _progress(total: float, label: str):
         return None, lambda: None
     from tqdm import tqdm
 
+    tqdm.monitor_interval = 0  # no monitor thread: with it alive no figure process is forked, no fast exit
     bar = tqdm(total=round(total, 3), unit="s sim", desc=label, leave=False,
                bar_format="{desc} {bar} {n:.1f}/{total:.1f} s [{elapsed}<{remaining}]")
 
@@ -232,6 +234,11 @@ def main(argv: list[str] | None = None) -> int:
     from .validation import short
 
     args = build_parser().parse_args(argv)
+    if args.debug:  # the choices made for speed (e.g. where the figures are drawn) as debug lines
+        handler = logging.StreamHandler()
+        handler.setFormatter(logging.Formatter("cosim: %(name)s: %(message)s"))
+        logging.getLogger("cosim").addHandler(handler)
+        logging.getLogger("cosim").setLevel(logging.DEBUG)
     try:
         try:
             return args.func(args)
@@ -270,6 +277,8 @@ def entry() -> None:
     sys.stderr.flush()
     if threading.active_count() == 1:
         os._exit(code)
+    logging.getLogger(__name__).debug("normal exit: other threads run (%s)",
+                                      ", ".join(t.name for t in threading.enumerate()[1:]))
     sys.exit(code)
 
 

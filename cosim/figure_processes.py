@@ -45,20 +45,6 @@ DRAWERS = 2
 _ALIGN = 64
 
 
-def _layout(data: RunData) -> list[tuple[str, str, tuple, int]]:
-    """(column, dtype, shape, byte offset) of each column of ``data`` laid out one after the other, aligned."""
-    out, offset = [], 0
-    for name, column in data.items():
-        out.append((name, column.dtype.str, column.shape, offset))
-        offset += -(-column.nbytes // _ALIGN) * _ALIGN
-    return out
-
-
-def _size(layout) -> int:
-    _, dtype, shape, offset = layout[-1]
-    return offset + int(np.prod(shape)) * np.dtype(dtype).itemsize
-
-
 def _columns(shared, layout) -> RunData:
     return RunData({name: np.ndarray(shape, dtype, buffer=shared, offset=offset)
                     for name, dtype, shape, offset in layout})
@@ -87,11 +73,6 @@ def _draw(share, figures_) -> None:
 
     for path, make in share:
         save_png(make(), path, figures_.DPI)
-
-
-def _copy_in(shared, layout, data: RunData) -> None:
-    for (name, *_), column in zip(layout, _columns(shared, layout).values(), strict=True):
-        column[...] = data[name]
 
 
 def _serve(k: int, request_fd: int, answer_fd: int, shared, robot, obstacles) -> None:
@@ -147,7 +128,9 @@ class FigureProcesses:
 
     def __init__(self, robot, obstacles, capacity: int):
         self.robot, self.obstacles = robot, obstacles
-        self.shared = mmap.mmap(-1, capacity)  # anonymous and shared: the drawers see what is copied in
+        self.shared = mmap.mmap(-1, capacity)  # anonymous and shared: the drawers see what is written into it
+        self._base = np.frombuffer(self.shared, np.uint8).ctypes.data  # its address here (and in the drawers)
+        self._free = 0
         pipes = [(os.pipe(), os.pipe()) for _ in range(DRAWERS)]
         self.pid = os.fork()
         if self.pid == 0:
@@ -158,17 +141,42 @@ class FigureProcesses:
             os.close(request[0])
             os.close(answer[1])
 
+    def zeros(self, shape, dtype=np.float64) -> np.ndarray:
+        """A zero-filled array in the shared memory while room is left there (else ``numpy.zeros``): the run's
+        columns made here (``simulate(zeros=...)``) reach the drawers without a copy."""
+        dtype = np.dtype(dtype)
+        size = int(np.prod(shape)) * dtype.itemsize
+        if self._free + size > len(self.shared):
+            return np.zeros(shape, dtype)
+        out = np.ndarray(shape, dtype, buffer=self.shared, offset=self._free)
+        self._free += -(-size // _ALIGN) * _ALIGN
+        return out
+
+    def _layout(self, data: RunData) -> list[tuple[str, str, tuple, int]] | None:
+        """(column, dtype, shape, byte offset) of each column of ``data`` in the shared memory, the columns made
+        elsewhere copied in; None when they do not fit."""
+        layout = []
+        for name, column in data.items():
+            at = column.__array_interface__["data"][0] - self._base
+            if not (column.flags.c_contiguous and 0 <= at <= len(self.shared) - column.nbytes):
+                shared = self.zeros(column.shape, column.dtype)
+                at = shared.__array_interface__["data"][0] - self._base
+                if not 0 <= at < len(self.shared):
+                    return None
+                shared[...] = column
+            layout.append((name, column.dtype.str, column.shape, at))
+        return layout
+
     def write(self, data: RunData, summary: dict, out_dir: Path) -> list[Path]:
         """Draw the figures of ``data`` and ``summary`` into ``out_dir`` (as :func:`cosim.figures.write_figures`);
         return the paths once every file is written."""
         out_dir = Path(out_dir)
         out_dir.mkdir(parents=True, exist_ok=True)
-        layout = _layout(data)
-        if _size(layout) <= len(self.shared):
-            _copy_in(self.shared, layout, data)
+        layout = self._layout(data)
+        if layout is not None:
             request = pickle.dumps((layout, summary, str(out_dir)))
         else:
-            log.debug("figures: the run's columns (%d bytes) outgrew the shared memory; drawn here", _size(layout))
+            log.debug("figures: the run's columns outgrew the shared memory; drawn here")
             request = b""
         for fd in self.requests:
             with contextlib.suppress(BrokenPipeError), os.fdopen(fd, "wb") as fh:  # a drawer that died: no reader
@@ -214,7 +222,6 @@ class FigureProcesses:
             with contextlib.suppress(ChildProcessError):
                 os.waitpid(self.pid, 0)
             self.pid = 0
-        self.shared.close()
 
 
 @contextlib.contextmanager

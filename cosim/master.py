@@ -106,7 +106,8 @@ def _bind(plant: PlantFMU, n: int):
 
 
 def simulate(scenario: Scenario, plant_path: Path | None = None, stop_time: float | None = None,
-             sink=None, progress=None, loop: str = "auto", plant: PlantFMU | None = None) -> tuple[RunData, RunInfo]:
+             sink=None, progress=None, loop: str = "auto", plant: PlantFMU | None = None,
+             zeros=None) -> tuple[RunData, RunInfo]:
     """Run one co-simulation of ``scenario``.
 
     Parameters
@@ -128,6 +129,8 @@ def simulate(scenario: Scenario, plant_path: Path | None = None, stop_time: floa
         An open instance of the plant FMU to run instead of opening ``plant_path``: it is reset
         (FMI reset: back to its start values) and set up afresh, and left open (a campaign worker
         keeps one for all its runs, :mod:`cosim.campaign.worker`).
+    zeros : callable(shape, dtype), optional
+        Makes the zero-filled columns of the returned data (:meth:`RunData.allocate`); default ``numpy.zeros``.
 
     Raises
     ------
@@ -145,7 +148,7 @@ def simulate(scenario: Scenario, plant_path: Path | None = None, stop_time: floa
     plant.setup(scenario.plant_parameters, start_time=0.0)
     plant.select(inputs=list(required_inputs(n)), outputs=outputs)
     controller = Controller(scenario.controller)
-    data = RunData.allocate(steps + 1, n)
+    data = RunData.allocate(steps + 1, n, zeros or np.zeros)
     data["t"][:] = np.arange(steps + 1) * Ts
     raw_plant = np.zeros((steps + 1, len(outputs)))
     output_type = controller.structs.Output

@@ -287,7 +287,7 @@ def _run(scenario: Scenario, out_dir: Path, plant: Path, stop_time: float | None
     status = {"status": "failed"}
     try:
         data, info = simulate(scenario, plant, stop_time, sink=lambda d, rows: writer.write(d, rows),
-                              progress=progress)
+                              progress=progress, zeros=drawers.zeros if drawers is not None else None)
         status = {"status": "ok"}
     except SimulationError as exc:
         status = {"status": "failed", "error": str(exc), "time": exc.time}

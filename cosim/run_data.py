@@ -133,16 +133,17 @@ class RunData(dict):
     """Columns of a run: ``"t"`` plus every ``"<short>.<field>"`` of :data:`TOPICS`."""
 
     @classmethod
-    def allocate(cls, rows: int, n: int) -> RunData:
-        """Zero-filled columns for ``rows`` control steps of a robot of ``n`` joints."""
-        data = cls(t=np.zeros(rows))
+    def allocate(cls, rows: int, n: int, zeros=np.zeros) -> RunData:
+        """Zero-filled columns for ``rows`` control steps of a robot of ``n`` joints, each made by ``zeros(shape,
+        dtype)`` (e.g. in memory shared with the processes drawing the figures, :mod:`cosim.figure_processes`)."""
+        data = cls(t=zeros(rows, dtype=np.float64))
         for topic in TOPICS:
             for name, jtype, width, _, _ in topic.fields:
                 if jtype == "string":
                     continue
                 width = _width(width, n)
                 shape = (rows,) if width == 1 else (rows, width)
-                data[f"{topic.short}.{name}"] = np.zeros(shape, dtype=_DTYPE[jtype])
+                data[f"{topic.short}.{name}"] = zeros(shape, dtype=_DTYPE[jtype])
         return data
 
     def truncated(self, rows: int) -> RunData:
