@@ -170,6 +170,13 @@ class FigureProcesses:
     def write(self, data: RunData, summary: dict, out_dir: Path) -> list[Path]:
         """Draw the figures of ``data`` and ``summary`` into ``out_dir`` (as :func:`cosim.figures.write_figures`);
         return the paths once every file is written."""
+        self.start(data, summary, out_dir)
+        return self.finish()
+
+    def start(self, data: RunData, summary: dict, out_dir: Path) -> None:
+        """Hand the drawers the figures of ``data`` and ``summary`` (what of a run's summary the figures read:
+        :data:`cosim.figures.SUMMARY_KEYS`) to draw into ``out_dir``; :meth:`finish` waits for them."""
+        self._job = data, summary, Path(out_dir)
         out_dir = Path(out_dir)
         out_dir.mkdir(parents=True, exist_ok=True)
         layout = self._layout(data)
@@ -182,6 +189,11 @@ class FigureProcesses:
             with contextlib.suppress(BrokenPipeError), os.fdopen(fd, "wb") as fh:  # a drawer that died: no reader
                 fh.write(request)
         self.requests = []
+
+    def finish(self) -> list[Path]:
+        """Wait for the drawers handed a run by :meth:`start`; the paths of its figures, in order, once every
+        file is written (those of a drawer that gave no answer drawn here); a drawer's error is raised here."""
+        data, summary, out_dir = self._job
         answers = self._answers()
         errors = [pickle.loads(answer[1]) for answer in answers if answer is not None and answer[0] == "error"]
         if errors:

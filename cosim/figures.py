@@ -27,7 +27,7 @@ from .decimate import envelope
 from .figure_files import sheet, write_pngs
 from .summary import joint_positions
 
-__all__ = ["FIGURES", "MARGINS", "figure_makers", "write_figures"]
+__all__ = ["FIGURES", "MARGINS", "SUMMARY_KEYS", "figure_makers", "write_figures"]
 
 #: Where the axes of a time-series figure (7 x 3.4 in) sit, as fractions of the figure (the left one a
 #: first guess, then :func:`_fit_left`).
@@ -40,6 +40,10 @@ DPI = 110
 #: The figure drawn before the others are shared out with a forked process (:func:`cosim.figure_files.write_pngs`):
 #: a time-series one with mathtext in its legend, so that it loads all a first figure loads.
 FIRST = "fig3_residuals"
+
+#: The keys of a run's summary the figures read (all they are given by :mod:`cosim.figure_processes`, which
+#: starts drawing while the rest of the summary is computed).
+SUMMARY_KEYS = ("t_detect", "t_switch", "reaction")
 
 _BLUE, _RED = "tab:blue", "tab:red"
 #: Joint i is drawn in colour i: blue and red as the paper's first two, then the tab cycle.

@@ -38,7 +38,7 @@ from .reaction_measures import reaction_summary
 from .report import render
 from .run_folder import FolderBusyError, clear, locked, require_empty
 from .scenario import Scenario, ScenarioError, from_mapping
-from .summary import summarize
+from .summary import phase_times, summarize
 
 __all__ = ["OutputDirError", "PlantFileError", "RunWriteError", "check_plant", "check_resources", "report_from_log",
            "run_scenario", "versions", "write_atomic"]
@@ -181,12 +181,16 @@ def _prepare(out_dir: Path) -> None:
 
 def _finish(data, scenario: Scenario, out_dir: Path, wall: float | None, notes: list[str],
             status: dict | None = None, drawers=None) -> dict:
-    """Summary, figures (by ``drawers``, a :class:`~cosim.figure_processes.FigureProcesses`, if given) and report."""
+    """Summary, figures (by ``drawers``, a :class:`~cosim.figure_processes.FigureProcesses`, if given: they start
+    with the part of the summary the figures read, and draw while the rest is computed) and report."""
+    reaction = reaction_summary(data, scenario)
+    if drawers is not None:
+        drawers.start(data, {**phase_times(data), "reaction": reaction}, out_dir / "figures")
     summary = {"status": "ok", **(status or {}), "scenario": scenario.name,
                **summarize(data, scenario.robot, scenario.controller.v_threshold, wall, min(scenario.controller.K)),
-               "reaction": reaction_summary(data, scenario)}
+               "reaction": reaction}
     if drawers is not None:
-        figures = drawers.write(data, summary, out_dir / "figures")
+        figures = drawers.finish()
     else:
         from .figures import write_figures  # matplotlib: only once a run has data to draw
 

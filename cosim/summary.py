@@ -19,7 +19,7 @@ from symbolic.parameters import ArmParameters
 from symbolic.spatial_parameters import SpatialParameters
 from symbolic.vectorized import evaluate
 
-__all__ = ["FALSE_ALARM_MEMORY", "HYBRID_SETTLE", "estimated_force", "joint_positions", "summarize",
+__all__ = ["FALSE_ALARM_MEMORY", "HYBRID_SETTLE", "estimated_force", "joint_positions", "phase_times", "summarize",
            "true_contact_distance"]
 
 #: Time after the switch before the hybrid phase is judged (s): the f integrator
@@ -30,6 +30,12 @@ HYBRID_SETTLE = 5.0
 def _first(t: np.ndarray, mask: np.ndarray):
     idx = np.flatnonzero(mask)
     return float(t[idx[0]]) if idx.size else None
+
+
+def phase_times(data) -> dict:
+    """``t_detect`` and ``t_switch`` (s, None if never): the first rows in collision mode or later, in hybrid mode."""
+    t, mode = data["t"], data["command.mode"]
+    return {"t_detect": _first(t, mode >= 1), "t_switch": _first(t, mode == 2)}
 
 
 @functools.cache
@@ -208,8 +214,7 @@ def summarize(data, robot: ArmParameters, v_threshold: float, wall_time_s: float
     t = data["t"]
     active = data["contact.active"].astype(bool)
     t_contact = _first(t, active)
-    t_detect = _first(t, data["command.mode"] >= 1)
-    t_switch = _first(t, data["command.mode"] == 2)
+    t_detect, t_switch = phase_times(data).values()
     free = t < (t_contact if t_contact is not None else np.inf)
     detected = data["command.detected_link"]
     sim_time = float(t[-1] - t[0]) if len(t) > 1 else 0.0

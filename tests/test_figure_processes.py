@@ -13,6 +13,7 @@ import pytest
 
 from cosim import figure_processes
 from cosim.figure_processes import started
+from cosim.figures import SUMMARY_KEYS
 from cosim.master import simulate
 from cosim.reaction_measures import reaction_summary
 from cosim.scenario import load_scenario
@@ -59,11 +60,13 @@ def _drawn(scenario, out, caplog):
         assert all(drawers._base <= column.ctypes.data < drawers._base + len(drawers.shared) for column in
                    data.values())  # every column in the shared memory: nothing copied
         pid = drawers.pid
-        paths = drawers.write(data, _summary(data, scenario), out)
+        summary = _summary(data, scenario)  # the drawers get what the figures read of it
+        paths = drawers.write(data, {key: summary[key] for key in SUMMARY_KEYS}, out)
     return paths, pid
 
 
 def test_drawers_write_the_serial_pngs_in_order(scenario, serial, tmp_path, caplog, alone):
+    """From the summary's SUMMARY_KEYS alone, the PNGs drawn serially from the whole summary."""
     paths, pid = _drawn(scenario, tmp_path, caplog)
     assert [p.name for p in paths] == list(serial)
     assert {p.name: p.read_bytes() for p in paths} == serial
