@@ -3,7 +3,8 @@
 Both are timed as the user runs them, as a subprocess of the installed ``cosim`` command (start-up,
 simulation, summary, figures and report; or the Dask cluster, every run and the statistics):
 
-* ``cosim run paper --stop-time 200``: the real-time factor is 200 s over the wall time (quick: 20 s);
+* ``cosim run paper --stop-time 200``: the real-time factor is 200 s over the wall time (quick: 20 s), after
+  a first short run that wrote the bytecode (as every run after a user's first);
 * ``cosim campaign`` of the bundled ``example.toml`` (1008 runs of 2 s; quick: a copy with
   ``repeats = 1``, 63 runs) on 2 local workers, in runs per second.
 
@@ -16,6 +17,7 @@ own ``campaign.json`` gives the time of its runs alone.
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 import tempfile
@@ -75,7 +77,7 @@ def _phases(stop: float, out: Path) -> dict:
     subprocess.run([sys.executable, "-c", "pass"], check=True)
     python = time.perf_counter() - t0
     proc = subprocess.run([sys.executable, "-m", "cosim.bench.user", str(stop), str(out)], capture_output=True,
-                          text=True)
+                          text=True, env=_user_env())
     if proc.returncode != 0:
         raise RuntimeError(f"cosim.bench.user {stop} failed: {proc.stderr.strip()[-1500:]}")
     times = json.loads(proc.stdout)
@@ -84,10 +86,17 @@ def _phases(stop: float, out: Path) -> dict:
     return {**times, "without_log_s": without_log, "without_log_realtime_factor": stop / without_log}
 
 
+def _user_env() -> dict:
+    """This environment as a user's Python has it: writing bytecode (``PYTHONDONTWRITEBYTECODE`` unset; set, every
+    command compiled the project's ~50 modules again, ~0.09 s of CPU before the run)."""
+    return {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+
+
 def _cosim(*args) -> float:
     """Wall time (s) of ``cosim ARGS`` in a fresh interpreter; RuntimeError with its output if it fails."""
     t0 = time.perf_counter()
-    proc = subprocess.run([sys.executable, "-m", "cosim.cli", *map(str, args)], capture_output=True, text=True)
+    proc = subprocess.run([sys.executable, "-m", "cosim.cli", *map(str, args)], capture_output=True, text=True,
+                          env=_user_env())
     wall = time.perf_counter() - t0
     if proc.returncode != 0:
         raise RuntimeError(f"cosim {' '.join(map(str, args))} failed: {proc.stderr.strip()[-1500:]}")
@@ -104,6 +113,7 @@ def bench_user(quick: bool) -> dict:
     stop = 20.0 if quick else 200.0
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
+        _cosim("run", "paper", "--stop-time", 1, "--out", tmp / "first")  # a user's first run: bytecode written
         wall = _cosim("run", "paper", "--stop-time", stop, "--out", tmp / "run")
         campaign = CAMPAIGN
         if quick:
