@@ -63,33 +63,46 @@ def _warm_up(robot) -> None:
     fig.savefig(io.BytesIO(), dpi=figures.DPI, format="png")
 
 
-def _share(items: list, k: int) -> list:
-    """The figures drawer ``k`` draws: every :data:`DRAWERS`-th one."""
-    return items[k::DRAWERS]
-
-
-def _draw(share, figures_) -> None:
+def _draw(items, figures_) -> None:
     from .figure_files import save_png
 
-    for path, make in share:
+    for path, make in items:
         save_png(make(), path, figures_.DPI)
 
 
-def _serve(k: int, request_fd: int, answer_fd: int, shared, robot, obstacles) -> None:
-    """Drawer ``k``: wait for the request (layout, summary, folder), draw its share, answer, return.
-    An empty request (the run failed, or was interrupted) ends it without drawing."""
+def _take(queue: int) -> int | None:
+    """The number of the next figure to draw from the queue both drawers read (None once it is empty)."""
+    token = os.read(queue, 1)
+    return token[0] if token else None
+
+
+def _serve(k: int, request_fd: int, answer_fd: int, queue: tuple[int, int], shared, robot, obstacles) -> None:
+    """Drawer ``k``: wait for the request (layout, summary, folder); the first drawer queues the numbers of the
+    run's figures; each drawer then draws the next one taken from the queue until it is empty (the drawers share
+    the figures as they finish them, whatever each costs), and answers with the ones it drew. An empty request
+    (the run failed, or was interrupted) ends it without drawing."""
     from . import figures
 
     with os.fdopen(request_fd, "rb") as fh:
         request = fh.read()
+    if k == 0:
+        with os.fdopen(queue[1], "wb") as fh:  # an empty queue for the second drawer, if nothing is drawn
+            layout, summary, out_dir = pickle.loads(request) if request else (None, None, None)
+            makers = figures.figure_makers(_columns(shared, layout), summary, robot, obstacles,
+                                           Path(out_dir)) if request else {}
+            fh.write(bytes(range(len(makers))))
     if not request:
         return
-    layout, summary, out_dir = pickle.loads(request)
+    drawn = []
     try:
-        data = _columns(shared, layout)
-        makers = figures.figure_makers(data, summary, robot, obstacles, Path(out_dir))
-        _draw(_share(list(makers.items()), k), figures)
-        answer = pickle.dumps(("ok", [str(path) for path in makers]))
+        if k != 0:
+            layout, summary, out_dir = pickle.loads(request)
+            makers = figures.figure_makers(_columns(shared, layout), summary, robot, obstacles, Path(out_dir))
+        items = list(makers.items())
+        while (number := _take(queue[0])) is not None:
+            _draw(items[number:number + 1], figures)
+            drawn.append(number)
+        answer = pickle.dumps(("ok", [str(path) for path in makers], drawn))
     except BaseException as exc:  # every error goes back to the parent, Ctrl-C too
         from .figure_files import _failure
 
@@ -98,7 +111,7 @@ def _serve(k: int, request_fd: int, answer_fd: int, shared, robot, obstacles) ->
         fh.write(answer)
 
 
-def _drawer(pipes: list, shared, robot, obstacles) -> None:
+def _drawer(pipes: list, queue: tuple[int, int], shared, robot, obstacles) -> None:
     """The first drawer's process: get ready, fork the second, serve; never returns."""
     code = 1
     try:
@@ -110,10 +123,11 @@ def _drawer(pipes: list, shared, robot, obstacles) -> None:
         second = os.fork()
         if second == 0:
             k = 1
+            os.close(queue[1])  # the first drawer fills the queue: its end closed, the queue reads as empty
         mine, other = pipes[k], pipes[1 - k]
         os.close(other[0][0])
         os.close(other[1][1])
-        _serve(k, mine[0][0], mine[1][1], shared, robot, obstacles)
+        _serve(k, mine[0][0], mine[1][1], queue, shared, robot, obstacles)
         if second:
             os.waitpid(second, 0)
         code = 0
@@ -132,9 +146,12 @@ class FigureProcesses:
         self._base = np.frombuffer(self.shared, np.uint8).ctypes.data  # its address here (and in the drawers)
         self._free = 0
         pipes = [(os.pipe(), os.pipe()) for _ in range(DRAWERS)]
+        queue = os.pipe()
         self.pid = os.fork()
         if self.pid == 0:
-            _drawer(pipes, self.shared, robot, obstacles)
+            _drawer(pipes, queue, self.shared, robot, obstacles)
+        os.close(queue[0])
+        os.close(queue[1])
         self.requests = [request[1] for request, _ in pipes]
         self.answers = [answer[0] for _, answer in pipes]
         for request, answer in pipes:
@@ -198,10 +215,11 @@ class FigureProcesses:
         errors = [pickle.loads(answer[1]) for answer in answers if answer is not None and answer[0] == "error"]
         if errors:
             raise errors[0]
-        missing = [k for k, answer in enumerate(answers) if answer is None]
-        if not missing:
-            return [Path(path) for path in answers[0][1]]
-        return self._draw_here(data, summary, out_dir, missing)
+        drawn = {number for answer in answers if answer is not None for number in answer[2]}
+        paths = next((answer[1] for answer in answers if answer is not None), None)
+        if paths is not None and len(drawn) == len(paths):
+            return [Path(path) for path in paths]
+        return self._draw_here(data, summary, out_dir, drawn)
 
     def _answers(self) -> list:
         """Each drawer's answer (None: it ended without one); every drawer has exited when this returns."""
@@ -214,14 +232,15 @@ class FigureProcesses:
         self.close()
         return answers
 
-    def _draw_here(self, data, summary, out_dir: Path, missing: list[int]) -> list[Path]:
-        """Draw here the shares of the drawers ``missing`` (that gave no answer); the paths of every figure in order."""
+    def _draw_here(self, data, summary, out_dir: Path, drawn: set[int]) -> list[Path]:
+        """Draw here the figures no drawer answered for (all but the numbers ``drawn``); the paths of every figure,
+        in order."""
         from . import figures
 
-        log.debug("figures: drawer(s) %s gave no answer; their figures drawn here", missing)
         items = list(figures.figure_makers(data, summary, self.robot, self.obstacles, out_dir).items())
-        for k in missing:
-            _draw(_share(items, k), figures)
+        log.debug("figures: %d of %d drawn here (a drawer ended without an answer)", len(items) - len(drawn),
+                  len(items))
+        _draw([item for number, item in enumerate(items) if number not in drawn], figures)
         return [path for path, _ in items]
 
     def close(self) -> None:

@@ -93,7 +93,7 @@ def test_drawers_that_died_are_replaced_by_drawing_here(scenario, serial, tmp_pa
     monkeypatch.setattr(figure_processes, "_warm_up", dies)
     paths, _ = _drawn(scenario, tmp_path, caplog)
     assert {p.name: p.read_bytes() for p in paths} == serial
-    assert "gave no answer" in caplog.text
+    assert "9 of 9 drawn here" in caplog.text
 
 
 def test_no_drawers_while_another_thread_runs(scenario, caplog):
