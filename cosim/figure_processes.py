@@ -6,14 +6,17 @@ loading fonts, mathtext and PIL, creating the reused axes of :func:`cosim.figure
 simulation keeps one core busy (the C loop, the log written on a second thread) and leaves the other
 mostly idle, so :func:`started` forks a drawer before the run; it imports :mod:`cosim.figures`, draws
 one figure of made-up data into memory (:func:`_warm_up`), and forks a second drawer that inherits all
-of it. Once the run has its summary, :meth:`FigureProcesses.write` copies the run's columns into memory
-both drawers share (an anonymous shared mapping made before the fork, sized for the run: nothing is
-pickled), sends them the summary, and waits until both have written their figures and exited; the
-command returns only then. The figures are the same functions on the same numbers as
+of it. The run's columns are made in memory both drawers share (:meth:`FigureProcesses.zeros`, given to
+:func:`cosim.master.simulate`: an anonymous shared mapping made before the fork, sized for the run, so
+nothing is copied or pickled). Once the run is over, :meth:`FigureProcesses.start` sends them what the
+figures read of its summary (:data:`cosim.figures.SUMMARY_KEYS`); they take the figures one at a time
+from a queue (a pipe of figure numbers) while this process computes the rest of the summary, and
+:meth:`FigureProcesses.finish` returns once both have written their files and exited, before the
+command returns. The figures are the same functions on the same numbers as
 :func:`cosim.figures.write_figures`, and the PNGs byte-identical (``tests/test_figure_processes.py``).
 
 A fork copies the calling thread only (a lock another thread holds stays held in the child), so with
-another thread running (``cosim run --live``'s server) no drawer is forked; nor when the copy of the
+another thread running (``cosim run --live``'s server) no drawer is forked; nor when the shared
 columns would not fit in memory beside the run. Then, and for a drawer that ended without an answer,
 the figures are drawn in this process as before; an error a drawer raised is raised here with its own
 type. ``--debug`` logs which path was taken and why.
