@@ -262,13 +262,15 @@ def entry() -> None:
 
     The interpreter's own teardown (a last garbage collection over every object of matplotlib, CasADi and
     the run's data) took 0.1-0.5 s after the last line was printed. By then every file a command writes is
-    closed, so with no other thread alive the output is flushed and the process leaves with ``os._exit``
-    (exit handlers skipped); otherwise (a Dask cluster's threads) it exits as usual.
+    closed, so when no other thread is alive but daemon threads (which the interpreter does not wait for
+    either: after a campaign, Dask's offload thread and tqdm's monitor; the teardown took 0.4-0.5 s there)
+    the output is flushed and the process leaves with ``os._exit`` (exit handlers skipped); otherwise it
+    exits as usual.
     """
     code = main()
     sys.stdout.flush()
     sys.stderr.flush()
-    if threading.active_count() == 1:
+    if all(t.daemon for t in threading.enumerate() if t is not threading.current_thread()):
         os._exit(code)
     sys.exit(code)
 

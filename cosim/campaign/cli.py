@@ -32,7 +32,7 @@ from ..run_folder import locked
 from ..scenario import ScenarioError
 from .analysis import analyze, thresholds
 from .campaign_file import DETECTOR, DETECTORS, MISMATCH, Campaign, load_campaign
-from .driver import CampaignRun, dask_client, run_campaign
+from .driver import CampaignRun, dask_client, on_workers, run_campaign
 from .keys import KEY_FILE, campaign_key, changed_keys
 from .plots import write_plots
 from .reactions import plot_reactions, reaction_markdown, reaction_stats, read_reactions
@@ -59,8 +59,10 @@ def reference_values(campaign: Campaign) -> dict:
     return {k: v for k, v in out.items() if v != {}}
 
 
-def write_report(campaign: Campaign, run: CampaignRun, out: Path) -> dict:
-    """Statistics, figures and ``campaign.md`` of a finished campaign into ``out``; returns the statistics."""
+def write_report(campaign: Campaign, run: CampaignRun, out: Path, draw=None) -> dict:
+    """Statistics, figures and ``campaign.md`` of a finished campaign into ``out``; returns the statistics.
+
+    ``draw`` draws the figures (:func:`~cosim.campaign.plots.write_plots`; default: here, one by one)."""
     params = [*campaign.grid, *(k for k, d in campaign.random.items() if "choice" in d)]
     stats = analyze(run.rows, thresholds(campaign.thresholds), float(campaign.base["controller"]["threshold"]),
                     campaign.group, params, CONTACT_WINDOW, reference_values(campaign),
@@ -72,7 +74,7 @@ def write_report(campaign: Campaign, run: CampaignRun, out: Path) -> dict:
         stats["scorecard"] = {"group": campaign.group, "targets": campaign.targets, "window": CONTACT_WINDOW,
                               "levels": scorecard(run.rows, campaign.group, CONTACT_WINDOW)}
     write_atomic(out / "campaign.json", json.dumps({"campaign": campaign.name, "speed": speed, **stats}, indent=1))
-    figures = write_plots(stats, out)
+    figures = write_plots(stats, out, draw)
     text = campaign_markdown(campaign.name, campaign.description, stats, speed, figures)
     if stats["reactions"]:
         figure = plot_reactions(stats["reactions"], out / "reactions.png")
@@ -193,7 +195,8 @@ def run_campaign_command(args) -> int:
             client.gather(client.map(identified_mapping, distinct_identifications([s.scenario for s in specs]),
                                      source=campaign.source))
             run = run_campaign(specs, out, client, args.resume, label=campaign.name)
-        stats = write_report(campaign, run, out)
+            # the local workers draw the figures (a remote cluster's would write them on their own machines)
+            stats = write_report(campaign, run, out, None if args.scheduler else on_workers(client))
     op = stats["operating_point"]
     rate = "" if run.throughput is None else f" ({run.throughput:.1f} runs/s on {run.workers} workers)"
     acc = stats["isolation_accuracy"]

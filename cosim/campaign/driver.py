@@ -34,8 +34,8 @@ from .sampling import RunSpec
 from .table import ResultsTable, foreign_rows
 from .worker import RESULT_FIELDS, run_one
 
-__all__ = ["BATCH", "CampaignRun", "SchedulerError", "batch_size", "check_scheduler", "dask_client", "run_batch",
-           "run_campaign"]
+__all__ = ["BATCH", "CampaignRun", "SchedulerError", "batch_size", "check_scheduler", "dask_client", "on_workers",
+           "run_batch", "run_campaign"]
 
 #: Most runs in one task.
 BATCH = 16
@@ -162,9 +162,25 @@ def run_batch(runner: Callable[[dict], dict], specs: list[dict]) -> list[tuple[s
     return out
 
 
+def _call(call: tuple):
+    function, args = call
+    return function(*args)
+
+
+def on_workers(client: Client) -> Callable[[list], list]:
+    """``draw(calls)``: each ``(function, arguments)`` of ``calls`` a task on ``client``'s cluster, the results in
+    order. A finished campaign's figures are drawn so by its local workers, idle by then (one process drew the
+    eight figures of ``example.toml`` in ~1.8 s; the workers share them out)."""
+    def draw(calls: list) -> list:
+        return client.gather(client.map(_call, calls, pure=False))
+
+    return draw
+
+
 def _submit(client: Client, runner, batch: list[RunSpec]):
     key = f"cosim-run-{batch[0].run_id}" + (f"-and-{len(batch) - 1}" if len(batch) > 1 else "")
-    return client.submit(run_batch, runner, [{"run_id": s.run_id, "scenario": s.scenario} for s in batch], key=key)
+    return client.submit(run_batch, runner, [{"run_id": s.run_id, "scenario": s.scenario, "checked": s.checked}
+                                             for s in batch], key=key)
 
 
 def _start_method() -> str:

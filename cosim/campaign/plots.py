@@ -182,8 +182,16 @@ def plot_cross(stats: dict, path: Path) -> Path:
     return _save(fig, path)
 
 
-def write_plots(stats: dict, out: Path) -> dict:
+def _serial(calls: list) -> list:
+    return [fn(*args) for fn, args in calls]
+
+
+def write_plots(stats: dict, out: Path, draw=None) -> dict:
     """All figures into ``out``.
+
+    ``draw(calls)``, if given, draws them: it calls each ``(function, arguments)`` of the list, on any
+    process that shares ``out`` (a local cluster's workers, :func:`~cosim.campaign.driver.on_workers`), and
+    returns the results in order; by default they are drawn here, one after the other.
 
     Returns
     -------
@@ -194,8 +202,12 @@ def write_plots(stats: dict, out: Path) -> dict:
     """
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    return {"roc": plot_roc(stats, out / "roc.png"), "delays": plot_delays(stats, out / "delays.png"),
-            "isolation": plot_confusion(stats, out / "isolation.png"),
-            "cross": plot_cross(stats, out / "cross.png") if stats["cross"] else None,
-            "breakdown": {key: plot_breakdown(stats, key, out / f"by-{key.replace('.', '-')}.png")
-                          for key in stats["breakdown"]}}
+    calls = {"roc": (plot_roc, (stats, out / "roc.png")), "delays": (plot_delays, (stats, out / "delays.png")),
+             "isolation": (plot_confusion, (stats, out / "isolation.png"))}
+    if stats["cross"]:
+        calls["cross"] = (plot_cross, (stats, out / "cross.png"))
+    calls.update({("by", key): (plot_breakdown, (stats, key, out / f"by-{key.replace('.', '-')}.png"))
+                  for key in stats["breakdown"]})
+    drawn = dict(zip(calls, (draw or _serial)(list(calls.values())), strict=True))
+    return {"roc": drawn["roc"], "delays": drawn["delays"], "isolation": drawn["isolation"],
+            "cross": drawn.get("cross"), "breakdown": {key: drawn["by", key] for key in stats["breakdown"]}}

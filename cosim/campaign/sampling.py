@@ -18,13 +18,13 @@ import copy
 import hashlib
 import itertools
 import json
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from codegen.robot_file import DEFAULT_ROBOT
 
-from ..scenario import ScenarioError, from_mapping
+from ..scenario import Scenario, ScenarioError, from_mapping
 from .campaign_file import DETECTOR, Campaign, set_key
 from .keys import build_key
 from .strikes import STRIKE, place_strike
@@ -49,12 +49,16 @@ class RunSpec:
         Campaign key -> the value this run uses (grid and random keys, plus ``seed``).
     scenario : dict
         The complete scenario mapping, valid for :func:`cosim.scenario.from_mapping`.
+    checked : Scenario or None
+        ``scenario`` as :func:`expand` built it when it checked it (``None`` unchecked): the worker runs it
+        as it is rather than building and checking it again (~1.5 ms of a ~6 ms run of ``example.toml``).
     """
 
     run_id: str
     case: str
     params: dict
     scenario: dict
+    checked: Scenario | None = field(default=None, compare=False, repr=False)
 
 
 def _canonical(value) -> str:
@@ -130,7 +134,7 @@ def expand(campaign: Campaign, validate: bool = True, progress=None) -> list[Run
                 spec = _spec(campaign, case, point, repeat, builds)
                 if validate:
                     try:
-                        from_mapping(spec.scenario, campaign.source)
+                        spec = replace(spec, checked=from_mapping(spec.scenario, campaign.source))
                     except ScenarioError as exc:
                         raise ScenarioError(exc.field, f"{exc.rule} (case '{case}', parameters "
                                             f"{_canonical(spec.params)})", campaign.source) from None

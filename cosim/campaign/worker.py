@@ -99,7 +99,9 @@ def run_one(spec: dict) -> dict:
     Parameters
     ----------
     spec : dict
-        ``run_id`` and ``scenario`` (a scenario mapping).
+        ``run_id`` and ``scenario`` (a scenario mapping); optionally ``checked``, the
+        :class:`~cosim.scenario.Scenario` built from that mapping, run as it is unless the mapping asks for
+        the identified model (whose mapping is another).
 
     Returns
     -------
@@ -111,7 +113,10 @@ def run_one(spec: dict) -> dict:
     cosim.master.SimulationError
         When the plant or the controller fails (the driver retries once, then records it).
     """
-    scenario = from_mapping(identified_mapping(spec["scenario"], spec["run_id"]), spec["run_id"])
+    mapping = identified_mapping(spec["scenario"], spec["run_id"])
+    scenario = spec.get("checked")
+    if scenario is None or mapping is not spec["scenario"]:
+        scenario = from_mapping(mapping, spec["run_id"])
     try:
         data, info = simulate(scenario, plant=worker_plant(scenario.robot.name, scenario.engine))
     except RuntimeError:  # SimulationError, PlantError
