@@ -71,9 +71,26 @@ def robot_path(name_or_path: str | Path) -> Path:
     return urdf if urdf.exists() and not toml.exists() else toml
 
 
+#: Planar arms loaded in this process, by file and content (the parameters are frozen): the thousand
+#: scenarios of a campaign check their robot file once, not once each (~0.3 ms a scenario).
+_PLANAR: dict[tuple[str, bytes], ArmParameters] = {}
+
+
+def _content(path: Path) -> tuple[str, bytes] | None:
+    """``(path, its bytes)`` of a TOML file, ``None`` for another file or one that cannot be read (read_toml
+    names why)."""
+    try:
+        return (str(path), path.read_bytes()) if path.suffix == ".toml" else None
+    except OSError:
+        return None
+
+
 def load_robot(name_or_path: str | Path = DEFAULT_ROBOT) -> ArmParameters | SpatialParameters:
     """Load and validate a robot file; errors name the field and the file."""
     path = robot_path(name_or_path)
+    key = _content(path)
+    if key in _PLANAR:
+        return _PLANAR[key]
     if path.suffix == ".urdf":
         side = path.with_suffix(".toml")
         data = read_toml(side) if side.exists() else {}
@@ -83,7 +100,10 @@ def load_robot(name_or_path: str | Path = DEFAULT_ROBOT) -> ArmParameters | Spat
     _check_name(data.get("name", path.stem), str(path))
     if "urdf" in data:
         return _spatial(data, path.parent, str(path), path.stem)
-    return ArmParameters.from_mapping(data, source=str(path), name=data.get("name", path.stem))
+    arm = ArmParameters.from_mapping(data, source=str(path), name=data.get("name", path.stem))
+    if key is not None:
+        _PLANAR[key] = arm
+    return arm
 
 
 def _check_name(name, source: str) -> None:

@@ -4,17 +4,28 @@ Scenario and campaign files are both validated here so that both name an offendi
 same way (``plant.obstacles[0].radius``) and both keep the message short: a schema error
 repeats the offending value, and a value can be an array of millions of numbers, so the
 value is cut to :data:`MAX_VALUE_CHARS` characters.
+
+A process that checks many mappings against one schema (a campaign's expansion: a thousand scenarios)
+compiles it, from its :data:`COMPILE_AFTER`-th check on, with ``fastjsonschema`` (~60 ms once), which
+finds a valid scenario valid in ~0.02 ms where ``jsonschema`` took ~0.5 ms. The two read the keywords
+the schemas use (types, properties, required and unknown keys, ranges, enums, patterns, item counts)
+alike. A mapping the compiled check refuses is checked by ``jsonschema`` as before, whose verdict stands
+and whose first error is the message, so errors read as they did.
 """
 
 from __future__ import annotations
 
 import math
 
+import fastjsonschema
 import jsonschema
 
 from symbolic.parameters import ParameterError
 
-__all__ = ["MAX_VALUE_CHARS", "ScenarioError", "check_schema", "key_path", "non_finite", "short"]
+__all__ = ["COMPILE_AFTER", "MAX_VALUE_CHARS", "ScenarioError", "check_schema", "key_path", "non_finite", "short"]
+
+#: Checks of one schema in a process after which it is compiled (a single scenario is not worth the compile).
+COMPILE_AFTER = 50
 
 #: Characters of an offending value (or any text taken from input) kept in an error message.
 MAX_VALUE_CHARS = 120
@@ -76,6 +87,24 @@ def _error(err: jsonschema.ValidationError, source: str | None, root: str) -> Sc
 
 
 _validators: dict[int, jsonschema.Draft202012Validator] = {}  # one per schema: building one costs
+_compiled: dict[int, list] = {}  # id -> [schema, checks so far, compiled check or None]
+
+
+def _compiled_valid(data: dict, schema: dict) -> bool:
+    """Whether ``schema``'s compiled check finds ``data`` valid (``False`` while it is not compiled yet)."""
+    entry = _compiled.get(id(schema))
+    if entry is None or entry[0] is not schema:
+        entry = _compiled[id(schema)] = [schema, 0, None]
+    entry[1] += 1
+    if entry[2] is None and entry[1] >= COMPILE_AFTER:
+        entry[2] = fastjsonschema.compile(schema)
+    if entry[2] is None:
+        return False
+    try:
+        entry[2](data)
+    except fastjsonschema.JsonSchemaException:
+        return False
+    return True
 
 
 def check_schema(data: dict, schema: dict, source: str | None, root: str) -> None:
@@ -96,7 +125,7 @@ def check_schema(data: dict, schema: dict, source: str | None, root: str) -> Non
     validator = _validators.get(id(schema))
     if validator is None or validator.schema is not schema:
         validator = _validators[id(schema)] = jsonschema.Draft202012Validator(schema)
-    if validator.is_valid(data):
+    if _compiled_valid(data, schema) or validator.is_valid(data):
         return
     errors = sorted(validator.iter_errors(data),
                     key=lambda e: (list(map(str, e.absolute_path)), e.message[:MAX_VALUE_CHARS]))

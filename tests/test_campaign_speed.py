@@ -94,3 +94,47 @@ def test_a_worker_runs_the_checked_scenario_as_it_would_have_built_it(path):
             del result["wall_time_s"], result["summary"]["wall_time_s"], result["summary"]["realtime_factor"]
         assert given == built
     assert expand(load_campaign(path), validate=False)[0].checked is None
+
+
+def _bad_mappings(good: dict) -> list[dict]:
+    """``good`` broken in one place each: an unknown key, a wrong type, out of range, a bad enum value, a
+    wrong item count, a missing key, a non-integer seed, an obstacle's negative radius, too many values or
+    items."""
+    import copy
+
+    edits = [lambda m: m["plant"].update(colour=1), lambda m: m.update(stop_time="2"),
+             lambda m: m["controller"].update(sample_time=-1e-3), lambda m: m["controller"].update(estimator="magic"),
+             lambda m: m["controller"].update(K=[]), lambda m: m.pop("stop_time"), lambda m: m.update(seed=1.5),
+             lambda m: m["plant"]["obstacles"][0].update(radius=-0.1),
+             lambda m: m["plant"]["obstacles"][0].update(center=[0.4, 0.0, 0.1, 0.2]),
+             lambda m: m["plant"].update(obstacles=m["plant"]["obstacles"] * 5)]
+    out = []
+    for edit in edits:
+        m = copy.deepcopy(good)
+        edit(m)
+        out.append(m)
+    return out
+
+
+def test_a_compiled_schema_refuses_what_jsonschema_refuses_with_the_same_message():
+    import copy
+
+    from cosim import validation
+    from cosim.scenario import SCHEMA, load_scenario
+    from cosim.validation import ScenarioError, check_schema
+
+    good = load_scenario("paper").raw
+
+    def message(mapping, schema):
+        with pytest.raises(ScenarioError) as err:
+            check_schema(mapping, schema, "s.toml", "scenario")
+        return str(err.value)
+
+    bad = _bad_mappings(good)
+    expected = [message(m, copy.deepcopy(SCHEMA)) for m in bad]  # a schema checked once: jsonschema alone
+    schema = copy.deepcopy(SCHEMA)
+    for _ in range(validation.COMPILE_AFTER):
+        check_schema(good, schema, "s.toml", "scenario")
+    assert validation._compiled[id(schema)][2] is not None  # compiled by now
+    assert [message(m, schema) for m in bad] == expected
+    assert all("s.toml" in e and " is " in e for e in expected)
