@@ -170,7 +170,7 @@ def _call(call: tuple):
 def on_workers(client: Client) -> Callable[[list], list]:
     """``draw(calls)``: each ``(function, arguments)`` of ``calls`` a task on ``client``'s cluster, the results in
     order. A finished campaign's figures are drawn so by its local workers, idle by then (one process drew the
-    eight figures of ``example.toml`` in ~1.8 s; the workers share them out)."""
+    eight figures of ``example.toml`` in 2.5-2.9 s; the workers share them out)."""
     def draw(calls: list) -> list:
         return client.gather(client.map(_call, calls, pure=False))
 
