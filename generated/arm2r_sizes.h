@@ -9,7 +9,7 @@
 #define ARM2R_SZ_ARG 10
 #define ARM2R_SZ_RES 4
 #define ARM2R_SZ_IW 0
-#define ARM2R_SZ_W 25
+#define ARM2R_SZ_W 29
 /* Default parameters of arm2r, from its robot file: kg, m, kg m^2, m, m/s^2. */
 #define ARM2R_THETA_DEFAULT {0.193, 0.073, 0.1492, 0.381, 0.0015, 0.0001949, 0.1032, 0.084, 9.81}
 #endif

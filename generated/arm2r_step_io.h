@@ -45,5 +45,5 @@
 #define ARM2R_STEP_SZ_ARG 29
 #define ARM2R_STEP_SZ_RES 12
 #define ARM2R_STEP_SZ_IW 0
-#define ARM2R_STEP_SZ_W 34
+#define ARM2R_STEP_SZ_W 36
 #endif

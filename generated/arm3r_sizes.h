@@ -9,7 +9,7 @@
 #define ARM3R_SZ_ARG 10
 #define ARM3R_SZ_RES 4
 #define ARM3R_SZ_IW 0
-#define ARM3R_SZ_W 53
+#define ARM3R_SZ_W 58
 /* Default parameters of arm3r, from its robot file: kg, m, kg m^2, m, m/s^2. */
 #define ARM3R_THETA_DEFAULT {0.6, 0.4, 0.2, 0.3, 0.25, 0.15, 0.0045, 0.0020833333333333333, 0.000375, 0.15, 0.125, 0.075, 9.81}
 #endif

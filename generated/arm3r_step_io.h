@@ -45,5 +45,5 @@
 #define ARM3R_STEP_SZ_ARG 29
 #define ARM3R_STEP_SZ_RES 12
 #define ARM3R_STEP_SZ_IW 0
-#define ARM3R_STEP_SZ_W 64
+#define ARM3R_STEP_SZ_W 68
 #endif

@@ -65,15 +65,26 @@ class PlanarArm(JointSpaceModel):
         q = self.q if q is None else q
         return ca.sum1(q[:k])
 
+    def rotation(self, first: int, last: int, q=None) -> tuple[ca.SX, ca.SX]:
+        """cos and sin of q_first + ... + q_last (1-based, inclusive; 1 and 0 when empty), composed
+        joint by joint from each joint's own rotation (cos q_i, sin q_i): the model holds one sin and
+        one cos per joint, and their derivatives are the same two, whatever the number of joints."""
+        q = self.q if q is None else q
+        c, s = ca.SX(1), ca.SX(0)
+        for i in range(first - 1, last):
+            ci, si = ca.cos(q[i]), ca.sin(q[i])
+            c, s = (ci, si) if i == first - 1 else (c * ci - s * si, s * ci + c * si)
+        return c, s
+
     def direction(self, k: int, q=None) -> ca.SX:
         """Unit vector along link ``k``, from its joint towards its tip."""
-        phi = self.angle(k, q)
-        return ca.vertcat(ca.sin(phi), -ca.cos(phi))
+        c, s = self.rotation(1, k, q)
+        return ca.vertcat(s, -c)
 
     def normal(self, k: int, q=None) -> ca.SX:
         """Unit normal of link ``k``: the y axis of its frame (+90 deg from the link axis)."""
-        phi = self.angle(k, q)
-        return ca.vertcat(ca.cos(phi), ca.sin(phi))
+        c, s = self.rotation(1, k, q)
+        return ca.vertcat(c, s)
 
     def joint(self, k: int, q=None) -> ca.SX:
         """Position (m) of joint ``k`` (1-based; joint 1 is the base, joint n+1 the tip)."""
@@ -99,7 +110,7 @@ class PlanarArm(JointSpaceModel):
         for i in range(k):
             acc += w[i] ** 2
             for j in range(i):
-                acc += 2 * w[i] * w[j] * ca.cos(ca.sum1(self.q[j + 1 : i + 1]))
+                acc += 2 * w[i] * w[j] * self.rotation(j + 2, i + 1)[0]
         return acc
 
     def point_jacobian(self, k: int, d) -> ca.SX:
