@@ -293,11 +293,11 @@ static int estimate_velocity(sensorless_state *s, const casadi_real *q, casadi_r
 
 /* s_d(t) of the hybrid phase and its derivative, t_switch seconds after the switch. */
 static void desired_s(const sensorless_params *p, casadi_real since_switch, casadi_real *s_d, casadi_real *ds_d) {
-    casadi_real phase = TWO_PI * p->s_frequency * since_switch;
+    casadi_real phase = TWO_PI * p->s_frequency * since_switch, sin_phase = M_SIN(phase), cos_phase = M_COS(phase);
     int i;
     for (i = 0; i < N - 1; i++) {
-        s_d[i] = p->s_amplitude * M_SIN(phase);
-        ds_d[i] = p->s_amplitude * TWO_PI * p->s_frequency * M_COS(phase);
+        s_d[i] = p->s_amplitude * sin_phase;
+        ds_d[i] = p->s_amplitude * TWO_PI * p->s_frequency * cos_phase;
     }
 }
 
@@ -560,8 +560,10 @@ static int valid_state(const sensorless_state *s) {
  * Only the difference is taken in double (time is a double in every build); the ratio is a
  * casadi_real, exact enough for a +-50 % window. */
 static int elapsed_samples(const sensorless_state *s, double t) {
-    casadi_real ratio = (casadi_real)(t - s->t_prev) / s->p.Ts;
-    casadi_real most = (casadi_real)s->p.max_missed + R(1);
+    casadi_real dt = (casadi_real)(t - s->t_prev), ratio, most;
+    if (dt >= R(0.75) * s->p.Ts && dt <= R(1.25) * s->p.Ts) return 1; /* the ratio's m, without its division */
+    ratio = dt / s->p.Ts;
+    most = (casadi_real)s->p.max_missed + R(1);
     if (!(ratio >= R(0.5)) || !(ratio <= most + R(0.5))) return 0;
     return ratio >= most ? s->p.max_missed + 1 : (int)(ratio + R(0.5));
 }
