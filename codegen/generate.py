@@ -10,7 +10,8 @@ no heap and names no robot. Every artefact is named after the robot, acados-styl
 
 ``<name>_step.c/.h`` and ``<name>_step_io.h`` are the controller's fused step, the laws of
 :data:`FUSED_STEP` as one function with shared subexpressions (:mod:`codegen.fused`), with index
-macros of its arguments by name.
+macros of its arguments by name; a planar arm's file holds ``<name>_step_tip`` too, the same step
+with the tip contact model (:func:`fused_steps`).
 
 ``<name>_dynamics.c`` is the model for users on a host: it is generated with CasADi's own
 ``casadi_int`` so that ``casadi.external("<name>_mass_matrix", "lib.so")`` loads it. The
@@ -41,7 +42,7 @@ from symbolic.parameters import ArmParameters, ParameterError
 from .fused import collision_threshold, fuse, io_names, velocity_estimate
 from .robot_file import bundled_robots, load_robot
 
-__all__ = ["CODEGEN_OPTIONS", "FUSED_STEP", "HOST_GROUPS", "fused_step", "generate", "main", "render_all"]
+__all__ = ["CODEGEN_OPTIONS", "FUSED_STEP", "HOST_GROUPS", "fused_step", "fused_steps", "generate", "main", "render_all"]
 
 ROOT = Path(__file__).resolve().parent.parent
 #: ``casadi_int = int`` keeps index arithmetic native on 32-bit microcontrollers.
@@ -125,6 +126,7 @@ def _robot_header(prefix: str, laws: list[ca.Function]) -> str:
     up = prefix.upper()
     has_internal = int(any(f.name() == f"{prefix}_identify_internal" for f in laws))
     has_point = int(any(f.name() == f"{prefix}_identify_point" for f in laws))
+    has_step_tip = int(has_internal and any(f.name() == f"{prefix}_identify_tip" for f in laws))  # fused_steps
     lines = [
         f"/* Binds the robot-independent controller layer (codegen/c) to {prefix}: build it with",
         f' * -DSENSORLESS_ROBOT_HEADER=\'"{prefix}_robot.h"\' (written by codegen.generate; do not edit). */',
@@ -142,6 +144,8 @@ def _robot_header(prefix: str, laws: list[ca.Function]) -> str:
         f'#define SENSORLESS_STEP_HEADER "{prefix}_step.h" /* the fused step, codegen.generate.FUSED_STEP */',
         f'#include "{prefix}_step_io.h"',
         f"#define SENSORLESS_STEP {prefix}_step",
+        f"#define SENSORLESS_HAS_STEP_TIP {has_step_tip} /* 1: {prefix}_step_tip, the fused step with the tip contact model */",
+        *([f"#define SENSORLESS_STEP_TIP {prefix}_step_tip"] if has_step_tip else []),
         f"#define SENSORLESS_STEP_IN(x) {up}_STEP_IN_##x",
         f"#define SENSORLESS_STEP_OUT(x) {up}_STEP_OUT_##x",
         *(f"#define SENSORLESS_STEP_SZ_{k} {up}_STEP_SZ_{k}" for k in ("ARG", "RES", "IW", "W")),
@@ -160,25 +164,46 @@ def _scene_header(prefix: str, scene: list[ca.Function]) -> str:
                       *(f"#define SENSORLESS_SCENE_SZ_{k.upper()} {v}" for k, v in sizes.items()), "#endif", ""])
 
 
-def fused_step(laws: list[ca.Function], prefix: str, fold_theta=None) -> ca.Function:
-    """``<prefix>_step``: the :data:`FUSED_STEP` laws of ``laws`` as one function (θ folded if given)."""
+def fused_step(laws: list[ca.Function], prefix: str, fold_theta=None, choice: str | None = None) -> ca.Function:
+    """``<prefix>_step``: the :data:`FUSED_STEP` laws of ``laws`` as one function (θ folded if given).
+
+    ``choice`` (a law of an entry with alternatives, e.g. ``identify_tip``) takes that law for its
+    entry, in ``<prefix>_step_<what follows the entry's name>`` (``arm2r_step_tip``); else each
+    entry takes the first of its laws the robot has.
+    """
     by_name = {f.name().removeprefix(f"{prefix}_"): f for f in laws}
     by_name["velocity_estimate"] = velocity_estimate(by_name["velocity_observer"], f"{prefix}_velocity_estimate")
     by_name["collision_threshold"] = collision_threshold(by_name["threshold"], f"{prefix}_collision_threshold")
     entries = [(entry, (entry,)) if isinstance(entry, str) else entry for entry in FUSED_STEP]
-    members = [(name, by_name[next(a for a in alternatives if a in by_name)]) for name, alternatives in entries]
-    return fuse(f"{prefix}_step", members, None if fold_theta is None else {"theta": fold_theta})
+    members = [(name, by_name[choice if choice in alternatives else next(a for a in alternatives if a in by_name)])
+               for name, alternatives in entries]
+    suffix = next((choice.removeprefix(f"{name}_") for name, alternatives in entries if choice in alternatives), None)
+    return fuse(f"{prefix}_step" + (f"_{suffix}" if suffix else ""), members,
+                None if fold_theta is None else {"theta": fold_theta})
 
 
-def _step_header(prefix: str, step: ca.Function) -> str:
-    """Index macros of the fused step's inputs and outputs, and its work-array sizes."""
+def fused_steps(laws: list[ca.Function], prefix: str, fold_theta=None) -> list[ca.Function]:
+    """``<prefix>_step`` and one step for every other law of an entry's alternatives the robot has
+    (a planar arm's ``<prefix>_step_tip``: a run with the tip contact model gets its estimate from a
+    fused step too). Same inputs and outputs, by name, in every one."""
+    names = {f.name().removeprefix(f"{prefix}_") for f in laws}
+    others = [law for entry in FUSED_STEP if not isinstance(entry, str)
+              for law in [a for a in entry[1] if a in names][1:]]
+    return [fused_step(laws, prefix, fold_theta, choice) for choice in (None, *others)]
+
+
+def _step_header(prefix: str, steps: list[ca.Function]) -> str:
+    """Index macros of the fused steps' inputs and outputs (the same in each), and their work-array sizes."""
     up = prefix.upper()
-    ins, outs = io_names(step)
+    ins, outs = io_names(steps[0])
+    if any(io_names(step) != (ins, outs) for step in steps):
+        raise ValueError(f"the fused steps of {prefix} differ in their inputs or outputs")
     lines = [f"/* Argument indices and sizes of {prefix}_step (written by codegen.generate; do not edit). */",
              f"#ifndef {up}_STEP_IO_H", f"#define {up}_STEP_IO_H",
              *(f"#define {up}_STEP_IN_{name} {i}" for i, name in enumerate(ins)),
              *(f"#define {up}_STEP_OUT_{name} {i}" for i, name in enumerate(outs)),
-             *(f"#define {up}_STEP_SZ_{k.upper()} {getattr(step, f'sz_{k}')()}" for k in ("arg", "res", "iw", "w")),
+             *(f"#define {up}_STEP_SZ_{k.upper()} {max(getattr(step, f'sz_{k}')() for step in steps)}"
+               for k in ("arg", "res", "iw", "w")),
              "#endif", ""]
     return "\n".join(lines)
 
@@ -195,9 +220,9 @@ def render_all(params: ArmParameters, prefix: str | None = None, options: dict |
         files.update(_render(functions, f"{prefix}_{group}.c", group_options))
     files[f"{prefix}_sizes.h"] = _sizes_header(params, groups["laws"], prefix)
     files[f"{prefix}_robot.h"] = _robot_header(prefix, groups["laws"]) + _scene_header(prefix, groups["scene"])
-    step = fused_step(groups["laws"], prefix, params.vector() if fold else None)
-    files.update(_render([step], f"{prefix}_step.c", options))
-    files[f"{prefix}_step_io.h"] = _step_header(prefix, step)
+    steps = fused_steps(groups["laws"], prefix, params.vector() if fold else None)
+    files.update(_render(steps, f"{prefix}_step.c", options))
+    files[f"{prefix}_step_io.h"] = _step_header(prefix, steps)
     return files
 
 

@@ -35,6 +35,24 @@ int arm2r_step_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz
 #define arm2r_step_SZ_RES 12
 #define arm2r_step_SZ_IW 0
 #define arm2r_step_SZ_W 0
+int arm2r_step_tip(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int arm2r_step_tip_checkout(void);
+void arm2r_step_tip_release(int mem);
+void arm2r_step_tip_incref(void);
+void arm2r_step_tip_decref(void);
+casadi_int arm2r_step_tip_n_in(void);
+casadi_int arm2r_step_tip_n_out(void);
+casadi_real arm2r_step_tip_default_in(casadi_int i);
+const char* arm2r_step_tip_name_in(casadi_int i);
+const char* arm2r_step_tip_name_out(casadi_int i);
+const casadi_int* arm2r_step_tip_sparsity_in(casadi_int i);
+const casadi_int* arm2r_step_tip_sparsity_out(casadi_int i);
+int arm2r_step_tip_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int arm2r_step_tip_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define arm2r_step_tip_SZ_ARG 29
+#define arm2r_step_tip_SZ_RES 12
+#define arm2r_step_tip_SZ_IW 0
+#define arm2r_step_tip_SZ_W 0
 void arm2r_step_casadi_version(int* major, int* minor, int* patch);
 int arm2r_step_casadi_int_size(void);
 int arm2r_step_casadi_real_size(void);

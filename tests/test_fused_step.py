@@ -17,7 +17,7 @@ import pytest
 from codegen.binding import Controller, ControllerConfig, Mode
 from codegen.build import build_controller
 from codegen.fused import fuse
-from codegen.generate import FUSED_STEP, fused_step
+from codegen.generate import FUSED_STEP, fused_step, fused_steps
 from codegen.robot_file import load_robot
 from cosim.master import simulate
 from cosim.scenario import load_scenario
@@ -148,6 +148,30 @@ def test_fused_step_of_the_spatial_arm_equals_the_laws_one_by_one():
     fused, sep = _replay(cfg, None, q), _replay(cfg, separate, q)
     assert fused[-1, MODE] == Mode.HYBRID
     np.testing.assert_array_equal(fused, sep)
+
+
+@pytest.mark.parametrize(("robot", "names"), [("arm2r", ["arm2r_step", "arm2r_step_tip"]), ("arm3r", None),
+                                           ("panda", ["panda_step"])])
+def test_each_fused_contact_model_has_its_own_step_whose_estimate_is_that_law(robot, names):
+    """A planar arm fuses the tip model in a second step (a run with the tip model then evaluates no law on
+    its own); its estimate is identify_tip's at the step's own residual and threshold, and its other
+    outputs are those of the default step (the same laws)."""
+    params = load_robot(robot)
+    laws = {f.name(): f for f in build(params)["laws"]}
+    steps = fused_steps(list(laws.values()), robot)
+    assert [s.name() for s in steps] == (names or [f"{robot}_step", f"{robot}_step_tip"])
+    rng = np.random.default_rng(3)
+    args = {s: rng.uniform(0.1, 0.6, steps[0].size_in(s)) for s in steps[0].name_in()}
+    args.update(theta=params.vector(), observe=1.0, dynamic=0.0, Ts=1e-3, omega=120.0,
+                threshold0=np.full(params.n, 1e-6))  # a contact on the last link: the estimate is not 0
+    outs = [{k: v.full() for k, v in s.call(args).items()} for s in steps]
+    for out in outs[1:]:
+        tip = laws[f"{robot}_identify_tip"](args["q"], out["residual_step_r"], out["collision_threshold_threshold"],
+                                            args["theta"]).full()
+        np.testing.assert_allclose(out["identify_estimate"], tip, rtol=1e-13, atol=1e-15)
+        assert not np.allclose(out["identify_estimate"], outs[0]["identify_estimate"])  # not the internal model's
+        for key in (k for k in out if k != "identify_estimate"):
+            np.testing.assert_array_equal(out[key], outs[0][key])
 
 
 def test_fold_constants_writes_a_step_that_reads_no_theta_and_refuses_generated(tmp_path, capsys):

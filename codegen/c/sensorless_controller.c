@@ -58,14 +58,16 @@
 #else
 #define FUSED_BUILD 1
 #endif
-/* The contact model of the fused step's estimate: the planar internal one where the robot has it. */
+/* The contact model of the fused step's estimate: the planar internal one where the robot has it;
+ * a planar arm has a second fused step with the tip model (SENSORLESS_STEP_TIP). */
 #define FUSED_MODEL (SENSORLESS_HAS_IDENTIFY_INTERNAL ? 0 : 1)
 typedef struct {
     casadi_real q_hat[N], v[N]; /* the observer's, when the step computed it (observer_in_step) */
     casadi_real thr[N];         /* this sample's collision threshold, fixed or dynamic */
     casadi_real integral[N], r[N], link, tau_free[N], tau_hybrid[N], s[N], f, xi[N], s_d[N];
-    casadi_real estimate[SENSORLESS_IDENT_SIZE];  /* of the robot's first contact model (FUSED_MODEL) */
+    casadi_real estimate[SENSORLESS_IDENT_SIZE];  /* of the contact model `model` */
     int hybrid; /* the hybrid law's outputs hold: the step began in HYBRID (same xi, same s_d) */
+    int model;  /* the contact model of estimate */
 } fused_results;
 
 static const casadi_real zero[N]; /* a rest target's velocity and acceleration */
@@ -328,7 +330,15 @@ static int evaluate_fused(const sensorless_state *s, double t, casadi_real h, co
     casadi_real *res[SENSORLESS_STEP_SZ_RES] = {0};
     casadi_int iw[SENSORLESS_STEP_SZ_IW > 0 ? SENSORLESS_STEP_SZ_IW : 1];
     casadi_real w[SENSORLESS_STEP_SZ_W > 0 ? SENSORLESS_STEP_SZ_W : 1];
+    casadi_fn step = SENSORLESS_STEP;
     f->hybrid = s->mode == SENSORLESS_HYBRID;
+    f->model = FUSED_MODEL;
+#if SENSORLESS_HAS_STEP_TIP
+    if (p->contact_model == 1) { /* the run's model has a fused step of its own */
+        step = SENSORLESS_STEP_TIP;
+        f->model = 1;
+    }
+#endif
     memset(f->s_d, 0, sizeof f->s_d);
     if (f->hybrid) desired_s(p, (casadi_real)(t - s->t_switch), f->s_d, ds_d); /* exact in double */
     arg[SENSORLESS_STEP_IN(q)] = q;
@@ -372,7 +382,7 @@ static int evaluate_fused(const sensorless_state *s, double t, casadi_real h, co
     res[SENSORLESS_STEP_OUT(hybrid_torque_f)] = &f->f;
     res[SENSORLESS_STEP_OUT(hybrid_torque_xi_next)] = f->xi;
     res[SENSORLESS_STEP_OUT(identify_estimate)] = f->estimate;
-    if (SENSORLESS_STEP(arg, res, iw, w, 0) || !all_finite(f->thr, N)) return 1;
+    if (step(arg, res, iw, w, 0) || !all_finite(f->thr, N)) return 1;
     memcpy(thr, f->thr, sizeof f->thr);
     *use = f;
     return 0;
@@ -488,7 +498,7 @@ static int identify(const sensorless_state *s, const casadi_real *q, const casad
                     const fused_results *f) {
     const casadi_real *arg[5] = {q, s->r, thr, s->p.theta, 0};
     casadi_real *res[1] = {est};
-    if (f && s->p.contact_model == FUSED_MODEL) {
+    if (f && s->p.contact_model == f->model) {
         int i;
         for (i = 0; i < SENSORLESS_IDENT_SIZE; i++) est[i] = f->estimate[i]; /* a memcpy here is rep movs */
         return 0;
