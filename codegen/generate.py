@@ -42,7 +42,8 @@ from symbolic.parameters import ArmParameters, ParameterError
 from .fused import collision_threshold, fuse, io_names, velocity_estimate
 from .robot_file import bundled_robots, load_robot
 
-__all__ = ["CODEGEN_OPTIONS", "FUSED_STEP", "HOST_GROUPS", "fused_step", "fused_steps", "generate", "main", "render_all"]
+__all__ = ["CODEGEN_OPTIONS", "FUSED_STEP", "HOST_GROUPS", "fused_step", "fused_steps", "generate", "main",
+           "render_all"]
 
 ROOT = Path(__file__).resolve().parent.parent
 #: ``casadi_int = int`` keeps index arithmetic native on 32-bit microcontrollers.
@@ -144,7 +145,7 @@ def _robot_header(prefix: str, laws: list[ca.Function]) -> str:
         f'#define SENSORLESS_STEP_HEADER "{prefix}_step.h" /* the fused step, codegen.generate.FUSED_STEP */',
         f'#include "{prefix}_step_io.h"',
         f"#define SENSORLESS_STEP {prefix}_step",
-        f"#define SENSORLESS_HAS_STEP_TIP {has_step_tip} /* 1: {prefix}_step_tip, the fused step with the tip contact model */",
+        f"#define SENSORLESS_HAS_STEP_TIP {has_step_tip} /* 1: {prefix}_step_tip, the fused step of the tip model */",
         *([f"#define SENSORLESS_STEP_TIP {prefix}_step_tip"] if has_step_tip else []),
         f"#define SENSORLESS_STEP_IN(x) {up}_STEP_IN_##x",
         f"#define SENSORLESS_STEP_OUT(x) {up}_STEP_OUT_##x",

@@ -18,7 +18,7 @@
 #define SENSORLESS_STEP_HEADER "arm2r_step.h" /* the fused step, codegen.generate.FUSED_STEP */
 #include "arm2r_step_io.h"
 #define SENSORLESS_STEP arm2r_step
-#define SENSORLESS_HAS_STEP_TIP 1 /* 1: arm2r_step_tip, the fused step with the tip contact model */
+#define SENSORLESS_HAS_STEP_TIP 1 /* 1: arm2r_step_tip, the fused step of the tip model */
 #define SENSORLESS_STEP_TIP arm2r_step_tip
 #define SENSORLESS_STEP_IN(x) ARM2R_STEP_IN_##x
 #define SENSORLESS_STEP_OUT(x) ARM2R_STEP_OUT_##x

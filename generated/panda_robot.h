@@ -20,7 +20,7 @@
 #define SENSORLESS_STEP_HEADER "panda_step.h" /* the fused step, codegen.generate.FUSED_STEP */
 #include "panda_step_io.h"
 #define SENSORLESS_STEP panda_step
-#define SENSORLESS_HAS_STEP_TIP 0 /* 1: panda_step_tip, the fused step with the tip contact model */
+#define SENSORLESS_HAS_STEP_TIP 0 /* 1: panda_step_tip, the fused step of the tip model */
 #define SENSORLESS_STEP_IN(x) PANDA_STEP_IN_##x
 #define SENSORLESS_STEP_OUT(x) PANDA_STEP_OUT_##x
 #define SENSORLESS_STEP_SZ_ARG PANDA_STEP_SZ_ARG
