@@ -325,6 +325,19 @@ def test_target_table_is_readable_without_the_venv():
 
 
 README = GENERATED / "README.md"
+
+
+def test_the_guides_struct_sizes_are_the_bindings():
+    # the embedded guide tells the user how much memory params / state / output take in double: they are the
+    # host binding's structs (which the cross-compiled targets are checked against, test above)
+    found = re.search(r"`sizeof` params / state / output in double is ([\d ]+) / ([\d ]+) / ([\d ]+) B",
+                      README.read_text())
+    assert found, f"{README} lacks the sentence on the structs' sizes"
+    structs = binding.structs(DEFAULT_ROBOT)
+    sizes = tuple(ctypes.sizeof(s) for s in (structs.Params, structs.State, structs.Output))
+    assert tuple(int(g.replace(" ", "")) for g in found.groups()) == sizes
+
+
 #: How far (relative) a figure of the README's table may be from the measurement before it is stale.
 README_TOLERANCE = 0.05
 _NUMBER = re.compile(r"\d{1,3}(?: \d{3})*(?:\.\d+)?(?:e-?\d+)?")
