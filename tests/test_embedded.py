@@ -50,12 +50,13 @@ class Budget:
 #: model), and the fused step's shared work array is on the stack: 4-9 kB of code and ~400 B of stack
 #: more than the four-function step, for 15-18 % fewer instructions per step. The reactions to a
 #: collision (sensorless_reaction.c and their laws) brought ~4 kB of code and ~7 % more instructions,
-#: the friction and threshold laws of robust detection ~2-5 kB more (28-60 kB in all).
+#: the friction and threshold laws of robust detection ~2-5 kB more, the fused step of the tip contact
+#: model (<robot>_step_tip) ~5 kB more (32-62 kB in all; the M4F's soft double 53.5 kB of its 56).
 #: Bundled scenarios replayed on the targets: the paper's (hybrid law) and a reaction's.
 REPLAYS = ("paper", "retract")
 BUDGETS = {
     ("cortex-m4f", "single"): Budget(32 * 1024, 1536, 4_500),
-    ("cortex-m4f", "double"): Budget(52 * 1024, 2560, 100_000),
+    ("cortex-m4f", "double"): Budget(56 * 1024, 2560, 100_000),
     ("cortex-m7", "single"): Budget(32 * 1024, 1536, 3_500),
     ("cortex-m7", "double"): Budget(32 * 1024, 2560, 4_000),
     ("rv32imafc", "single"): Budget(32 * 1024, 1536, 7_000),

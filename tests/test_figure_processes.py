@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import logging
 import os
+import re
 import threading
 
 import pytest
@@ -106,7 +107,8 @@ def test_no_drawers_while_another_thread_runs(scenario, caplog):
     finally:
         stop.set()
         other.join()
-    assert "other threads run (live-server)" in caplog.text
+    # the threads named are the live ones: this test's, and any an earlier test of the suite left (dask, tqdm)
+    assert re.search(r"other threads run \((?:[\w-]+, )*live-server(?:, [\w-]+)*\)", caplog.text), caplog.text
 
 
 def test_two_processes_draw_after_a_fork_each_with_its_own_fonts(scenario, tmp_path):
