@@ -123,11 +123,11 @@ def _contact_point_lines(params, laws: list[ca.Function], prefix: str) -> list[s
 _ROBOT_ALIASES = ("N", "THETA_SIZE", "THETA_POSITIVE_INDEX", "IDENT_SIZE", "FRICTION_SIZE", "SZ_IW", "SZ_W")
 
 
-def _robot_header(prefix: str, laws: list[ca.Function]) -> str:
+def _robot_header(prefix: str, laws: list[ca.Function], steps: list[ca.Function]) -> str:
     up = prefix.upper()
     has_internal = int(any(f.name() == f"{prefix}_identify_internal" for f in laws))
     has_point = int(any(f.name() == f"{prefix}_identify_point" for f in laws))
-    has_step_tip = int(has_internal and any(f.name() == f"{prefix}_identify_tip" for f in laws))  # fused_steps
+    has_step_tip = int(any(f.name() == f"{prefix}_step_tip" for f in steps))  # of fused_steps
     lines = [
         f"/* Binds the robot-independent controller layer (codegen/c) to {prefix}: build it with",
         f' * -DSENSORLESS_ROBOT_HEADER=\'"{prefix}_robot.h"\' (written by codegen.generate; do not edit). */',
@@ -220,8 +220,9 @@ def render_all(params: ArmParameters, prefix: str | None = None, options: dict |
         group_options = {k: v for k, v in options.items() if not (k == "casadi_int" and group in HOST_GROUPS)}
         files.update(_render(functions, f"{prefix}_{group}.c", group_options))
     files[f"{prefix}_sizes.h"] = _sizes_header(params, groups["laws"], prefix)
-    files[f"{prefix}_robot.h"] = _robot_header(prefix, groups["laws"]) + _scene_header(prefix, groups["scene"])
     steps = fused_steps(groups["laws"], prefix, params.vector() if fold else None)
+    files[f"{prefix}_robot.h"] = (_robot_header(prefix, groups["laws"], steps)
+                                  + _scene_header(prefix, groups["scene"]))
     files.update(_render(steps, f"{prefix}_step.c", options))
     files[f"{prefix}_step_io.h"] = _step_header(prefix, steps)
     return files

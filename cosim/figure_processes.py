@@ -36,6 +36,7 @@ from pathlib import Path
 import numpy as np
 
 from . import resources
+from .figure_files import _draw, _failure
 from .run_data import RunData
 
 __all__ = ["FigureProcesses", "started"]
@@ -64,13 +65,6 @@ def _warm_up(robot) -> None:
     data["residual.threshold"][:] = 0.5
     fig = figures._fitted(figures.FIGURES[figures.FIRST], data, {"t_detect": 0.5, "t_switch": 1.0}, robot, [])
     fig.savefig(io.BytesIO(), dpi=figures.DPI, format="png")
-
-
-def _draw(items, figures_) -> None:
-    from .figure_files import save_png
-
-    for path, make in items:
-        save_png(make(), path, figures_.DPI)
 
 
 def _take(queue: int) -> int | None:
@@ -103,12 +97,10 @@ def _serve(k: int, request_fd: int, answer_fd: int, queue: tuple[int, int], shar
             makers = figures.figure_makers(_columns(shared, layout), summary, robot, obstacles, Path(out_dir))
         items = list(makers.items())
         while (number := _take(queue[0])) is not None:
-            _draw(items[number:number + 1], figures)
+            _draw(items[number:number + 1], figures.DPI)
             drawn.append(number)
         answer = pickle.dumps(("ok", [str(path) for path in makers], drawn))
     except BaseException as exc:  # every error goes back to the parent, Ctrl-C too
-        from .figure_files import _failure
-
         answer = pickle.dumps(("error", _failure(exc)))
     with os.fdopen(answer_fd, "wb") as fh:
         fh.write(answer)
@@ -196,8 +188,8 @@ class FigureProcesses:
     def start(self, data: RunData, summary: dict, out_dir: Path) -> None:
         """Hand the drawers the figures of ``data`` and ``summary`` (what of a run's summary the figures read:
         :data:`cosim.figures.SUMMARY_KEYS`) to draw into ``out_dir``; :meth:`finish` waits for them."""
-        self._job = data, summary, Path(out_dir)
         out_dir = Path(out_dir)
+        self._job = data, summary, out_dir
         out_dir.mkdir(parents=True, exist_ok=True)
         layout = self._layout(data)
         if layout is not None:
@@ -243,7 +235,7 @@ class FigureProcesses:
         items = list(figures.figure_makers(data, summary, self.robot, self.obstacles, out_dir).items())
         log.debug("figures: %d of %d drawn here (a drawer ended without an answer)", len(items) - len(drawn),
                   len(items))
-        _draw([item for number, item in enumerate(items) if number not in drawn], figures)
+        _draw([item for number, item in enumerate(items) if number not in drawn], figures.DPI)
         return [path for path, _ in items]
 
     def close(self) -> None:
